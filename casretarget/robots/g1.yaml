@@ -1,0 +1,32 @@
+# Unitree G1 (29 DoF, rev 1.0) from the example-robot-data wheel.
+name: g1
+urdf: example-robot-data://g1_description/urdf/g1_29dof_rev_1_0.urdf
+# Each foot: the link that touches the ground. G1 touches with four 5 mm spheres per foot:
+# the sole frame and rectangle are derived from them (see casretarget/robot.py).
+feet:
+  left: left_ankle_roll_link
+  right: right_ankle_roll_link
+# Link whose tilt decides "fell" in simulation.
+torso: torso_link
+# Standing posture [rad]; unnamed joints are 0. Knees slightly bent, as G1 stands.
+standing:
+  left_hip_pitch_joint: -0.1
+  left_knee_joint: 0.3
+  left_ankle_pitch_joint: -0.2
+  right_hip_pitch_joint: -0.1
+  right_knee_joint: 0.3
+  right_ankle_pitch_joint: -0.2
+  left_shoulder_roll_joint: 0.2
+  right_shoulder_roll_joint: -0.2
+  left_elbow_joint: 0.9
+  right_elbow_joint: 0.9
+# Position-servo gains for the MuJoCo check: kp [N m/rad], kd [N m s/rad], per joint-name
+# substring (first match wins).
+gains:
+  - {match: hip, kp: 300.0, kd: 8.0}
+  - {match: knee, kp: 400.0, kd: 10.0}
+  - {match: ankle, kp: 150.0, kd: 5.0}
+  - {match: waist, kp: 300.0, kd: 8.0}
+  - {match: shoulder, kp: 80.0, kd: 2.0}
+  - {match: elbow, kp: 60.0, kd: 1.5}
+  - {match: wrist, kp: 20.0, kd: 0.5}
