@@ -23,10 +23,10 @@ standing:
 # Position-servo gains for the MuJoCo check: kp [N m/rad], kd [N m s/rad], per joint-name
 # substring (first match wins).
 gains:
-  - {match: hip, kp: 300.0, kd: 8.0}
-  - {match: knee, kp: 400.0, kd: 10.0}
-  - {match: ankle, kp: 150.0, kd: 5.0}
-  - {match: waist, kp: 300.0, kd: 8.0}
-  - {match: shoulder, kp: 80.0, kd: 2.0}
-  - {match: elbow, kp: 60.0, kd: 1.5}
-  - {match: wrist, kp: 20.0, kd: 0.5}
+  - {match: hip, kp: 600.0, kd: 20.0}
+  - {match: knee, kp: 800.0, kd: 25.0}
+  - {match: ankle, kp: 500.0, kd: 20.0}
+  - {match: waist, kp: 600.0, kd: 20.0}
+  - {match: shoulder, kp: 100.0, kd: 3.0}
+  - {match: elbow, kp: 80.0, kd: 2.0}
+  - {match: wrist, kp: 30.0, kd: 1.0}

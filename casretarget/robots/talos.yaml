@@ -10,7 +10,7 @@ torso: torso_2_link
 # Standing posture: the SRDF group state of this name.
 standing: half_sitting
 gains:
-  - {match: leg, kp: 2000.0, kd: 40.0}
-  - {match: torso, kp: 2000.0, kd: 40.0}
+  - {match: leg, kp: 2000.0, kd: 150.0}
+  - {match: torso, kp: 2000.0, kd: 150.0}
   - {match: arm, kp: 300.0, kd: 6.0}
   - {match: head, kp: 100.0, kd: 2.0}

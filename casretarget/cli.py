@@ -1,0 +1,139 @@
+"""Command line: ``casretarget run|simulate|fpca|sweep ...`` (``casretarget --help``)."""
+
+from __future__ import annotations
+
+import argparse
+import json
+import sys
+from pathlib import Path
+
+from casretarget.errors import CasretargetError
+
+RESULTS = Path("results")
+
+
+def _out_dir(args, name: str) -> Path:
+    return Path(args.out) if args.out else RESULTS / name
+
+
+def cmd_run(args) -> int:
+    from casretarget.pipeline import run
+    from casretarget.problem import load_problem
+
+    problem = load_problem(args.problem)
+    out = _out_dir(args, problem.name)
+    rep = run(problem, out, solver=args.solver, simulate=not args.no_sim,
+              record=not args.no_record)
+    _summary(rep, out)
+    ok = rep["solver"]["success"] and all(rep["within_tolerance"].values())
+    if rep["solver"]["name"] == "unconstrained":
+        ok = True
+    return 0 if ok else 1
+
+
+def _summary(rep: dict, out: Path) -> None:
+    s = rep["solver"]
+    mv = rep["max_violation"]
+    print(f"{rep['problem']}: robot {rep['robot']}, {rep['n_frames']} frames, "
+          f"N_B {rep['n_basis']}, input {rep['input']['source']}"
+          + (" (synthetic)" if rep["input"]["synthetic"] else ""))
+    print(f"  solver {s['name']}: {s['status']} in {s['iterations']} iterations "
+          f"(build {s['build_time_s']:.2f} s, solve {s['solve_time_s']:.2f} s)")
+    print(f"  tracking RMSE {rep['tracking_rmse_rad']:.4f} rad; max violation: "
+          + ", ".join(f"{k} {v:.3g}" for k, v in mv.items()))
+    bad = [k for k, v in rep["within_tolerance"].items() if not v]
+    if bad:
+        print(f"  OUTSIDE TOLERANCE: {', '.join(bad)}")
+    for v in rep.get("failure", {}).get("violations", []):
+        print(f"  violated {v['constraint']} at t = {v['time_s']:.2f} s: {v['value']:.3g} "
+              f"not in [{v['lower']:.3g}, {v['upper']:.3g}]")
+    if "simulation" in rep:
+        m = rep["simulation"]
+        print(f"  simulation: fell {m['fell']}" + (f" ({m['fell_reason']})" if m["fell"] else "")
+              + f", foot slip {m['max_foot_slip_m']}, CoP margin {m['min_cop_margin_m']}, "
+              f"tracking {m['tracking_rmse_rad']}")
+    print(f"  wrote {out}/ (report.json, trajectory.csv, coefficients.csv, residuals.csv"
+          + (", recording.rrd" if (out / "recording.rrd").exists() else "") + ")")
+
+
+def cmd_simulate(args) -> int:
+    from casretarget.pipeline import _atomic_write, _jsonable
+    from casretarget.robot import load_robot
+    from casretarget.simulate import simulate_result_dir
+
+    d = Path(args.result_dir)
+    rep_path = d / "report.json"
+    rep = json.loads(rep_path.read_text()) if rep_path.is_file() else {}
+    robot_name = args.robot or rep.get("robot")
+    if not robot_name:
+        raise CasretargetError(f"{d}: no report.json with 'robot'; pass --robot NAME")
+    res = simulate_result_dir(load_robot(robot_name), d, hold_s=args.hold)
+    out = Path(args.out) if args.out else d
+    out.mkdir(parents=True, exist_ok=True)
+    rep["simulation"] = res.metrics
+    _atomic_write(out / "report.json", json.dumps(_jsonable(rep), indent=2))
+    print(json.dumps(_jsonable(res.metrics), indent=2))
+    return 1 if res.metrics["fell"] else 0
+
+
+def cmd_fpca(args) -> int:
+    from casretarget.fpca_pipeline import run_fpca
+
+    rep = run_fpca(args.problem, out=args.out, record=not args.no_record,
+                   simulate=not args.no_sim)
+    print(json.dumps(rep.get("summary", {}), indent=2))
+    return 0 if rep.get("ok", True) else 1
+
+
+def cmd_sweep(args) -> int:
+    from casretarget.sweep import sweep_n_basis
+
+    sweep_n_basis(args.problem, [int(n) for n in args.n_basis.split(",")], out=args.out,
+                  solver=args.solver)
+    return 0
+
+
+def build_parser() -> argparse.ArgumentParser:
+    p = argparse.ArgumentParser(prog="casretarget", description=__doc__.splitlines()[0])
+    sub = p.add_subparsers(dest="command", required=True)
+    r = sub.add_parser("run", help="retarget one problem file (smooth, simulate, record)")
+    r.add_argument("problem", help="problem YAML, e.g. problems/demo_squat.yaml")
+    r.add_argument("--solver", choices=["ipopt", "penalty", "unconstrained"],
+                   help="override the problem's solver")
+    r.add_argument("--out", help="output folder (default results/<problem name>)")
+    r.add_argument("--no-sim", action="store_true", help="skip the MuJoCo check")
+    r.add_argument("--no-record", action="store_true", help="skip recording.rrd and figures")
+    r.set_defaults(func=cmd_run)
+    s = sub.add_parser("simulate", help="MuJoCo check of a result folder's trajectory.csv")
+    s.add_argument("result_dir")
+    s.add_argument("--robot", help="robot (default: from the folder's report.json)")
+    s.add_argument("--hold", type=float, default=1.0, help="hold the last posture [s]")
+    s.add_argument("--out", help="folder for the updated report.json (default: result_dir)")
+    s.set_defaults(func=cmd_simulate)
+    f = sub.add_parser("fpca", help="functional PCA motion space + synthesis")
+    f.add_argument("problem", help="FPCA problem YAML, e.g. problems/g1_squat_fpca.yaml")
+    f.add_argument("--out", help="output folder (default results/<problem name>)")
+    f.add_argument("--no-sim", action="store_true")
+    f.add_argument("--no-record", action="store_true")
+    f.set_defaults(func=cmd_fpca)
+    w = sub.add_parser("sweep", help="final cost vs N_B for one problem")
+    w.add_argument("problem")
+    w.add_argument("--n-basis", default="10,15,20,25,30,40,50")
+    w.add_argument("--solver", default="ipopt", choices=["ipopt", "penalty"])
+    w.add_argument("--out", help="output folder (default results/<problem name>_sweep)")
+    w.set_defaults(func=cmd_sweep)
+    return p
+
+
+def main(argv: list[str] | None = None) -> int:
+    """Entry point of the ``casretarget`` console script."""
+    args = build_parser().parse_args(argv)
+    try:
+        return args.func(args)
+    except CasretargetError as e:
+        print(f"casretarget: error: {e}", file=sys.stderr)
+        return 2
+
+
+if __name__ == "__main__":
+    sys.exit(main())

@@ -1,0 +1,229 @@
+"""Constraint terms of the retargeting problem: one small class per kind.
+
+Each term produces residuals ``g`` with bounds ``lb <= g <= ub``. *Frame* terms give an SX
+expression per sample from a :class:`FrameContext` (sole placements, CoM and the foot-pose
+decision variables of one sample); they are mapped over all samples. *Spline* terms give a
+linear expression of the spline coefficients. Ipopt uses them as constraints, the penalty
+solver as ``lambda * sum(max(g - ub, 0)^2 + max(lb - g, 0)^2)``: both consume the same list.
+
+Tolerances are explicit because a spline with N_B << N_T cannot meet contact equalities
+exactly at every sample. Where a bound is a norm (slip, tilt) it is written squared, which is
+smooth; the report recomputes the plain values afterwards.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+
+import casadi as ca
+import numpy as np
+
+from casretarget.robot import SIDES, Robot
+
+INF = np.inf
+
+
+@dataclass
+class FrameContext:
+    """Symbolic quantities of one sample.
+
+    Attributes:
+        soles: side -> (R 3x3, p 3x1) of the sole frame in world.
+        com: Centre of mass [m] (3x1).
+        feet: side -> (x [m], y [m], yaw [rad]) decision pose of the fixed foot.
+        corners: side -> (4, 3) rectangle corners in the sole frame [m].
+    """
+
+    soles: dict
+    com: ca.SX
+    feet: dict
+    corners: dict
+
+
+@dataclass
+class SplineContext:
+    """Linear maps from coefficients C (N_B x N_J) to samples.
+
+    Attributes:
+        coefficients: Symbolic coefficients (N_B x N_J).
+        basis: Sparse basis matrix (N_T x N_B) as CasADi DM.
+        dbasis: First-derivative basis matrix (N_T x N_B) [1/s].
+    """
+
+    coefficients: ca.MX
+    basis: ca.DM
+    dbasis: ca.DM
+
+
+@dataclass
+class ConstraintTerm:
+    """Base class. ``kind`` names the penalty weight and the report entry."""
+
+    kind: str = field(init=False, default="")
+
+    def frame(self, ctx: FrameContext) -> tuple[ca.SX, np.ndarray, np.ndarray] | None:
+        """Residuals, lower and upper bounds for one sample (or None)."""
+        return None
+
+    def spline(self, ctx: SplineContext) -> tuple[ca.MX, np.ndarray, np.ndarray] | None:
+        """Residuals and bounds on the coefficients (or None)."""
+        return None
+
+    def labels(self) -> list[str]:
+        """One label per frame residual row (for failure reports)."""
+        return []
+
+
+@dataclass
+class FootOnGround(ConstraintTerm):
+    """Each sole centre at ground height: ``|e_z^T p_foot| <= tol`` [m]."""
+
+    tol_m: float = 1e-3
+
+    def __post_init__(self) -> None:
+        self.kind = "foot_height"
+
+    def frame(self, ctx):
+        g = ca.vertcat(*[ctx.soles[s][1][2] for s in SIDES])
+        return g, -self.tol_m * np.ones(2), self.tol_m * np.ones(2)
+
+    def labels(self):
+        return [f"foot_height_{s}" for s in SIDES]
+
+
+@dataclass
+class FootFlat(ConstraintTerm):
+    """Each sole flat: horizontal part of the sole z axis, ``|R e_z - e_z| ~ sin(tilt) <= tol``."""
+
+    tol_rad: float = np.deg2rad(0.5)
+
+    def __post_init__(self) -> None:
+        self.kind = "foot_tilt"
+
+    def frame(self, ctx):
+        g = ca.vertcat(*[ctx.soles[s][0][0, 2] ** 2 + ctx.soles[s][0][1, 2] ** 2 for s in SIDES])
+        return g, -INF * np.ones(2), np.sin(self.tol_rad) ** 2 * np.ones(2)
+
+    def labels(self):
+        return [f"foot_tilt_{s}" for s in SIDES]
+
+
+@dataclass
+class FootFixed(ConstraintTerm):
+    """Feet not moving: each sole stays within ``tol/2`` of one decision pose (x, y, yaw).
+
+    With every sample within ``tol/2`` of the same point, no two samples are more than ``tol``
+    apart, which is what the report measures (slip from the first sample).
+    """
+
+    tol_m: float = 1e-3
+    tol_yaw_rad: float = np.deg2rad(0.5)
+
+    def __post_init__(self) -> None:
+        self.kind = "foot_slip"
+
+    def frame(self, ctx):
+        rows = []
+        for s in SIDES:
+            r, p = ctx.soles[s]
+            x, y, yaw = ctx.feet[s]
+            rows.append((p[0] - x) ** 2 + (p[1] - y) ** 2)
+            rows.append(r[1, 0] * ca.cos(yaw) - r[0, 0] * ca.sin(yaw))
+        lim = np.array([(self.tol_m / 2) ** 2, np.sin(self.tol_yaw_rad / 2)] * 2)
+        lb = np.array([-INF, -lim[1]] * 2)
+        return ca.vertcat(*rows), lb, lim
+
+    def labels(self):
+        return [f"foot_{k}_{s}" for s in SIDES for k in ("slip", "yaw")]
+
+
+@dataclass
+class ComInSupport(ConstraintTerm):
+    """CoM ground projection inside the support polygon, at least ``margin`` from its edges.
+
+    The polygon is the quadrilateral of the four outer corners of the two fixed soles (front
+    and back, outer side of each foot), an inner approximation of the convex hull of the sole
+    rectangles for feet side by side. Residual = signed distance to each edge [m], positive
+    inside.
+    """
+
+    margin_m: float = 0.02
+
+    def __post_init__(self) -> None:
+        self.kind = "com_support"
+
+    def frame(self, ctx):
+        pts = {}
+        for s, sign in (("left", 1.0), ("right", -1.0)):
+            x, y, yaw = ctx.feet[s]
+            c = ctx.corners[s]
+            a, b = float(np.abs(c[:, 0]).max()), float(np.abs(c[:, 1]).max())
+            cy, sy = ca.cos(yaw), ca.sin(yaw)
+            for key, (u, v) in {"front": (a, sign * b), "back": (-a, sign * b)}.items():
+                pts[(s, key)] = ca.vertcat(x + cy * u - sy * v, y + sy * u + cy * v)
+        # Counter-clockwise: right-back, right-front, left-front, left-back.
+        poly = [pts[("right", "back")], pts[("right", "front")], pts[("left", "front")],
+                pts[("left", "back")]]
+        com = ctx.com[0:2]
+        rows = []
+        for i in range(4):
+            a, b = poly[i], poly[(i + 1) % 4]
+            e = b - a
+            rows.append((e[0] * (com[1] - a[1]) - e[1] * (com[0] - a[0])) / ca.norm_2(e))
+        return ca.vertcat(*rows), self.margin_m * np.ones(4), INF * np.ones(4)
+
+    def labels(self):
+        return [f"com_margin_{e}" for e in ("right", "front", "left", "back")]
+
+
+@dataclass
+class JointLimits(ConstraintTerm):
+    """Joint position limits on the spline coefficients (so they hold at all times) [rad].
+
+    Handled as variable bounds (Ipopt) or box bounds (L-BFGS-B); :meth:`bounds` gives them.
+    """
+
+    q_min: np.ndarray = None
+    q_max: np.ndarray = None
+
+    def __post_init__(self) -> None:
+        self.kind = "joint_limit"
+
+    def bounds(self, n_basis: int) -> tuple[np.ndarray, np.ndarray]:
+        """Coefficient bounds (N_B, N_J)."""
+        return np.tile(self.q_min, (n_basis, 1)), np.tile(self.q_max, (n_basis, 1))
+
+
+@dataclass
+class JointVelocityLimits(ConstraintTerm):
+    """Joint velocity limits on the spline derivative at every sample [rad/s]."""
+
+    v_max: np.ndarray = None
+    scale: float = 1.0
+
+    def __post_init__(self) -> None:
+        self.kind = "joint_velocity"
+
+    def spline(self, ctx):
+        g = ca.vec(ca.mtimes(ctx.dbasis, ctx.coefficients))  # column-major: joint-major
+        n_t = ctx.dbasis.shape[0]
+        ub = np.repeat(self.v_max * self.scale, n_t)
+        return g, -ub, ub
+
+
+def default_terms(robot: Robot, tol: dict) -> list[ConstraintTerm]:
+    """The standard set: limits, flat feet on the ground, not moving, CoM in support.
+
+    Args:
+        robot: The robot.
+        tol: Tolerances: ``foot_height_m``, ``foot_tilt_deg``, ``foot_slip_m``,
+            ``foot_yaw_deg``, ``com_margin_m``, ``velocity_scale``.
+    """
+    return [
+        JointLimits(q_min=robot.q_min, q_max=robot.q_max),
+        JointVelocityLimits(v_max=robot.v_max, scale=tol.get("velocity_scale", 1.0)),
+        FootOnGround(tol_m=tol["foot_height_m"]),
+        FootFlat(tol_rad=np.deg2rad(tol["foot_tilt_deg"])),
+        FootFixed(tol_m=tol["foot_slip_m"], tol_yaw_rad=np.deg2rad(tol["foot_yaw_deg"])),
+        ComInSupport(margin_m=tol["com_margin_m"]),
+    ]

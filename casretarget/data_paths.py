@@ -1,0 +1,45 @@
+"""Where the real motion-capture recordings live (never copied into the repository).
+
+The recordings are shared between projects in ``../shared/data/mocap`` next to the repository
+root (see ``SOURCES.md`` there). Code and tests find them through :func:`mocap_dir`.
+"""
+
+from __future__ import annotations
+
+import os
+from pathlib import Path
+
+ENV_VAR = "CASRETARGET_MOCAP_DIR"
+REPO_ROOT = Path(__file__).resolve().parent.parent
+
+
+def candidate_mocap_dirs() -> list[Path]:
+    """Folders searched by :func:`mocap_dir`, in order of priority.
+
+    If ``CASRETARGET_MOCAP_DIR`` is set it is the only candidate (a wrong value is not
+    silently replaced by another folder).
+    """
+    env = os.environ.get(ENV_VAR)
+    if env:
+        return [Path(env).expanduser()]
+    return [
+        REPO_ROOT.parent / "shared" / "data" / "mocap",
+        Path.cwd().parent / "shared" / "data" / "mocap",
+    ]
+
+
+def mocap_dir() -> Path | None:
+    """Folder of the real recordings, or ``None`` when it is absent.
+
+    Order: the environment variable ``CASRETARGET_MOCAP_DIR`` (if set, it is the only
+    candidate, so a wrong value is not silently replaced by another folder), then
+    ``<repo root>/../shared/data/mocap`` (repo root = parent of the ``casretarget`` package
+    folder), then ``<cwd>/../shared/data/mocap``.
+
+    Returns:
+        The folder [path], or ``None`` if no candidate is an existing directory.
+    """
+    for p in candidate_mocap_dirs():
+        if p.is_dir():
+            return p.resolve()
+    return None

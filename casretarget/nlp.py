@@ -1,0 +1,340 @@
+"""Builder of the retargeting NLP (no solving here; see :mod:`casretarget.solvers`).
+
+Decision variables ``w = [vec(C), x_1 .. x_NT, feet]`` with ``x_t = [base_t, q_t]``:
+
+* ``C`` (N_B x N_J): B-spline coefficients of the actuated joints [rad], column-major.
+* ``base_t = [x, y, z, roll, pitch, yaw]`` per sample: floating-base position [m] and
+  Z-Y-X Euler angles [rad] (``R = Rz(yaw) Ry(pitch) Rx(roll)``). Euler angles are smooth and
+  unconstrained away from pitch = +-90 deg, which a standing/squatting pelvis never reaches;
+  a quaternion would need a unit-norm equality per sample.
+* ``q_t`` (N_J): joint angles of sample t, *lifted*: tied to the spline by the linear
+  equality ``q_t - B_t C = 0``. Lifting makes the constraint Jacobian and the Lagrangian
+  Hessian block-diagonal per sample (measured on G1, 391 samples: Hessian 0.1 s per
+  evaluation instead of 2.4 s with ``q_t = B_t C`` substituted).
+* ``feet = [x_l, y_l, yaw_l, x_r, y_r, yaw_r]``: the one ground pose each sole keeps.
+
+Objective: ``sum_tj w_tj (q_tj - qhat_tj)^2 / sum w`` (mean weighted squared tracking error,
+missing samples have weight 0) ``+ rho_c * mean_j int qdd_j^2 dt * T^3 / N_J`` (roughness,
+dimensionless; keeps coefficients with little data determined) ``+ rho_b * mean_t
+||base_{t+1} - 2 base_t + base_{t-1}||^2 / dt^0`` (keeps the free base from jittering inside
+the contact tolerances). Both are small: they pick one solution among near-equivalent ones
+without moving the fit.
+
+Constraints: the :mod:`casretarget.constraints` terms. Frame terms are one SX function of
+(base_t, q_t, feet) mapped over samples, so derivatives stay sparse (each sample touches its
+own 6 + N_J variables and the 6 foot variables) and the graph is built in well under a
+second; the sparse basis matrix enters only linearly.
+"""
+
+from __future__ import annotations
+
+import time
+from dataclasses import dataclass, field
+
+import casadi as ca
+import numpy as np
+import pinocchio as pin
+from scipy.spatial.transform import Rotation
+
+from casretarget.bspline import UniformCubicBSpline
+from casretarget.constraints import (
+    ComInSupport,
+    ConstraintTerm,
+    FrameContext,
+    JointLimits,
+    SplineContext,
+)
+from casretarget.robot import SIDES, Robot
+from casretarget.symbolic import SymbolicKinematics, rpy_to_rot
+
+
+@dataclass
+class Block:
+    """Rows of ``g`` that belong to one constraint term."""
+
+    kind: str
+    start: int
+    stop: int
+    labels: list[str]
+    per_frame: bool
+
+
+@dataclass
+class RetargetingNLP:
+    """The built problem: CasADi expressions, bounds and layout.
+
+    Attributes:
+        w: Decision variables (MX).
+        f: Objective (MX scalar).
+        g: Constraint residuals (MX).
+        lbw, ubw, lbg, ubg: Bounds.
+        w0: Initial guess (unconstrained least squares + base placed on the left foot).
+        blocks: Which rows of g belong to which term.
+        build_time_s: Seconds spent building.
+    """
+
+    robot: Robot
+    spline: UniformCubicBSpline
+    time: np.ndarray
+    q_meas: np.ndarray
+    weights: np.ndarray
+    terms: list[ConstraintTerm]
+    w: ca.MX = None
+    f: ca.MX = None
+    tracking: ca.MX = None
+    g: ca.MX = None
+    lbw: np.ndarray = None
+    ubw: np.ndarray = None
+    lbg: np.ndarray = None
+    ubg: np.ndarray = None
+    w0: np.ndarray = None
+    blocks: list[Block] = field(default_factory=list)
+    frame_function: ca.Function = None
+    reduced: ca.Function = None
+    reduced_lbg: np.ndarray = None
+    reduced_ubg: np.ndarray = None
+    build_time_s: float = 0.0
+
+    @property
+    def n_frames(self) -> int:
+        """Number of samples N_T."""
+        return len(self.time)
+
+    @property
+    def n_coef(self) -> int:
+        """Number of spline coefficients N_B * N_J."""
+        return self.spline.n_basis * self.robot.n_joints
+
+    def unpack(self, w: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """Split a solution into coefficients (N_B, N_J), base (N_T, 6) and feet (2, 3)."""
+        w = np.asarray(w, float).ravel()
+        nb, nj, nt = self.spline.n_basis, self.robot.n_joints, self.n_frames
+        c = w[: self.n_coef].reshape(nj, nb).T
+        x = w[self.n_coef : self.n_coef + (6 + nj) * nt].reshape(nt, 6 + nj)
+        feet = w[self.n_coef + (6 + nj) * nt :].reshape(2, 3)
+        return c, x[:, :6], feet
+
+    def reduce(self, w: np.ndarray) -> np.ndarray:
+        """Lifted variables -> reduced ones ``[vec(C), base, feet]`` (q_t dropped)."""
+        c, base, feet = self.unpack(w)
+        return np.concatenate([c.T.ravel(), base.ravel(), feet.ravel()])
+
+    def unreduce(self, wr: np.ndarray) -> np.ndarray:
+        """Reduced variables -> lifted ones."""
+        nb, nj, nt = self.spline.n_basis, self.robot.n_joints, self.n_frames
+        wr = np.asarray(wr, float).ravel()
+        c = wr[: nb * nj].reshape(nj, nb).T
+        return self.pack(c, wr[nb * nj : nb * nj + 6 * nt].reshape(nt, 6), wr[-6:].reshape(2, 3))
+
+    def pack(self, c: np.ndarray, base: np.ndarray, feet: np.ndarray) -> np.ndarray:
+        """Inverse of :meth:`unpack` (lifted joints set to the spline's samples)."""
+        q = self.spline.evaluate(c, self.time)
+        return np.concatenate([np.asarray(c).T.ravel(), np.hstack([base, q]).ravel(),
+                               np.asarray(feet).ravel()])
+
+
+def base_to_pose(base: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """(N, 6) [x y z roll pitch yaw] -> positions (N, 3) [m], quaternions (N, 4) xyzw."""
+    base = np.atleast_2d(base)
+    return base[:, :3], Rotation.from_euler("xyz", base[:, 3:]).as_quat()
+
+
+def pose_to_base(pos: np.ndarray, quat: np.ndarray) -> np.ndarray:
+    """Inverse of :func:`base_to_pose`."""
+    return np.hstack([pos, Rotation.from_quat(quat).as_euler("xyz")])
+
+
+def frame_function(robot: Robot, terms: list[ConstraintTerm],
+                   kin: SymbolicKinematics | None = None) -> tuple[ca.Function, list[Block]]:
+    """SX function ``(base (6), q (N_J), feet (6)) -> g_frame`` of all frame terms."""
+    kin = kin or SymbolicKinematics(robot.model)
+    xb = ca.SX.sym("base", 6)
+    q = ca.SX.sym("q", robot.n_joints)
+    feet = ca.SX.sym("feet", 6)
+    frames = [robot.soles[s].frame for s in SIDES]
+    pl, com = kin.trace(rpy_to_rot(xb[3:6]), xb[0:3], q, frames)
+    ctx = FrameContext(
+        soles={s: pl[robot.soles[s].frame] for s in SIDES},
+        com=com,
+        feet={"left": (feet[0], feet[1], feet[2]), "right": (feet[3], feet[4], feet[5])},
+        corners={s: robot.soles[s].corners() for s in SIDES},
+    )
+    rows, blocks, start = [], [], 0
+    for term in terms:
+        out = term.frame(ctx)
+        if out is None:
+            continue
+        g, lb, ub = out
+        rows.append((g, lb, ub))
+        blocks.append(Block(term.kind, start, start + g.numel(), term.labels(), True))
+        start += g.numel()
+    g = ca.vertcat(*[r[0] for r in rows])
+    fn = ca.Function("frame_residuals", [xb, q, feet], [g], ["base", "q", "feet"], ["g"])
+    fn.lb = np.concatenate([r[1] for r in rows])  # type: ignore[attr-defined]
+    fn.ub = np.concatenate([r[2] for r in rows])  # type: ignore[attr-defined]
+    return fn, blocks
+
+
+def initial_guess(robot: Robot, spline: UniformCubicBSpline, t: np.ndarray, q_meas: np.ndarray,
+                  weights: np.ndarray, roughness: float = 1e-6) -> tuple[np.ndarray, ...]:
+    """Unconstrained least-squares coefficients and a base that keeps the left sole still.
+
+    The base at each sample is placed so that the left sole sits flat at its standing pose;
+    the right sole's pose is then averaged to give its fixed pose.
+
+    Returns:
+        ``(C (N_B, N_J), base (N_T, 6), feet (2, 3))``.
+    """
+    c = spline.fit(t, q_meas, weights, roughness=roughness * (t[-1] - t[0]) ** 3)
+    c = np.clip(c, robot.q_min, robot.q_max)
+    q = spline.evaluate(c, t)
+    model, data = robot.model, robot.model.createData()
+    fl, fr = (robot.frame_id(robot.soles[s].frame) for s in SIDES)
+    pin.framesForwardKinematics(model, data, robot.standing)
+    target_l = data.oMf[fl].copy()
+    base = np.zeros((len(t), 6))
+    right = []
+    for k in range(len(t)):
+        qk = robot.standing.copy()
+        qk[:7] = [0, 0, 0, 0, 0, 0, 1]
+        qk[7:] = q[k]
+        pin.framesForwardKinematics(model, data, qk)
+        m_base = target_l * data.oMf[fl].inverse()
+        base[k] = np.r_[m_base.translation, Rotation.from_matrix(m_base.rotation).as_euler("xyz")]
+        right.append(m_base * data.oMf[fr])
+    yaw = lambda m: np.arctan2(m.rotation[1, 0], m.rotation[0, 0])  # noqa: E731
+    feet = np.array([
+        [target_l.translation[0], target_l.translation[1], yaw(target_l)],
+        [np.mean([m.translation[0] for m in right]), np.mean([m.translation[1] for m in right]),
+         np.mean([yaw(m) for m in right])],
+    ])
+    return c, base, feet
+
+
+def build_nlp(robot: Robot, spline: UniformCubicBSpline, t: np.ndarray, q_meas: np.ndarray,
+              weights: np.ndarray, terms: list[ConstraintTerm], roughness: float = 1e-6,
+              base_smoothing: float = 1.0, parallel: str = "serial") -> RetargetingNLP:
+    """Build the NLP.
+
+    Args:
+        robot: Robot model.
+        spline: Basis over the motion's time interval.
+        t: Sample times (N_T,) [s].
+        q_meas: Measured joint angles (N_T, N_J) [rad]; NaN = missing.
+        weights: Tracking weights (N_T, N_J); set to 0 where ``q_meas`` is NaN.
+        terms: Constraint terms (see :func:`casretarget.constraints.default_terms`).
+        roughness: Weight rho_c of the dimensionless roughness penalty.
+        base_smoothing: Weight rho_b of the base second-difference penalty.
+        parallel: CasADi map parallelisation (``serial``, ``thread``, ``openmp``).
+
+    Returns:
+        The :class:`RetargetingNLP`.
+    """
+    t0 = time.perf_counter()
+    nb, nj, nt = spline.n_basis, robot.n_joints, len(t)
+    w_track = np.where(np.isfinite(q_meas), weights, 0.0)
+    q_hat = np.where(np.isfinite(q_meas), q_meas, 0.0)
+    nlp = RetargetingNLP(robot, spline, np.asarray(t, float), q_meas, w_track, terms)
+
+    nx = 6 + nj
+    w = ca.MX.sym("w", nb * nj + nx * nt + 6)
+    c = ca.reshape(w[: nb * nj], nb, nj)
+    x = ca.reshape(w[nb * nj : nb * nj + nx * nt], nx, nt)
+    base, q_lift = x[:6, :], x[6:, :]
+    feet = w[nb * nj + nx * nt :]
+    b = ca.DM(spline.basis(t).tocsc())
+    db = ca.DM(spline.basis(t, 1).tocsc())
+    q = ca.mtimes(b, c)  # N_T x N_J, the spline at the samples
+
+    g2 = ca.DM(spline.gram(2) * (t[-1] - t[0]) ** 3)
+    fn, blocks = frame_function(robot, terms)
+    fmap = fn.map(nt, parallel, 2) if parallel != "serial" else fn.map(nt)
+    n_gf = fn.size1_out(0)
+
+    def assemble(c, base, q_frames, feet):
+        """Objective, tracking term and [frame residuals; spline residuals]."""
+        q = ca.mtimes(b, c)  # N_T x N_J, the spline at the samples
+        err = q - ca.DM(q_hat)
+        tracking = ca.sum1(ca.sum2(ca.DM(w_track) * err**2)) / max(float(w_track.sum()), 1e-12)
+        rough = ca.sum1(ca.sum2(c * ca.mtimes(g2, c))) / nj
+        d2 = base[:, 2:] - 2 * base[:, 1:-1] + base[:, :-2] if nt > 2 else ca.MX(0)
+        f = tracking + roughness * rough + base_smoothing * ca.sumsqr(d2) / max(nt, 1)
+        g_frames = fmap(base, q_frames, ca.repmat(feet, 1, nt))  # (n_g_frame, N_T)
+        rows = [ca.vec(g_frames.T)]  # all samples of residual 0, then residual 1, ...
+        sctx = SplineContext(c, b, db)
+        for term in terms:
+            out = term.spline(sctx)
+            if out is not None:
+                rows.append(out[0])
+        return f, tracking, rows, q
+
+    f, tracking, rows, q = assemble(c, base, q_lift, feet)
+    lift = ca.vec(q_lift - q.T)
+    lbg, ubg = [np.repeat(fn.lb, nt)], [np.repeat(fn.ub, nt)]
+    nlp.blocks = [Block(bl.kind, bl.start * nt, bl.stop * nt, bl.labels, True) for bl in blocks]
+    start = n_gf * nt
+    sctx = SplineContext(c, b, db)
+    for term in terms:
+        out = term.spline(sctx)
+        if out is None:
+            continue
+        gs, lb, ub = out
+        lbg.append(lb)
+        ubg.append(ub)
+        nlp.blocks.append(Block(term.kind, start, start + gs.numel(), [], False))
+        start += gs.numel()
+    # The reduced problem (q_t = B_t C substituted) for gradient-only solvers.
+    wr = ca.MX.sym("w_reduced", nb * nj + 6 * nt + 6)
+    cr = ca.reshape(wr[: nb * nj], nb, nj)
+    br = ca.reshape(wr[nb * nj : nb * nj + 6 * nt], 6, nt)
+    fr, trr, rows_r, qr = assemble(cr, br, ca.mtimes(b, cr).T, wr[nb * nj + 6 * nt :])
+    nlp.reduced = ca.Function("reduced", [wr], [fr, trr, ca.vertcat(*rows_r)],
+                              ["w"], ["f", "tracking", "g"])
+    nlp.reduced_lbg, nlp.reduced_ubg = np.concatenate(lbg), np.concatenate(ubg)
+    rows.append(lift)
+    lbg.append(np.zeros(lift.numel()))
+    ubg.append(np.zeros(lift.numel()))
+    nlp.blocks.append(Block("spline_lift", start, start + lift.numel(), [], False))
+
+    lbw = -np.inf * np.ones(w.numel())
+    ubw = np.inf * np.ones(w.numel())
+    for term in terms:
+        if isinstance(term, JointLimits):
+            lo, hi = term.bounds(nb)
+            lbw[: nb * nj], ubw[: nb * nj] = lo.T.ravel(), hi.T.ravel()
+    c0, base0, feet0 = initial_guess(robot, spline, t, q_meas, w_track, roughness)
+    nlp.w, nlp.f, nlp.tracking, nlp.g = w, f, tracking, ca.vertcat(*rows)
+    nlp.lbw, nlp.ubw = lbw, ubw
+    nlp.lbg, nlp.ubg = np.concatenate(lbg), np.concatenate(ubg)
+    nlp.w0 = nlp.pack(c0, base0, feet0)
+    nlp.frame_function = fn
+    nlp.build_time_s = time.perf_counter() - t0
+    return nlp
+
+
+def violations(nlp: RetargetingNLP, g: np.ndarray, top: int = 5) -> list[dict]:
+    """The worst bound violations of ``g``: term, label, sample time, amount."""
+    g = np.asarray(g, float).ravel()
+    excess = np.maximum(g - nlp.ubg, 0) + np.maximum(nlp.lbg - g, 0)
+    out = []
+    for k in np.argsort(-excess)[:top]:
+        if excess[k] <= 0:
+            break
+        bl = next(b for b in nlp.blocks if b.start <= k < b.stop)
+        idx = k - bl.start
+        if bl.per_frame:
+            row, frame = divmod(idx, nlp.n_frames)
+            label = bl.labels[row] if row < len(bl.labels) else bl.kind
+        else:
+            if bl.kind == "spline_lift":  # vec of (N_J x N_T)
+                frame, row = divmod(idx, nlp.robot.n_joints)
+            else:  # vec of (N_T x N_J)
+                row, frame = divmod(idx, nlp.n_frames)
+            label = f"{bl.kind}:{nlp.robot.joint_names[row]}"
+        out.append({"constraint": label, "kind": bl.kind, "time_s": float(nlp.time[frame]),
+                    "sample": int(frame), "value": float(g[k]), "lower": float(nlp.lbg[k]),
+                    "upper": float(nlp.ubg[k]), "excess": float(excess[k])})
+    return out
+
+
+__all__ = ["RetargetingNLP", "build_nlp", "violations", "ComInSupport"]

@@ -1,0 +1,159 @@
+"""The retargeting NLP: residuals after a solve, term derivatives, failures, CLI errors."""
+
+import json
+
+import casadi as ca
+import numpy as np
+import pytest
+
+from casretarget.cli import main
+from casretarget.constraints import default_terms
+from casretarget.errors import ConfigError
+from casretarget.nlp import frame_function
+from casretarget.pipeline import smooth, within_tolerance
+from casretarget.problem import problem_from_dict
+from casretarget.robot import load_robot
+
+SMALL = {
+    "name": "small_squat",
+    "robot": "g1",
+    "input": {"synthetic": {"kind": "squat", "duration_s": 2.0, "depth_deg": 60.0},
+              "joint_map": "g1_opensim"},
+    "dt": 0.02,
+    "n_basis": 10,
+    "tolerances": {"foot_height_m": 0.001, "foot_tilt_deg": 0.5, "foot_slip_m": 0.001,
+                   "foot_yaw_deg": 0.5, "com_margin_m": 0.02},
+}
+
+
+@pytest.fixture(scope="module")
+def ipopt_result():
+    return smooth(problem_from_dict(SMALL))
+
+
+def test_ipopt_meets_tolerances_recomputed_independently(ipopt_result):
+    r = ipopt_result
+    assert r.solve.success, r.solve.status
+    mv = r.max_violation  # recomputed from the trajectory with numeric Pinocchio
+    tol = SMALL["tolerances"]
+    assert mv["foot_height_m"] <= 1.01 * tol["foot_height_m"]
+    assert mv["foot_tilt_rad"] <= 1.01 * np.radians(tol["foot_tilt_deg"])
+    assert mv["foot_slip_m"] <= 1.01 * tol["foot_slip_m"]
+    assert mv["com_min_margin_m"] >= tol["com_margin_m"] - 1e-4
+    assert mv["joint_limit_rad"] == 0 and mv["joint_velocity_rad_s"] == 0
+    assert all(within_tolerance(mv, tol).values())
+    assert r.tracking_rmse_rad < 0.1
+    # the trajectory really is the spline
+    assert np.allclose(r.trajectory.joints, r.spline.evaluate(r.trajectory.coefficients,
+                                                              r.trajectory.time))
+
+
+def test_unconstrained_baseline_violates_contacts():
+    r = smooth(problem_from_dict(SMALL), solver="unconstrained")
+    # The least-squares fit ignores the feet: with the pelvis-driven base they leave the floor.
+    assert r.max_violation["foot_height_m"] > 0.01
+
+
+def test_penalty_runs_and_reports_violations_honestly():
+    raw = {**SMALL, "penalty": {"max_iter": 300}}
+    r = smooth(problem_from_dict(raw), solver="penalty")
+    assert r.solve.name == "penalty" and r.solve.iterations > 0
+    assert np.isfinite(list(r.max_violation.values())).all()
+    assert len(r.solve.history) > 0
+
+
+@pytest.mark.parametrize("robot_name", ["g1", "talos"])
+def test_frame_term_jacobian_matches_finite_differences(robot_name):
+    robot = load_robot(robot_name)
+    terms = default_terms(robot, {"foot_height_m": 1e-3, "foot_tilt_deg": 0.5,
+                                  "foot_slip_m": 1e-3, "foot_yaw_deg": 0.5,
+                                  "com_margin_m": 0.02})
+    fn, blocks = frame_function(robot, terms)
+    x = ca.SX.sym("x", 6 + robot.n_joints + 6)
+    g = fn(x[:6], x[6 : 6 + robot.n_joints], x[6 + robot.n_joints :])
+    jf = ca.Function("j", [x], [g, ca.jacobian(g, x)])
+    rng = np.random.default_rng(3)
+    x0 = np.r_[rng.normal(scale=0.1, size=6), robot.standing[7:] + rng.normal(scale=0.1,
+               size=robot.n_joints), 0.01, 0.1, 0.05, 0.0, -0.1, -0.02]
+    g0, j0 = (np.array(v) for v in jf(x0))
+    e = 1e-6
+    for k in range(len(x0)):
+        dx = np.zeros_like(x0)
+        dx[k] = e
+        fd = (np.array(jf(x0 + dx)[0]) - np.array(jf(x0 - dx)[0])).ravel() / (2 * e)
+        assert np.abs(fd - j0[:, k]).max() < 1e-6
+    assert {b.kind for b in blocks} == {"foot_height", "foot_tilt", "foot_slip", "com_support"}
+
+
+def test_infeasible_tolerances_give_a_failure_report_not_a_crash(tmp_path):
+    raw = {**SMALL, "tolerances": {**SMALL["tolerances"], "com_margin_m": 0.5},
+           "solver": {"name": "ipopt", "options": {"max_iter": 60}}}
+    r = smooth(problem_from_dict(raw))
+    assert not r.solve.success
+    assert r.failure, "a failed solve must name the violated constraints"
+    assert r.failure[0]["constraint"].startswith("com_margin")
+    assert "time_s" in r.failure[0]
+
+
+def test_cli_writes_contract_files(tmp_path):
+    prob = tmp_path / "p.yaml"
+    import yaml
+
+    prob.write_text(yaml.safe_dump(SMALL))
+    out = tmp_path / "out"
+    code = main(["run", str(prob), "--out", str(out), "--no-sim", "--no-record"])
+    assert code == 0
+    rep = json.loads((out / "report.json").read_text())
+    for key in ("problem", "robot", "input", "n_frames", "dt_s", "n_basis", "n_joints",
+                "solver", "tracking_rmse_rad", "max_violation", "basis"):
+        assert key in rep
+    for key in ("name", "status", "success", "iterations", "build_time_s", "solve_time_s"):
+        assert key in rep["solver"]
+    for key in ("joint_limit_rad", "joint_velocity_rad_s", "foot_tilt_rad", "foot_height_m",
+                "foot_slip_m", "com_outside_support_m"):
+        assert key in rep["max_violation"]
+    import pandas as pd
+
+    from casretarget.trajectory import BASE_COLUMNS, Trajectory
+
+    df = pd.read_csv(out / "trajectory.csv")
+    robot = load_robot("g1")
+    assert list(df.columns) == ["time", *BASE_COLUMNS, *robot.joint_names]
+    assert len(df) == rep["n_frames"]
+    coef = pd.read_csv(out / "coefficients.csv", index_col=0)
+    assert coef.shape == (SMALL["n_basis"], robot.n_joints)
+    traj = Trajectory.load(out)  # spline re-evaluated from coefficients + basis
+    assert np.abs(traj.joints_at(traj.time) - df[robot.joint_names].to_numpy()).max() < 1e-8
+
+
+@pytest.mark.parametrize(
+    "change, message",
+    [
+        ({"solver": {"name": "snopt"}}, "valid: ipopt, penalty, unconstrained"),
+        ({"robot": "atlas"}, "valid: g1, talos"),
+        ({"n_basis": 2}, "n_basis"),
+        ({"tolerances": {"foot_heigth_m": 1}}, "foot_height_m"),
+        ({"tracking": {"weights": {"left_knee": 2.0}}}, "left_knee_joint"),
+        ({"input": {"synthetic": {"kind": "squat"}, "joint_map": "g2_opensim"}}, "g1_opensim"),
+    ],
+)
+def test_bad_input_gives_clear_error_and_writes_nothing(tmp_path, capsys, change, message):
+    import yaml
+
+    prob = tmp_path / "bad.yaml"
+    prob.write_text(yaml.safe_dump({**SMALL, **change}))
+    out = tmp_path / "out"
+    out.mkdir()
+    (out / "report.json").write_text("previous")
+    code = main(["run", str(prob), "--out", str(out), "--no-sim", "--no-record"])
+    err = capsys.readouterr().err
+    assert code == 2
+    assert message in err and "Traceback" not in err
+    assert (out / "report.json").read_text() == "previous"
+
+
+def test_problem_errors_name_the_field():
+    with pytest.raises(ConfigError, match="unknown field 'inptu'"):
+        problem_from_dict({**SMALL, "inptu": {}})
+    with pytest.raises(ConfigError, match="repetition"):
+        problem_from_dict({**SMALL, "input": {**SMALL["input"], "repetition": 0}})
