@@ -85,12 +85,25 @@ from casretarget.robot import Robot, load_robot
 
 RESULTS = Path("results")
 FPCA_KEYS = {
-    "name", "description", "robot", "joint_map", "dt", "slowdown", "n_basis", "tolerances",
-    "alignment", "classes", "synthesis", "max_motions_per_file", "split_signal", "solver",
-    "regularisation", "tracking", "simulation",
+    "name",
+    "description",
+    "robot",
+    "joint_map",
+    "dt",
+    "slowdown",
+    "n_basis",
+    "tolerances",
+    "alignment",
+    "classes",
+    "synthesis",
+    "max_motions_per_file",
+    "split_signal",
+    "solver",
+    "regularisation",
+    "tracking",
+    "simulation",
 }
-SHARED_KEYS = ("dt", "n_basis", "tolerances", "solver", "regularisation", "tracking",
-               "simulation")
+SHARED_KEYS = ("dt", "n_basis", "tolerances", "solver", "regularisation", "tracking", "simulation")
 ALIGNMENT_KEYS = {"method", "before_s", "after_s", "n_samples"}
 SYNTHESIS_KEYS = {"pair", "u", "variance", "n_components"}
 ENTRY_KEYS = {"file", "synthetic", "repetitions"}
@@ -163,15 +176,22 @@ def fpca_config_from_dict(raw: dict, path: Path) -> FpcaConfig:
             raise ConfigError(unknown_name("field", k, ALIGNMENT_KEYS, f"{where}: alignment"))
     al = {"method": "landmark", **al}
     if al["method"] not in ("landmark", "linear"):
-        raise ConfigError(unknown_name("alignment method", al["method"], ["landmark", "linear"],
-                                       f"{where}: alignment.method"))
+        raise ConfigError(
+            unknown_name(
+                "alignment method",
+                al["method"],
+                ["landmark", "linear"],
+                f"{where}: alignment.method",
+            )
+        )
     for k in ("before_s", "after_s"):
         if k in al and al[k] is not None:
             al[k] = _number(al, k, f"{where}: alignment", None, positive=False)
     classes_raw = raw["classes"]
     if not isinstance(classes_raw, dict) or len(classes_raw) < 2:
-        raise ConfigError(f"{where}: field 'classes' must map at least 2 class names to lists "
-                          "of files")
+        raise ConfigError(
+            f"{where}: field 'classes' must map at least 2 class names to lists of files"
+        )
     classes: dict[str, list[dict]] = {}
     for cls, entries in classes_raw.items():
         fw = f"{where}: classes.{cls}"
@@ -192,10 +212,11 @@ def fpca_config_from_dict(raw: dict, path: Path) -> FpcaConfig:
             if "synthetic" in e and not isinstance(e["synthetic"], dict):
                 raise ConfigError(f"{ew}.synthetic must be a mapping")
             reps = e.get("repetitions")
-            if reps is not None and (not isinstance(reps, list) or not all(
-                    isinstance(r, int) and not isinstance(r, bool) and r >= 1 for r in reps)):
-                raise ConfigError(f"{ew}.repetitions must be a list of integers >= 1, "
-                                  f"got {reps!r}")
+            if reps is not None and (
+                not isinstance(reps, list)
+                or not all(isinstance(r, int) and not isinstance(r, bool) and r >= 1 for r in reps)
+            ):
+                raise ConfigError(f"{ew}.repetitions must be a list of integers >= 1, got {reps!r}")
             out.append(dict(e))
         classes[str(cls)] = out
     syn = raw.get("synthesis") or {}
@@ -207,8 +228,7 @@ def fpca_config_from_dict(raw: dict, path: Path) -> FpcaConfig:
     names = list(classes)
     pair = syn.get("pair", names[:2])
     if not isinstance(pair, list) or len(pair) != 2:
-        raise ConfigError(f"{where}: synthesis.pair must be a list of 2 class names, "
-                          f"got {pair!r}")
+        raise ConfigError(f"{where}: synthesis.pair must be a list of 2 class names, got {pair!r}")
     for c in pair:
         if c not in classes:
             raise ConfigError(unknown_name("class", c, names, f"{where}: synthesis.pair"))
@@ -226,20 +246,30 @@ def fpca_config_from_dict(raw: dict, path: Path) -> FpcaConfig:
         raise ConfigError(f"{where}: synthesis.variance must be in (0, 1], got {variance}")
     nc = syn.get("n_components")
     if nc is not None and (not isinstance(nc, int) or isinstance(nc, bool) or nc < 1):
-        raise ConfigError(f"{where}: synthesis.n_components must be an integer >= 1, "
-                          f"got {nc!r}")
+        raise ConfigError(f"{where}: synthesis.n_components must be an integer >= 1, got {nc!r}")
     mmf = raw.get("max_motions_per_file")
     if mmf is not None and (not isinstance(mmf, int) or isinstance(mmf, bool) or mmf < 1):
-        raise ConfigError(f"{where}: field 'max_motions_per_file' must be an integer >= 1, "
-                          f"got {mmf!r}")
+        raise ConfigError(
+            f"{where}: field 'max_motions_per_file' must be an integer >= 1, got {mmf!r}"
+        )
     shared = {k: raw[k] for k in SHARED_KEYS if k in raw}
     shared.setdefault("solver", DEFAULT_SOLVER)
     cfg = FpcaConfig(
-        name=str(raw["name"]), description=str(raw.get("description", "")),
-        robot=str(raw["robot"]), joint_map=str(raw["joint_map"]), slowdown=slowdown,
-        alignment=al, classes=classes, pair=(str(pair[0]), str(pair[1])), u=us,
-        variance=variance, n_components=nc, max_motions_per_file=mmf,
-        split_signal=str(raw.get("split_signal", "knee_angle_r")), shared=shared, path=path,
+        name=str(raw["name"]),
+        description=str(raw.get("description", "")),
+        robot=str(raw["robot"]),
+        joint_map=str(raw["joint_map"]),
+        slowdown=slowdown,
+        alignment=al,
+        classes=classes,
+        pair=(str(pair[0]), str(pair[1])),
+        u=us,
+        variance=variance,
+        n_components=nc,
+        max_motions_per_file=mmf,
+        split_signal=str(raw.get("split_signal", "knee_angle_r")),
+        shared=shared,
+        path=path,
     )
     # validate the shared settings once (dt, n_basis, tolerances, solver ...) with a dummy input
     _motion_problem(cfg, "check", {"file": "check"}, None)
@@ -254,19 +284,29 @@ def _number(d: dict, key: str, where: str, default, positive: bool = True) -> fl
     except (TypeError, ValueError):
         raise ConfigError(f"{where}: field {key!r} must be a number, got {d[key]!r}") from None
     if not math.isfinite(v) or (positive and not v > 0) or (not positive and v < 0):
-        raise ConfigError(f"{where}: field {key!r} must be {'> 0' if positive else '>= 0'}, "
-                          f"got {d[key]!r}")
+        raise ConfigError(
+            f"{where}: field {key!r} must be {'> 0' if positive else '>= 0'}, got {d[key]!r}"
+        )
     return v
 
 
 def _motion_problem(cfg: FpcaConfig, name: str, source: dict, repetition: int | None) -> Problem:
     """A per-motion run problem with the FPCA file's shared settings."""
-    inp = {**source, "joint_map": cfg.joint_map, "slowdown": cfg.slowdown,
-           "split_signal": cfg.split_signal}
+    inp = {
+        **source,
+        "joint_map": cfg.joint_map,
+        "slowdown": cfg.slowdown,
+        "split_signal": cfg.split_signal,
+    }
     if repetition is not None:
         inp["repetition"] = repetition
-    raw = {"name": name, "description": cfg.description, "robot": cfg.robot, "input": inp,
-           **cfg.shared}
+    raw = {
+        "name": name,
+        "description": cfg.description,
+        "robot": cfg.robot,
+        "input": inp,
+        **cfg.shared,
+    }
     return problem_from_dict(raw, cfg.path)
 
 
@@ -294,8 +334,10 @@ def collect_motions(cfg: FpcaConfig, robot: Robot, log=print) -> list[InputMotio
             reps = e.get("repetitions") or list(range(1, n_reps + 1))
             bad = [r for r in reps if r > n_reps]
             if bad:
-                raise ConfigError(f"{cfg.path}: classes.{cls}[{i}] asks for repetitions {bad} "
-                                  f"but {spec} has {n_reps} (valid: 1..{n_reps})")
+                raise ConfigError(
+                    f"{cfg.path}: classes.{cls}[{i}] asks for repetitions {bad} "
+                    f"but {spec} has {n_reps} (valid: 1..{n_reps})"
+                )
             if cfg.max_motions_per_file is not None:
                 reps = reps[: cfg.max_motions_per_file]
             stem = _slug(spec.removeprefix("mocap:").rsplit(".", 1)[0].replace("/", "_"))
@@ -319,8 +361,9 @@ def _fill_nan(x: np.ndarray) -> np.ndarray:
     return pd.DataFrame(x).interpolate(limit_direction="both").fillna(0.0).to_numpy()
 
 
-def align_motions(motions: list[InputMotion], cfg: FpcaConfig, dt: float
-                  ) -> tuple[np.ndarray, list[MappedMotion], dict]:
+def align_motions(
+    motions: list[InputMotion], cfg: FpcaConfig, dt: float
+) -> tuple[np.ndarray, list[MappedMotion], dict]:
     """All motions on one common time grid; joints, weights and pelvis aligned alike."""
     nj = motions[0].mapped.joints.shape[1]
     blocks, has_pel = [], all(m.mapped.pelvis is not None for m in motions)
@@ -344,8 +387,9 @@ def align_motions(motions: list[InputMotion], cfg: FpcaConfig, dt: float
             if lm is None:
                 raise DataError(f"motion {m.motion_id}: no landmark (peak knee flexion) found")
             lms.append(float(lm))
-        t, aligned, info = align_on_landmark(times, blocks, lms, dt, al.get("before_s"),
-                                             al.get("after_s"))
+        t, aligned, info = align_on_landmark(
+            times, blocks, lms, dt, al.get("before_s"), al.get("after_s")
+        )
         lm_common = info["landmark_common_s"]
     else:
         n = al.get("n_samples")
@@ -356,15 +400,27 @@ def align_motions(motions: list[InputMotion], cfg: FpcaConfig, dt: float
     out = []
     for m, a in zip(motions, aligned, strict=True):
         mm = m.mapped
-        joints, weights = a[:, :nj], a[:, nj:2 * nj]
-        pel = a[:, 2 * nj:2 * nj + 3] if has_pel else None
+        joints, weights = a[:, :nj], a[:, nj : 2 * nj]
+        pel = a[:, 2 * nj : 2 * nj + 3] if has_pel else None
         quat = None
         if has_quat:
-            quat = a[:, 2 * nj + 3:2 * nj + 7]
+            quat = a[:, 2 * nj + 3 : 2 * nj + 7]
             quat = quat / np.linalg.norm(quat, axis=1, keepdims=True)
         meta = {**mm.meta, "fpca_alignment": al["method"], "fpca_motion_id": m.motion_id}
-        out.append(MappedMotion(t.copy(), list(mm.joint_names), joints, weights,
-                                mm.mapped.copy(), pel, quat, mm.source, lm_common, meta))
+        out.append(
+            MappedMotion(
+                t.copy(),
+                list(mm.joint_names),
+                joints,
+                weights,
+                mm.mapped.copy(),
+                pel,
+                quat,
+                mm.source,
+                lm_common,
+                meta,
+            )
+        )
     return t, out, info
 
 
@@ -378,18 +434,24 @@ def _alignment_summary(info: dict, ids: list[str]) -> dict:
             f"{info['landmark_common_s']:.2f} s, then cut to the common window "
             "[landmark - before, landmark + after] (medians over the motions); samples "
             "outside a motion's own range hold its first / last posture (padded), samples "
-            "beyond the window are cut away (trimmed); no time stretching")
+            "beyond the window are cut away (trimmed); no time stretching"
+        )
         s["landmark_common_s"] = info["landmark_common_s"]
         s["per_motion"] = {
             mid: {"landmark_s": lm, "padded_s": pad, "trimmed_s": trim}
-            for mid, lm, pad, trim in zip(ids, info["landmarks_s"], info["padded_s"],
-                                          info["trimmed_s"], strict=True)}
+            for mid, lm, pad, trim in zip(
+                ids, info["landmarks_s"], info["padded_s"], info["trimmed_s"], strict=True
+            )
+        }
     else:
-        s["description"] = ("every motion rescaled linearly in time to the median duration "
-                            "(speeds change by the ratio of durations)")
-        s["per_motion"] = {mid: {"duration_s": d, "time_scale": ts}
-                           for mid, d, ts in zip(ids, info["durations_s"], info["time_scale"],
-                                                 strict=True)}
+        s["description"] = (
+            "every motion rescaled linearly in time to the median duration "
+            "(speeds change by the ratio of durations)"
+        )
+        s["per_motion"] = {
+            mid: {"duration_s": d, "time_scale": ts}
+            for mid, d, ts in zip(ids, info["durations_s"], info["time_scale"], strict=True)
+        }
     return s
 
 
@@ -403,8 +465,13 @@ def _u_name(u: float) -> str:
     return f"u{u:g}"
 
 
-def run_fpca(problem_path: str | Path, out: str | Path | None = None, record: bool = True,
-             simulate: bool = True, log=print) -> dict:
+def run_fpca(
+    problem_path: str | Path,
+    out: str | Path | None = None,
+    record: bool = True,
+    simulate: bool = True,
+    log=print,
+) -> dict:
     """Run the FPCA experiment of an FPCA problem file and write its outputs.
 
     Args:
@@ -427,8 +494,11 @@ def run_fpca(problem_path: str | Path, out: str | Path | None = None, record: bo
     labels = [m.cls for m in motions]
     dt = motions[0].problem.dt
     t, aligned, info = align_motions(motions, cfg, dt)
-    log(f"  aligned {len(motions)} motions ({info['method']}): {len(t)} samples, "
-        f"{t[-1] - t[0]:.2f} s", flush=True)
+    log(
+        f"  aligned {len(motions)} motions ({info['method']}): {len(t)} samples, "
+        f"{t[-1] - t[0]:.2f} s",
+        flush=True,
+    )
 
     # --- constrained smoothing of every aligned motion, same basis
     coefs, smoothed, motion_rows = [], {}, []
@@ -439,20 +509,31 @@ def run_fpca(problem_path: str | Path, out: str | Path | None = None, record: bo
         if basis is None:
             basis = r.spline
         elif r.spline.to_dict() != basis.to_dict():
-            raise DataError(f"motion {m.motion_id}: basis {r.spline.to_dict()} differs from "
-                            f"{basis.to_dict()}")
+            raise DataError(
+                f"motion {m.motion_id}: basis {r.spline.to_dict()} differs from {basis.to_dict()}"
+            )
         rep = write_outputs(r, out / "motions" / m.motion_id, record=False, figures=False)
         wt = within_tolerance(r.max_violation, m.problem.tolerances)
         coefs.append(r.trajectory.coefficients)
         smoothed[m.motion_id] = r
-        motion_rows.append({"motion_id": m.motion_id, "class": m.cls,
-                            "source_file": m.source_file, "repetition": m.repetition,
-                            "solver_status": r.solve.status, "solver_success": r.solve.success,
-                            "tracking_rmse_rad": r.tracking_rmse_rad,
-                            "within_tolerance": all(wt.values())})
-        log(f"  [{i + 1}/{len(motions)}] {m.motion_id}: {r.solve.status}, "
+        motion_rows.append(
+            {
+                "motion_id": m.motion_id,
+                "class": m.cls,
+                "source_file": m.source_file,
+                "repetition": m.repetition,
+                "solver_status": r.solve.status,
+                "solver_success": r.solve.success,
+                "tracking_rmse_rad": r.tracking_rmse_rad,
+                "within_tolerance": all(wt.values()),
+            }
+        )
+        log(
+            f"  [{i + 1}/{len(motions)}] {m.motion_id}: {r.solve.status}, "
             f"{r.solve.iterations} it, {time.perf_counter() - t0:.1f} s, rmse "
-            f"{r.tracking_rmse_rad:.4f} rad, within tol {all(wt.values())}", flush=True)
+            f"{r.tracking_rmse_rad:.4f} rad, within tol {all(wt.values())}",
+            flush=True,
+        )
         del rep
     c = np.stack(coefs)
 
@@ -461,27 +542,43 @@ def run_fpca(problem_path: str | Path, out: str | Path | None = None, record: bo
     scores = fpca.scores_
     k_all = scores.shape[1]
     fpc_cols = [f"fpc{k + 1}" for k in range(k_all)]
-    scores_df = pd.DataFrame({
-        "motion_id": ids, "class": labels, "source_file": [m.source_file for m in motions],
-        "repetition": [m.repetition if m.repetition is not None else "" for m in motions]})
+    scores_df = pd.DataFrame(
+        {
+            "motion_id": ids,
+            "class": labels,
+            "source_file": [m.source_file for m in motions],
+            "repetition": [m.repetition if m.repetition is not None else "" for m in motions],
+        }
+    )
     for k, col in enumerate(fpc_cols):
         scores_df[col] = scores[:, k]
     ratio = fpca.explained_variance_ratio_
     cum = np.cumsum(ratio)
-    ev_df = pd.DataFrame({"component": np.arange(1, k_all + 1),
-                          "explained_variance": fpca.explained_variance_,
-                          "ratio": ratio, "cumulative": cum})
+    ev_df = pd.DataFrame(
+        {
+            "component": np.arange(1, k_all + 1),
+            "explained_variance": fpca.explained_variance_,
+            "ratio": ratio,
+            "cumulative": cum,
+        }
+    )
     out.mkdir(parents=True, exist_ok=True)
     _atomic_csv(scores_df, out / "scores.csv")
     _atomic_csv(ev_df, out / "explained_variance.csv")
-    sep = {f"loo_nearest_centroid_accuracy_{k}": (
-        nearest_centroid_loo_accuracy(scores, labels, k) if k <= k_all else None)
-        for k in (1, 2, 3)}
+    sep = {
+        f"loo_nearest_centroid_accuracy_{k}": (
+            nearest_centroid_loo_accuracy(scores, labels, k) if k <= k_all else None
+        )
+        for k in (1, 2, 3)
+    }
     reps_scores = class_representatives(scores, labels)
     m_syn = cfg.n_components or fpca.components_for(cfg.variance)
     m_syn = min(m_syn, k_all)
-    log(f"  FPCA: {k_all} components, ratios {np.round(ratio[:5], 4).tolist()}; synthesis "
-        f"with {m_syn} components", flush=True)
+    log(
+        f"  FPCA: {k_all} components, ratios {np.round(ratio[:5], 4).tolist()}; synthesis "
+        f"with {m_syn} components",
+        flush=True,
+    )
 
     # --- synthesis + re-smoothing + simulation
     a, b = cfg.pair
@@ -504,12 +601,26 @@ def run_fpca(problem_path: str | Path, out: str | Path | None = None, record: bo
         q_hat = basis.evaluate(coef_hat, t)
         src = f"fpca:{cfg.name}:u={u:g}*{a}+(1-u)*{b}"
         mm = MappedMotion(
-            t.copy(), list(robot.joint_names), q_hat, syn_weights.copy(), mapped_mask.copy(),
-            None, None, src, aligned[0].landmark_time,
-            {"synthetic": True, "frame": "robot",
-             "description": (f"FPCA synthesis f = {u:g} f_{a} + {1 - u:g} f_{b} with "
-                             f"{m_syn} components, reconstructed in the common basis"),
-             "fpca_u": u, "fpca_n_components": m_syn})
+            t.copy(),
+            list(robot.joint_names),
+            q_hat,
+            syn_weights.copy(),
+            mapped_mask.copy(),
+            None,
+            None,
+            src,
+            aligned[0].landmark_time,
+            {
+                "synthetic": True,
+                "frame": "robot",
+                "description": (
+                    f"FPCA synthesis f = {u:g} f_{a} + {1 - u:g} f_{b} with "
+                    f"{m_syn} components, reconstructed in the common basis"
+                ),
+                "fpca_u": u,
+                "fpca_n_components": m_syn,
+            },
+        )
         prob = _motion_problem(cfg, f"{cfg.name}_synth_{name}", {"file": src}, None)
         r = smooth(prob, mapped=mm, robot=robot)
         if simulate:
@@ -523,33 +634,55 @@ def run_fpca(problem_path: str | Path, out: str | Path | None = None, record: bo
         this_ok = all(wt.values()) and not fell
         ok = ok and this_ok
         synth_curves[name] = r.trajectory
-        synth_reports.append({
-            "name": name, "u": u, "formula": f"f = {u:g} * f_{a} + {1 - u:g} * f_{b}",
-            "n_components": m_syn, "scores": f_hat[:m_syn].tolist(),
-            "solver": {"status": r.solve.status, "success": r.solve.success,
-                       "iterations": r.solve.iterations},
-            "tracking_rmse_rad": r.tracking_rmse_rad, "max_violation": r.max_violation,
-            "within_tolerance": wt, "all_within_tolerance": all(wt.values()),
-            "simulation": sim, "ok": this_ok, "dir": f"synth_{name}"})
-        log(f"  synth {name}: {r.solve.status}, {time.perf_counter() - t0:.1f} s, within tol "
-            f"{all(wt.values())}" + (f", fell {fell}, slip {sim['max_foot_slip_m']:.4f} m, "
-                                     f"min CoP margin {sim['min_cop_margin_m']}"
-                                     if sim else ""), flush=True)
+        synth_reports.append(
+            {
+                "name": name,
+                "u": u,
+                "formula": f"f = {u:g} * f_{a} + {1 - u:g} * f_{b}",
+                "n_components": m_syn,
+                "scores": f_hat[:m_syn].tolist(),
+                "solver": {
+                    "status": r.solve.status,
+                    "success": r.solve.success,
+                    "iterations": r.solve.iterations,
+                },
+                "tracking_rmse_rad": r.tracking_rmse_rad,
+                "max_violation": r.max_violation,
+                "within_tolerance": wt,
+                "all_within_tolerance": all(wt.values()),
+                "simulation": sim,
+                "ok": this_ok,
+                "dir": f"synth_{name}",
+            }
+        )
+        log(
+            f"  synth {name}: {r.solve.status}, {time.perf_counter() - t0:.1f} s, within tol "
+            f"{all(wt.values())}"
+            + (
+                f", fell {fell}, slip {sim['max_foot_slip_m']:.4f} m, "
+                f"min CoP margin {sim['min_cop_margin_m']}"
+                if sim
+                else ""
+            ),
+            flush=True,
+        )
 
     # --- figures
     from casretarget.figures import plot_fpca_joint, plot_fpca_scores
 
     plot_fpca_scores(out / "scores_fpc1_fpc2.png", scores_df, reps_scores, synth_points, (1, 2))
     if k_all >= 3:
-        plot_fpca_scores(out / "scores_fpc1_fpc3.png", scores_df, reps_scores, synth_points,
-                         (1, 3))
+        plot_fpca_scores(out / "scores_fpc1_fpc3.png", scores_df, reps_scores, synth_points, (1, 3))
     rep_coefs = {cls: fpca.inverse_transform(v, m_syn) for cls, v in reps_scores.items()}
     for jn in PLOT_JOINTS:
         if jn not in robot.joint_names:
             continue
         j = robot.joint_names.index(jn)
-        curves = {f"{cls} (representative)": basis.evaluate(cc, t)[:, j]
-                  for cls, cc in rep_coefs.items() if cls in cfg.pair}
+        curves = {
+            f"{cls} (representative)": basis.evaluate(cc, t)[:, j]
+            for cls, cc in rep_coefs.items()
+            if cls in cfg.pair
+        }
         for name, tr in synth_curves.items():
             curves[f"{name} re-smoothed"] = tr.joints[:, j]
         plot_fpca_joint(out / f"joint_{jn.removesuffix('_joint')}.png", t, curves, jn)
@@ -560,41 +693,73 @@ def run_fpca(problem_path: str | Path, out: str | Path | None = None, record: bo
 
         tt = np.linspace(t[0], t[-1], len(t))
         comp_curves, mean_curves = {}, {}
-        jsel = [jn for jn in (*PLOT_JOINTS, "right_hip_pitch_joint", "left_knee_joint")
-                if jn in robot.joint_names]
+        jsel = [
+            jn
+            for jn in (*PLOT_JOINTS, "right_hip_pitch_joint", "left_knee_joint")
+            if jn in robot.joint_names
+        ]
         for jn in jsel:
             j = robot.joint_names.index(jn)
-            comp_curves[jn] = (tt, np.stack([basis.evaluate(fpca.components_[k], tt)[:, j]
-                                             for k in range(min(k_all, 5))]))
+            comp_curves[jn] = (
+                tt,
+                np.stack(
+                    [basis.evaluate(fpca.components_[k], tt)[:, j] for k in range(min(k_all, 5))]
+                ),
+            )
             mean_curves[jn] = (tt, basis.evaluate(fpca.mean_, tt)[:, j])
-        record_fpca(out / "recording.rrd", scores=scores_df, representatives=reps_scores,
-                    synthesized=synth_points, components_curves=comp_curves,
-                    mean_curves=mean_curves, motion_recordings={},
-                    description=f"{cfg.description}\n\nsynthesis f = u f_{a} + (1 - u) f_{b}")
+        record_fpca(
+            out / "recording.rrd",
+            scores=scores_df,
+            representatives=reps_scores,
+            synthesized=synth_points,
+            components_curves=comp_curves,
+            mean_curves=mean_curves,
+            motion_recordings={},
+            description=f"{cfg.description}\n\nsynthesis f = u f_{a} + (1 - u) f_{b}",
+        )
 
     counts = {cls: labels.count(cls) for cls in cfg.classes}
     ev2 = float(cum[1]) if k_all >= 2 else None
     ev3 = float(cum[2]) if k_all >= 3 else None
     report = {
-        "problem": cfg.name, "description": cfg.description, "robot": robot.name,
-        "problem_file": str(cfg.path), "n_motions": len(motions), "classes": counts,
-        "motions": motion_rows, "dt_s": dt, "n_basis": basis.n_basis,
-        "basis": basis.to_dict(), "slowdown": cfg.slowdown,
+        "problem": cfg.name,
+        "description": cfg.description,
+        "robot": robot.name,
+        "problem_file": str(cfg.path),
+        "n_motions": len(motions),
+        "classes": counts,
+        "motions": motion_rows,
+        "dt_s": dt,
+        "n_basis": basis.n_basis,
+        "basis": basis.to_dict(),
+        "slowdown": cfg.slowdown,
         "alignment": _alignment_summary(info, ids),
         "fpca": fpca.to_dict(),
-        "explained_variance_ratio_2": ev2, "explained_variance_ratio_3": ev3,
-        "separability": {**sep, "note": "leave-one-out nearest class centroid in the first k "
-                                        "FPC scores (FPCA fitted on all motions)"},
+        "explained_variance_ratio_2": ev2,
+        "explained_variance_ratio_3": ev3,
+        "separability": {
+            **sep,
+            "note": "leave-one-out nearest class centroid in the first k "
+            "FPC scores (FPCA fitted on all motions)",
+        },
         "representatives": {cls: v.tolist() for cls, v in reps_scores.items()},
-        "synthesis": {"pair": list(cfg.pair), "formula": "f = u f_a + (1 - u) f_b, u = 1 is "
-                      f"{a}", "variance": cfg.variance, "n_components": m_syn,
-                      "motions": synth_reports},
+        "synthesis": {
+            "pair": list(cfg.pair),
+            "formula": f"f = u f_a + (1 - u) f_b, u = 1 is {a}",
+            "variance": cfg.variance,
+            "n_components": m_syn,
+            "motions": synth_reports,
+        },
         "elapsed_s": time.perf_counter() - t_start,
     }
     summary = {
-        "problem": cfg.name, "n_motions": len(motions), "classes": counts,
-        "alignment": info["method"], "n_frames": len(t),
-        "explained_variance_ratio_2": ev2, "explained_variance_ratio_3": ev3,
+        "problem": cfg.name,
+        "n_motions": len(motions),
+        "classes": counts,
+        "alignment": info["method"],
+        "n_frames": len(t),
+        "explained_variance_ratio_2": ev2,
+        "explained_variance_ratio_3": ev3,
         "loo_nearest_centroid_accuracy_2": sep["loo_nearest_centroid_accuracy_2"],
         "loo_nearest_centroid_accuracy_3": sep["loo_nearest_centroid_accuracy_3"],
         "n_components_synthesis": m_syn,
@@ -606,12 +771,21 @@ def run_fpca(problem_path: str | Path, out: str | Path | None = None, record: bo
                 "foot_height_m": s["max_violation"]["foot_height_m"],
                 "foot_tilt_rad": s["max_violation"]["foot_tilt_rad"],
                 "com_outside_support_m": s["max_violation"]["com_outside_support_m"],
-                **({"sim_fell": s["simulation"]["fell"],
-                    "sim_max_foot_slip_m": s["simulation"]["max_foot_slip_m"],
-                    "sim_min_cop_margin_m": s["simulation"]["min_cop_margin_m"]}
-                   if s["simulation"] else {}),
-            } for s in synth_reports},
-        "ok": ok, "out": str(out), "elapsed_s": round(report["elapsed_s"], 1),
+                **(
+                    {
+                        "sim_fell": s["simulation"]["fell"],
+                        "sim_max_foot_slip_m": s["simulation"]["max_foot_slip_m"],
+                        "sim_min_cop_margin_m": s["simulation"]["min_cop_margin_m"],
+                    }
+                    if s["simulation"]
+                    else {}
+                ),
+            }
+            for s in synth_reports
+        },
+        "ok": ok,
+        "out": str(out),
+        "elapsed_s": round(report["elapsed_s"], 1),
     }
     report["summary"] = summary
     report["ok"] = ok

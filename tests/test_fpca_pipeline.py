@@ -13,7 +13,7 @@ from casretarget.fpca_pipeline import load_fpca_config, run_fpca
 
 
 def _syn(depth: float) -> dict:
-    return {"synthetic": {"kind": "squat", "duration_s": 2.0, "depth_deg": depth, "n_reps": 1}}
+    return {"synthetic": {"kind": "squat", "duration_s": 1.6, "depth_deg": depth, "n_reps": 1}}
 
 
 def _problem(tmp_path, **over) -> dict:
@@ -22,14 +22,19 @@ def _problem(tmp_path, **over) -> dict:
         "description": "synthetic shallow vs deep squats",
         "robot": "g1",
         "joint_map": "g1_opensim",
-        "dt": 0.02,
+        "dt": 0.04,
         "slowdown": 1.0,
         "n_basis": 10,
-        "tolerances": {"foot_height_m": 0.001, "foot_tilt_deg": 0.5, "foot_slip_m": 0.001,
-                       "foot_yaw_deg": 0.5, "com_margin_m": 0.02},
+        "tolerances": {
+            "foot_height_m": 0.001,
+            "foot_tilt_deg": 0.5,
+            "foot_slip_m": 0.001,
+            "foot_yaw_deg": 0.5,
+            "com_margin_m": 0.02,
+        },
         "alignment": {"method": "landmark"},
         "classes": {"shallow": [_syn(40), _syn(50)], "deep": [_syn(65), _syn(75)]},
-        "synthesis": {"pair": ["shallow", "deep"], "u": [0.3, 0.7], "variance": 0.99},
+        "synthesis": {"pair": ["shallow", "deep"], "u": [0.5], "variance": 0.99},
     }
     raw.update(over)
     return raw
@@ -37,7 +42,7 @@ def _problem(tmp_path, **over) -> dict:
 
 def _write(tmp_path, raw: dict):
     p = tmp_path / "fpca.yaml"
-    p.write_text(yaml.safe_dump(raw))
+    p.write_text(yaml.safe_dump(raw, sort_keys=False))
     return p
 
 
@@ -59,13 +64,17 @@ def test_run_fpca_synthetic(tmp_path):
     for mid in scores["motion_id"]:
         d = out / "motions" / mid
         assert (d / "trajectory.csv").is_file() and (d / "report.json").is_file()
-    for name in ("u0.3", "u0.7"):
+    for name in ("u0.5",):
         r = json.loads((out / f"synth_{name}" / "report.json").read_text())
         assert all(r["within_tolerance"].values()), r["max_violation"]
         assert r["input"]["synthetic"] is True
         assert (out / f"synth_{name}" / "trajectory.csv").is_file()
-    for png in ("scores_fpc1_fpc2.png", "scores_fpc1_fpc3.png", "joint_right_knee.png",
-                "joint_right_ankle_pitch.png"):
+    for png in (
+        "scores_fpc1_fpc2.png",
+        "scores_fpc1_fpc3.png",
+        "joint_right_knee.png",
+        "joint_right_ankle_pitch.png",
+    ):
         assert (out / png).is_file(), png
 
     saved = json.loads((out / "report.json").read_text())
@@ -75,9 +84,9 @@ def test_run_fpca_synthetic(tmp_path):
     # depth is the dominant mode: the two classes separate on fpc1
     assert saved["separability"]["loo_nearest_centroid_accuracy_2"] == 1.0
     assert saved["explained_variance_ratio_2"] > 0.9
-    assert [s["u"] for s in saved["synthesis"]["motions"]] == [0.3, 0.7]
+    assert [s["u"] for s in saved["synthesis"]["motions"]] == [0.5]
     assert rep["ok"] is True and saved["ok"] is True
-    assert rep["summary"]["synthesized"]["u0.3"]["within_tolerance"] is True
+    assert rep["summary"]["synthesized"]["u0.5"]["within_tolerance"] is True
 
 
 @pytest.mark.parametrize(

@@ -1,0 +1,45 @@
+"""Final cost vs number of basis functions N_B (the reference chose N_B where it flattens)."""
+
+from __future__ import annotations
+
+from dataclasses import replace
+from pathlib import Path
+
+import pandas as pd
+
+from casretarget.pipeline import smooth
+from casretarget.problem import load_problem
+
+
+def sweep_n_basis(problem_path: str | Path, n_basis: list[int], out: str | Path | None = None,
+                  solver: str = "ipopt") -> pd.DataFrame:
+    """Solve the problem for each N_B and write ``sweep_n_basis.csv``.
+
+    Args:
+        problem_path: Problem YAML.
+        n_basis: Values of N_B to try.
+        out: Output folder (default ``results/<name>_sweep``).
+        solver: ``ipopt`` or ``penalty``.
+
+    Returns:
+        Table with ``n_basis``, ``tracking_rmse_rad``, ``final_cost``, ``success``,
+        ``iterations``, ``solve_time_s`` and the max violations.
+    """
+    base = load_problem(problem_path)
+    rows = []
+    for nb in n_basis:
+        r = smooth(replace(base, n_basis=int(nb)), solver)
+        hist = r.solve.history
+        rows.append({"n_basis": nb, "tracking_rmse_rad": r.tracking_rmse_rad,
+                     "final_cost": float(hist["objective"].iloc[-1]) if len(hist) else None,
+                     "success": r.solve.success, "iterations": r.solve.iterations,
+                     "solve_time_s": r.solve.solve_time_s, **r.max_violation})
+        print(f"N_B {nb}: rmse {r.tracking_rmse_rad:.4f} rad, {r.solve.status}, "
+              f"{r.solve.solve_time_s:.1f} s", flush=True)
+    df = pd.DataFrame(rows)
+    d = Path(out) if out else Path("results") / f"{base.name}_sweep"
+    d.mkdir(parents=True, exist_ok=True)
+    tmp = d / "sweep_n_basis.csv.tmp"
+    df.to_csv(tmp, index=False)
+    tmp.replace(d / "sweep_n_basis.csv")
+    return df
