@@ -31,10 +31,9 @@ def bench(name: str, frames: int, repeat: int) -> None:
     jf = ca.Function("feet_com_jac", [q], [ca.jacobian(out, q)])
     fm, jm = f.map(frames), jf.map(frames)
     build = time.perf_counter() - t0
-    rng = np.random.default_rng(0)
-    qs = np.column_stack([pin.randomConfiguration(model, np.r_[-np.ones(7), model.lowerPositionLimit[7:]],
-                                                  np.r_[np.ones(7), model.upperPositionLimit[7:]])
-                          for _ in range(frames)])  # noqa: E501
+    lo = np.r_[-np.ones(7), model.lowerPositionLimit[7:]]
+    hi = np.r_[np.ones(7), model.upperPositionLimit[7:]]
+    qs = np.column_stack([pin.randomConfiguration(model, lo, hi) for _ in range(frames)])
     qs[3:7] /= np.linalg.norm(qs[3:7], axis=0)
     ts, tj = [], []
     for _ in range(repeat):
