@@ -7,4 +7,10 @@ constraints (:mod:`casretarget.smoothing`), check them in MuJoCo
 and build a functional-PCA motion space to synthesise new motions (:mod:`casretarget.fpca`).
 """
 
+import os as _os
+
+# MUMPS (inside Ipopt) spins OpenMP threads that cost more system time than they save on
+# these KKT systems (measured: 2x slower linear solves with 2 threads); users may override.
+_os.environ.setdefault("OMP_NUM_THREADS", "1")
+
 __version__ = "0.1.0"

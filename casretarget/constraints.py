@@ -32,12 +32,14 @@ class FrameContext:
         com: Centre of mass [m] (3x1).
         feet: side -> (x [m], y [m], yaw [rad]) decision pose of the fixed foot.
         corners: side -> (4, 3) rectangle corners in the sole frame [m].
+        torques: joint name -> static gravity torque [N m] (joints asked for by terms).
     """
 
     soles: dict
     com: ca.SX
     feet: dict
     corners: dict
+    torques: dict = field(default_factory=dict)
 
 
 @dataclass
@@ -67,6 +69,14 @@ class ConstraintTerm:
 
     def spline(self, ctx: SplineContext) -> tuple[ca.MX, np.ndarray, np.ndarray] | None:
         """Residuals and bounds on the coefficients (or None)."""
+        return None
+
+    def window(self, ctx: WindowContext) -> tuple[ca.SX, np.ndarray, np.ndarray] | None:
+        """Residuals and bounds from three consecutive samples (or None)."""
+        return None
+
+    def feet(self, feet: ca.MX) -> tuple[ca.MX, np.ndarray, np.ndarray] | None:
+        """Residuals and bounds on the fixed foot poses ``[x_l, y_l, yaw_l, x_r, y_r, yaw_r]``."""
         return None
 
     def labels(self) -> list[str]:
@@ -137,6 +147,77 @@ class FootFixed(ConstraintTerm):
         return [f"foot_{k}_{s}" for s in SIDES for k in ("slip", "yaw")]
 
 
+def support_quad(feet: dict, corners: dict) -> list:
+    """Outer corners of the two fixed soles, counter-clockwise (right-back, right-front,
+    left-front, left-back): an inner approximation of the support polygon."""
+    pts = {}
+    for s, sign in (("left", 1.0), ("right", -1.0)):
+        x, y, yaw = feet[s]
+        c = corners[s]
+        a, b = float(np.abs(c[:, 0]).max()), float(np.abs(c[:, 1]).max())
+        cy, sy = ca.cos(yaw), ca.sin(yaw)
+        for key, (u, v) in {"front": (a, sign * b), "back": (-a, sign * b)}.items():
+            pts[(s, key)] = ca.vertcat(x + cy * u - sy * v, y + sy * u + cy * v)
+    return [pts[("right", "back")], pts[("right", "front")], pts[("left", "front")],
+            pts[("left", "back")]]
+
+
+def edge_distances(p, poly: list):
+    """Signed distance of a 2-D point to each edge of a ccw polygon (positive inside)."""
+    rows = []
+    for i in range(len(poly)):
+        a, b = poly[i], poly[(i + 1) % len(poly)]
+        e = b - a
+        rows.append((e[0] * (p[1] - a[1]) - e[1] * (p[0] - a[0])) / ca.norm_2(e))
+    return ca.vertcat(*rows)
+
+
+@dataclass
+class WindowContext:
+    """Symbolic quantities of three consecutive samples (for accelerations).
+
+    Attributes:
+        com_prev, com, com_next: CoM at t - dt, t, t + dt [m].
+        feet: side -> (x, y, yaw) fixed foot poses.
+        corners: side -> sole rectangle corners.
+        dt: Sample time [s].
+    """
+
+    com_prev: ca.SX
+    com: ca.SX
+    com_next: ca.SX
+    feet: dict
+    corners: dict
+    dt: float
+
+
+@dataclass
+class ZmpInSupport(ConstraintTerm):
+    """Zero-moment point of the CoM motion inside the support polygon (dynamic balance).
+
+    ``p_zmp = p_com,xy - z_com * a_com,xy / (a_com,z + g)`` with the CoM acceleration from
+    central differences of consecutive samples (angular momentum about the CoM neglected: a
+    cart-table model). Static balance (:class:`ComInSupport`) ignores that a squat's
+    descent decelerates the CoM by ~0.5 m/s^2 and shifts the CoP by several cm; the robot
+    then tips over the front edge. Residual = signed distance to each edge [m].
+    """
+
+    margin_m: float = 0.01
+    gravity: float = 9.81
+
+    def __post_init__(self) -> None:
+        self.kind = "zmp_support"
+
+    def window(self, ctx: WindowContext):
+        acc = (ctx.com_next - 2 * ctx.com + ctx.com_prev) / ctx.dt**2
+        zmp = ctx.com[0:2] - ctx.com[2] * acc[0:2] / (acc[2] + self.gravity)
+        poly = support_quad(ctx.feet, ctx.corners)
+        return edge_distances(zmp, poly), self.margin_m * np.ones(4), INF * np.ones(4)
+
+    def labels(self):
+        return [f"zmp_margin_{e}" for e in ("right", "front", "left", "back")]
+
+
 @dataclass
 class ComInSupport(ConstraintTerm):
     """CoM ground projection inside the support polygon, at least ``margin`` from its edges.
@@ -153,27 +234,81 @@ class ComInSupport(ConstraintTerm):
         self.kind = "com_support"
 
     def frame(self, ctx):
-        pts = {}
-        for s, sign in (("left", 1.0), ("right", -1.0)):
-            x, y, yaw = ctx.feet[s]
-            c = ctx.corners[s]
-            a, b = float(np.abs(c[:, 0]).max()), float(np.abs(c[:, 1]).max())
-            cy, sy = ca.cos(yaw), ca.sin(yaw)
-            for key, (u, v) in {"front": (a, sign * b), "back": (-a, sign * b)}.items():
-                pts[(s, key)] = ca.vertcat(x + cy * u - sy * v, y + sy * u + cy * v)
-        # Counter-clockwise: right-back, right-front, left-front, left-back.
-        poly = [pts[("right", "back")], pts[("right", "front")], pts[("left", "front")],
-                pts[("left", "back")]]
-        com = ctx.com[0:2]
-        rows = []
-        for i in range(4):
-            a, b = poly[i], poly[(i + 1) % 4]
-            e = b - a
-            rows.append((e[0] * (com[1] - a[1]) - e[1] * (com[0] - a[0])) / ca.norm_2(e))
-        return ca.vertcat(*rows), self.margin_m * np.ones(4), INF * np.ones(4)
+        poly = support_quad(ctx.feet, ctx.corners)
+        return edge_distances(ctx.com[0:2], poly), self.margin_m * np.ones(4), INF * np.ones(4)
 
     def labels(self):
         return [f"com_margin_{e}" for e in ("right", "front", "left", "back")]
+
+
+@dataclass
+class StaticTorqueLimits(ConstraintTerm):
+    """Gravity torque of contact-free joints (waist, arms) within a share of the effort limit.
+
+    These joints carry their subtree alone, so the quasi-static torque is exact kinematics:
+    ``tau_j = axis_j . (h_j x g)`` (Pinocchio's generalized gravity for such joints). A
+    trunk leaning far forward can need more than the waist motor gives (G1: 35 N m), which
+    makes a kinematically feasible motion fall in simulation.
+    """
+
+    joints: list = None
+    limits: np.ndarray = None
+    ratio: float = 0.8
+
+    def __post_init__(self) -> None:
+        self.kind = "static_torque"
+
+    def frame(self, ctx):
+        if not self.joints:
+            return None
+        g = ca.vertcat(*[ctx.torques[j] for j in self.joints])
+        lim = self.ratio * np.asarray(self.limits, float)
+        return g, -lim, lim
+
+    def labels(self):
+        return [f"static_torque_{j}" for j in (self.joints or [])]
+
+
+def contact_free_joints(robot: Robot) -> list[str]:
+    """Actuated joints whose subtree holds neither foot (their load is gravity alone)."""
+    model = robot.model
+    foot_chain = set()
+    for s in SIDES:
+        j = model.frames[robot.frame_id(robot.soles[s].link)].parentJoint
+        while j > 0:
+            foot_chain.add(j)
+            j = model.parents[j]
+    return [n for n in robot.joint_names if model.getJointId(n) not in foot_chain]
+
+
+@dataclass
+class FootStance(ConstraintTerm):
+    """A stable stance: feet side by side, toe-out bounded (on the fixed foot poses).
+
+    With ``yaw_m = (yaw_l + yaw_r) / 2`` the stance heading, the fore-aft offset of the left
+    sole from the right one along that heading is at most ``max_offset_m``, the lateral
+    distance at least ``min_width_m``, and ``|yaw_l - yaw_r| <= 2 max_toe_out_rad``. The
+    human recordings here stand with parallel feet; joint maps with approximate hip angles can
+    otherwise stagger the robot's feet and leave a thin support polygon.
+    """
+
+    max_offset_m: float = 0.02
+    min_width_m: float = 0.1
+    max_toe_out_rad: float = np.deg2rad(20.0)
+
+    def __post_init__(self) -> None:
+        self.kind = "foot_stance"
+
+    def feet(self, feet):
+        xl, yl, pl, xr, yr, pr = (feet[i] for i in range(6))
+        ym = (pl + pr) / 2
+        dx, dy = xl - xr, yl - yr
+        fore = ca.cos(ym) * dx + ca.sin(ym) * dy
+        side = -ca.sin(ym) * dx + ca.cos(ym) * dy
+        g = ca.vertcat(fore, side, pl - pr)
+        lb = np.array([-self.max_offset_m, self.min_width_m, -2 * self.max_toe_out_rad])
+        ub = np.array([self.max_offset_m, np.inf, 2 * self.max_toe_out_rad])
+        return g, lb, ub
 
 
 @dataclass
@@ -217,8 +352,9 @@ def default_terms(robot: Robot, tol: dict) -> list[ConstraintTerm]:
     Args:
         robot: The robot.
         tol: Tolerances: ``foot_height_m``, ``foot_tilt_deg``, ``foot_slip_m``,
-            ``foot_yaw_deg``, ``com_margin_m``, ``velocity_scale``.
+            ``foot_yaw_deg``, ``com_margin_m``, ``velocity_scale``, ``static_torque_ratio``.
     """
+    free = contact_free_joints(robot)
     return [
         JointLimits(q_min=robot.q_min, q_max=robot.q_max),
         JointVelocityLimits(v_max=robot.v_max, scale=tol.get("velocity_scale", 1.0)),
@@ -226,4 +362,11 @@ def default_terms(robot: Robot, tol: dict) -> list[ConstraintTerm]:
         FootFlat(tol_rad=np.deg2rad(tol["foot_tilt_deg"])),
         FootFixed(tol_m=tol["foot_slip_m"], tol_yaw_rad=np.deg2rad(tol["foot_yaw_deg"])),
         ComInSupport(margin_m=tol["com_margin_m"]),
+        *([ZmpInSupport(margin_m=tol["zmp_margin_m"])] if tol.get("zmp_margin_m") is not None
+          and tol["zmp_margin_m"] >= 0 else []),
+        FootStance(max_offset_m=tol.get("stance_offset_m", 0.02),
+                   max_toe_out_rad=np.deg2rad(tol.get("toe_out_deg", 20.0))),
+        StaticTorqueLimits(joints=free,
+                           limits=[robot.effort_max[robot.joint_index(j)] for j in free],
+                           ratio=tol.get("static_torque_ratio", 0.8)),
     ]

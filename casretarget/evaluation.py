@@ -10,6 +10,7 @@ import numpy as np
 import pandas as pd
 import pinocchio as pin
 
+from casretarget.constraints import contact_free_joints
 from casretarget.robot import SIDES, Robot
 from casretarget.simulate import convex_hull, polygon_margin
 from casretarget.trajectory import Trajectory
@@ -24,7 +25,10 @@ def residual_series(robot: Robot, traj: Trajectory) -> pd.DataFrame:
     (yaw change from the first sample); ``com_margin_m`` (signed distance of the CoM ground
     projection to the convex hull of both sole rectangles, positive inside),
     ``joint_limit_margin_rad`` (smallest distance to a position limit, negative outside) and
-    ``joint_velocity_margin_rad_s`` (smallest distance to a velocity limit).
+    ``joint_velocity_margin_rad_s`` (smallest distance to a velocity limit) and
+    ``static_torque_ratio`` (largest gravity torque / effort limit of the contact-free joints),
+    ``zmp_margin_m`` (cart-table ZMP from central differences of the CoM, signed distance to
+    the support hull; NaN at the end samples).
     """
     model, data = robot.model, robot.model.createData()
     fids = {s: robot.frame_id(robot.soles[s].frame) for s in SIDES}
@@ -35,12 +39,20 @@ def residual_series(robot: Robot, traj: Trajectory) -> pd.DataFrame:
             for k, u in (("foot_tilt", "rad"), ("foot_height", "m"), ("foot_slip", "m"),
                          ("foot_yaw", "rad"))}
     com_margin = np.zeros(n)
+    coms = np.zeros((n, 3))
+    hulls = []
+    static_torque_ratio = np.zeros(n)
+    free = [model.joints[model.getJointId(j)].idx_v for j in contact_free_joints(robot)]
+    free_lim = robot.effort_max[[v - 6 for v in free]]
     first = {}
     for k, q in enumerate(qs):
         q = q.copy()
         q[3:7] /= np.linalg.norm(q[3:7])
         pin.framesForwardKinematics(model, data, q)
         com = pin.centerOfMass(model, data, q)
+        if free:
+            g = pin.computeGeneralizedGravity(model, data, q)
+            static_torque_ratio[k] = np.max(np.abs(g[free]) / free_lim)
         corners = []
         for s in SIDES:
             m = data.oMf[fids[s]]
@@ -53,9 +65,21 @@ def residual_series(robot: Robot, traj: Trajectory) -> pd.DataFrame:
             cols[f"foot_slip_{s}_m"][k] = np.linalg.norm(p[:2] - first[s][0][:2])
             cols[f"foot_yaw_{s}_rad"][k] = np.angle(np.exp(1j * (yaw - first[s][1])))
             corners.append((r @ robot.soles[s].corners().T).T[:, :2] + p[:2])
-        com_margin[k] = polygon_margin(com[:2], convex_hull(np.vstack(corners)))
+        hulls.append(convex_hull(np.vstack(corners)))
+        coms[k] = com
+        com_margin[k] = polygon_margin(com[:2], hulls[-1])
     out.update(cols)
+    out["static_torque_ratio"] = static_torque_ratio
     out["com_margin_m"] = com_margin
+    zmp_margin = np.full(n, np.nan)
+    if n >= 3:
+        dt = np.diff(traj.time)
+        acc = np.zeros_like(coms)
+        acc[1:-1] = (coms[2:] - 2 * coms[1:-1] + coms[:-2]) / (dt[1:, None] * dt[:-1, None])
+        zmp = coms[:, :2] - coms[:, 2:3] * acc[:, :2] / (acc[:, 2:3] + 9.81)
+        for k in range(1, n - 1):
+            zmp_margin[k] = polygon_margin(zmp[k], hulls[k])
+    out["zmp_margin_m"] = zmp_margin
     qj = traj.joints
     out["joint_limit_margin_rad"] = np.min(np.minimum(qj - robot.q_min, robot.q_max - qj), axis=1)
     v = traj.joints_at(traj.time, 1) if traj.n_frames > 1 else np.zeros_like(qj)
@@ -87,4 +111,9 @@ def max_violation(robot: Robot, traj: Trajectory, res: pd.DataFrame | None = Non
         "com_outside_support_m": float(max(0.0, -res["com_margin_m"].min())),
         "foot_yaw_rad": worst("foot_yaw"),
         "com_min_margin_m": float(res["com_margin_m"].min()),
+        "static_torque_ratio": float(res["static_torque_ratio"].max()),
+        "zmp_outside_support_m": float(max(0.0, -np.nanmin(res["zmp_margin_m"])))
+        if np.isfinite(res["zmp_margin_m"]).any() else 0.0,
+        "zmp_min_margin_m": float(np.nanmin(res["zmp_margin_m"]))
+        if np.isfinite(res["zmp_margin_m"]).any() else None,
     }

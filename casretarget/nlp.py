@@ -1,6 +1,6 @@
 """Builder of the retargeting NLP (no solving here; see :mod:`casretarget.solvers`).
 
-Decision variables ``w = [vec(C), x_1 .. x_NT, feet]`` with ``x_t = [base_t, q_t]``:
+Decision variables ``w = [vec(C), x_1 .. x_NT, feet]`` with ``x_t = [base_t, q_t, c_t]``:
 
 * ``C`` (N_B x N_J): B-spline coefficients of the actuated joints [rad], column-major.
 * ``base_t = [x, y, z, roll, pitch, yaw]`` per sample: floating-base position [m] and
@@ -11,6 +11,9 @@ Decision variables ``w = [vec(C), x_1 .. x_NT, feet]`` with ``x_t = [base_t, q_t
   equality ``q_t - B_t C = 0``. Lifting makes the constraint Jacobian and the Lagrangian
   Hessian block-diagonal per sample (measured on G1, 391 samples: Hessian 0.1 s per
   evaluation instead of 2.4 s with ``q_t = B_t C`` substituted).
+* ``c_t`` (3): the CoM of sample t [m], lifted with ``c_t - com(base_t, q_t) = 0`` so that
+  the ZMP term (central differences of the CoM over three samples) couples only 3 variables
+  per neighbouring sample.
 * ``feet = [x_l, y_l, yaw_l, x_r, y_r, yaw_r]``: the one ground pose each sole keeps.
 
 Objective: ``sum_tj w_tj (q_tj - qhat_tj)^2 / sum w`` (mean weighted squared tracking error,
@@ -38,11 +41,11 @@ from scipy.spatial.transform import Rotation
 
 from casretarget.bspline import UniformCubicBSpline
 from casretarget.constraints import (
-    ComInSupport,
     ConstraintTerm,
     FrameContext,
     JointLimits,
     SplineContext,
+    WindowContext,
 )
 from casretarget.robot import SIDES, Robot
 from casretarget.symbolic import SymbolicKinematics, rpy_to_rot
@@ -57,6 +60,8 @@ class Block:
     stop: int
     labels: list[str]
     per_frame: bool
+    n_samples: int = 0  # samples in the block's layout (per-frame and window blocks)
+    first_sample: int = 0  # sample index of the block's first column
 
 
 @dataclass
@@ -91,6 +96,7 @@ class RetargetingNLP:
     blocks: list[Block] = field(default_factory=list)
     frame_function: ca.Function = None
     reduced: ca.Function = None
+    hess_lag: ca.Function = None
     reduced_lbg: np.ndarray = None
     reduced_ubg: np.ndarray = None
     build_time_s: float = 0.0
@@ -110,8 +116,8 @@ class RetargetingNLP:
         w = np.asarray(w, float).ravel()
         nb, nj, nt = self.spline.n_basis, self.robot.n_joints, self.n_frames
         c = w[: self.n_coef].reshape(nj, nb).T
-        x = w[self.n_coef : self.n_coef + (6 + nj) * nt].reshape(nt, 6 + nj)
-        feet = w[self.n_coef + (6 + nj) * nt :].reshape(2, 3)
+        x = w[self.n_coef : self.n_coef + (9 + nj) * nt].reshape(nt, 9 + nj)
+        feet = w[self.n_coef + (9 + nj) * nt :].reshape(2, 3)
         return c, x[:, :6], feet
 
     def reduce(self, w: np.ndarray) -> np.ndarray:
@@ -127,10 +133,12 @@ class RetargetingNLP:
         return self.pack(c, wr[nb * nj : nb * nj + 6 * nt].reshape(nt, 6), wr[-6:].reshape(2, 3))
 
     def pack(self, c: np.ndarray, base: np.ndarray, feet: np.ndarray) -> np.ndarray:
-        """Inverse of :meth:`unpack` (lifted joints set to the spline's samples)."""
+        """Inverse of :meth:`unpack` (lifted joints and CoM set consistently)."""
         q = self.spline.evaluate(c, self.time)
-        return np.concatenate([np.asarray(c).T.ravel(), np.hstack([base, q]).ravel(),
-                               np.asarray(feet).ravel()])
+        feet = np.asarray(feet, float).ravel()
+        com = np.array(self.frame_function.map(self.n_frames)(
+            np.asarray(base).T, q.T, np.tile(feet[:, None], (1, self.n_frames)))[1]).T
+        return np.concatenate([np.asarray(c).T.ravel(), np.hstack([base, q, com]).ravel(), feet])
 
 
 def base_to_pose(base: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
@@ -152,12 +160,16 @@ def frame_function(robot: Robot, terms: list[ConstraintTerm],
     q = ca.SX.sym("q", robot.n_joints)
     feet = ca.SX.sym("feet", 6)
     frames = [robot.soles[s].frame for s in SIDES]
-    pl, com = kin.trace(rpy_to_rot(xb[3:6]), xb[0:3], q, frames)
+    wanted = sorted({j for t in terms for j in (getattr(t, "joints", None) or [])})
+    ids = tuple(robot.model.getJointId(j) for j in wanted)
+    pl, com, tq = kin.trace(rpy_to_rot(xb[3:6]), xb[0:3], q, frames, ids) if ids else (
+        *kin.trace(rpy_to_rot(xb[3:6]), xb[0:3], q, frames), {})
     ctx = FrameContext(
         soles={s: pl[robot.soles[s].frame] for s in SIDES},
         com=com,
         feet={"left": (feet[0], feet[1], feet[2]), "right": (feet[3], feet[4], feet[5])},
         corners={s: robot.soles[s].corners() for s in SIDES},
+        torques={j: tq[i] for j, i in zip(wanted, ids, strict=True)},
     )
     rows, blocks, start = [], [], 0
     for term in terms:
@@ -169,7 +181,34 @@ def frame_function(robot: Robot, terms: list[ConstraintTerm],
         blocks.append(Block(term.kind, start, start + g.numel(), term.labels(), True))
         start += g.numel()
     g = ca.vertcat(*[r[0] for r in rows])
-    fn = ca.Function("frame_residuals", [xb, q, feet], [g], ["base", "q", "feet"], ["g"])
+    fn = ca.Function("frame_residuals", [xb, q, feet], [g, com], ["base", "q", "feet"],
+                     ["g", "com"])
+    fn.lb = np.concatenate([r[1] for r in rows])  # type: ignore[attr-defined]
+    fn.ub = np.concatenate([r[2] for r in rows])  # type: ignore[attr-defined]
+    return fn, blocks
+
+
+def window_function(robot: Robot, terms: list[ConstraintTerm], dt: float):
+    """SX function ``(com_prev, com, com_next, feet) -> g_window`` of the window terms.
+
+    Returns ``(function, blocks)`` or ``(None, [])`` if no term uses a window.
+    """
+    cp, c, cn = (ca.SX.sym(n, 3) for n in ("com_prev", "com", "com_next"))
+    feet = ca.SX.sym("feet", 6)
+    ctx = WindowContext(cp, c, cn, {"left": (feet[0], feet[1], feet[2]),
+                                    "right": (feet[3], feet[4], feet[5])},
+                        {s: robot.soles[s].corners() for s in SIDES}, dt)
+    rows, blocks, start = [], [], 0
+    for term in terms:
+        out = term.window(ctx)
+        if out is None:
+            continue
+        rows.append(out)
+        blocks.append(Block(term.kind, start, start + out[0].numel(), term.labels(), True))
+        start += out[0].numel()
+    if not rows:
+        return None, []
+    fn = ca.Function("window_residuals", [cp, c, cn, feet], [ca.vertcat(*[r[0] for r in rows])])
     fn.lb = np.concatenate([r[1] for r in rows])  # type: ignore[attr-defined]
     fn.ub = np.concatenate([r[2] for r in rows])  # type: ignore[attr-defined]
     return fn, blocks
@@ -236,11 +275,11 @@ def build_nlp(robot: Robot, spline: UniformCubicBSpline, t: np.ndarray, q_meas: 
     q_hat = np.where(np.isfinite(q_meas), q_meas, 0.0)
     nlp = RetargetingNLP(robot, spline, np.asarray(t, float), q_meas, w_track, terms)
 
-    nx = 6 + nj
+    nx = 9 + nj
     w = ca.MX.sym("w", nb * nj + nx * nt + 6)
     c = ca.reshape(w[: nb * nj], nb, nj)
     x = ca.reshape(w[nb * nj : nb * nj + nx * nt], nx, nt)
-    base, q_lift = x[:6, :], x[6:, :]
+    base, q_lift, com_lift = x[:6, :], x[6 : 6 + nj, :], x[6 + nj :, :]
     feet = w[nb * nj + nx * nt :]
     b = ca.DM(spline.basis(t).tocsc())
     db = ca.DM(spline.basis(t, 1).tocsc())
@@ -250,47 +289,70 @@ def build_nlp(robot: Robot, spline: UniformCubicBSpline, t: np.ndarray, q_meas: 
     fn, blocks = frame_function(robot, terms)
     fmap = fn.map(nt, parallel, 2) if parallel != "serial" else fn.map(nt)
     n_gf = fn.size1_out(0)
+    dt = float(np.median(np.diff(t))) if nt > 1 else 1.0
+    wfn, wblocks = window_function(robot, terms, dt) if nt > 2 else (None, [])
+    wmap = wfn.map(nt - 2) if wfn is not None else None
 
-    def assemble(c, base, q_frames, feet):
-        """Objective, tracking term and [frame residuals; spline residuals]."""
+    def assemble(c, base, q_frames, feet, com_frames=None):
+        """Objective, tracking term, [frame; window; spline/feet residuals], spline samples
+        and (lifted CoM only) the CoM lifting residual."""
         q = ca.mtimes(b, c)  # N_T x N_J, the spline at the samples
         err = q - ca.DM(q_hat)
         tracking = ca.sum1(ca.sum2(ca.DM(w_track) * err**2)) / max(float(w_track.sum()), 1e-12)
         rough = ca.sum1(ca.sum2(c * ca.mtimes(g2, c))) / nj
         d2 = base[:, 2:] - 2 * base[:, 1:-1] + base[:, :-2] if nt > 2 else ca.MX(0)
         f = tracking + roughness * rough + base_smoothing * ca.sumsqr(d2) / max(nt, 1)
-        g_frames = fmap(base, q_frames, ca.repmat(feet, 1, nt))  # (n_g_frame, N_T)
+        g_frames, com_all = fmap(base, q_frames, ca.repmat(feet, 1, nt))  # (n_g, N_T), (3, N_T)
         rows = [ca.vec(g_frames.T)]  # all samples of residual 0, then residual 1, ...
+        cw = com_all if com_frames is None else com_frames
+        if wfn is not None:
+            g_win = wmap(cw[:, :-2], cw[:, 1:-1], cw[:, 2:], ca.repmat(feet, 1, nt - 2))
+            rows.append(ca.vec(g_win.T))
         sctx = SplineContext(c, b, db)
         for term in terms:
-            out = term.spline(sctx)
-            if out is not None:
-                rows.append(out[0])
-        return f, tracking, rows, q
+            for out in (term.spline(sctx), term.feet(feet)):
+                if out is not None:
+                    rows.append(out[0])
+        com_res = None if com_frames is None else ca.vec(com_all - com_frames)
+        return f, tracking, rows, q, com_res
 
-    f, tracking, rows, q = assemble(c, base, q_lift, feet)
+    f, tracking, rows, q, com_res = assemble(c, base, q_lift, feet, com_lift)
     lift = ca.vec(q_lift - q.T)
     lbg, ubg = [np.repeat(fn.lb, nt)], [np.repeat(fn.ub, nt)]
-    nlp.blocks = [Block(bl.kind, bl.start * nt, bl.stop * nt, bl.labels, True) for bl in blocks]
+    nlp.blocks = [Block(bl.kind, bl.start * nt, bl.stop * nt, bl.labels, True, nt, 0)
+                  for bl in blocks]
     start = n_gf * nt
+    if wfn is not None:
+        nw = nt - 2
+        lbg.append(np.repeat(wfn.lb, nw))
+        ubg.append(np.repeat(wfn.ub, nw))
+        nlp.blocks += [Block(bl.kind, start + bl.start * nw, start + bl.stop * nw, bl.labels,
+                             True, nw, 1) for bl in wblocks]
+        start += wfn.size1_out(0) * nw
     sctx = SplineContext(c, b, db)
     for term in terms:
-        out = term.spline(sctx)
-        if out is None:
-            continue
-        gs, lb, ub = out
-        lbg.append(lb)
-        ubg.append(ub)
-        nlp.blocks.append(Block(term.kind, start, start + gs.numel(), [], False))
-        start += gs.numel()
+        for out in (term.spline(sctx), term.feet(feet)):
+            if out is None:
+                continue
+            gs, lb, ub = out
+            lbg.append(lb)
+            ubg.append(ub)
+            nlp.blocks.append(Block(term.kind, start, start + gs.numel(), [], False))
+            start += gs.numel()
     # The reduced problem (q_t = B_t C substituted) for gradient-only solvers.
     wr = ca.MX.sym("w_reduced", nb * nj + 6 * nt + 6)
     cr = ca.reshape(wr[: nb * nj], nb, nj)
     br = ca.reshape(wr[nb * nj : nb * nj + 6 * nt], 6, nt)
-    fr, trr, rows_r, qr = assemble(cr, br, ca.mtimes(b, cr).T, wr[nb * nj + 6 * nt :])
+    fr, trr, rows_r, _, _ = assemble(cr, br, ca.mtimes(b, cr).T, wr[nb * nj + 6 * nt :])
     nlp.reduced = ca.Function("reduced", [wr], [fr, trr, ca.vertcat(*rows_r)],
                               ["w"], ["f", "tracking", "g"])
     nlp.reduced_lbg, nlp.reduced_ubg = np.concatenate(lbg), np.concatenate(ubg)
+    # Lifted CoM (so accelerations in window terms touch 3 variables per sample, not 6 + N_J).
+    rows.append(com_res)
+    lbg.append(np.zeros(com_res.numel()))
+    ubg.append(np.zeros(com_res.numel()))
+    nlp.blocks.append(Block("com_lift", start, start + com_res.numel(), [], False))
+    start += com_res.numel()
     rows.append(lift)
     lbg.append(np.zeros(lift.numel()))
     ubg.append(np.zeros(lift.numel()))
@@ -306,10 +368,81 @@ def build_nlp(robot: Robot, spline: UniformCubicBSpline, t: np.ndarray, q_meas: 
     nlp.w, nlp.f, nlp.tracking, nlp.g = w, f, tracking, ca.vertcat(*rows)
     nlp.lbw, nlp.ubw = lbw, ubw
     nlp.lbg, nlp.ubg = np.concatenate(lbg), np.concatenate(ubg)
-    nlp.w0 = nlp.pack(c0, base0, feet0)
     nlp.frame_function = fn
+    nlp.w0 = nlp.pack(c0, base0, feet0)
+    nlp.hess_lag = _hessian(nlp, fn, wfn, terms, nb * nj, nx, nw=nt - 2)
     nlp.build_time_s = time.perf_counter() - t0
     return nlp
+
+
+def _hessian(nlp: RetargetingNLP, fn: ca.Function, wfn, terms, n_c: int, nx: int, nw: int):
+    """Exact ``hess_lag`` from per-sample SX blocks (see :mod:`casretarget.hessian`)."""
+    from casretarget.hessian import HessianAssembler, _block_function, constant_hessian
+
+    robot, nt = nlp.robot, nlp.n_frames
+    nj = robot.n_joints
+    n_feet0 = n_c + nx * nt
+    w = nlp.w
+    c_mx = w
+    x = ca.reshape(c_mx[n_c : n_c + nx * nt], nx, nt)
+    feet = w[n_feet0:]
+    lam_f = ca.MX.sym("lam_f")
+    lam_g = ca.MX.sym("lam_g", nlp.g.numel())
+    asm = HessianAssembler(w.numel())
+    hf = constant_hessian(nlp.f, w, nlp.w0)
+    asm.add(lam_f * ca.DM(hf.data), hf.row, hf.col)
+
+    def starts(kind_pred):
+        bl = [b for b in nlp.blocks if kind_pred(b)]
+        return (min(b.start for b in bl), max(b.stop for b in bl)) if bl else (None, None)
+
+    # Per-sample block over z_t = [base_t, q_t, feet].
+    xb, qs, fs = ca.SX.sym("b", 6), ca.SX.sym("q", nj), ca.SX.sym("f", 6)
+    n_gf = fn.size1_out(0)
+    lam_fr, lam_c = ca.SX.sym("lg", n_gf), ca.SX.sym("lc", 3)
+    g_fr, com_fr = fn(xb, qs, fs)
+    hfn, lr, lc = _block_function([xb, qs, fs], [lam_fr, lam_c],
+                                  ca.dot(lam_fr, g_fr) + ca.dot(lam_c, com_fr), "frame_hess")
+    c0, _ = starts(lambda b: b.kind == "com_lift")
+    lam_frames = ca.reshape(lam_g[: n_gf * nt], nt, n_gf).T
+    lam_com = ca.reshape(lam_g[c0 : c0 + 3 * nt], 3, nt)
+    vals = hfn.map(nt)(x[:6, :], x[6 : 6 + nj, :], ca.repmat(feet, 1, nt), lam_frames, lam_com)
+
+    def g_frame(i, t):
+        return np.where(i < 6 + nj, n_c + t * nx + i, n_feet0 + i - 6 - nj)
+
+    t_idx = np.arange(nt)[:, None]
+    asm.add(ca.vec(vals), g_frame(lr[None, :], t_idx), g_frame(lc[None, :], t_idx))
+    # Window blocks over [c_{t-1}, c_t, c_{t+1}, feet], t = 1 .. N_T - 2.
+    if wfn is not None:
+        n_gw = wfn.size1_out(0)
+        cp, cc, cn, fw = (ca.SX.sym(n, k) for n, k in (("cp", 3), ("c", 3), ("cn", 3), ("f", 6)))
+        lam_w = ca.SX.sym("lw", n_gw)
+        hw, wr_, wc_ = _block_function([cp, cc, cn, fw], [lam_w],
+                                       ca.dot(lam_w, wfn(cp, cc, cn, fw)), "window_hess")
+        w0_, _ = starts(lambda b: b.per_frame and b.first_sample == 1)
+        lam_win = ca.reshape(lam_g[w0_ : w0_ + n_gw * nw], nw, n_gw).T
+        com = x[6 + nj :, :]
+        vals = hw.map(nw)(com[:, :-2], com[:, 1:-1], com[:, 2:], ca.repmat(feet, 1, nw), lam_win)
+
+        def g_win(i, t):  # t = window column (sample t + 1)
+            s = t + i // 3  # samples t, t+1, t+2 for i in 0..8
+            return np.where(i < 9, n_c + s * nx + 6 + nj + i % 3, n_feet0 + i - 9)
+
+        k_idx = np.arange(nw)[:, None]
+        asm.add(ca.vec(vals), g_win(wr_[None, :], k_idx), g_win(wc_[None, :], k_idx))
+    # Terms on the foot poses only.
+    for b in nlp.blocks:
+        term = next((t for t in terms if t.kind == b.kind and not b.per_frame
+                     and t.feet(ca.SX.sym("f", 6)) is not None), None)
+        if term is None:
+            continue
+        fsx = ca.SX.sym("f", 6)
+        gfe = term.feet(fsx)[0]
+        lam_s = ca.SX.sym("ls", gfe.numel())
+        hs, sr, sc = _block_function([fsx], [lam_s], ca.dot(lam_s, gfe), "feet_hess")
+        asm.add(hs(feet, lam_g[b.start : b.stop]), n_feet0 + sr, n_feet0 + sc)
+    return asm.build(w, lam_f, lam_g)
 
 
 def violations(nlp: RetargetingNLP, g: np.ndarray, top: int = 5) -> list[dict]:
@@ -323,18 +456,24 @@ def violations(nlp: RetargetingNLP, g: np.ndarray, top: int = 5) -> list[dict]:
         bl = next(b for b in nlp.blocks if b.start <= k < b.stop)
         idx = k - bl.start
         if bl.per_frame:
-            row, frame = divmod(idx, nlp.n_frames)
+            row, frame = divmod(idx, bl.n_samples)
+            frame += bl.first_sample
             label = bl.labels[row] if row < len(bl.labels) else bl.kind
+        elif bl.kind == "foot_stance":
+            frame, label = 0, f"foot_stance:{('fore_aft_offset', 'width', 'toe_out')[idx]}"
         else:
             if bl.kind == "spline_lift":  # vec of (N_J x N_T)
                 frame, row = divmod(idx, nlp.robot.n_joints)
+            elif bl.kind == "com_lift":  # vec of (3 x N_T)
+                frame, row = divmod(idx, 3)
             else:  # vec of (N_T x N_J)
                 row, frame = divmod(idx, nlp.n_frames)
-            label = f"{bl.kind}:{nlp.robot.joint_names[row]}"
+            label = (f"{bl.kind}:{'xyz'[row]}" if bl.kind == "com_lift"
+                     else f"{bl.kind}:{nlp.robot.joint_names[row]}")
         out.append({"constraint": label, "kind": bl.kind, "time_s": float(nlp.time[frame]),
                     "sample": int(frame), "value": float(g[k]), "lower": float(nlp.lbg[k]),
                     "upper": float(nlp.ubg[k]), "excess": float(excess[k])})
     return out
 
 
-__all__ = ["RetargetingNLP", "build_nlp", "violations", "ComInSupport"]
+__all__ = ["RetargetingNLP", "build_nlp", "violations"]

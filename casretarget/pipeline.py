@@ -202,13 +202,18 @@ def tolerance_lines(tol: dict) -> dict:
         out[f"foot_slip_{s}_m"] = tol["foot_slip_m"]
         out[f"foot_yaw_{s}_rad"] = math.radians(tol["foot_yaw_deg"])
     out["com_margin_m"] = tol["com_margin_m"]
+    out["zmp_margin_m"] = tol["zmp_margin_m"]
     out["joint_limit_margin_rad"] = 0.0
     out["joint_velocity_margin_rad_s"] = 0.0
+    out["static_torque_ratio"] = tol["static_torque_ratio"]
     return out
 
 
 def within_tolerance(mv: dict, tol: dict, slack: float = 1.05) -> dict:
     """Which ``max_violation`` entries are within the problem's tolerances."""
+    from casretarget.problem import TOLERANCE_DEFAULTS
+
+    tol = {**TOLERANCE_DEFAULTS, **tol}
     return {
         "joint_limit_rad": mv["joint_limit_rad"] <= 1e-6,
         "joint_velocity_rad_s": mv["joint_velocity_rad_s"] <= 1e-6,
@@ -216,6 +221,8 @@ def within_tolerance(mv: dict, tol: dict, slack: float = 1.05) -> dict:
         "foot_height_m": mv["foot_height_m"] <= slack * tol["foot_height_m"],
         "foot_slip_m": mv["foot_slip_m"] <= slack * tol["foot_slip_m"],
         "com_outside_support_m": mv["com_outside_support_m"] <= 1e-6,
+        "static_torque_ratio": mv["static_torque_ratio"] <= 1.01 * tol["static_torque_ratio"],
+        "zmp_outside_support_m": mv["zmp_outside_support_m"] <= 1e-6,
     }
 
 

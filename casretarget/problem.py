@@ -34,7 +34,11 @@ TOLERANCE_DEFAULTS = {
     "foot_slip_m": 1e-3,
     "foot_yaw_deg": 0.5,
     "com_margin_m": 0.02,
+    "zmp_margin_m": 0.01,
     "velocity_scale": 1.0,
+    "static_torque_ratio": 0.8,
+    "stance_offset_m": 0.02,
+    "toe_out_deg": 20.0,
 }
 SOLVER_NAMES = ("ipopt", "penalty", "unconstrained")
 TOP_KEYS = {"name", "description", "robot", "input", "dt", "n_basis", "tolerances", "solver",
@@ -154,7 +158,8 @@ def problem_from_dict(raw: dict, path: Path | None = None) -> Problem:
     tol_in = raw.get("tolerances") or {}
     _check_keys(tol_in, set(TOLERANCE_DEFAULTS), f"{where}: tolerances")
     for k in tol_in:
-        tol[k] = _num(tol_in, k, f"{where}: tolerances", positive=k != "com_margin_m")
+        tol[k] = _num(tol_in, k, f"{where}: tolerances",
+                      positive=k not in ("com_margin_m", "zmp_margin_m"))
     solver = raw.get("solver") or {}
     if isinstance(solver, str):
         solver = {"name": solver}

@@ -119,6 +119,8 @@ class SimulationOptions:
         contact_force_ratio: Foot normal force (fraction of weight) to count it in contact.
         cop_force_ratio: Total normal force (fraction of weight) to evaluate the CoP.
         post_fall_s: Simulated time kept after a fall before stopping [s].
+        gravity_feedforward: Add the quasi-static joint torques that hold each commanded
+            posture against gravity on both feet (see :func:`static_torques`) to the servos.
     """
 
     timestep: float = 0.002
@@ -130,6 +132,7 @@ class SimulationOptions:
     contact_force_ratio: float = 0.05
     cop_force_ratio: float = 0.2
     post_fall_s: float = 0.5
+    gravity_feedforward: bool = True
 
 
 @dataclass
@@ -237,6 +240,39 @@ def polygon_margin(p: np.ndarray, poly: np.ndarray) -> float:
         if np.all(side >= 0):
             return float(dist)
     return -float(dist)
+
+
+def static_torques(robot: Robot, trajectory: Trajectory, moment_weight: float = 10.0):
+    """Quasi-static joint torques holding each trajectory sample on both soles [N m].
+
+    Per sample: generalized gravity ``g(q)`` (Pinocchio), sole wrenches ``w_l, w_r`` (world
+    axes at the sole frames) of minimum weighted norm (moments weighted ``moment_weight``
+    times forces) that balance the floating-base rows ``g_b = J_lb^T w_l + J_rb^T w_r``, and
+    the joint torques ``tau = g_j - J_lj^T w_l - J_rj^T w_r``. A position-controlled humanoid
+    uses such a feed-forward so its servos need no position error to carry the body: without
+    it the CoP sits under the ankles at the first instant and the body starts to tip.
+
+    Returns:
+        (N_T, N_J) torques in robot joint order.
+    """
+    import pinocchio as pin
+
+    model, data = robot.model, robot.model.createData()
+    idx, have = _joint_map(robot, trajectory)
+    fids = [robot.frame_id(robot.soles[s].frame) for s in SIDES]
+    d_inv = np.diag(1.0 / np.r_[1, 1, 1, [moment_weight] * 3, 1, 1, 1, [moment_weight] * 3])
+    out = np.zeros((trajectory.n_frames, robot.n_joints))
+    for k in range(trajectory.n_frames):
+        qj = robot.standing[7:].copy()
+        qj[have] = trajectory.joints[k, idx[have]]
+        quat = trajectory.base_quat[k] / np.linalg.norm(trajectory.base_quat[k])
+        q = np.concatenate([trajectory.base_pos[k], quat, qj])
+        g = pin.computeGeneralizedGravity(model, data, q)
+        jac = [pin.computeFrameJacobian(model, data, q, f, pin.LOCAL_WORLD_ALIGNED) for f in fids]
+        a = np.hstack([j[:, :6].T for j in jac]) @ d_inv
+        w = d_inv @ np.linalg.lstsq(a, g[:6], rcond=None)[0]
+        out[k] = g[6:] - jac[0][:, 6:].T @ w[:6] - jac[1][:, 6:].T @ w[6:]
+    return out
 
 
 def _torso_axes(robot: Robot, pos: np.ndarray, quat: np.ndarray, joints: np.ndarray):
@@ -349,7 +385,13 @@ def simulate(
     q_ref, v_ref = _references(robot, trajectory, np.clip(t_step, t0, t_end))
     v_ref[(t_step < t0) | (t_step > t_end)] = 0.0
     ratio = np.divide(mr.kd, mr.kp, out=np.zeros_like(mr.kd), where=mr.kp > 0)
-    ctrl_all = np.ascontiguousarray(q_ref + ratio * v_ref)
+    ctrl_all = q_ref + ratio * v_ref
+    if opt.gravity_feedforward:
+        tau = static_torques(robot, trajectory)
+        tau_t = np.column_stack([np.interp(np.clip(t_step, t0, t_end), trajectory.time, c)
+                                 for c in tau.T])
+        ctrl_all += np.divide(tau_t, mr.kp, out=np.zeros_like(tau_t), where=mr.kp > 0)
+    ctrl_all = np.ascontiguousarray(ctrl_all)
     # Log after steps k = every-1, 2*every-1, ...: state at time t_step[k] + dt.
     log_steps = np.arange(every - 1, n_steps, every)
     t_log = t_step[log_steps] + dt

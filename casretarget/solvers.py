@@ -32,7 +32,10 @@ DEFAULT_LAMBDA = {
     "foot_tilt": 1e8,  # residual is sin^2(tilt)
     "foot_slip": 1e12,  # residual is a squared distance [m^2]
     "com_support": 1e5,  # [1/m^2]
+    "zmp_support": 1e5,  # [1/m^2]
     "joint_velocity": 1e2,  # [s^2/rad^2]
+    "static_torque": 1e-1,  # [1/(N m)^2]
+    "foot_stance": 1e4,  # [1/m^2]
 }
 
 
@@ -71,11 +74,16 @@ def solve_ipopt(nlp: RetargetingNLP, options: dict | None = None) -> SolveResult
     """
     opts = {"linear_solver": "mumps", "max_iter": 500, "tol": 1e-6, "print_level": 0,
             "mu_strategy": "adaptive", **(options or {})}
+    hessian = opts.pop("exact_hessian", "blocks")
+    if hessian not in ("blocks", "casadi"):
+        raise SolverError(unknown_name("exact_hessian", hessian, ["blocks", "casadi"]))
     valid_ls = ("mumps", "spral", "ma27", "ma57", "ma77", "ma86", "ma97")
     if opts["linear_solver"] not in valid_ls:
         raise SolverError(unknown_name("linear solver", opts["linear_solver"], valid_ls))
     ipopt = {f"ipopt.{k}": v for k, v in opts.items()}
     ipopt.update({"print_time": False, "ipopt.sb": "yes"})
+    if nlp.hess_lag is not None and hessian == "blocks":
+        ipopt["hess_lag"] = nlp.hess_lag
     if opts["linear_solver"] == "spral":
         ipopt.setdefault("ipopt.spral_use_gpu", "no")
     try:

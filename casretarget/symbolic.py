@@ -51,6 +51,11 @@ def rpy_to_rot(rpy: ca.SX) -> ca.SX:
     )
 
 
+def model_name(model: pin.Model, j: int) -> str:
+    """Name of joint ``j``."""
+    return model.names[j]
+
+
 def _joint_motion(jm, qi: ca.SX) -> tuple[ca.SX, ca.SX]:
     """(R, p) of a 1-DoF joint's motion for its coordinate ``qi``."""
     name = jm.shortname()
@@ -105,7 +110,8 @@ class SymbolicKinematics:
             ca.DM(m.rotation), pj
         )
 
-    def trace(self, base_R: ca.SX, base_p: ca.SX, q_joints: ca.SX, frames: list[str]):
+    def trace(self, base_R: ca.SX, base_p: ca.SX, q_joints: ca.SX, frames: list[str],
+              torque_joints: tuple[int, ...] = ()):
         """Trace placements of the given frames and the CoM.
 
         Args:
@@ -114,13 +120,17 @@ class SymbolicKinematics:
             q_joints: Actuated joint coordinates [rad or m] (N_J,), Pinocchio order.
             frames: Frame names wanted.
 
+            torque_joints: Joint ids whose static gravity torque is wanted (see below).
+
         Returns:
-            ``(placements, com)``: dict frame -> (R 3x3, p 3x1), and the CoM [m] (3,).
+            ``(placements, com)``: dict frame -> (R 3x3, p 3x1), and the CoM [m] (3,). With
+            ``torque_joints``, ``(placements, com, torques)`` where ``torques[j]`` is the
+            torque [N m] joint j must exert to hold its subtree against gravity (valid for
+            joints whose subtree carries no contact, e.g. waist and arms).
         """
         model = self.model
         needed = set()
-        for f in frames:
-            j = model.frames[self._fid(f)].parentJoint
+        for j in [model.frames[self._fid(f)].parentJoint for f in frames] + list(torque_joints):
             while j > 0:
                 needed.add(j)
                 j = model.parents[j]
@@ -147,7 +157,28 @@ class SymbolicKinematics:
             par = model.parents[j]
             h[par] = h[par] + ca.mtimes(rl, h[j]) + self._subtree_mass[j] * pl
         com = base_p + ca.mtimes(base_R, h[1]) / self.total_mass
-        return out, com
+        if not torque_joints:
+            return out, com
+        g_world = ca.DM(np.asarray(model.gravity.linear))
+        torques = {}
+        for j in torque_joints:
+            axis = self._axis(j)
+            rj = world[j][0]
+            # Joint j's own frame is after its motion: world[j]; h[j] is the subtree's
+            # mass-weighted position in that frame; gravity wrench moment about the origin.
+            g_local = ca.mtimes(rj.T, g_world)
+            torques[j] = -ca.dot(ca.DM(axis), ca.cross(h[j], g_local))
+        return out, com, torques
+
+    def _axis(self, j: int) -> np.ndarray:
+        jm = self.model.joints[j]
+        name = jm.shortname()
+        if name.startswith("JointModelR") and name[-1] in _AXES:
+            return _AXES[name[-1]]
+        if name == "JointModelRevoluteUnaligned":
+            return np.asarray(jm.axis)
+        raise RobotError(f"static torque needs a revolute joint, {model_name(self.model, j)} "
+                         f"is {name}")
 
     def forward(self, q: ca.SX, frames: list[str]):
         """:meth:`trace` for a Pinocchio configuration ``q`` (nq,) with unit quaternion."""

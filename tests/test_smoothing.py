@@ -70,7 +70,7 @@ def test_frame_term_jacobian_matches_finite_differences(robot_name):
                                   "com_margin_m": 0.02})
     fn, blocks = frame_function(robot, terms)
     x = ca.SX.sym("x", 6 + robot.n_joints + 6)
-    g = fn(x[:6], x[6 : 6 + robot.n_joints], x[6 + robot.n_joints :])
+    g = fn(x[:6], x[6 : 6 + robot.n_joints], x[6 + robot.n_joints :])[0]
     jf = ca.Function("j", [x], [g, ca.jacobian(g, x)])
     rng = np.random.default_rng(3)
     x0 = np.r_[rng.normal(scale=0.1, size=6), robot.standing[7:] + rng.normal(scale=0.1,
@@ -82,7 +82,8 @@ def test_frame_term_jacobian_matches_finite_differences(robot_name):
         dx[k] = e
         fd = (np.array(jf(x0 + dx)[0]) - np.array(jf(x0 - dx)[0])).ravel() / (2 * e)
         assert np.abs(fd - j0[:, k]).max() < 1e-6
-    assert {b.kind for b in blocks} == {"foot_height", "foot_tilt", "foot_slip", "com_support"}
+    assert {b.kind for b in blocks} == {"foot_height", "foot_tilt", "foot_slip", "com_support",
+                                           "static_torque"}
 
 
 def test_infeasible_tolerances_give_a_failure_report_not_a_crash(tmp_path):
@@ -157,3 +158,45 @@ def test_problem_errors_name_the_field():
         problem_from_dict({**SMALL, "inptu": {}})
     with pytest.raises(ConfigError, match="repetition"):
         problem_from_dict({**SMALL, "input": {**SMALL["input"], "repetition": 0}})
+
+
+def test_stance_and_static_torque_hold_after_solve(ipopt_result):
+    """Feet side by side within the stance tolerance; contact-free joint torques bounded."""
+    import pinocchio as pin
+
+    r = ipopt_result
+    robot = r.robot
+    data = robot.model.createData()
+    q = r.trajectory.configurations()[0]
+    pin.framesForwardKinematics(robot.model, data, q)
+    ml, mr = (data.oMf[robot.frame_id(robot.soles[s].frame)] for s in ("left", "right"))
+    yaw = [np.arctan2(m.rotation[1, 0], m.rotation[0, 0]) for m in (ml, mr)]
+    ym = np.mean(yaw)
+    d = ml.translation[:2] - mr.translation[:2]
+    fore = np.cos(ym) * d[0] + np.sin(ym) * d[1]
+    assert abs(fore) <= 0.02 + 2e-3  # stance offset + slip tolerance
+    assert r.max_violation["static_torque_ratio"] <= 0.8 + 1e-6
+
+
+@pytest.mark.parametrize("robot_name", ["g1", "talos"])
+def test_block_hessian_equals_casadi_hessian(robot_name):
+    """The per-sample SX Hessian blocks assemble to CasADi's own Lagrangian Hessian."""
+    from casretarget.bspline import UniformCubicBSpline
+    from casretarget.nlp import build_nlp
+    from casretarget.problem import TOLERANCE_DEFAULTS
+
+    robot = load_robot(robot_name)
+    t = np.arange(12) * 0.02
+    q = np.tile(robot.standing[7:], (len(t), 1)) + 0.05 * np.sin(t)[:, None]
+    nlp = build_nlp(robot, UniformCubicBSpline(t[0], t[-1], 5), t, q, np.ones_like(q),
+                    default_terms(robot, TOLERANCE_DEFAULTS))
+    lam = ca.MX.sym("lam", nlp.g.numel())
+    lf = ca.MX.sym("lf")
+    ref = ca.Function("h", [nlp.w, lf, lam],
+                      [ca.triu(ca.hessian(lf * nlp.f + ca.dot(lam, nlp.g), nlp.w)[0])])
+    rng = np.random.default_rng(5)
+    x = nlp.w0 + 0.01 * rng.normal(size=nlp.w0.size)
+    mult = rng.normal(size=nlp.g.numel())
+    a = np.array(ref(x, 0.7, mult).full())
+    b = np.array(nlp.hess_lag(x, [], 0.7, mult).full())
+    assert np.abs(a - b).max() <= 1e-9 * max(1.0, np.abs(a).max())

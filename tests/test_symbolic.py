@@ -95,3 +95,24 @@ def test_frame_velocity_matches_pinocchio(setup):
 
 def test_pinocchio_casadi_if_available(setup):
     pytest.importorskip("pinocchio.casadi", reason="pinocchio.casadi is not in the pin wheels")
+
+
+def test_static_gravity_torques_match_pinocchio(setup):
+    """Contact-free joints (waist, arms): torque = Pinocchio's generalized gravity."""
+    from casretarget.constraints import contact_free_joints
+    from casretarget.symbolic import quat_to_rot
+
+    robot, kin, _, _ = setup
+    model, data = robot.model, robot.model.createData()
+    names = contact_free_joints(robot)
+    assert names and not any("knee" in n or "leg" in n for n in names)
+    ids = tuple(model.getJointId(n) for n in names)
+    q = ca.SX.sym("q", model.nq)
+    _, _, tq = kin.trace(quat_to_rot(q[3:7]), q[:3], q[7:], [], ids)
+    fn = ca.Function("tau", [q], [ca.vertcat(*[tq[j] for j in ids])])
+    rng = np.random.default_rng(4)
+    for _ in range(20):
+        qq = _random_q(model, rng)
+        g = pin.computeGeneralizedGravity(model, data, qq)
+        ref = np.array([g[model.joints[j].idx_v] for j in ids])
+        assert np.abs(np.array(fn(qq)).ravel() - ref).max() < 1e-9
