@@ -22,8 +22,7 @@ def cmd_run(args) -> int:
 
     problem = load_problem(args.problem)
     out = _out_dir(args, problem.name)
-    rep = run(problem, out, solver=args.solver, simulate=not args.no_sim,
-              record=not args.no_record)
+    rep = run(problem, out, solver=args.solver, simulate=not args.no_sim, record=not args.no_record)
     _summary(rep, out)
     ok = rep["solver"]["success"] and all(rep["within_tolerance"].values())
     if rep["solver"]["name"] == "unconstrained":
@@ -34,26 +33,40 @@ def cmd_run(args) -> int:
 def _summary(rep: dict, out: Path) -> None:
     s = rep["solver"]
     mv = rep["max_violation"]
-    print(f"{rep['problem']}: robot {rep['robot']}, {rep['n_frames']} frames, "
-          f"N_B {rep['n_basis']}, input {rep['input']['source']}"
-          + (" (synthetic)" if rep["input"]["synthetic"] else ""))
-    print(f"  solver {s['name']}: {s['status']} in {s['iterations']} iterations "
-          f"(build {s['build_time_s']:.2f} s, solve {s['solve_time_s']:.2f} s)")
-    print(f"  tracking RMSE {rep['tracking_rmse_rad']:.4f} rad; max violation: "
-          + ", ".join(f"{k} {v:.3g}" for k, v in mv.items()))
+    print(
+        f"{rep['problem']}: robot {rep['robot']}, {rep['n_frames']} frames, "
+        f"N_B {rep['n_basis']}, input {rep['input']['source']}"
+        + (" (synthetic)" if rep["input"]["synthetic"] else "")
+    )
+    print(
+        f"  solver {s['name']}: {s['status']} in {s['iterations']} iterations "
+        f"(build {s['build_time_s']:.2f} s, solve {s['solve_time_s']:.2f} s)"
+    )
+    print(
+        f"  tracking RMSE {rep['tracking_rmse_rad']:.4f} rad; max violation: "
+        + ", ".join(f"{k} {v:.3g}" for k, v in mv.items())
+    )
     bad = [k for k, v in rep["within_tolerance"].items() if not v]
     if bad:
         print(f"  OUTSIDE TOLERANCE: {', '.join(bad)}")
     for v in rep.get("failure", {}).get("violations", []):
-        print(f"  violated {v['constraint']} at t = {v['time_s']:.2f} s: {v['value']:.3g} "
-              f"not in [{v['lower']:.3g}, {v['upper']:.3g}]")
+        print(
+            f"  violated {v['constraint']} at t = {v['time_s']:.2f} s: {v['value']:.3g} "
+            f"not in [{v['lower']:.3g}, {v['upper']:.3g}]"
+        )
     if "simulation" in rep:
         m = rep["simulation"]
-        print(f"  simulation: fell {m['fell']}" + (f" ({m['fell_reason']})" if m["fell"] else "")
-              + f", foot slip {m['max_foot_slip_m']}, CoP margin {m['min_cop_margin_m']}, "
-              f"tracking {m['tracking_rmse_rad']}")
-    print(f"  wrote {out}/ (report.json, trajectory.csv, coefficients.csv, residuals.csv"
-          + (", recording.rrd" if (out / "recording.rrd").exists() else "") + ")")
+        print(
+            f"  simulation: fell {m['fell']}"
+            + (f" ({m['fell_reason']})" if m["fell"] else "")
+            + f", foot slip {m['max_foot_slip_m']}, CoP margin {m['min_cop_margin_m']}, "
+            f"tracking {m['tracking_rmse_rad']}"
+        )
+    print(
+        f"  wrote {out}/ (report.json, trajectory.csv, coefficients.csv, residuals.csv"
+        + (", recording.rrd" if (out / "recording.rrd").exists() else "")
+        + ")"
+    )
 
 
 def cmd_simulate(args) -> int:
@@ -79,8 +92,7 @@ def cmd_simulate(args) -> int:
 def cmd_fpca(args) -> int:
     from casretarget.fpca_pipeline import run_fpca
 
-    rep = run_fpca(args.problem, out=args.out, record=not args.no_record,
-                   simulate=not args.no_sim)
+    rep = run_fpca(args.problem, out=args.out, record=not args.no_record, simulate=not args.no_sim)
     print(json.dumps(rep.get("summary", {}), indent=2))
     return 0 if rep.get("ok", True) else 1
 
@@ -88,8 +100,9 @@ def cmd_fpca(args) -> int:
 def cmd_sweep(args) -> int:
     from casretarget.sweep import sweep_n_basis
 
-    sweep_n_basis(args.problem, [int(n) for n in args.n_basis.split(",")], out=args.out,
-                  solver=args.solver)
+    sweep_n_basis(
+        args.problem, [int(n) for n in args.n_basis.split(",")], out=args.out, solver=args.solver
+    )
     return 0
 
 
@@ -98,8 +111,11 @@ def build_parser() -> argparse.ArgumentParser:
     sub = p.add_subparsers(dest="command", required=True)
     r = sub.add_parser("run", help="retarget one problem file (smooth, simulate, record)")
     r.add_argument("problem", help="problem YAML, e.g. problems/demo_squat.yaml")
-    r.add_argument("--solver", choices=["ipopt", "penalty", "unconstrained"],
-                   help="override the problem's solver")
+    r.add_argument(
+        "--solver",
+        choices=["ipopt", "penalty", "unconstrained"],
+        help="override the problem's solver",
+    )
     r.add_argument("--out", help="output folder (default results/<problem name>)")
     r.add_argument("--no-sim", action="store_true", help="skip the MuJoCo check")
     r.add_argument("--no-record", action="store_true", help="skip recording.rrd and figures")

@@ -158,8 +158,12 @@ def support_quad(feet: dict, corners: dict) -> list:
         cy, sy = ca.cos(yaw), ca.sin(yaw)
         for key, (u, v) in {"front": (a, sign * b), "back": (-a, sign * b)}.items():
             pts[(s, key)] = ca.vertcat(x + cy * u - sy * v, y + sy * u + cy * v)
-    return [pts[("right", "back")], pts[("right", "front")], pts[("left", "front")],
-            pts[("left", "back")]]
+    return [
+        pts[("right", "back")],
+        pts[("right", "front")],
+        pts[("left", "front")],
+        pts[("left", "back")],
+    ]
 
 
 def edge_distances(p, poly: list):
@@ -362,11 +366,18 @@ def default_terms(robot: Robot, tol: dict) -> list[ConstraintTerm]:
         FootFlat(tol_rad=np.deg2rad(tol["foot_tilt_deg"])),
         FootFixed(tol_m=tol["foot_slip_m"], tol_yaw_rad=np.deg2rad(tol["foot_yaw_deg"])),
         ComInSupport(margin_m=tol["com_margin_m"]),
-        *([ZmpInSupport(margin_m=tol["zmp_margin_m"])] if tol.get("zmp_margin_m") is not None
-          and tol["zmp_margin_m"] >= 0 else []),
-        FootStance(max_offset_m=tol.get("stance_offset_m", 0.02),
-                   max_toe_out_rad=np.deg2rad(tol.get("toe_out_deg", 20.0))),
-        StaticTorqueLimits(joints=free,
-                           limits=[robot.effort_max[robot.joint_index(j)] for j in free],
-                           ratio=tol.get("static_torque_ratio", 0.8)),
+        *(
+            [ZmpInSupport(margin_m=tol["zmp_margin_m"])]
+            if tol.get("zmp_margin_m") is not None and tol["zmp_margin_m"] >= 0
+            else []
+        ),
+        FootStance(
+            max_offset_m=tol.get("stance_offset_m", 0.02),
+            max_toe_out_rad=np.deg2rad(tol.get("toe_out_deg", 20.0)),
+        ),
+        StaticTorqueLimits(
+            joints=free,
+            limits=[robot.effort_max[robot.joint_index(j)] for j in free],
+            ratio=tol.get("static_torque_ratio", 0.8),
+        ),
     ]

@@ -35,9 +35,16 @@ def residual_series(robot: Robot, traj: Trajectory) -> pd.DataFrame:
     qs = traj.configurations()
     n = len(qs)
     out = {"time": traj.time}
-    cols = {f"{k}_{s}_{u}": np.zeros(n) for s in SIDES
-            for k, u in (("foot_tilt", "rad"), ("foot_height", "m"), ("foot_slip", "m"),
-                         ("foot_yaw", "rad"))}
+    cols = {
+        f"{k}_{s}_{u}": np.zeros(n)
+        for s in SIDES
+        for k, u in (
+            ("foot_tilt", "rad"),
+            ("foot_height", "m"),
+            ("foot_slip", "m"),
+            ("foot_yaw", "rad"),
+        )
+    }
     com_margin = np.zeros(n)
     coms = np.zeros((n, 3))
     hulls = []
@@ -113,7 +120,9 @@ def max_violation(robot: Robot, traj: Trajectory, res: pd.DataFrame | None = Non
         "com_min_margin_m": float(res["com_margin_m"].min()),
         "static_torque_ratio": float(res["static_torque_ratio"].max()),
         "zmp_outside_support_m": float(max(0.0, -np.nanmin(res["zmp_margin_m"])))
-        if np.isfinite(res["zmp_margin_m"]).any() else 0.0,
+        if np.isfinite(res["zmp_margin_m"]).any()
+        else 0.0,
         "zmp_min_margin_m": float(np.nanmin(res["zmp_margin_m"]))
-        if np.isfinite(res["zmp_margin_m"]).any() else None,
+        if np.isfinite(res["zmp_margin_m"]).any()
+        else None,
     }

@@ -51,18 +51,23 @@ class HessianAssembler:
         pattern = sp.csc_matrix((np.ones(len(rr)), (rr, cc)), shape=(self.n, self.n))
         pattern.sum_duplicates()
         pattern.sort_indices()
-        lookup = sp.csc_matrix((np.arange(pattern.nnz) + 1.0, pattern.indices, pattern.indptr),
-                               shape=pattern.shape)
+        lookup = sp.csc_matrix(
+            (np.arange(pattern.nnz) + 1.0, pattern.indices, pattern.indptr), shape=pattern.shape
+        )
         target = np.asarray(lookup[rr, cc]).ravel().astype(int) - 1
-        scatter = sp.csc_matrix((np.ones(len(idx)), (target, idx)),
-                                shape=(pattern.nnz, len(r)))
+        scatter = sp.csc_matrix((np.ones(len(idx)), (target, idx)), shape=(pattern.nnz, len(r)))
         v = ca.vertcat(*self.values)
         nz = ca.mtimes(ca.DM(scatter), v)
         sparsity = ca.Sparsity(self.n, self.n, pattern.indptr.tolist(), pattern.indices.tolist())
         h = ca.MX(sparsity, nz)
         p = ca.MX.sym("p", 0, 1)
-        return ca.Function("hess_lag", [w, p, lam_f, lam_g], [h],
-                           ["x", "p", "lam_f", "lam_g"], ["triu_hess_gamma_x_x"])
+        return ca.Function(
+            "hess_lag",
+            [w, p, lam_f, lam_g],
+            [h],
+            ["x", "p", "lam_f", "lam_g"],
+            ["triu_hess_gamma_x_x"],
+        )
 
 
 def constant_hessian(f: ca.MX, w: ca.MX, w0: np.ndarray) -> sp.coo_matrix:

@@ -136,8 +136,11 @@ class RetargetingNLP:
         """Inverse of :meth:`unpack` (lifted joints and CoM set consistently)."""
         q = self.spline.evaluate(c, self.time)
         feet = np.asarray(feet, float).ravel()
-        com = np.array(self.frame_function.map(self.n_frames)(
-            np.asarray(base).T, q.T, np.tile(feet[:, None], (1, self.n_frames)))[1]).T
+        com = np.array(
+            self.frame_function.map(self.n_frames)(
+                np.asarray(base).T, q.T, np.tile(feet[:, None], (1, self.n_frames))
+            )[1]
+        ).T
         return np.concatenate([np.asarray(c).T.ravel(), np.hstack([base, q, com]).ravel(), feet])
 
 
@@ -152,8 +155,9 @@ def pose_to_base(pos: np.ndarray, quat: np.ndarray) -> np.ndarray:
     return np.hstack([pos, Rotation.from_quat(quat).as_euler("xyz")])
 
 
-def frame_function(robot: Robot, terms: list[ConstraintTerm],
-                   kin: SymbolicKinematics | None = None) -> tuple[ca.Function, list[Block]]:
+def frame_function(
+    robot: Robot, terms: list[ConstraintTerm], kin: SymbolicKinematics | None = None
+) -> tuple[ca.Function, list[Block]]:
     """SX function ``(base (6), q (N_J), feet (6)) -> g_frame`` of all frame terms."""
     kin = kin or SymbolicKinematics(robot.model)
     xb = ca.SX.sym("base", 6)
@@ -162,8 +166,11 @@ def frame_function(robot: Robot, terms: list[ConstraintTerm],
     frames = [robot.soles[s].frame for s in SIDES]
     wanted = sorted({j for t in terms for j in (getattr(t, "joints", None) or [])})
     ids = tuple(robot.model.getJointId(j) for j in wanted)
-    pl, com, tq = kin.trace(rpy_to_rot(xb[3:6]), xb[0:3], q, frames, ids) if ids else (
-        *kin.trace(rpy_to_rot(xb[3:6]), xb[0:3], q, frames), {})
+    pl, com, tq = (
+        kin.trace(rpy_to_rot(xb[3:6]), xb[0:3], q, frames, ids)
+        if ids
+        else (*kin.trace(rpy_to_rot(xb[3:6]), xb[0:3], q, frames), {})
+    )
     ctx = FrameContext(
         soles={s: pl[robot.soles[s].frame] for s in SIDES},
         com=com,
@@ -181,8 +188,9 @@ def frame_function(robot: Robot, terms: list[ConstraintTerm],
         blocks.append(Block(term.kind, start, start + g.numel(), term.labels(), True))
         start += g.numel()
     g = ca.vertcat(*[r[0] for r in rows])
-    fn = ca.Function("frame_residuals", [xb, q, feet], [g, com], ["base", "q", "feet"],
-                     ["g", "com"])
+    fn = ca.Function(
+        "frame_residuals", [xb, q, feet], [g, com], ["base", "q", "feet"], ["g", "com"]
+    )
     fn.lb = np.concatenate([r[1] for r in rows])  # type: ignore[attr-defined]
     fn.ub = np.concatenate([r[2] for r in rows])  # type: ignore[attr-defined]
     return fn, blocks
@@ -195,9 +203,14 @@ def window_function(robot: Robot, terms: list[ConstraintTerm], dt: float):
     """
     cp, c, cn = (ca.SX.sym(n, 3) for n in ("com_prev", "com", "com_next"))
     feet = ca.SX.sym("feet", 6)
-    ctx = WindowContext(cp, c, cn, {"left": (feet[0], feet[1], feet[2]),
-                                    "right": (feet[3], feet[4], feet[5])},
-                        {s: robot.soles[s].corners() for s in SIDES}, dt)
+    ctx = WindowContext(
+        cp,
+        c,
+        cn,
+        {"left": (feet[0], feet[1], feet[2]), "right": (feet[3], feet[4], feet[5])},
+        {s: robot.soles[s].corners() for s in SIDES},
+        dt,
+    )
     rows, blocks, start = [], [], 0
     for term in terms:
         out = term.window(ctx)
@@ -214,8 +227,14 @@ def window_function(robot: Robot, terms: list[ConstraintTerm], dt: float):
     return fn, blocks
 
 
-def initial_guess(robot: Robot, spline: UniformCubicBSpline, t: np.ndarray, q_meas: np.ndarray,
-                  weights: np.ndarray, roughness: float = 1e-6) -> tuple[np.ndarray, ...]:
+def initial_guess(
+    robot: Robot,
+    spline: UniformCubicBSpline,
+    t: np.ndarray,
+    q_meas: np.ndarray,
+    weights: np.ndarray,
+    roughness: float = 1e-6,
+) -> tuple[np.ndarray, ...]:
     """Unconstrained least-squares coefficients and a base that keeps the left sole still.
 
     The base at each sample is placed so that the left sole sits flat at its standing pose;
@@ -242,17 +261,30 @@ def initial_guess(robot: Robot, spline: UniformCubicBSpline, t: np.ndarray, q_me
         base[k] = np.r_[m_base.translation, Rotation.from_matrix(m_base.rotation).as_euler("xyz")]
         right.append(m_base * data.oMf[fr])
     yaw = lambda m: np.arctan2(m.rotation[1, 0], m.rotation[0, 0])  # noqa: E731
-    feet = np.array([
-        [target_l.translation[0], target_l.translation[1], yaw(target_l)],
-        [np.mean([m.translation[0] for m in right]), np.mean([m.translation[1] for m in right]),
-         np.mean([yaw(m) for m in right])],
-    ])
+    feet = np.array(
+        [
+            [target_l.translation[0], target_l.translation[1], yaw(target_l)],
+            [
+                np.mean([m.translation[0] for m in right]),
+                np.mean([m.translation[1] for m in right]),
+                np.mean([yaw(m) for m in right]),
+            ],
+        ]
+    )
     return c, base, feet
 
 
-def build_nlp(robot: Robot, spline: UniformCubicBSpline, t: np.ndarray, q_meas: np.ndarray,
-              weights: np.ndarray, terms: list[ConstraintTerm], roughness: float = 1e-6,
-              base_smoothing: float = 1.0, parallel: str = "serial") -> RetargetingNLP:
+def build_nlp(
+    robot: Robot,
+    spline: UniformCubicBSpline,
+    t: np.ndarray,
+    q_meas: np.ndarray,
+    weights: np.ndarray,
+    terms: list[ConstraintTerm],
+    roughness: float = 1e-6,
+    base_smoothing: float = 1.0,
+    parallel: str = "serial",
+) -> RetargetingNLP:
     """Build the NLP.
 
     Args:
@@ -319,15 +351,18 @@ def build_nlp(robot: Robot, spline: UniformCubicBSpline, t: np.ndarray, q_meas: 
     f, tracking, rows, q, com_res = assemble(c, base, q_lift, feet, com_lift)
     lift = ca.vec(q_lift - q.T)
     lbg, ubg = [np.repeat(fn.lb, nt)], [np.repeat(fn.ub, nt)]
-    nlp.blocks = [Block(bl.kind, bl.start * nt, bl.stop * nt, bl.labels, True, nt, 0)
-                  for bl in blocks]
+    nlp.blocks = [
+        Block(bl.kind, bl.start * nt, bl.stop * nt, bl.labels, True, nt, 0) for bl in blocks
+    ]
     start = n_gf * nt
     if wfn is not None:
         nw = nt - 2
         lbg.append(np.repeat(wfn.lb, nw))
         ubg.append(np.repeat(wfn.ub, nw))
-        nlp.blocks += [Block(bl.kind, start + bl.start * nw, start + bl.stop * nw, bl.labels,
-                             True, nw, 1) for bl in wblocks]
+        nlp.blocks += [
+            Block(bl.kind, start + bl.start * nw, start + bl.stop * nw, bl.labels, True, nw, 1)
+            for bl in wblocks
+        ]
         start += wfn.size1_out(0) * nw
     sctx = SplineContext(c, b, db)
     for term in terms:
@@ -344,8 +379,9 @@ def build_nlp(robot: Robot, spline: UniformCubicBSpline, t: np.ndarray, q_meas: 
     cr = ca.reshape(wr[: nb * nj], nb, nj)
     br = ca.reshape(wr[nb * nj : nb * nj + 6 * nt], 6, nt)
     fr, trr, rows_r, _, _ = assemble(cr, br, ca.mtimes(b, cr).T, wr[nb * nj + 6 * nt :])
-    nlp.reduced = ca.Function("reduced", [wr], [fr, trr, ca.vertcat(*rows_r)],
-                              ["w"], ["f", "tracking", "g"])
+    nlp.reduced = ca.Function(
+        "reduced", [wr], [fr, trr, ca.vertcat(*rows_r)], ["w"], ["f", "tracking", "g"]
+    )
     nlp.reduced_lbg, nlp.reduced_ubg = np.concatenate(lbg), np.concatenate(ubg)
     # Lifted CoM (so accelerations in window terms touch 3 variables per sample, not 6 + N_J).
     rows.append(com_res)
@@ -401,8 +437,9 @@ def _hessian(nlp: RetargetingNLP, fn: ca.Function, wfn, terms, n_c: int, nx: int
     n_gf = fn.size1_out(0)
     lam_fr, lam_c = ca.SX.sym("lg", n_gf), ca.SX.sym("lc", 3)
     g_fr, com_fr = fn(xb, qs, fs)
-    hfn, lr, lc = _block_function([xb, qs, fs], [lam_fr, lam_c],
-                                  ca.dot(lam_fr, g_fr) + ca.dot(lam_c, com_fr), "frame_hess")
+    hfn, lr, lc = _block_function(
+        [xb, qs, fs], [lam_fr, lam_c], ca.dot(lam_fr, g_fr) + ca.dot(lam_c, com_fr), "frame_hess"
+    )
     c0, _ = starts(lambda b: b.kind == "com_lift")
     lam_frames = ca.reshape(lam_g[: n_gf * nt], nt, n_gf).T
     lam_com = ca.reshape(lam_g[c0 : c0 + 3 * nt], 3, nt)
@@ -418,8 +455,9 @@ def _hessian(nlp: RetargetingNLP, fn: ca.Function, wfn, terms, n_c: int, nx: int
         n_gw = wfn.size1_out(0)
         cp, cc, cn, fw = (ca.SX.sym(n, k) for n, k in (("cp", 3), ("c", 3), ("cn", 3), ("f", 6)))
         lam_w = ca.SX.sym("lw", n_gw)
-        hw, wr_, wc_ = _block_function([cp, cc, cn, fw], [lam_w],
-                                       ca.dot(lam_w, wfn(cp, cc, cn, fw)), "window_hess")
+        hw, wr_, wc_ = _block_function(
+            [cp, cc, cn, fw], [lam_w], ca.dot(lam_w, wfn(cp, cc, cn, fw)), "window_hess"
+        )
         w0_, _ = starts(lambda b: b.per_frame and b.first_sample == 1)
         lam_win = ca.reshape(lam_g[w0_ : w0_ + n_gw * nw], nw, n_gw).T
         com = x[6 + nj :, :]
@@ -433,8 +471,14 @@ def _hessian(nlp: RetargetingNLP, fn: ca.Function, wfn, terms, n_c: int, nx: int
         asm.add(ca.vec(vals), g_win(wr_[None, :], k_idx), g_win(wc_[None, :], k_idx))
     # Terms on the foot poses only.
     for b in nlp.blocks:
-        term = next((t for t in terms if t.kind == b.kind and not b.per_frame
-                     and t.feet(ca.SX.sym("f", 6)) is not None), None)
+        term = next(
+            (
+                t
+                for t in terms
+                if t.kind == b.kind and not b.per_frame and t.feet(ca.SX.sym("f", 6)) is not None
+            ),
+            None,
+        )
         if term is None:
             continue
         fsx = ca.SX.sym("f", 6)
@@ -468,11 +512,23 @@ def violations(nlp: RetargetingNLP, g: np.ndarray, top: int = 5) -> list[dict]:
                 frame, row = divmod(idx, 3)
             else:  # vec of (N_T x N_J)
                 row, frame = divmod(idx, nlp.n_frames)
-            label = (f"{bl.kind}:{'xyz'[row]}" if bl.kind == "com_lift"
-                     else f"{bl.kind}:{nlp.robot.joint_names[row]}")
-        out.append({"constraint": label, "kind": bl.kind, "time_s": float(nlp.time[frame]),
-                    "sample": int(frame), "value": float(g[k]), "lower": float(nlp.lbg[k]),
-                    "upper": float(nlp.ubg[k]), "excess": float(excess[k])})
+            label = (
+                f"{bl.kind}:{'xyz'[row]}"
+                if bl.kind == "com_lift"
+                else f"{bl.kind}:{nlp.robot.joint_names[row]}"
+            )
+        out.append(
+            {
+                "constraint": label,
+                "kind": bl.kind,
+                "time_s": float(nlp.time[frame]),
+                "sample": int(frame),
+                "value": float(g[k]),
+                "lower": float(nlp.lbg[k]),
+                "upper": float(nlp.ubg[k]),
+                "excess": float(excess[k]),
+            }
+        )
     return out
 
 

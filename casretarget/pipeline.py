@@ -49,7 +49,8 @@ def resolve_input_path(spec: str, problem_path: Path | None = None) -> Path:
         if d is None:
             raise DataError(
                 f"input {spec!r} needs the shared recordings folder ../shared/data/mocap "
-                "(or set CASRETARGET_MOCAP_DIR); it was not found")
+                "(or set CASRETARGET_MOCAP_DIR); it was not found"
+            )
         p = d / spec.removeprefix("mocap:")
     else:
         p = Path(spec)
@@ -68,8 +69,12 @@ def load_motion(problem: Problem) -> Motion:
         kind = syn.pop("kind", "squat")
         if kind != "squat":
             raise ConfigError(unknown_name("synthetic kind", kind, ["squat"], "input.synthetic"))
-        valid = {"duration_s": "duration", "depth_deg": "depth_deg", "n_reps": "n_reps",
-                 "rate_hz": "rate_hz"}
+        valid = {
+            "duration_s": "duration",
+            "depth_deg": "depth_deg",
+            "n_reps": "n_reps",
+            "rate_hz": "rate_hz",
+        }
         for k in syn:
             if k not in valid:
                 raise ConfigError(unknown_name("field", k, valid, "input.synthetic"))
@@ -91,8 +96,10 @@ def prepare_input(problem: Problem, robot: Robot) -> tuple[MappedMotion, Motion]
     if spec.repetition is not None:
         reps = split_repetitions(motion, signal=spec.split_signal)
         if spec.repetition > len(reps):
-            raise ConfigError(f"{problem.path}: input.repetition {spec.repetition} but the "
-                              f"recording has {len(reps)} repetitions (valid: 1..{len(reps)})")
+            raise ConfigError(
+                f"{problem.path}: input.repetition {spec.repetition} but the "
+                f"recording has {len(reps)} repetitions (valid: 1..{len(reps)})"
+            )
         motion = reps[spec.repetition - 1]
     if spec.crop_s is not None:
         motion = crop(motion, *spec.crop_s, rebase=True)
@@ -147,8 +154,13 @@ class SmoothingResult:
     simulation: object | None = None
 
 
-def smooth(problem: Problem, solver: str | None = None, mapped: MappedMotion | None = None,
-           robot: Robot | None = None, motion: Motion | None = None) -> SmoothingResult:
+def smooth(
+    problem: Problem,
+    solver: str | None = None,
+    mapped: MappedMotion | None = None,
+    robot: Robot | None = None,
+    motion: Motion | None = None,
+) -> SmoothingResult:
     """Build and solve the problem; evaluate the result with numeric Pinocchio.
 
     Args:
@@ -168,17 +180,25 @@ def smooth(problem: Problem, solver: str | None = None, mapped: MappedMotion | N
         raise DataError(f"{problem.name}: only {len(t)} samples after preparation; need >= 8")
     spline = UniformCubicBSpline(float(t[0]), float(t[-1]), problem.n_basis)
     terms = default_terms(robot, problem.tolerances)
-    nlp = build_nlp(robot, spline, t, mapped.joints, mapped.weights, terms,
-                    roughness=problem.regularisation["roughness"],
-                    base_smoothing=problem.regularisation["base_smoothing"])
+    nlp = build_nlp(
+        robot,
+        spline,
+        t,
+        mapped.joints,
+        mapped.weights,
+        terms,
+        roughness=problem.regularisation["roughness"],
+        base_smoothing=problem.regularisation["base_smoothing"],
+    )
     opts = dict(problem.solver_options.get(name, {}))
     if name == "unconstrained" and problem.unconstrained_base == "pelvis":
         opts["base"] = pelvis_base(robot, mapped)
     result = solve(nlp, name, opts)
     coef, base, _ = nlp.unpack(result.w)
     pos, quat = base_to_pose(base)
-    traj = Trajectory(t.copy(), pos, quat, spline.evaluate(coef, t), list(robot.joint_names),
-                      spline, coef)
+    traj = Trajectory(
+        t.copy(), pos, quat, spline.evaluate(coef, t), list(robot.joint_names), spline, coef
+    )
     res = residual_series(robot, traj)
     mv = max_violation(robot, traj, res)
     w = mapped.weights * np.isfinite(mapped.joints)
@@ -189,8 +209,20 @@ def smooth(problem: Problem, solver: str | None = None, mapped: MappedMotion | N
         g = np.array(nlp.reduced(nlp.reduce(result.w))[2]).ravel()
         lifted_g = np.concatenate([g, np.zeros(len(nlp.lbg) - len(g))])
         failure = violations(nlp, lifted_g) if not result.success else []
-    return SmoothingResult(problem, robot, mapped, motion, spline, traj, result,
-                           nlp.build_time_s, res, mv, rmse, failure)
+    return SmoothingResult(
+        problem,
+        robot,
+        mapped,
+        motion,
+        spline,
+        traj,
+        result,
+        nlp.build_time_s,
+        res,
+        mv,
+        rmse,
+        failure,
+    )
 
 
 def tolerance_lines(tol: dict) -> dict:
@@ -235,19 +267,29 @@ def report_dict(r: SmoothingResult) -> dict:
         "problem": p.name,
         "description": p.description,
         "robot": r.robot.name,
-        "input": {"source": src, "synthetic": synthetic,
-                  "note": r.mapped.meta.get("description", "") if synthetic else "",
-                  "joint_map": p.input.joint_map, "repetition": p.input.repetition,
-                  "slowdown": p.input.slowdown, "crop_s": p.input.crop_s},
+        "input": {
+            "source": src,
+            "synthetic": synthetic,
+            "note": r.mapped.meta.get("description", "") if synthetic else "",
+            "joint_map": p.input.joint_map,
+            "repetition": p.input.repetition,
+            "slowdown": p.input.slowdown,
+            "crop_s": p.input.crop_s,
+        },
         "n_frames": int(len(r.trajectory.time)),
         "dt_s": p.dt,
         "n_basis": p.n_basis,
         "n_joints": r.robot.n_joints,
         "basis": r.spline.to_dict(),
-        "solver": {"name": r.solve.name, "status": r.solve.status, "success": r.solve.success,
-                   "iterations": r.solve.iterations, "build_time_s": r.build_time_s,
-                   "solve_time_s": r.solve.solve_time_s,
-                   "options": {k: v for k, v in r.solve.options.items() if k != "base"}},
+        "solver": {
+            "name": r.solve.name,
+            "status": r.solve.status,
+            "success": r.solve.success,
+            "iterations": r.solve.iterations,
+            "build_time_s": r.build_time_s,
+            "solve_time_s": r.solve.solve_time_s,
+            "options": {k: v for k, v in r.solve.options.items() if k != "base"},
+        },
         "tracking_rmse_rad": r.tracking_rmse_rad,
         "max_violation": r.max_violation,
         "tolerances": p.tolerances,
@@ -256,8 +298,10 @@ def report_dict(r: SmoothingResult) -> dict:
         "joints": r.robot.joint_names,
     }
     if r.failure:
-        rep["failure"] = {"message": "solver did not succeed; worst constraint violations",
-                          "violations": r.failure}
+        rep["failure"] = {
+            "message": "solver did not succeed; worst constraint violations",
+            "violations": r.failure,
+        }
     if r.simulation is not None:
         rep["simulation"] = r.simulation.metrics
     return rep
@@ -269,15 +313,18 @@ def _atomic_write(path: Path, text: str) -> None:
     tmp.replace(path)
 
 
-def write_outputs(r: SmoothingResult, out: Path, record: bool = True,
-                  figures: bool = True) -> dict:
+def write_outputs(r: SmoothingResult, out: Path, record: bool = True, figures: bool = True) -> dict:
     """Write every output of a run into ``out`` and return the report."""
     out = Path(out)
     out.mkdir(parents=True, exist_ok=True)
     rep = report_dict(r)
-    measured = Trajectory(r.mapped.time, np.full((len(r.mapped.time), 3), np.nan),
-                          np.tile([0, 0, 0, 1.0], (len(r.mapped.time), 1)), r.mapped.joints,
-                          list(r.mapped.joint_names))
+    measured = Trajectory(
+        r.mapped.time,
+        np.full((len(r.mapped.time), 3), np.nan),
+        np.tile([0, 0, 0, 1.0], (len(r.mapped.time), 1)),
+        r.mapped.joints,
+        list(r.mapped.joint_names),
+    )
     sim_traj = cop = None
     if r.simulation is not None:
         sim_traj = r.simulation.to_trajectory()
@@ -294,13 +341,24 @@ def write_outputs(r: SmoothingResult, out: Path, record: bool = True,
         markers = None
         if r.motion is not None and r.motion.marker_names:
             markers = (r.motion.time, r.motion.marker_names, r.motion.markers)
-        desc = (f"**problem** {r.problem.name} · **robot** {r.robot.name} · **solver** "
-                f"{r.solve.name} · **status** {r.solve.status} · input {rep['input']['source']}"
-                + (" (synthetic)" if rep["input"]["synthetic"] else ""))
-        record_run(out / "recording.rrd", robot=r.robot, trajectory=r.trajectory,
-                   measured=measured, simulated=sim_traj, residuals=r.residuals,
-                   tolerances=tolerance_lines(r.problem.tolerances),
-                   iterations=r.solve.history, markers=markers, cop=cop, description=desc)
+        desc = (
+            f"**problem** {r.problem.name} · **robot** {r.robot.name} · **solver** "
+            f"{r.solve.name} · **status** {r.solve.status} · input {rep['input']['source']}"
+            + (" (synthetic)" if rep["input"]["synthetic"] else "")
+        )
+        record_run(
+            out / "recording.rrd",
+            robot=r.robot,
+            trajectory=r.trajectory,
+            measured=measured,
+            simulated=sim_traj,
+            residuals=r.residuals,
+            tolerances=tolerance_lines(r.problem.tolerances),
+            iterations=r.solve.history,
+            markers=markers,
+            cop=cop,
+            description=desc,
+        )
     rep["record_time_s"] = time.perf_counter() - t0
     r.trajectory.save(out)
     tmp = out / "residuals.csv.tmp"
@@ -326,8 +384,13 @@ def _jsonable(x):
     return x
 
 
-def run(problem: Problem, out: Path, solver: str | None = None, simulate: bool = True,
-        record: bool = True) -> dict:
+def run(
+    problem: Problem,
+    out: Path,
+    solver: str | None = None,
+    simulate: bool = True,
+    record: bool = True,
+) -> dict:
     """Run one problem end to end and write its outputs; returns the report."""
     r = smooth(problem, solver)
     if simulate:

@@ -41,10 +41,23 @@ TOLERANCE_DEFAULTS = {
     "toe_out_deg": 20.0,
 }
 SOLVER_NAMES = ("ipopt", "penalty", "unconstrained")
-TOP_KEYS = {"name", "description", "robot", "input", "dt", "n_basis", "tolerances", "solver",
-            "penalty", "tracking", "regularisation", "simulation", "unconstrained", "fpca"}
-INPUT_KEYS = {"file", "synthetic", "joint_map", "repetition", "crop_s", "slowdown",
-              "split_signal"}
+TOP_KEYS = {
+    "name",
+    "description",
+    "robot",
+    "input",
+    "dt",
+    "n_basis",
+    "tolerances",
+    "solver",
+    "penalty",
+    "tracking",
+    "regularisation",
+    "simulation",
+    "unconstrained",
+    "fpca",
+}
+INPUT_KEYS = {"file", "synthetic", "joint_map", "repetition", "crop_s", "slowdown", "split_signal"}
 
 
 @dataclass
@@ -101,8 +114,7 @@ class Problem:
     solver: str = "ipopt"
     solver_options: dict = field(default_factory=dict)
     tracking_weights: dict = field(default_factory=dict)
-    regularisation: dict = field(default_factory=lambda: {"roughness": 1e-6,
-                                                          "base_smoothing": 1.0})
+    regularisation: dict = field(default_factory=lambda: {"roughness": 1e-6, "base_smoothing": 1.0})
     simulation: dict = field(default_factory=lambda: {"hold_s": 1.0})
     unconstrained_base: str = "pelvis"
     path: Path | None = None
@@ -149,8 +161,11 @@ def problem_from_dict(raw: dict, path: Path | None = None) -> Problem:
     if crop is not None and (len(crop) != 2 or not float(crop[1]) > float(crop[0])):
         raise ConfigError(f"{where}: input.crop_s must be [t0, t1] with t1 > t0, got {crop!r}")
     spec = InputSpec(
-        file=inp.get("file"), synthetic=inp.get("synthetic"), joint_map=str(inp["joint_map"]),
-        repetition=rep, crop_s=tuple(float(c) for c in crop) if crop else None,
+        file=inp.get("file"),
+        synthetic=inp.get("synthetic"),
+        joint_map=str(inp["joint_map"]),
+        repetition=rep,
+        crop_s=tuple(float(c) for c in crop) if crop else None,
         slowdown=_num(inp, "slowdown", f"{where}: input") if "slowdown" in inp else 1.0,
         split_signal=str(inp.get("split_signal", "knee_angle_r")),
     )
@@ -158,16 +173,19 @@ def problem_from_dict(raw: dict, path: Path | None = None) -> Problem:
     tol_in = raw.get("tolerances") or {}
     _check_keys(tol_in, set(TOLERANCE_DEFAULTS), f"{where}: tolerances")
     for k in tol_in:
-        tol[k] = _num(tol_in, k, f"{where}: tolerances",
-                      positive=k not in ("com_margin_m", "zmp_margin_m"))
+        tol[k] = _num(
+            tol_in, k, f"{where}: tolerances", positive=k not in ("com_margin_m", "zmp_margin_m")
+        )
     solver = raw.get("solver") or {}
     if isinstance(solver, str):
         solver = {"name": solver}
     name = solver.get("name", "ipopt")
     if name not in SOLVER_NAMES:
         raise ConfigError(unknown_name("solver", name, SOLVER_NAMES, f"{where}: solver.name"))
-    solver_options = {"ipopt": dict(solver.get("options") or {}) if name == "ipopt" else {},
-                      "penalty": dict(raw.get("penalty") or {})}
+    solver_options = {
+        "ipopt": dict(solver.get("options") or {}) if name == "ipopt" else {},
+        "penalty": dict(raw.get("penalty") or {}),
+    }
     if name != "ipopt":
         solver_options[name] = {**solver_options.get(name, {}), **(solver.get("options") or {})}
     ub = (raw.get("unconstrained") or {}).get("base", "pelvis")
@@ -179,13 +197,21 @@ def problem_from_dict(raw: dict, path: Path | None = None) -> Problem:
     if not isinstance(n_basis, int) or n_basis < 4:
         raise ConfigError(f"{where}: field 'n_basis' must be an integer >= 4, got {n_basis!r}")
     return Problem(
-        name=str(raw["name"]), robot=str(raw["robot"]), input=spec,
-        dt=_num(raw, "dt", where) if "dt" in raw else 0.01, n_basis=n_basis,
-        description=str(raw.get("description", "")), tolerances=tol, solver=name,
+        name=str(raw["name"]),
+        robot=str(raw["robot"]),
+        input=spec,
+        dt=_num(raw, "dt", where) if "dt" in raw else 0.01,
+        n_basis=n_basis,
+        description=str(raw.get("description", "")),
+        tolerances=tol,
+        solver=name,
         solver_options=solver_options,
         tracking_weights=dict((raw.get("tracking") or {}).get("weights") or {}),
-        regularisation=reg, simulation={"hold_s": 1.0, **(raw.get("simulation") or {})},
-        unconstrained_base=ub, path=path, raw=raw,
+        regularisation=reg,
+        simulation={"hold_s": 1.0, **(raw.get("simulation") or {})},
+        unconstrained_base=ub,
+        path=path,
+        raw=raw,
     )
 
 

@@ -388,8 +388,9 @@ def simulate(
     ctrl_all = q_ref + ratio * v_ref
     if opt.gravity_feedforward:
         tau = static_torques(robot, trajectory)
-        tau_t = np.column_stack([np.interp(np.clip(t_step, t0, t_end), trajectory.time, c)
-                                 for c in tau.T])
+        tau_t = np.column_stack(
+            [np.interp(np.clip(t_step, t0, t_end), trajectory.time, c) for c in tau.T]
+        )
         ctrl_all += np.divide(tau_t, mr.kp, out=np.zeros_like(tau_t), where=mr.kp > 0)
     ctrl_all = np.ascontiguousarray(ctrl_all)
     # Log after steps k = every-1, 2*every-1, ...: state at time t_step[k] + dt.

@@ -72,8 +72,14 @@ def solve_ipopt(nlp: RetargetingNLP, options: dict | None = None) -> SolveResult
         options: ``linear_solver`` (mumps|spral|ma27..), ``max_iter``, ``tol``,
             ``print_level``, ``mu_strategy``, and any ``ipopt.*`` key passed through.
     """
-    opts = {"linear_solver": "mumps", "max_iter": 500, "tol": 1e-6, "print_level": 0,
-            "mu_strategy": "adaptive", **(options or {})}
+    opts = {
+        "linear_solver": "mumps",
+        "max_iter": 500,
+        "tol": 1e-6,
+        "print_level": 0,
+        "mu_strategy": "adaptive",
+        **(options or {}),
+    }
     hessian = opts.pop("exact_hessian", "blocks")
     if hessian not in ("blocks", "casadi"):
         raise SolverError(unknown_name("exact_hessian", hessian, ["blocks", "casadi"]))
@@ -89,18 +95,31 @@ def solve_ipopt(nlp: RetargetingNLP, options: dict | None = None) -> SolveResult
     try:
         solver = ca.nlpsol("retarget", "ipopt", {"x": nlp.w, "f": nlp.f, "g": nlp.g}, ipopt)
     except RuntimeError as e:
-        raise SolverError(f"Ipopt could not be set up with options {opts}: "
-                          f"{str(e).splitlines()[-1]}") from None
+        raise SolverError(
+            f"Ipopt could not be set up with options {opts}: {str(e).splitlines()[-1]}"
+        ) from None
     t0 = time.perf_counter()
     sol = solver(x0=nlp.w0, lbx=nlp.lbw, ubx=nlp.ubw, lbg=nlp.lbg, ubg=nlp.ubg)
     dt = time.perf_counter() - t0
     st = solver.stats()
     it = st.get("iterations", {})
-    hist = pd.DataFrame({"iter": np.arange(len(it.get("obj", []))),
-                         "objective": it.get("obj", []), "inf_pr": it.get("inf_pr", [])})
-    return SolveResult("ipopt", np.array(sol["x"]).ravel(), st["return_status"],
-                       bool(st["success"]), int(st.get("iter_count", len(hist) - 1)), dt, hist,
-                       opts)
+    hist = pd.DataFrame(
+        {
+            "iter": np.arange(len(it.get("obj", []))),
+            "objective": it.get("obj", []),
+            "inf_pr": it.get("inf_pr", []),
+        }
+    )
+    return SolveResult(
+        "ipopt",
+        np.array(sol["x"]).ravel(),
+        st["return_status"],
+        bool(st["success"]),
+        int(st.get("iter_count", len(hist) - 1)),
+        dt,
+        hist,
+        opts,
+    )
 
 
 def solve_penalty(nlp: RetargetingNLP, options: dict | None = None) -> SolveResult:
@@ -144,17 +163,39 @@ def solve_penalty(nlp: RetargetingNLP, options: dict | None = None) -> SolveResu
     def callback(x):
         hist.append((len(hist), *fun.last))
 
-    x0 = np.clip(nlp.reduce(nlp.w0), [b[0] if b[0] is not None else -np.inf for b in bounds],
-                 [b[1] if b[1] is not None else np.inf for b in bounds])
+    x0 = np.clip(
+        nlp.reduce(nlp.w0),
+        [b[0] if b[0] is not None else -np.inf for b in bounds],
+        [b[1] if b[1] is not None else np.inf for b in bounds],
+    )
     t0 = time.perf_counter()
-    res = minimize(fun, x0, jac=True, method="L-BFGS-B", bounds=bounds, callback=callback,
-                   options={"maxiter": opts["max_iter"], "maxcor": opts["memory"],
-                            "ftol": opts["ftol"], "gtol": opts["gtol"], "maxfun": 10 * opts[
-                                "max_iter"]})
+    res = minimize(
+        fun,
+        x0,
+        jac=True,
+        method="L-BFGS-B",
+        bounds=bounds,
+        callback=callback,
+        options={
+            "maxiter": opts["max_iter"],
+            "maxcor": opts["memory"],
+            "ftol": opts["ftol"],
+            "gtol": opts["gtol"],
+            "maxfun": 10 * opts["max_iter"],
+        },
+    )
     dt = time.perf_counter() - t0
     history = pd.DataFrame(hist, columns=["iter", "objective", "inf_pr"])
-    return SolveResult("penalty", nlp.unreduce(res.x), str(res.message), bool(res.success),
-                       int(res.nit), dt, history, {**opts, "lambda": lam_cfg})
+    return SolveResult(
+        "penalty",
+        nlp.unreduce(res.x),
+        str(res.message),
+        bool(res.success),
+        int(res.nit),
+        dt,
+        history,
+        {**opts, "lambda": lam_cfg},
+    )
 
 
 def solve_unconstrained(nlp: RetargetingNLP, options: dict | None = None) -> SolveResult:
@@ -172,12 +213,26 @@ def solve_unconstrained(nlp: RetargetingNLP, options: dict | None = None) -> Sol
         st = nlp.robot.standing
         from scipy.spatial.transform import Rotation
 
-        base = np.tile(np.r_[st[:3], Rotation.from_quat(st[3:7]).as_euler("xyz")],
-                       (nlp.n_frames, 1))
-    hist = pd.DataFrame({"iter": [0], "objective": [float(nlp.reduced(
-        nlp.reduce(nlp.pack(c, base, feet)))[0])], "inf_pr": [np.nan]})
-    return SolveResult("unconstrained", nlp.pack(c, np.asarray(base), feet), "least_squares",
-                       True, 1, 0.0, hist, opts)
+        base = np.tile(
+            np.r_[st[:3], Rotation.from_quat(st[3:7]).as_euler("xyz")], (nlp.n_frames, 1)
+        )
+    hist = pd.DataFrame(
+        {
+            "iter": [0],
+            "objective": [float(nlp.reduced(nlp.reduce(nlp.pack(c, base, feet)))[0])],
+            "inf_pr": [np.nan],
+        }
+    )
+    return SolveResult(
+        "unconstrained",
+        nlp.pack(c, np.asarray(base), feet),
+        "least_squares",
+        True,
+        1,
+        0.0,
+        hist,
+        opts,
+    )
 
 
 SOLVERS = {"ipopt": solve_ipopt, "penalty": solve_penalty, "unconstrained": solve_unconstrained}

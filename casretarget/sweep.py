@@ -11,8 +11,12 @@ from casretarget.pipeline import smooth
 from casretarget.problem import load_problem
 
 
-def sweep_n_basis(problem_path: str | Path, n_basis: list[int], out: str | Path | None = None,
-                  solver: str = "ipopt") -> pd.DataFrame:
+def sweep_n_basis(
+    problem_path: str | Path,
+    n_basis: list[int],
+    out: str | Path | None = None,
+    solver: str = "ipopt",
+) -> pd.DataFrame:
     """Solve the problem for each N_B and write ``sweep_n_basis.csv``.
 
     Args:
@@ -30,12 +34,22 @@ def sweep_n_basis(problem_path: str | Path, n_basis: list[int], out: str | Path 
     for nb in n_basis:
         r = smooth(replace(base, n_basis=int(nb)), solver)
         hist = r.solve.history
-        rows.append({"n_basis": nb, "tracking_rmse_rad": r.tracking_rmse_rad,
-                     "final_cost": float(hist["objective"].iloc[-1]) if len(hist) else None,
-                     "success": r.solve.success, "iterations": r.solve.iterations,
-                     "solve_time_s": r.solve.solve_time_s, **r.max_violation})
-        print(f"N_B {nb}: rmse {r.tracking_rmse_rad:.4f} rad, {r.solve.status}, "
-              f"{r.solve.solve_time_s:.1f} s", flush=True)
+        rows.append(
+            {
+                "n_basis": nb,
+                "tracking_rmse_rad": r.tracking_rmse_rad,
+                "final_cost": float(hist["objective"].iloc[-1]) if len(hist) else None,
+                "success": r.solve.success,
+                "iterations": r.solve.iterations,
+                "solve_time_s": r.solve.solve_time_s,
+                **r.max_violation,
+            }
+        )
+        print(
+            f"N_B {nb}: rmse {r.tracking_rmse_rad:.4f} rad, {r.solve.status}, "
+            f"{r.solve.solve_time_s:.1f} s",
+            flush=True,
+        )
     df = pd.DataFrame(rows)
     d = Path(out) if out else Path("results") / f"{base.name}_sweep"
     d.mkdir(parents=True, exist_ok=True)

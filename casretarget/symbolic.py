@@ -110,8 +110,14 @@ class SymbolicKinematics:
             ca.DM(m.rotation), pj
         )
 
-    def trace(self, base_R: ca.SX, base_p: ca.SX, q_joints: ca.SX, frames: list[str],
-              torque_joints: tuple[int, ...] = ()):
+    def trace(
+        self,
+        base_R: ca.SX,
+        base_p: ca.SX,
+        q_joints: ca.SX,
+        frames: list[str],
+        torque_joints: tuple[int, ...] = (),
+    ):
         """Trace placements of the given frames and the CoM.
 
         Args:
@@ -177,8 +183,9 @@ class SymbolicKinematics:
             return _AXES[name[-1]]
         if name == "JointModelRevoluteUnaligned":
             return np.asarray(jm.axis)
-        raise RobotError(f"static torque needs a revolute joint, {model_name(self.model, j)} "
-                         f"is {name}")
+        raise RobotError(
+            f"static torque needs a revolute joint, {model_name(self.model, j)} is {name}"
+        )
 
     def forward(self, q: ca.SX, frames: list[str]):
         """:meth:`trace` for a Pinocchio configuration ``q`` (nq,) with unit quaternion."""

@@ -17,12 +17,19 @@ from casretarget.robot import load_robot
 SMALL = {
     "name": "small_squat",
     "robot": "g1",
-    "input": {"synthetic": {"kind": "squat", "duration_s": 2.0, "depth_deg": 60.0},
-              "joint_map": "g1_opensim"},
+    "input": {
+        "synthetic": {"kind": "squat", "duration_s": 2.0, "depth_deg": 60.0},
+        "joint_map": "g1_opensim",
+    },
     "dt": 0.02,
     "n_basis": 10,
-    "tolerances": {"foot_height_m": 0.001, "foot_tilt_deg": 0.5, "foot_slip_m": 0.001,
-                   "foot_yaw_deg": 0.5, "com_margin_m": 0.02},
+    "tolerances": {
+        "foot_height_m": 0.001,
+        "foot_tilt_deg": 0.5,
+        "foot_slip_m": 0.001,
+        "foot_yaw_deg": 0.5,
+        "com_margin_m": 0.02,
+    },
 }
 
 
@@ -44,8 +51,9 @@ def test_ipopt_meets_tolerances_recomputed_independently(ipopt_result):
     assert all(within_tolerance(mv, tol).values())
     assert r.tracking_rmse_rad < 0.1
     # the trajectory really is the spline
-    assert np.allclose(r.trajectory.joints, r.spline.evaluate(r.trajectory.coefficients,
-                                                              r.trajectory.time))
+    assert np.allclose(
+        r.trajectory.joints, r.spline.evaluate(r.trajectory.coefficients, r.trajectory.time)
+    )
 
 
 def test_unconstrained_baseline_violates_contacts():
@@ -65,16 +73,31 @@ def test_penalty_runs_and_reports_violations_honestly():
 @pytest.mark.parametrize("robot_name", ["g1", "talos"])
 def test_frame_term_jacobian_matches_finite_differences(robot_name):
     robot = load_robot(robot_name)
-    terms = default_terms(robot, {"foot_height_m": 1e-3, "foot_tilt_deg": 0.5,
-                                  "foot_slip_m": 1e-3, "foot_yaw_deg": 0.5,
-                                  "com_margin_m": 0.02})
+    terms = default_terms(
+        robot,
+        {
+            "foot_height_m": 1e-3,
+            "foot_tilt_deg": 0.5,
+            "foot_slip_m": 1e-3,
+            "foot_yaw_deg": 0.5,
+            "com_margin_m": 0.02,
+        },
+    )
     fn, blocks = frame_function(robot, terms)
     x = ca.SX.sym("x", 6 + robot.n_joints + 6)
     g = fn(x[:6], x[6 : 6 + robot.n_joints], x[6 + robot.n_joints :])[0]
     jf = ca.Function("j", [x], [g, ca.jacobian(g, x)])
     rng = np.random.default_rng(3)
-    x0 = np.r_[rng.normal(scale=0.1, size=6), robot.standing[7:] + rng.normal(scale=0.1,
-               size=robot.n_joints), 0.01, 0.1, 0.05, 0.0, -0.1, -0.02]
+    x0 = np.r_[
+        rng.normal(scale=0.1, size=6),
+        robot.standing[7:] + rng.normal(scale=0.1, size=robot.n_joints),
+        0.01,
+        0.1,
+        0.05,
+        0.0,
+        -0.1,
+        -0.02,
+    ]
     g0, j0 = (np.array(v) for v in jf(x0))
     e = 1e-6
     for k in range(len(x0)):
@@ -82,13 +105,21 @@ def test_frame_term_jacobian_matches_finite_differences(robot_name):
         dx[k] = e
         fd = (np.array(jf(x0 + dx)[0]) - np.array(jf(x0 - dx)[0])).ravel() / (2 * e)
         assert np.abs(fd - j0[:, k]).max() < 1e-6
-    assert {b.kind for b in blocks} == {"foot_height", "foot_tilt", "foot_slip", "com_support",
-                                           "static_torque"}
+    assert {b.kind for b in blocks} == {
+        "foot_height",
+        "foot_tilt",
+        "foot_slip",
+        "com_support",
+        "static_torque",
+    }
 
 
 def test_infeasible_tolerances_give_a_failure_report_not_a_crash(tmp_path):
-    raw = {**SMALL, "tolerances": {**SMALL["tolerances"], "com_margin_m": 0.5},
-           "solver": {"name": "ipopt", "options": {"max_iter": 60}}}
+    raw = {
+        **SMALL,
+        "tolerances": {**SMALL["tolerances"], "com_margin_m": 0.5},
+        "solver": {"name": "ipopt", "options": {"max_iter": 60}},
+    }
     r = smooth(problem_from_dict(raw))
     assert not r.solve.success
     assert r.failure, "a failed solve must name the violated constraints"
@@ -105,13 +136,30 @@ def test_cli_writes_contract_files(tmp_path):
     code = main(["run", str(prob), "--out", str(out), "--no-sim", "--no-record"])
     assert code == 0
     rep = json.loads((out / "report.json").read_text())
-    for key in ("problem", "robot", "input", "n_frames", "dt_s", "n_basis", "n_joints",
-                "solver", "tracking_rmse_rad", "max_violation", "basis"):
+    for key in (
+        "problem",
+        "robot",
+        "input",
+        "n_frames",
+        "dt_s",
+        "n_basis",
+        "n_joints",
+        "solver",
+        "tracking_rmse_rad",
+        "max_violation",
+        "basis",
+    ):
         assert key in rep
     for key in ("name", "status", "success", "iterations", "build_time_s", "solve_time_s"):
         assert key in rep["solver"]
-    for key in ("joint_limit_rad", "joint_velocity_rad_s", "foot_tilt_rad", "foot_height_m",
-                "foot_slip_m", "com_outside_support_m"):
+    for key in (
+        "joint_limit_rad",
+        "joint_velocity_rad_s",
+        "foot_tilt_rad",
+        "foot_height_m",
+        "foot_slip_m",
+        "com_outside_support_m",
+    ):
         assert key in rep["max_violation"]
     import pandas as pd
 
@@ -188,12 +236,19 @@ def test_block_hessian_equals_casadi_hessian(robot_name):
     robot = load_robot(robot_name)
     t = np.arange(12) * 0.02
     q = np.tile(robot.standing[7:], (len(t), 1)) + 0.05 * np.sin(t)[:, None]
-    nlp = build_nlp(robot, UniformCubicBSpline(t[0], t[-1], 5), t, q, np.ones_like(q),
-                    default_terms(robot, TOLERANCE_DEFAULTS))
+    nlp = build_nlp(
+        robot,
+        UniformCubicBSpline(t[0], t[-1], 5),
+        t,
+        q,
+        np.ones_like(q),
+        default_terms(robot, TOLERANCE_DEFAULTS),
+    )
     lam = ca.MX.sym("lam", nlp.g.numel())
     lf = ca.MX.sym("lf")
-    ref = ca.Function("h", [nlp.w, lf, lam],
-                      [ca.triu(ca.hessian(lf * nlp.f + ca.dot(lam, nlp.g), nlp.w)[0])])
+    ref = ca.Function(
+        "h", [nlp.w, lf, lam], [ca.triu(ca.hessian(lf * nlp.f + ca.dot(lam, nlp.g), nlp.w)[0])]
+    )
     rng = np.random.default_rng(5)
     x = nlp.w0 + 0.01 * rng.normal(size=nlp.w0.size)
     mult = rng.normal(size=nlp.g.numel())

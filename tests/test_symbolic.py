@@ -36,8 +36,9 @@ def test_placements_and_com_match_pinocchio(setup):
         com = pin.centerOfMass(model, data, q)
         out = fn(q)
         for i in range(len(frames)):
-            worst_p = max(worst_p, np.abs(np.array(out[2 * i]).ravel()
-                                          - data.oMf[i].translation).max())
+            worst_p = max(
+                worst_p, np.abs(np.array(out[2 * i]).ravel() - data.oMf[i].translation).max()
+            )
             worst_r = max(worst_r, np.abs(np.array(out[2 * i + 1]) - data.oMf[i].rotation).max())
         worst_c = max(worst_c, np.abs(np.array(out[-1]).ravel() - com).max())
     assert worst_p < 1e-9 and worst_r < 1e-9 and worst_c < 1e-9
@@ -49,8 +50,9 @@ def test_jacobians_match_pinocchio_and_finite_differences(setup):
     sole = robot.soles["left"].frame
     q_sym = ca.SX.sym("q", model.nq)
     pl, com = kin.forward(q_sym, [sole])
-    jac = ca.Function("j", [q_sym], [ca.jacobian(pl[sole][1], q_sym), ca.jacobian(com, q_sym),
-                                     pl[sole][1], com])
+    jac = ca.Function(
+        "j", [q_sym], [ca.jacobian(pl[sole][1], q_sym), ca.jacobian(com, q_sym), pl[sole][1], com]
+    )
     fid = robot.frame_id(sole)
     rng = np.random.default_rng(1)
     for _ in range(20):

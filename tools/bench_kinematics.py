@@ -50,13 +50,22 @@ def bench(name: str, frames: int, repeat: int) -> None:
     for k in range(min(frames, 200)):
         pin.framesForwardKinematics(model, data, qs[:, k])
         com_ref = pin.centerOfMass(model, data, qs[:, k])
-        ref = np.concatenate([np.r_[data.oMf[robot.frame_id(s)].translation,
-                                    data.oMf[robot.frame_id(s)].rotation.T.ravel()]
-                              for s in soles] + [com_ref])
+        ref = np.concatenate(
+            [
+                np.r_[
+                    data.oMf[robot.frame_id(s)].translation,
+                    data.oMf[robot.frame_id(s)].rotation.T.ravel(),
+                ]
+                for s in soles
+            ]
+            + [com_ref]
+        )
         err = max(err, np.abs(vals[:, k] - ref).max())
-    print(f"{name}: build {build * 1e3:.1f} ms, {f.n_instructions()} instructions "
-          f"(jacobian {jf.n_instructions()}); {frames} frames: eval {np.median(ts) * 1e3:.2f} ms, "
-          f"jacobian {np.median(tj) * 1e3:.2f} ms; max error vs pinocchio {err:.1e}")
+    print(
+        f"{name}: build {build * 1e3:.1f} ms, {f.n_instructions()} instructions "
+        f"(jacobian {jf.n_instructions()}); {frames} frames: eval {np.median(ts) * 1e3:.2f} ms, "
+        f"jacobian {np.median(tj) * 1e3:.2f} ms; max error vs pinocchio {err:.1e}"
+    )
 
 
 def main() -> None:
