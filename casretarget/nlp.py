@@ -20,7 +20,9 @@ Objective: ``sum_tj w_tj (q_tj - qhat_tj)^2 / sum w`` (mean weighted squared tra
 missing samples have weight 0) ``+ rho_c * mean_j int qdd_j^2 dt * T^3 / N_J`` (roughness,
 dimensionless; keeps coefficients with little data determined) ``+ rho_b * mean_t
 ||base_{t+1} - 2 base_t + base_{t-1}||^2 / dt^0`` (keeps the free base from jittering inside
-the contact tolerances). Both are small: they pick one solution among near-equivalent ones
+the contact tolerances) ``+ rho_a * mean_t ||a_com,t||^2`` (optional: CoM acceleration from
+central differences of the lifted CoM; quadratic, so it keeps the Hessian's objective part
+constant). The first two are small: they pick one solution among near-equivalent ones
 without moving the fit.
 
 Constraints: the :mod:`casretarget.constraints` terms. Frame terms are one SX function of
@@ -284,6 +286,7 @@ def build_nlp(
     roughness: float = 1e-6,
     base_smoothing: float = 1.0,
     parallel: str = "serial",
+    com_acceleration: float = 0.0,
 ) -> RetargetingNLP:
     """Build the NLP.
 
@@ -296,6 +299,8 @@ def build_nlp(
         terms: Constraint terms (see :func:`casretarget.constraints.default_terms`).
         roughness: Weight rho_c of the dimensionless roughness penalty.
         base_smoothing: Weight rho_b of the base second-difference penalty.
+        com_acceleration: Weight rho_a [s^4/m^2] of the mean squared CoM acceleration: a soft,
+            convex stand-in for the ZMP constraint (the CoP shifts by z a / g).
         parallel: CasADi map parallelisation (``serial``, ``thread``, ``openmp``).
 
     Returns:
@@ -337,6 +342,9 @@ def build_nlp(
         g_frames, com_all = fmap(base, q_frames, ca.repmat(feet, 1, nt))  # (n_g, N_T), (3, N_T)
         rows = [ca.vec(g_frames.T)]  # all samples of residual 0, then residual 1, ...
         cw = com_all if com_frames is None else com_frames
+        if com_acceleration > 0 and nt > 2:
+            acc = (cw[:, 2:] - 2 * cw[:, 1:-1] + cw[:, :-2]) / dt**2
+            f = f + com_acceleration * ca.sumsqr(acc) / (nt - 2)
         if wfn is not None:
             g_win = wmap(cw[:, :-2], cw[:, 1:-1], cw[:, 2:], ca.repmat(feet, 1, nt - 2))
             rows.append(ca.vec(g_win.T))

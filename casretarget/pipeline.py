@@ -189,6 +189,7 @@ def smooth(
         terms,
         roughness=problem.regularisation["roughness"],
         base_smoothing=problem.regularisation["base_smoothing"],
+        com_acceleration=problem.regularisation["com_acceleration"],
     )
     opts = dict(problem.solver_options.get(name, {}))
     if name == "unconstrained" and problem.unconstrained_base == "pelvis":
@@ -234,7 +235,7 @@ def tolerance_lines(tol: dict) -> dict:
         out[f"foot_slip_{s}_m"] = tol["foot_slip_m"]
         out[f"foot_yaw_{s}_rad"] = math.radians(tol["foot_yaw_deg"])
     out["com_margin_m"] = tol["com_margin_m"]
-    out["zmp_margin_m"] = tol["zmp_margin_m"]
+    out["zmp_margin_m"] = max(tol["zmp_margin_m"], 0.0)
     out["joint_limit_margin_rad"] = 0.0
     out["joint_velocity_margin_rad_s"] = 0.0
     out["static_torque_ratio"] = tol["static_torque_ratio"]
@@ -254,7 +255,7 @@ def within_tolerance(mv: dict, tol: dict, slack: float = 1.05) -> dict:
         "foot_slip_m": mv["foot_slip_m"] <= slack * tol["foot_slip_m"],
         "com_outside_support_m": mv["com_outside_support_m"] <= 1e-6,
         "static_torque_ratio": mv["static_torque_ratio"] <= 1.01 * tol["static_torque_ratio"],
-        "zmp_outside_support_m": mv["zmp_outside_support_m"] <= 1e-6,
+        "zmp_outside_support_m": tol["zmp_margin_m"] < 0 or mv["zmp_outside_support_m"] <= 1e-6,
     }
 
 

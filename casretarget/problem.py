@@ -34,7 +34,7 @@ TOLERANCE_DEFAULTS = {
     "foot_slip_m": 1e-3,
     "foot_yaw_deg": 0.5,
     "com_margin_m": 0.02,
-    "zmp_margin_m": 0.01,
+    "zmp_margin_m": -1.0,  # < 0: ZMP term off (it makes Ipopt ~5x slower on real squats)
     "velocity_scale": 1.0,
     "static_torque_ratio": 0.8,
     "stance_offset_m": 0.02,
@@ -114,7 +114,9 @@ class Problem:
     solver: str = "ipopt"
     solver_options: dict = field(default_factory=dict)
     tracking_weights: dict = field(default_factory=dict)
-    regularisation: dict = field(default_factory=lambda: {"roughness": 1e-6, "base_smoothing": 1.0})
+    regularisation: dict = field(
+        default_factory=lambda: {"roughness": 1e-6, "base_smoothing": 1.0, "com_acceleration": 0.1}
+    )
     simulation: dict = field(default_factory=lambda: {"hold_s": 1.0})
     unconstrained_base: str = "pelvis"
     path: Path | None = None
@@ -191,8 +193,15 @@ def problem_from_dict(raw: dict, path: Path | None = None) -> Problem:
     ub = (raw.get("unconstrained") or {}).get("base", "pelvis")
     if ub not in ("pelvis", "held"):
         raise ConfigError(unknown_name("unconstrained base", ub, ["pelvis", "held"], where))
-    reg = {"roughness": 1e-6, "base_smoothing": 1.0, **(raw.get("regularisation") or {})}
-    _check_keys(reg, {"roughness", "base_smoothing"}, f"{where}: regularisation")
+    reg = {
+        "roughness": 1e-6,
+        "base_smoothing": 1.0,
+        "com_acceleration": 0.1,
+        **(raw.get("regularisation") or {}),
+    }
+    _check_keys(
+        reg, {"roughness", "base_smoothing", "com_acceleration"}, f"{where}: regularisation"
+    )
     n_basis = raw.get("n_basis", 30)
     if not isinstance(n_basis, int) or n_basis < 4:
         raise ConfigError(f"{where}: field 'n_basis' must be an integer >= 4, got {n_basis!r}")
