@@ -123,7 +123,8 @@ class FootFixed(ConstraintTerm):
     """Feet not moving: each sole stays within ``tol/2`` of one decision pose (x, y, yaw).
 
     With every sample within ``tol/2`` of the same point, no two samples are more than ``tol``
-    apart, which is what the report measures (slip from the first sample).
+    apart, which is what the report measures (slip from the first sample); 0.49 instead of
+    0.5 leaves room for Ipopt's own constraint tolerance.
     """
 
     tol_m: float = 1e-3
@@ -139,7 +140,7 @@ class FootFixed(ConstraintTerm):
             x, y, yaw = ctx.feet[s]
             rows.append((p[0] - x) ** 2 + (p[1] - y) ** 2)
             rows.append(r[1, 0] * ca.cos(yaw) - r[0, 0] * ca.sin(yaw))
-        lim = np.array([(self.tol_m / 2) ** 2, np.sin(self.tol_yaw_rad / 2)] * 2)
+        lim = np.array([(0.49 * self.tol_m) ** 2, np.sin(self.tol_yaw_rad / 2)] * 2)
         lb = np.array([-INF, -lim[1]] * 2)
         return ca.vertcat(*rows), lb, lim
 
