@@ -320,7 +320,6 @@ def build_nlp(
     feet = w[nb * nj + nx * nt :]
     b = ca.DM(spline.basis(t).tocsc())
     db = ca.DM(spline.basis(t, 1).tocsc())
-    q = ca.mtimes(b, c)  # N_T x N_J, the spline at the samples
 
     g2 = ca.DM(spline.gram(2) * (t[-1] - t[0]) ** 3)
     fn, blocks = frame_function(robot, terms)
@@ -349,14 +348,16 @@ def build_nlp(
             g_win = wmap(cw[:, :-2], cw[:, 1:-1], cw[:, 2:], ca.repmat(feet, 1, nt - 2))
             rows.append(ca.vec(g_win.T))
         sctx = SplineContext(c, b, db)
+        linear = []  # (kind, residuals, lb, ub) of the spline and foot-pose terms
         for term in terms:
             for out in (term.spline(sctx), term.feet(feet)):
                 if out is not None:
                     rows.append(out[0])
+                    linear.append((term.kind, *out))
         com_res = None if com_frames is None else ca.vec(com_all - com_frames)
-        return f, tracking, rows, q, com_res
+        return f, tracking, rows, q, com_res, linear
 
-    f, tracking, rows, q, com_res = assemble(c, base, q_lift, feet, com_lift)
+    f, tracking, rows, q, com_res, linear = assemble(c, base, q_lift, feet, com_lift)
     lift = ca.vec(q_lift - q.T)
     lbg, ubg = [np.repeat(fn.lb, nt)], [np.repeat(fn.ub, nt)]
     nlp.blocks = [
@@ -372,21 +373,16 @@ def build_nlp(
             for bl in wblocks
         ]
         start += wfn.size1_out(0) * nw
-    sctx = SplineContext(c, b, db)
-    for term in terms:
-        for out in (term.spline(sctx), term.feet(feet)):
-            if out is None:
-                continue
-            gs, lb, ub = out
-            lbg.append(lb)
-            ubg.append(ub)
-            nlp.blocks.append(Block(term.kind, start, start + gs.numel(), [], False))
-            start += gs.numel()
+    for kind, gs, lb, ub in linear:
+        lbg.append(lb)
+        ubg.append(ub)
+        nlp.blocks.append(Block(kind, start, start + gs.numel(), [], False))
+        start += gs.numel()
     # The reduced problem (q_t = B_t C substituted) for gradient-only solvers.
     wr = ca.MX.sym("w_reduced", nb * nj + 6 * nt + 6)
     cr = ca.reshape(wr[: nb * nj], nb, nj)
     br = ca.reshape(wr[nb * nj : nb * nj + 6 * nt], 6, nt)
-    fr, trr, rows_r, _, _ = assemble(cr, br, ca.mtimes(b, cr).T, wr[nb * nj + 6 * nt :])
+    fr, trr, rows_r, _, _, _ = assemble(cr, br, ca.mtimes(b, cr).T, wr[nb * nj + 6 * nt :])
     nlp.reduced = ca.Function(
         "reduced", [wr], [fr, trr, ca.vertcat(*rows_r)], ["w"], ["f", "tracking", "g"]
     )
