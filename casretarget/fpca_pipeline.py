@@ -59,7 +59,6 @@ from pathlib import Path
 
 import numpy as np
 import pandas as pd
-import yaml
 
 from casretarget.alignment import align_on_landmark, linear_time_normalise
 from casretarget.errors import ConfigError, DataError, unknown_name
@@ -82,6 +81,7 @@ from casretarget.pipeline import (
 )
 from casretarget.problem import Problem, problem_from_dict
 from casretarget.robot import Robot, load_robot
+from casretarget.yaml_io import read_yaml
 
 RESULTS = Path("results")
 FPCA_KEYS = {
@@ -146,14 +146,7 @@ class InputMotion:
 
 def load_fpca_config(path: str | Path) -> FpcaConfig:
     """Read and validate an FPCA problem file (errors name the file and field)."""
-    p = Path(path)
-    if not p.is_file():
-        raise ConfigError(f"FPCA problem file {p} does not exist")
-    try:
-        raw = yaml.safe_load(p.read_text())
-    except yaml.YAMLError as e:
-        raise ConfigError(f"{p}: invalid YAML: {e}") from None
-    return fpca_config_from_dict(raw, p)
+    return fpca_config_from_dict(read_yaml(path, "FPCA problem file"), Path(path))
 
 
 def fpca_config_from_dict(raw: dict, path: Path) -> FpcaConfig:

@@ -24,12 +24,12 @@ from dataclasses import dataclass, field
 from pathlib import Path
 
 import numpy as np
-import yaml
 from scipy.spatial.transform import Rotation
 
 from casretarget.errors import ConfigError, unknown_name
 from casretarget.motion import Motion
 from casretarget.motion_ops import OPENSIM_TO_ROBOT, PELVIS_TRANSLATIONS
+from casretarget.yaml_io import read_yaml
 
 JOINT_MAPS_DIR = Path(__file__).parent / "joint_maps"
 MAPPED_KEYS = ("source", "sign", "offset", "scale", "weight")
@@ -190,20 +190,14 @@ class JointMap:
         """
         p = Path(name_or_path)
         if p.suffix in (".yaml", ".yml"):
-            if not p.is_file():
-                raise ConfigError(f"joint map {p} does not exist")
-        elif str(name_or_path) in builtin_joint_maps():
-            p = JOINT_MAPS_DIR / f"{name_or_path}.yaml"
-        else:
+            return cls.from_dict(read_yaml(p, "joint map"), p)
+        if str(name_or_path) not in builtin_joint_maps():
             raise ConfigError(
                 unknown_name("joint map", str(name_or_path), builtin_joint_maps())
                 + " or a path to a joint map .yaml"
             )
-        try:
-            cfg = yaml.safe_load(p.read_text())
-        except yaml.YAMLError as e:
-            raise ConfigError(f"{p}: invalid YAML: {e}") from None
-        return cls.from_dict(cfg, p)
+        p = JOINT_MAPS_DIR / f"{name_or_path}.yaml"
+        return cls.from_dict(read_yaml(p, "joint map"), p)
 
     @classmethod
     def from_dict(cls, cfg, path: str | Path = "<dict>") -> JointMap:

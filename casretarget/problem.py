@@ -24,9 +24,8 @@ from __future__ import annotations
 from dataclasses import dataclass, field
 from pathlib import Path
 
-import yaml
-
 from casretarget.errors import ConfigError, unknown_name
+from casretarget.yaml_io import read_yaml
 
 TOLERANCE_DEFAULTS = {
     "foot_height_m": 1e-3,
@@ -230,11 +229,4 @@ def load_problem(path: str | Path) -> Problem:
     Raises:
         ConfigError: Missing file, invalid YAML, unknown or malformed field (named).
     """
-    p = Path(path)
-    if not p.is_file():
-        raise ConfigError(f"problem file {p} does not exist")
-    try:
-        raw = yaml.safe_load(p.read_text())
-    except yaml.YAMLError as e:
-        raise ConfigError(f"{p}: invalid YAML: {e}") from None
-    return problem_from_dict(raw, p)
+    return problem_from_dict(read_yaml(path, "problem file"), Path(path))

@@ -25,9 +25,9 @@ from pathlib import Path
 
 import numpy as np
 import pinocchio as pin
-import yaml
 
 from casretarget.errors import ConfigError, RobotError, unknown_name
+from casretarget.yaml_io import read_yaml
 
 ROBOTS_DIR = Path(__file__).parent / "robots"
 SIDES = ("left", "right")
@@ -171,8 +171,6 @@ class Robot:
 def _read_config(name_or_path: str | Path) -> tuple[dict, Path]:
     p = Path(name_or_path)
     if p.suffix in (".yaml", ".yml"):
-        if not p.is_file():
-            raise ConfigError(f"robot config {p} does not exist")
         base = p.parent
     elif str(name_or_path) in builtin_robots():
         p = ROBOTS_DIR / f"{name_or_path}.yaml"
@@ -182,10 +180,7 @@ def _read_config(name_or_path: str | Path) -> tuple[dict, Path]:
             unknown_name("robot", str(name_or_path), builtin_robots())
             + " or a path to a robot .yaml"
         )
-    try:
-        cfg = yaml.safe_load(p.read_text())
-    except yaml.YAMLError as e:
-        raise ConfigError(f"{p}: invalid YAML: {e}") from None
+    cfg = read_yaml(p, "robot config")
     for key in ("name", "urdf", "feet"):
         if key not in cfg:
             raise ConfigError(f"{p}: missing field {key!r}")
