@@ -21,8 +21,10 @@
 * **feet-only collisions**: the robots' collision meshes overlap each other, so only the foot
   links' primitive collision geoms (G1: four spheres per foot, TALOS: one box) collide, and
   only with the floor (feet ``contype=1, conaffinity=0``, floor ``contype=0,
-  conaffinity=1``, everything else ``0/0``); friction 1.0. Non-foot collision geoms are
-  moved to geom group 3 (hidden by default viewers), visuals stay in group 1.
+  conaffinity=1``, everything else ``0/0``); friction 1.0; contact ``solref`` 5 ms
+  (:data:`CONTACT_SOLREF`: stiffer than MuJoCo's 20 ms default, which lets soles creep).
+  Non-foot collision geoms are moved to geom group 3 (hidden by default viewers), visuals stay
+  in group 1.
 
 Joint order differs between Pinocchio and MuJoCo (TALOS: MuJoCo walks the torso branch
 first), so every index is mapped **by joint name**: ``qpos_adr[i]`` / ``dof_adr[i]`` are the
@@ -44,6 +46,13 @@ from casretarget.errors import RobotError
 #: Simulation defaults baked into the model (``simulate`` may override them on a copy).
 DEFAULT_TIMESTEP = 0.002
 FRICTION = 1.0
+# Foot-floor contact time constant [s] and damping ratio. MuJoCo's default 0.02 s lets G1's
+# four-sphere soles sink and roll under CoP shifts: on the real G1 squat the soles crept
+# 5.1 mm (both feet backwards, growing over the squat; MuJoCo's noslip solver and elliptic
+# cones did not change it, stiffer contacts did: 0.008 s -> 1.8 mm, 0.005 s -> 0.9 mm,
+# 0.004 s -> 0.6 mm; friction 0.7-2.0 at 0.005 s: 0.9-1.3 mm). 0.005 s = 2.5 timesteps keeps
+# MuJoCo's stability rule (time constant >= 2 timesteps) at the 2 ms step.
+CONTACT_SOLREF = (0.005, 1.0)
 #: Rotor inertia of every joint unless its gains rule gives ``armature`` [kg m^2].
 DEFAULT_ARMATURE = 0.01
 FOOT_GROUP_HIDDEN = 3
@@ -211,6 +220,7 @@ def _build(robot, urdf_text: str) -> MujocoRobot:
                 g.contype, g.conaffinity = 1, 0
                 g.condim = 3
                 g.friction = [FRICTION, 0.005, 0.0001]
+                g.solref = list(CONTACT_SOLREF)
                 g.name = g.name or f"{side}_foot_{i}"
                 foot_geom_names[side].append(g.name)
             else:
@@ -224,6 +234,7 @@ def _build(robot, urdf_text: str) -> MujocoRobot:
         conaffinity=1,
         condim=3,
         friction=[FRICTION, 0.005, 0.0001],
+        solref=list(CONTACT_SOLREF),
         rgba=[0.8, 0.8, 0.8, 1],
     )
 

@@ -30,8 +30,9 @@ integrates actuator and joint damping implicitly (unconditionally stable for the
 cost of one extra factorisation per step; it skips the Coriolis derivatives of
 ``implicit``, which are small at these speeds. The remaining explicit stiffness limit
 ``dt < 2 sqrt(I / kp)`` is met at 2 ms thanks to the joints' rotor inertia (armature, see
-:mod:`casretarget.mujoco_model`). Contacts use MuJoCo's default soft constraints
-(``solref = 0.02 s`` = 10 timesteps, resolved smoothly). Measured: G1 and TALOS run about
+:mod:`casretarget.mujoco_model`). Foot contacts use soft constraints with a 5 ms time constant
+(``solref = 0.005 s`` = 2.5 timesteps; MuJoCo's 20 ms default let the soles creep by 5 mm,
+see :data:`casretarget.mujoco_model.CONTACT_SOLREF`). Measured: G1 and TALOS run about
 20-30x faster than real time on 2 cores (``tools/bench_simulate.py``); the Python loop only
 copies the precomputed targets each step and logs every 10 ms.
 
@@ -133,6 +134,7 @@ class SimulationOptions:
     cop_force_ratio: float = 0.2
     post_fall_s: float = 0.5
     gravity_feedforward: bool = True
+    noslip_iterations: int = 0
 
 
 @dataclass
@@ -370,6 +372,7 @@ def simulate(
     m = copy.copy(mr.model)
     m.opt.timestep = opt.timestep
     m.opt.integrator = _INTEGRATORS[opt.integrator]
+    m.opt.noslip_iterations = int(opt.noslip_iterations)
     d = mujoco.MjData(m)
     dt = opt.timestep
     every = max(1, int(round(opt.log_dt / dt)))
