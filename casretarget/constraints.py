@@ -18,6 +18,7 @@ from dataclasses import dataclass, field
 import casadi as ca
 import numpy as np
 
+from casretarget.errors import ConfigError, unknown_name
 from casretarget.robot import SIDES, Robot
 
 INF = np.inf
@@ -50,11 +51,13 @@ class SplineContext:
         coefficients: Symbolic coefficients (N_B x N_J).
         basis: Sparse basis matrix (N_T x N_B) as CasADi DM.
         dbasis: First-derivative basis matrix (N_T x N_B) [1/s].
+        spacing: Knot spacing h [s].
     """
 
     coefficients: ca.MX
     basis: ca.DM
     dbasis: ca.DM
+    spacing: float = 1.0
 
 
 @dataclass
@@ -336,18 +339,35 @@ class JointLimits(ConstraintTerm):
 
 @dataclass
 class JointVelocityLimits(ConstraintTerm):
-    """Joint velocity limits on the spline derivative at every sample [rad/s]."""
+    """Joint velocity limits on the spline derivative [rad/s].
+
+    ``on="coefficients"`` (default): the derivative of a uniform cubic B-spline is a quadratic
+    B-spline with coefficients ``(c_i - c_{i-1}) / h``; the quadratic basis is non-negative and
+    sums to one, so bounding those (N_B - 1) x N_J differences bounds ``|q'(t)|`` at all times
+    (sufficient, slightly conservative) with 1/N_T-th of the rows of the sampled form.
+    ``on="samples"``: ``|B'_t C| <= v_max`` at every sample.
+    """
 
     v_max: np.ndarray = None
     scale: float = 1.0
+    on: str = "coefficients"
 
     def __post_init__(self) -> None:
         self.kind = "joint_velocity"
+        if self.on not in ("coefficients", "samples"):
+            raise ConfigError(
+                unknown_name("joint velocity mode", self.on, ["coefficients", "samples"])
+            )
 
     def spline(self, ctx):
-        g = ca.vec(ca.mtimes(ctx.dbasis, ctx.coefficients))  # column-major: joint-major
-        n_t = ctx.dbasis.shape[0]
-        ub = np.repeat(self.v_max * self.scale, n_t)
+        c = ctx.coefficients
+        if self.on == "samples":
+            g = ca.vec(ca.mtimes(ctx.dbasis, c))  # column-major: joint-major
+            n = ctx.dbasis.shape[0]
+        else:
+            g = ca.vec((c[1:, :] - c[:-1, :]) / ctx.spacing)
+            n = c.shape[0] - 1
+        ub = np.repeat(self.v_max * self.scale, n)
         return g, -ub, ub
 
 

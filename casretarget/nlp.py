@@ -49,6 +49,7 @@ from casretarget.constraints import (
     SplineContext,
     WindowContext,
 )
+from casretarget.hessian import sparse_dm
 from casretarget.robot import SIDES, Robot
 from casretarget.symbolic import SymbolicKinematics, rpy_to_rot
 
@@ -99,6 +100,8 @@ class RetargetingNLP:
     frame_function: ca.Function = None
     reduced: ca.Function = None
     hess_lag: ca.Function = None
+    objective_hessian: object = None
+    jac_g: ca.Function = None
     reduced_lbg: np.ndarray = None
     reduced_ubg: np.ndarray = None
     build_time_s: float = 0.0
@@ -318,8 +321,8 @@ def build_nlp(
     x = ca.reshape(w[nb * nj : nb * nj + nx * nt], nx, nt)
     base, q_lift, com_lift = x[:6, :], x[6 : 6 + nj, :], x[6 + nj :, :]
     feet = w[nb * nj + nx * nt :]
-    b = ca.DM(spline.basis(t).tocsc())
-    db = ca.DM(spline.basis(t, 1).tocsc())
+    b = sparse_dm(spline.basis(t))
+    db = sparse_dm(spline.basis(t, 1))
 
     g2 = ca.DM(spline.gram(2) * (t[-1] - t[0]) ** 3)
     fn, blocks = frame_function(robot, terms)
@@ -347,13 +350,13 @@ def build_nlp(
         if wfn is not None:
             g_win = wmap(cw[:, :-2], cw[:, 1:-1], cw[:, 2:], ca.repmat(feet, 1, nt - 2))
             rows.append(ca.vec(g_win.T))
-        sctx = SplineContext(c, b, db)
+        sctx = SplineContext(c, b, db, spline.h)
         linear = []  # (kind, residuals, lb, ub) of the spline and foot-pose terms
         for term in terms:
-            for out in (term.spline(sctx), term.feet(feet)):
+            for is_spline, out in ((True, term.spline(sctx)), (False, term.feet(feet))):
                 if out is not None:
                     rows.append(out[0])
-                    linear.append((term.kind, *out))
+                    linear.append((term.kind, *out, is_spline))
         com_res = None if com_frames is None else ca.vec(com_all - com_frames)
         return f, tracking, rows, q, com_res, linear
 
@@ -373,10 +376,13 @@ def build_nlp(
             for bl in wblocks
         ]
         start += wfn.size1_out(0) * nw
-    for kind, gs, lb, ub in linear:
+    const_rows = []  # (first row, MX) of rows linear in w: their Jacobian is a constant
+    for kind, gs, lb, ub, is_spline in linear:
         lbg.append(lb)
         ubg.append(ub)
         nlp.blocks.append(Block(kind, start, start + gs.numel(), [], False))
+        if is_spline:
+            const_rows.append((start, gs))
         start += gs.numel()
     # The reduced problem (q_t = B_t C substituted) for gradient-only solvers.
     wr = ca.MX.sym("w_reduced", nb * nj + 6 * nt + 6)
@@ -397,6 +403,7 @@ def build_nlp(
     lbg.append(np.zeros(lift.numel()))
     ubg.append(np.zeros(lift.numel()))
     nlp.blocks.append(Block("spline_lift", start, start + lift.numel(), [], False))
+    const_rows.append((start, lift))
 
     lbw = -np.inf * np.ones(w.numel())
     ubw = np.inf * np.ones(w.numel())
@@ -405,19 +412,85 @@ def build_nlp(
             lo, hi = term.bounds(nb)
             lbw[: nb * nj], ubw[: nb * nj] = lo.T.ravel(), hi.T.ravel()
     c0, base0, feet0 = initial_guess(robot, spline, t, q_meas, w_track, roughness)
+    # Gauge: nothing in the problem depends on where the robot stands, so translating or
+    # yawing base and feet together changes neither cost nor constraints. That flat direction
+    # makes the KKT matrix singular (Ipopt then regularises every iteration); the left sole's
+    # (x, y, yaw) is fixed at its standing pose to remove it.
+    lbw[nb * nj + nx * nt : nb * nj + nx * nt + 3] = feet0[0]
+    ubw[nb * nj + nx * nt : nb * nj + nx * nt + 3] = feet0[0]
     nlp.w, nlp.f, nlp.tracking, nlp.g = w, f, tracking, ca.vertcat(*rows)
     nlp.lbw, nlp.ubw = lbw, ubw
     nlp.lbg, nlp.ubg = np.concatenate(lbg), np.concatenate(ubg)
     nlp.frame_function = fn
     nlp.w0 = nlp.pack(c0, base0, feet0)
+    nlp.objective_hessian = objective_hessian(
+        spline.basis(t),
+        w_track,
+        spline.gram(2) * (t[-1] - t[0]) ** 3,
+        nx,
+        roughness,
+        base_smoothing,
+        com_acceleration,
+        dt,
+    )
     nlp.hess_lag = _hessian(nlp, fn, wfn, terms, nb * nj, nx, nw=nt - 2)
+    nlp.jac_g = _jacobian(nlp, fn, wfn, terms, nb * nj, nx, nt - 2, const_rows)
     nlp.build_time_s = time.perf_counter() - t0
     return nlp
 
 
+def objective_hessian(
+    basis,
+    w_track: np.ndarray,
+    gram2: np.ndarray,
+    nx: int,
+    roughness: float,
+    base_smoothing: float,
+    com_acceleration: float,
+    dt: float,
+):
+    """Constant Hessian of the lifted NLP's quadratic objective, term by term (sparse COO).
+
+    Mirrors the objective of :func:`build_nlp` (tracking ``sum w (B c_j - q_hat)^2 / sum w``,
+    roughness ``rho_c sum_j c_j^T G2 c_j / N_J``, base and lifted-CoM second differences);
+    ``tests/test_smoothing.py`` checks it against CasADi's Hessian of that objective.
+
+    Args:
+        basis: Basis matrix B (N_T x N_B), scipy sparse.
+        w_track: Tracking weights (N_T, N_J).
+        gram2: Scaled Gram matrix of the second derivatives (N_B x N_B).
+        nx: Lifted variables per sample (6 + N_J + 3).
+        roughness: rho_c.
+        base_smoothing: rho_b.
+        com_acceleration: rho_a [s^4/m^2].
+        dt: Sample time [s].
+    """
+    import scipy.sparse as sps
+
+    b = sps.csr_matrix(basis)
+    nt, nj = w_track.shape
+    total = max(float(w_track.sum()), 1e-12)
+    blocks = [
+        2.0 / total * (b.T @ sps.diags(w_track[:, j]) @ b)
+        + 2.0 * roughness / nj * sps.csr_matrix(gram2)
+        for j in range(nj)
+    ]
+    h_c = sps.block_diag(blocks)
+    mask = np.zeros(nx)
+    if nt > 2:
+        mask[:6] = 2.0 * base_smoothing / nt
+        if com_acceleration > 0:
+            mask[nx - 3 :] = 2.0 * com_acceleration / ((nt - 2) * dt**4)
+        d2 = sps.diags([1.0, -2.0, 1.0], [0, 1, 2], shape=(nt - 2, nt))
+        h_x = sps.kron(d2.T @ d2, sps.diags(mask))
+    else:
+        h_x = sps.csr_matrix((nx * nt, nx * nt))
+    return sps.block_diag([h_c, h_x, sps.csr_matrix((6, 6))]).tocoo()
+
+
 def _hessian(nlp: RetargetingNLP, fn: ca.Function, wfn, terms, n_c: int, nx: int, nw: int):
     """Exact ``hess_lag`` from per-sample SX blocks (see :mod:`casretarget.hessian`)."""
-    from casretarget.hessian import HessianAssembler, _block_function, constant_hessian
+    from casretarget.hessian import HessianAssembler, _block_function
 
     robot, nt = nlp.robot, nlp.n_frames
     nj = robot.n_joints
@@ -429,7 +502,7 @@ def _hessian(nlp: RetargetingNLP, fn: ca.Function, wfn, terms, n_c: int, nx: int
     lam_f = ca.MX.sym("lam_f")
     lam_g = ca.MX.sym("lam_g", nlp.g.numel())
     asm = HessianAssembler(w.numel())
-    hf = constant_hessian(nlp.f, w, nlp.w0)
+    hf = nlp.objective_hessian
     asm.add(lam_f * ca.DM(hf.data), hf.row, hf.col)
 
     def starts(kind_pred):
@@ -491,6 +564,61 @@ def _hessian(nlp: RetargetingNLP, fn: ca.Function, wfn, terms, n_c: int, nx: int
         hs, sr, sc = _block_function([fsx], [lam_s], ca.dot(lam_s, gfe), "feet_hess")
         asm.add(hs(feet, lam_g[b.start : b.stop]), n_feet0 + sr, n_feet0 + sc)
     return asm.build(w, lam_f, lam_g)
+
+
+def _jacobian(nlp: RetargetingNLP, fn, wfn, terms, n_c: int, nx: int, nw: int, const_rows):
+    """``jac_g`` from per-sample SX Jacobian blocks plus the constant Jacobian of linear rows.
+
+    Row layout as built by :func:`build_nlp`: frame residual k of sample t at ``k N_T + t``,
+    window residual k of window t at ``w0 + k (N_T - 2) + t``, foot-pose terms, the CoM tie
+    ``com(x_t) - com_t`` at ``c0 + 3 t + i``, then the linear spline rows and spline tie.
+    """
+    from casretarget.hessian import SparseAssembler, _jacobian_block, jacobian_function
+
+    nt, nj = nlp.n_frames, nlp.robot.n_joints
+    w = nlp.w
+    n_feet0 = n_c + nx * nt
+    x = ca.reshape(w[n_c : n_c + nx * nt], nx, nt)
+    feet = w[n_feet0:]
+    asm = SparseAssembler(nlp.g.numel(), w.numel())
+    c0 = next(b.start for b in nlp.blocks if b.kind == "com_lift")
+    # Frames: d[g_frame; com] / d[base_t, q_t, feet].
+    xb, qs, fs = ca.SX.sym("b", 6), ca.SX.sym("q", nj), ca.SX.sym("f", 6)
+    n_gf = fn.size1_out(0)
+    jfn, jr, jc = _jacobian_block([xb, qs, fs], ca.vertcat(*fn(xb, qs, fs)), "frame_jac")
+    vals = jfn.map(nt)(x[:6, :], x[6 : 6 + nj, :], ca.repmat(feet, 1, nt))
+    t_idx = np.arange(nt)[:, None]
+    rows = np.where(jr[None, :] < n_gf, jr[None, :] * nt + t_idx, c0 + 3 * t_idx + jr - n_gf)
+    cols = np.where(jc[None, :] < 6 + nj, n_c + t_idx * nx + jc, n_feet0 + jc - 6 - nj)
+    asm.add(ca.vec(vals), rows, cols)
+    # CoM tie: -com_t.
+    i3 = np.arange(3)[None, :]
+    asm.add(-np.ones(3 * nt), c0 + 3 * t_idx + i3, n_c + t_idx * nx + 6 + nj + i3)
+    if wfn is not None:
+        w0 = min(b.start for b in nlp.blocks if b.per_frame and b.first_sample == 1)
+        cp, cc, cn, fw = (ca.SX.sym(n, k) for n, k in (("cp", 3), ("c", 3), ("cn", 3), ("f", 6)))
+        jw, wr_, wc_ = _jacobian_block([cp, cc, cn, fw], wfn(cp, cc, cn, fw), "window_jac")
+        com = x[6 + nj :, :]
+        vals = jw.map(nw)(com[:, :-2], com[:, 1:-1], com[:, 2:], ca.repmat(feet, 1, nw))
+        k_idx = np.arange(nw)[:, None]
+        s_idx = k_idx + wc_[None, :] // 3
+        cols = np.where(wc_[None, :] < 9, n_c + s_idx * nx + 6 + nj + wc_ % 3, n_feet0 + wc_ - 9)
+        asm.add(ca.vec(vals), w0 + wr_[None, :] * nw + k_idx, cols)
+    # Foot-pose terms (small, nonlinear in the feet only).
+    fsx = ca.SX.sym("f", 6)
+    for b in nlp.blocks:
+        if b.per_frame or b.kind in ("com_lift", "spline_lift"):
+            continue
+        term = next((t for t in terms if t.kind == b.kind and t.feet(fsx) is not None), None)
+        if term is None:
+            continue
+        jf, fr_, fc_ = _jacobian_block([fsx], term.feet(fsx)[0], "feet_jac")
+        asm.add(jf(feet), b.start + fr_, n_feet0 + fc_)
+    # Linear rows: constant Jacobian, evaluated once.
+    for start, expr in const_rows:
+        jl = ca.Function("jl", [w], [ca.jacobian(expr, w)])(nlp.w0).sparse().tocoo()
+        asm.add(jl.data, start + jl.row, jl.col)
+    return jacobian_function(w, nlp.g, asm)
 
 
 def violations(nlp: RetargetingNLP, g: np.ndarray, top: int = 5) -> list[dict]:

@@ -90,6 +90,8 @@ def solve_ipopt(nlp: RetargetingNLP, options: dict | None = None) -> SolveResult
     ipopt.update({"print_time": False, "ipopt.sb": "yes"})
     if nlp.hess_lag is not None and hessian == "blocks":
         ipopt["hess_lag"] = nlp.hess_lag
+        if nlp.jac_g is not None:
+            ipopt["jac_g"] = nlp.jac_g
     if opts["linear_solver"] == "spral":
         ipopt.setdefault("ipopt.spral_use_gpu", "no")
     try:

@@ -241,8 +241,11 @@ def test_block_hessian_equals_casadi_hessian(robot_name):
         UniformCubicBSpline(t[0], t[-1], 5),
         t,
         q,
-        np.ones_like(q),
-        default_terms(robot, TOLERANCE_DEFAULTS),
+        np.random.default_rng(1).uniform(0.5, 2.0, q.shape),  # uneven tracking weights
+        default_terms(robot, {**TOLERANCE_DEFAULTS, "zmp_margin_m": 0.0}),
+        roughness=1e-3,
+        base_smoothing=0.7,
+        com_acceleration=0.1,
     )
     lam = ca.MX.sym("lam", nlp.g.numel())
     lf = ca.MX.sym("lf")
@@ -255,3 +258,48 @@ def test_block_hessian_equals_casadi_hessian(robot_name):
     a = np.array(ref(x, 0.7, mult).full())
     b = np.array(nlp.hess_lag(x, [], 0.7, mult).full())
     assert np.abs(a - b).max() <= 1e-9 * max(1.0, np.abs(a).max())
+
+
+@pytest.mark.parametrize("robot_name", ["g1", "talos"])
+def test_assembled_jacobian_equals_casadi(robot_name):
+    """The per-sample block ``jac_g`` equals CasADi's own Jacobian of g (values and g)."""
+    from casretarget.bspline import UniformCubicBSpline
+    from casretarget.nlp import build_nlp
+    from casretarget.problem import TOLERANCE_DEFAULTS
+
+    robot = load_robot(robot_name)
+    t = np.arange(12) * 0.02
+    q = np.tile(robot.standing[7:], (len(t), 1)) + 0.05 * np.sin(t)[:, None]
+    tol = {**TOLERANCE_DEFAULTS, "zmp_margin_m": 0.0}  # include the window term
+    nlp = build_nlp(
+        robot,
+        UniformCubicBSpline(t[0], t[-1], 5),
+        t,
+        q,
+        np.ones_like(q),
+        default_terms(robot, tol),
+    )
+    ref = ca.Function("j", [nlp.w], [nlp.g, ca.jacobian(nlp.g, nlp.w)])
+    rng = np.random.default_rng(6)
+    x = nlp.w0 + 0.01 * rng.normal(size=nlp.w0.size)
+    g_ref, j_ref = (np.array(v.full()) for v in ref(x))
+    g, j = (np.array(v.full()) for v in nlp.jac_g(x, []))
+    assert np.abs(g - g_ref).max() <= 1e-12
+    assert np.abs(j - j_ref).max() <= 1e-9 * max(1.0, np.abs(j_ref).max())
+
+
+def test_velocity_limits_on_coefficients_bound_the_derivative():
+    """Bounding (c_i - c_{i-1}) / h bounds |q'(t)| everywhere (quadratic B-spline hull)."""
+    from casretarget.bspline import UniformCubicBSpline
+    from casretarget.constraints import JointVelocityLimits, SplineContext
+
+    spline = UniformCubicBSpline(0.0, 4.0, 30)
+    rng = np.random.default_rng(3)
+    c = rng.normal(size=(30, 2))
+    t = np.linspace(0.0, 4.0, 40001)
+    term = JointVelocityLimits(v_max=np.ones(2))
+    g, _, _ = term.spline(SplineContext(ca.DM(c), None, None, spline.h))
+    bound = np.abs(np.array(g.full()).reshape(2, 29)).max(axis=1)
+    v = np.abs(spline.basis(t, 1) @ c).max(axis=0)
+    assert np.all(v <= bound + 1e-12)
+    assert np.all(v >= 0.5 * bound)  # not wildly conservative for a random spline
