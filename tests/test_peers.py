@@ -183,6 +183,9 @@ def test_bench_quick_writes_csv_png_and_reuses(small, tmp_path):
     assert float(rows[2]["frames_per_s"]) == pytest.approx(mapped.n_frames / 4.0)
     assert (out / "peers.png").stat().st_size > 1000
     assert (out / "small_squat" / "ik1" / "trajectory.csv").is_file()
+    (out / "peers.png").unlink()
+    assert bench.main(["--out", str(out), "--plot-only"]) == 0  # redraw from the CSV
+    assert (out / "peers.png").is_file()
     # a mismatching run folder (other frames) is not reused
     assert (
         bench.find_reusable(tmp_path / "runs", problem, "ipopt", bench.crop_mapped(mapped, 30))

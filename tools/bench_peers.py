@@ -24,7 +24,8 @@ Usage::
 
     python tools/bench_peers.py                       # both problems, all methods
     python tools/bench_peers.py --quick               # first 120 frames, N_B scaled (dev)
-    python tools/bench_peers.py --reuse /work/main/results   # ipopt/penalty from run folders
+    python tools/bench_peers.py --reuse results       # ipopt/penalty from run folders
+    python tools/bench_peers.py --plot-only           # redraw peers.png from peers.csv
 
 ``--reuse DIR`` takes Ipopt / penalty results from folders written by ``casretarget run``
 (``DIR/*/report.json`` whose ``problem`` and ``solver.name`` match), with the build and solve
@@ -239,16 +240,18 @@ def plot(rows: list[dict], path: Path) -> None:
     import matplotlib.pyplot as plt
 
     rows = [r for r in rows if r.get("method")]
+    offsets = {"twostep1": (6, -11), "unconstrained": (6, -11)}
     problems = list(dict.fromkeys(r["problem"] for r in rows))
     markers = ["o", "s", "^", "D"]
     colors = plt.get_cmap("tab10")
-    fig, ax = plt.subplots(figsize=(8.5, 5.5))
+    fig, ax = plt.subplots(figsize=(10.5, 5.5))
     for r in rows:
-        ok = bool(r["within_tolerance"]) and not r.get("sim_fell", False)
+        ok = _true(r["within_tolerance"]) and not _true(r.get("sim_fell", False))
         c = colors(METHODS.index(r["method"]))
+        x, y = float(r["frames_per_s"]), float(r["tracking_rmse_rad"])
         ax.scatter(
-            r["frames_per_s"],
-            r["tracking_rmse_rad"],
+            x,
+            y,
             marker=markers[problems.index(r["problem"]) % len(markers)],
             s=70,
             facecolors=c if ok else "none",
@@ -257,9 +260,9 @@ def plot(rows: list[dict], path: Path) -> None:
         )
         ax.annotate(
             r["method"],
-            (r["frames_per_s"], r["tracking_rmse_rad"]),
+            (x, y),
             textcoords="offset points",
-            xytext=(6, 3),
+            xytext=offsets.get(r["method"], (6, 3)),
             fontsize=7,
         )
     for m in METHODS:
@@ -273,11 +276,16 @@ def plot(rows: list[dict], path: Path) -> None:
     ax.set_ylabel("tracking RMSE vs measured angles [rad]")
     ax.set_title("Peer baseline: per-frame IK vs two-step vs constrained smoothing")
     ax.grid(True, which="both", alpha=0.3)
-    ax.legend(fontsize=7, loc="best")
+    ax.legend(fontsize=7, loc="upper left", bbox_to_anchor=(1.01, 1.0))
     fig.tight_layout()
     path.parent.mkdir(parents=True, exist_ok=True)
     fig.savefig(path, dpi=130)
     plt.close(fig)
+
+
+def _true(v) -> bool:
+    """A boolean from a row value (bool, or its CSV text)."""
+    return v if isinstance(v, bool) else str(v).strip().lower() == "true"
 
 
 def main(argv: list[str] | None = None) -> int:
@@ -289,7 +297,14 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--quick-frames", type=int, default=QUICK_FRAMES)
     ap.add_argument("--reuse", type=Path, help="take ipopt/penalty from casretarget run folders")
     ap.add_argument("--no-sim", action="store_true", help="skip the MuJoCo check")
+    ap.add_argument("--plot-only", action="store_true", help="redraw peers.png from peers.csv")
     args = ap.parse_args(argv)
+    out = Path(args.out)
+    if args.plot_only:
+        with (out / "peers.csv").open() as f:
+            plot(list(csv.DictReader(f)), out / "peers.png")
+        print(f"wrote {out / 'peers.png'}", file=sys.stderr)
+        return 0
     methods = [m for m in args.methods.split(",") if m]
     bad = [m for m in methods if m not in METHODS]
     if bad:
@@ -297,7 +312,6 @@ def main(argv: list[str] | None = None) -> int:
     rows = []
     for p in args.problems:
         rows += bench_problem(p, methods, args)
-    out = Path(args.out)
     write_csv(rows, out / "peers.csv")
     if any(r.get("method") for r in rows):
         plot(rows, out / "peers.png")
