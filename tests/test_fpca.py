@@ -11,8 +11,11 @@ from casretarget.errors import CasretargetError, ConfigError
 from casretarget.fpca import (
     MultivariateFPCA,
     class_representatives,
+    fisher_ratio,
+    loo_refit_nearest_centroid_accuracy,
     n_components_for,
     nearest_centroid_loo_accuracy,
+    silhouette,
     synthesize,
 )
 
@@ -344,3 +347,119 @@ def test_linear_time_normalise():
     assert info["time_scale"] == pytest.approx([1 / 1.5, 2 / 1.5, 1.0])
     with pytest.raises(ConfigError, match="n_samples"):
         linear_time_normalise(times, values, 1)
+
+
+# ------------------------------------------------------- subject centring, standardisation
+def _subjects_dominate(seed=0, n_subj=3, reps=5, nb=12, nj=3):
+    """Subject offsets (std 4) dominate a small class effect (+-0.6) and noise (0.15)."""
+    rng = np.random.default_rng(seed)
+    basis = UniformCubicBSpline(T0, T1, nb)
+    mean = rng.normal(size=(nb, nj))
+    subj_modes = rng.normal(size=(2, nb, nj))
+    class_mode = rng.normal(size=(nb, nj))
+    coefs, labels, groups = [], [], []
+    for s in range(n_subj):
+        offset = np.einsum("k,kaj->aj", 4.0 * rng.normal(size=2), subj_modes)
+        for cls, sign in (("sym", -1.0), ("asym", 1.0)):
+            for _ in range(reps):
+                coefs.append(
+                    mean + offset + sign * 0.6 * class_mode + 0.15 * rng.normal(size=(nb, nj))
+                )
+                labels.append(cls)
+                groups.append(f"s{s}")
+    return basis, np.stack(coefs), labels, groups
+
+
+def test_subject_centring_separates_classes_that_grand_centring_mixes():
+    basis, c, labels, groups = _subjects_dominate()
+    grand = MultivariateFPCA().fit(c, basis)
+    within = MultivariateFPCA(centring="group").fit(c, basis, groups=groups)
+    # grand: the subject offsets take FPC1/FPC2, the classes overlap there
+    assert nearest_centroid_loo_accuracy(grand.scores_, labels, 2) < 0.75
+    assert nearest_centroid_loo_accuracy(within.scores_, labels, 2) == 1.0
+    assert nearest_centroid_loo_accuracy(within.scores_, labels, 1) == 1.0
+    assert fisher_ratio(within.scores_, labels, 2) > 5 * fisher_ratio(grand.scores_, labels, 2)
+    assert silhouette(within.scores_, labels, 2) > 0.5 > silhouette(grand.scores_, labels, 2)
+    # also when the held-out motion is excluded from its subject mean and from the FPCA
+    strict = loo_refit_nearest_centroid_accuracy(
+        c, basis, labels, (1, 2), groups=groups, centring="group"
+    )
+    assert strict == {1: 1.0, 2: 1.0}
+    strict_grand = loo_refit_nearest_centroid_accuracy(c, basis, labels, (2,))
+    assert strict_grand[2] < 0.75
+
+
+def test_group_centring_algebra():
+    basis, c, labels, groups = _subjects_dominate(seed=1)
+    f = MultivariateFPCA(centring="group").fit(c, basis, groups=groups)
+    n_groups = len(set(groups))
+    assert f.dof_ == len(c) - n_groups
+    assert f.n_components_ == len(c) - n_groups
+    np.testing.assert_allclose(f.mean_, c.mean(axis=0))
+    g = np.array(groups)
+    for s, m in f.group_means_.items():
+        np.testing.assert_allclose(m, c[g == s].mean(axis=0))
+    # scores are inner products with the within-group deviations; all components rebuild
+    np.testing.assert_allclose(f.transform(c, groups=groups), f.scores_, atol=1e-9)
+    np.testing.assert_allclose(f.inverse_transform(f.scores_, groups=groups), c, atol=1e-9)
+    # without groups: relative to the grand mean (balanced design -> class means exactly)
+    reps = class_representatives(f.scores_, labels)
+    lab = np.array(labels)
+    for cls, v in reps.items():
+        np.testing.assert_allclose(f.inverse_transform(v), c[lab == cls].mean(axis=0), atol=1e-9)
+    np.testing.assert_allclose(f.scores_.sum(axis=0), 0.0, atol=1e-9)
+    gram = basis.gram()
+    ip = np.einsum("kaj,ab,lbj->kl", f.components_, gram, f.components_)
+    np.testing.assert_allclose(ip, np.eye(f.n_components_), atol=1e-9)
+    with pytest.raises(ConfigError, match="groups"):
+        MultivariateFPCA(centring="group").fit(c, basis)
+    with pytest.raises(ConfigError, match="unknown groups"):
+        f.transform(c[0], groups="nobody")
+    with pytest.raises(ConfigError, match="centring"):
+        MultivariateFPCA(centring="subject").fit(c, basis)
+    with pytest.raises(ConfigError, match="no within-group variance"):
+        MultivariateFPCA(centring="group").fit(c[:3], basis, groups=["a", "b", "c"])
+
+
+def test_standardise_is_invariant_to_joint_units_and_weights_are_orthonormal():
+    basis, c = _motions(seed=3, n=20, nj=3)
+    c2 = c.copy()
+    c2[:, :, 1] *= 100.0  # joint 1 in other units (e.g. centi-radians)
+    f1 = MultivariateFPCA(standardise=True).fit(c, basis)
+    f2 = MultivariateFPCA(standardise=True).fit(c2, basis)
+    np.testing.assert_allclose(f1.scores_, f2.scores_, rtol=1e-8, atol=1e-8)
+    np.testing.assert_allclose(f1.explained_variance_ratio_, f2.explained_variance_ratio_)
+    np.testing.assert_allclose(f2.joint_sd_[1], 100.0 * f1.joint_sd_[1], rtol=1e-10)
+    # weights = 1 / sd^2; sd = RMS over time of the joint's standard deviation
+    np.testing.assert_allclose(f1.joint_weights_, 1.0 / f1.joint_sd_**2)
+    d = c - c.mean(axis=0)
+    t = np.linspace(T0, T1, 4001)
+    x = np.stack([basis.evaluate(ci, t) for ci in d])  # (N, T, J)
+    sd_direct = np.sqrt(np.trapezoid(np.sum(x**2, axis=0) / (len(c) - 1), t, axis=0) / (T1 - T0))
+    np.testing.assert_allclose(f1.joint_sd_, sd_direct, rtol=1e-5)
+    # components orthonormal in the weighted inner product, scores = weighted products
+    for f, cc in ((f1, c), (f2, c2)):
+        ip = np.array([[f.inner_product(a, b) for b in f.components_] for a in f.components_])
+        np.testing.assert_allclose(ip, np.eye(f.n_components_), atol=1e-8)
+        np.testing.assert_allclose(f.transform(cc), f.scores_, atol=1e-8)
+        np.testing.assert_allclose(f.inverse_transform(f.scores_), cc, atol=1e-7 * np.abs(cc).max())
+    # the floor keeps an almost constant joint from being blown up
+    c3 = c.copy()
+    c3[:, :, 2] = c3[:1, :, 2] + 1e-9 * c3[:, :, 2]
+    f3 = MultivariateFPCA(standardise=True, standardise_floor=0.1).fit(c3, basis)
+    assert f3.joint_weights_[2] == pytest.approx(1.0 / (0.1 * np.median(f3.joint_sd_)) ** 2)
+    # explicit joint weights multiply
+    fw = MultivariateFPCA(joint_weights=[1.0, 2.0, 0.5]).fit(c, basis)
+    np.testing.assert_allclose(fw.joint_weights_, [1.0, 2.0, 0.5])
+    with pytest.raises(ConfigError, match="joint_weights"):
+        MultivariateFPCA(joint_weights=[1.0, 0.0, 1.0]).fit(c, basis)
+
+
+def test_silhouette_and_fisher_ratio_hand_checked():
+    s = np.array([[0.0], [1.0], [10.0], [11.0]])
+    lab = ["a", "a", "b", "b"]
+    # a_i = 1, b_i = mean distance to the other class: 10.5 (for 0 and 11), 9.5 (for 1 and 10)
+    expect = np.mean([(10.5 - 1) / 10.5, (9.5 - 1) / 9.5, (9.5 - 1) / 9.5, (10.5 - 1) / 10.5])
+    assert silhouette(s, lab, 1) == pytest.approx(expect)
+    # S_B = 2 * 5^2 * 2 = 100, S_W = 4 * 0.25 = 1
+    assert fisher_ratio(s, lab, 1) == pytest.approx(100.0)
