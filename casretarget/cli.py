@@ -92,7 +92,14 @@ def cmd_simulate(args) -> int:
 def cmd_fpca(args) -> int:
     from casretarget.fpca_pipeline import run_fpca
 
-    rep = run_fpca(args.problem, out=args.out, record=not args.no_record, simulate=not args.no_sim)
+    rep = run_fpca(
+        args.problem,
+        out=args.out,
+        record=not args.no_record,
+        simulate=not args.no_sim,
+        use_cache=not args.no_cache,
+        adopt_motions=args.adopt_motions,
+    )
     print(json.dumps(rep.get("summary", {}), indent=2))
     return 0 if rep.get("ok", True) else 1
 
@@ -131,6 +138,18 @@ def build_parser() -> argparse.ArgumentParser:
     f.add_argument("--out", help="output folder (default results/<problem name>)")
     f.add_argument("--no-sim", action="store_true")
     f.add_argument("--no-record", action="store_true")
+    f.add_argument(
+        "--no-cache",
+        action="store_true",
+        help="smooth every input motion again instead of reusing <out>/motions/<id>/ "
+        "folders whose report.json records the same smoothing settings and input",
+    )
+    f.add_argument(
+        "--adopt-motions",
+        metavar="DIR",
+        help="reuse motion folders written before the cache existed (a results folder "
+        "with motions/, or the motions folder) after checking them against the problem",
+    )
     f.set_defaults(func=cmd_fpca)
     w = sub.add_parser("sweep", help="final cost vs N_B for one problem")
     w.add_argument("problem")

@@ -141,9 +141,11 @@ def plot_fpca_scores(
     representatives: Mapping[str, np.ndarray] | None = None,
     synthesized: Mapping[str, np.ndarray] | None = None,
     dims: tuple[int, int] = (1, 2),
+    title: str | None = None,
 ) -> Path:
     """Scatter of FPC scores ``fpc<dims[0]>`` vs ``fpc<dims[1]>`` coloured by class.
 
+    With a ``subject`` column of more than one subject, subjects get different markers.
     Representatives are drawn as black stars, synthesized motions as red crosses, labelled.
 
     Returns:
@@ -155,8 +157,28 @@ def plot_fpca_scores(
             raise DataError(f"plot_fpca_scores: missing column {c!r}")
     fig = _figure(figsize=(6.5, 5.0))
     ax = fig.subplots()
+    subjects = (
+        list(dict.fromkeys(scores_df["subject"].astype(str)))
+        if "subject" in scores_df.columns
+        else []
+    )
+    markers = "osD^vP<>"
     for i, (cls, sub) in enumerate(scores_df.groupby("class", sort=False)):
-        ax.scatter(sub[a], sub[b], s=22, color=f"C{i % 10}", label=str(cls), alpha=0.8)
+        if len(subjects) > 1:
+            for k, subj in enumerate(subjects):
+                ss = sub[sub["subject"].astype(str) == subj]
+                if len(ss):
+                    ax.scatter(
+                        ss[a],
+                        ss[b],
+                        s=26,
+                        color=f"C{i % 10}",
+                        marker=markers[k % len(markers)],
+                        label=f"{cls} / {subj}",
+                        alpha=0.8,
+                    )
+        else:
+            ax.scatter(sub[a], sub[b], s=22, color=f"C{i % 10}", label=str(cls), alpha=0.8)
     for pts, marker, color, lab in (
         (representatives, "*", "k", "representative"),
         (synthesized, "X", "C3", "synthesized"),
@@ -181,8 +203,64 @@ def plot_fpca_scores(
             first = False
     ax.set_xlabel(a)
     ax.set_ylabel(b)
+    if title:
+        ax.set_title(title, fontsize=9)
     ax.grid(alpha=0.3)
-    ax.legend(fontsize=8, loc="best")
+    ax.legend(fontsize=7, loc="best")
+    fig.tight_layout()
+    return _save(fig, path)
+
+
+def plot_fpca_separability(path, rows: Sequence[Mapping], chosen: str | None = None) -> Path:
+    """Bars of leave-one-out nearest-centroid accuracy (2 and 3 FPCs) per FPCA variant.
+
+    Args:
+        path: PNG path.
+        rows: One mapping per variant with ``variant`` and the keys
+            ``loo_nearest_centroid_accuracy_<k>`` / ``loo_strict_nearest_centroid_accuracy_<k>``
+            and ``explained_variance_ratio_<k>`` for k = 2, 3 (None = not available).
+        chosen: The variant used (its label is marked).
+
+    Returns:
+        The PNG path.
+    """
+    rows = [r for r in rows if "variant" in r]
+    if not rows:
+        raise DataError("plot_fpca_separability: no variants given")
+    series = [
+        ("loo_nearest_centroid_accuracy_2", "LOO, 2 FPCs"),
+        ("loo_strict_nearest_centroid_accuracy_2", "strict LOO, 2 FPCs"),
+        ("loo_nearest_centroid_accuracy_3", "LOO, 3 FPCs"),
+        ("loo_strict_nearest_centroid_accuracy_3", "strict LOO, 3 FPCs"),
+    ]
+    fig = _figure(figsize=(8.0, 4.2))
+    ax = fig.subplots()
+    x = np.arange(len(rows))
+    width = 0.8 / len(series)
+    for i, (key, lab) in enumerate(series):
+        vals = [r.get(key) for r in rows]
+        ax.bar(
+            x + (i - (len(series) - 1) / 2) * width,
+            [np.nan if v is None else v for v in vals],
+            width,
+            label=lab,
+            color=f"C{i}",
+        )
+    labels = []
+    for r in rows:
+        ev2, ev3 = r.get("explained_variance_ratio_2"), r.get("explained_variance_ratio_3")
+        ev = f"\nEV {ev2:.0%} / {ev3:.0%}" if ev2 is not None and ev3 is not None else ""
+        mark = " (used)" if chosen is not None and r["variant"] == chosen else ""
+        labels.append(f"{r['variant']}{mark}{ev}")
+    ax.set_xticks(x, labels, fontsize=7)
+    ax.axhline(0.5, color="0.5", lw=0.8, ls=":")
+    ax.set_ylim(0, 1.05)
+    ax.set_ylabel("nearest-centroid accuracy")
+    ax.set_title(
+        "class separability by FPCA variant (EV = explained variance, 2 / 3 FPCs)", fontsize=9
+    )
+    ax.grid(alpha=0.3, axis="y")
+    ax.legend(fontsize=7, loc="upper left")
     fig.tight_layout()
     return _save(fig, path)
 

@@ -1,6 +1,7 @@
 # FPCA of symmetric vs asymmetric squats (OpenCap expert1 + subject4, real optical mocap +
 # OpenSim IK) retargeted on Unitree G1 at half speed; synthesis between the class means.
-# Run: casretarget fpca problems/g1_squat_fpca.yaml
+# Run: casretarget fpca problems/g1_squat_fpca.yaml (reuses results/g1_squat_fpca/motions/ when
+# the smoothing settings and inputs are unchanged; --no-cache smooths all 20 again, ~30 min).
 name: g1_squat_fpca
 description: symmetric vs asymmetric squats (expert1 + subject4) on G1
 robot: g1
@@ -11,6 +12,12 @@ n_basis: 30
 tolerances: {foot_height_m: 0.001, foot_tilt_deg: 0.5, foot_slip_m: 0.001, foot_yaw_deg: 0.5,
              com_margin_m: 0.02}
 alignment: {method: landmark}   # or linear
+# Within-subject, standardised FPCA: with grand centring FPC1 (76 %) separates the two subjects
+# (elbow/shoulder carriage), not the classes (LOO nearest-centroid accuracy 0.55 / 0.40 with 2 / 3
+# FPCs); subtracting each subject's mean motion and weighting every joint by 1/sd^2 gives 1.00.
+# Subjects = the recording's folder (opencap_lab_expert1, opencap_lab_subject4).
+centring: subject               # default grand
+standardise: true               # default false; sd floor 0.1 x median (standardise_floor)
 classes:
   symmetric: [mocap:opencap_lab_expert1/squats1.mot, mocap:opencap_lab_subject4/squats1_ik.mot]
   asymmetric: [mocap:opencap_lab_expert1/squatsAsym1.mot,

@@ -8,8 +8,10 @@ import pandas as pd
 import pytest
 import yaml
 
+from casretarget import fpca_pipeline
 from casretarget.errors import ConfigError
-from casretarget.fpca_pipeline import load_fpca_config, run_fpca
+from casretarget.fpca_pipeline import load_fpca_config, run_fpca, subject_of
+from casretarget.pipeline import smooth
 
 
 def _syn(depth: float) -> dict:
@@ -46,14 +48,21 @@ def _write(tmp_path, raw: dict):
     return p
 
 
-def test_run_fpca_synthetic(tmp_path):
+def test_run_fpca_synthetic(tmp_path, monkeypatch):
     p = _write(tmp_path, _problem(tmp_path))
     out = tmp_path / "out"
     rep = run_fpca(p, out=out, record=False, simulate=False, log=lambda *a, **k: None)
 
     scores = pd.read_csv(out / "scores.csv")
-    assert list(scores.columns[:4]) == ["motion_id", "class", "source_file", "repetition"]
-    assert list(scores.columns[4:]) == ["fpc1", "fpc2", "fpc3"]  # N - 1 components
+    assert list(scores.columns[:5]) == [
+        "motion_id",
+        "class",
+        "source_file",
+        "repetition",
+        "subject",
+    ]
+    assert list(scores.columns[5:]) == ["fpc1", "fpc2", "fpc3"]  # N - 1 components
+    assert set(scores["subject"]) == {"synthetic"}
     assert len(scores) == 4
     assert scores["class"].tolist() == ["shallow", "shallow", "deep", "deep"]
     ev = pd.read_csv(out / "explained_variance.csv")
@@ -87,6 +96,40 @@ def test_run_fpca_synthetic(tmp_path):
     assert [s["u"] for s in saved["synthesis"]["motions"]] == [0.5]
     assert rep["ok"] is True and saved["ok"] is True
     assert rep["summary"]["synthesized"]["u0.5"]["within_tolerance"] is True
+    assert [m["cache"] for m in saved["motions"]] == ["computed"] * 4
+    assert saved["fpca_setup"]["centring"] == "grand"
+    assert {r["variant"] for r in saved["separability"]["comparison"]} == {
+        "grand-centred",
+        "grand-centred, standardised",
+        "subject-centred",
+        "subject-centred, standardised",
+    }
+    assert (out / "separability.png").is_file()
+
+    # --- second run, other FPCA options: the 4 smoothed inputs come from the cache
+    raw = _problem(tmp_path, centring="subject", standardise=True)
+    for cls in ("shallow", "deep"):  # subject s1 = the shallower of each class
+        for i, e in enumerate(raw["classes"][cls]):
+            e["subject"] = f"s{i + 1}"
+    p2 = _write(tmp_path, raw)
+    calls = []
+
+    def spy(problem, *a, **k):
+        calls.append(problem.name)
+        return smooth(problem, *a, **k)
+
+    monkeypatch.setattr(fpca_pipeline, "smooth", spy)
+    rep2 = run_fpca(p2, out=out, record=False, simulate=False, log=lambda *a, **k: None)
+    assert calls == ["tiny_fpca_synth_u0.5"]  # only the synthesized motion was smoothed
+    assert [m["cache"] for m in rep2["motions"]] == ["hit"] * 4
+    assert rep2["summary"]["input_motions_cache"] == {"hit": 4, "adopted": 0, "computed": 0}
+    s2 = pd.read_csv(out / "scores.csv")
+    assert s2["subject"].tolist() == ["s1", "s2", "s1", "s2"]
+    assert list(s2.columns[5:]) == ["fpc1", "fpc2"]  # N - 2 subjects components
+    assert rep2["fpca_setup"]["centring"] == "subject"
+    assert rep2["fpca"]["centring"] == "group" and rep2["fpca"]["dof"] == 2
+    assert rep2["separability"]["loo_nearest_centroid_accuracy_2"] is not None
+    assert rep2["synthesis"]["motions"][0]["all_within_tolerance"] is True
 
 
 @pytest.mark.parametrize(
@@ -100,6 +143,11 @@ def test_run_fpca_synthetic(tmp_path):
         ({"alignment": {"method": "dtw"}}, "alignment.method"),
         ({"n_basis": 2}, "n_basis"),
         ({"max_motions_per_file": 0}, "max_motions_per_file"),
+        ({"centring": "class"}, "centring"),
+        ({"standardise": "yes"}, "standardise"),
+        ({"standardise_floor": -1}, "standardise_floor"),
+        ({"joint_weights": {"left_knee_joint": 0}}, "joint_weights"),
+        ({"classes": {"a": [{**_syn(40), "subject": 3}], "b": [_syn(50)]}}, "subject"),
     ],
 )
 def test_config_errors_name_file_and_field(tmp_path, over, match):
@@ -107,3 +155,17 @@ def test_config_errors_name_file_and_field(tmp_path, over, match):
     with pytest.raises(ConfigError, match=match) as e:
         load_fpca_config(p)
     assert str(p) in str(e.value)
+
+
+def test_fpca_options_and_subjects(tmp_path):
+    cfg = load_fpca_config(_write(tmp_path, _problem(tmp_path)))
+    assert (cfg.centring, cfg.standardise, cfg.standardise_floor) == ("grand", False, 0.1)
+    raw = _problem(tmp_path, centring="subject", standardise=True, standardise_floor=0.2)
+    raw["joint_weights"] = {"left_knee_joint": 2}
+    cfg = load_fpca_config(_write(tmp_path, raw))
+    assert (cfg.centring, cfg.standardise, cfg.standardise_floor) == ("subject", True, 0.2)
+    assert cfg.joint_weights == {"left_knee_joint": 2.0}
+    assert subject_of({"file": "mocap:opencap_lab_expert1/squats1.mot"}) == "opencap_lab_expert1"
+    assert subject_of({"file": "a/b/c.mot", "subject": "me"}) == "me"
+    assert subject_of({"synthetic": {"kind": "squat"}}) == "synthetic"
+    assert subject_of({"file": "c.mot"}) == "default"
