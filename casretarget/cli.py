@@ -7,9 +7,15 @@ import json
 import sys
 from pathlib import Path
 
-from casretarget.errors import CasretargetError
+from casretarget.errors import CasretargetError, ConfigError
 
 RESULTS = Path("results")
+DEBUG_HELP = "show the Python traceback of errors instead of a one-line message"
+EXIT_OK = 0
+EXIT_FAILED = 1  # ran, but the solver failed, a result is outside tolerance or the robot fell
+EXIT_BAD_INPUT = 2  # a CasretargetError: bad file, field, name; nothing was written
+EXIT_INTERNAL = 3  # an unexpected exception (a bug): rerun with --debug for the traceback
+EXIT_INTERRUPTED = 130
 
 
 def _out_dir(args, name: str) -> Path:
@@ -27,7 +33,7 @@ def cmd_run(args) -> int:
     ok = rep["solver"]["success"] and all(rep["within_tolerance"].values())
     if rep["solver"]["name"] == "unconstrained":
         ok = True
-    return 0 if ok else 1
+    return EXIT_OK if ok else EXIT_FAILED
 
 
 def _summary(rep: dict, out: Path) -> None:
@@ -100,16 +106,25 @@ def cmd_fpca(args) -> int:
 def cmd_sweep(args) -> int:
     from casretarget.sweep import sweep_n_basis
 
-    sweep_n_basis(
-        args.problem, [int(n) for n in args.n_basis.split(",")], out=args.out, solver=args.solver
-    )
-    return 0
+    try:
+        n_basis = [int(n) for n in args.n_basis.split(",")]
+    except ValueError:
+        raise ConfigError(
+            f"--n-basis must be comma-separated integers such as 10,20,30, got {args.n_basis!r}"
+        ) from None
+    df = sweep_n_basis(args.problem, n_basis, out=args.out, solver=args.solver)
+    return EXIT_OK if bool(df["success"].all()) else EXIT_FAILED
 
 
 def build_parser() -> argparse.ArgumentParser:
     p = argparse.ArgumentParser(prog="casretarget", description=__doc__.splitlines()[0])
+    p.add_argument("--debug", action="store_true", help=DEBUG_HELP)
+    common = argparse.ArgumentParser(add_help=False)
+    common.add_argument("--debug", action="store_true", default=argparse.SUPPRESS, help=DEBUG_HELP)
     sub = p.add_subparsers(dest="command", required=True)
-    r = sub.add_parser("run", help="retarget one problem file (smooth, simulate, record)")
+    r = sub.add_parser(
+        parents=[common], name="run", help="retarget one problem file (smooth, simulate, record)"
+    )
     r.add_argument("problem", help="problem YAML, e.g. problems/demo_squat.yaml")
     r.add_argument(
         "--solver",
@@ -120,19 +135,23 @@ def build_parser() -> argparse.ArgumentParser:
     r.add_argument("--no-sim", action="store_true", help="skip the MuJoCo check")
     r.add_argument("--no-record", action="store_true", help="skip recording.rrd and figures")
     r.set_defaults(func=cmd_run)
-    s = sub.add_parser("simulate", help="MuJoCo check of a result folder's trajectory.csv")
+    s = sub.add_parser(
+        parents=[common], name="simulate", help="MuJoCo check of a result folder's trajectory.csv"
+    )
     s.add_argument("result_dir")
     s.add_argument("--robot", help="robot (default: from the folder's report.json)")
     s.add_argument("--hold", type=float, default=1.0, help="hold the last posture [s]")
     s.add_argument("--out", help="folder for the updated report.json (default: result_dir)")
     s.set_defaults(func=cmd_simulate)
-    f = sub.add_parser("fpca", help="functional PCA motion space + synthesis")
+    f = sub.add_parser(
+        parents=[common], name="fpca", help="functional PCA motion space + synthesis"
+    )
     f.add_argument("problem", help="FPCA problem YAML, e.g. problems/g1_squat_fpca.yaml")
     f.add_argument("--out", help="output folder (default results/<problem name>)")
     f.add_argument("--no-sim", action="store_true")
     f.add_argument("--no-record", action="store_true")
     f.set_defaults(func=cmd_fpca)
-    w = sub.add_parser("sweep", help="final cost vs N_B for one problem")
+    w = sub.add_parser(parents=[common], name="sweep", help="final cost vs N_B for one problem")
     w.add_argument("problem")
     w.add_argument("--n-basis", default="10,15,20,25,30,40,50")
     w.add_argument("--solver", default="ipopt", choices=["ipopt", "penalty"])
@@ -141,14 +160,41 @@ def build_parser() -> argparse.ArgumentParser:
     return p
 
 
+def _one_line(text: str) -> str:
+    return " | ".join(line.strip() for line in str(text).splitlines() if line.strip())
+
+
 def main(argv: list[str] | None = None) -> int:
-    """Entry point of the ``casretarget`` console script."""
+    """Entry point of the ``casretarget`` console script.
+
+    Returns:
+        The exit status: 0 success, 1 ran but failed (solver, tolerance, fall; the report
+        says why), 2 bad input (one-line message naming the file and field), 3 internal
+        error, 130 interrupted. ``--debug`` re-raises instead (full traceback).
+    """
     args = build_parser().parse_args(argv)
+    debug = getattr(args, "debug", False)
     try:
         return args.func(args)
     except CasretargetError as e:
-        print(f"casretarget: error: {e}", file=sys.stderr)
-        return 2
+        if debug:
+            raise
+        print(f"casretarget: error: {_one_line(e)}", file=sys.stderr)
+        return EXIT_BAD_INPUT
+    except KeyboardInterrupt:
+        if debug:
+            raise
+        print("casretarget: interrupted; earlier results are untouched", file=sys.stderr)
+        return EXIT_INTERRUPTED
+    except Exception as e:
+        if debug:
+            raise
+        print(
+            f"casretarget: internal error: {type(e).__name__}: {_one_line(e)} "
+            "(a bug; rerun with --debug for the traceback)",
+            file=sys.stderr,
+        )
+        return EXIT_INTERNAL
 
 
 if __name__ == "__main__":

@@ -43,3 +43,38 @@ def mocap_dir() -> Path | None:
         if p.is_dir():
             return p.resolve()
     return None
+
+
+def resolve_input_path(spec: str, problem_path: Path | None = None) -> Path:
+    """Path of a problem's input file.
+
+    ``mocap:<rel>`` is ``<rel>`` inside :func:`mocap_dir`; any other relative path is
+    relative to the problem file's folder.
+
+    Args:
+        spec: The ``input.file`` value.
+        problem_path: The problem file, if any.
+
+    Returns:
+        The existing file [path].
+
+    Raises:
+        DataError: The recordings folder is absent (for ``mocap:``) or the file does not exist.
+    """
+    from casretarget.errors import DataError
+
+    if spec.startswith("mocap:"):
+        d = mocap_dir()
+        if d is None:
+            raise DataError(
+                f"input {spec!r} needs the shared recordings folder ../shared/data/mocap "
+                f"(or set {ENV_VAR}); it was not found"
+            )
+        p = d / spec.removeprefix("mocap:")
+    else:
+        p = Path(spec)
+        if not p.is_absolute() and problem_path is not None:
+            p = Path(problem_path).parent / p
+    if not p.is_file():
+        raise DataError(f"motion file {p} does not exist")
+    return p

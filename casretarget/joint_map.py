@@ -26,6 +26,8 @@ from pathlib import Path
 import numpy as np
 from scipy.spatial.transform import Rotation
 
+from casretarget import config_fields as cf
+from casretarget.config_fields import Where
 from casretarget.errors import ConfigError, unknown_name
 from casretarget.motion import Motion
 from casretarget.motion_ops import OPENSIM_TO_ROBOT, PELVIS_TRANSLATIONS
@@ -154,12 +156,6 @@ class MappedMotion:
         return out
 
 
-def _num(v, where: str) -> float:
-    if isinstance(v, bool) or not isinstance(v, int | float):
-        raise ConfigError(f"{where}: expected a number, got {v!r}")
-    return float(v)
-
-
 @dataclass
 class JointMap:
     """A human-to-robot joint map (see the module docstring for the YAML form).
@@ -201,59 +197,54 @@ class JointMap:
 
     @classmethod
     def from_dict(cls, cfg, path: str | Path = "<dict>") -> JointMap:
-        """Build a map from its parsed YAML content (``path`` is used in messages)."""
+        """Build a map from its parsed YAML content (``path`` is used in messages).
+
+        Raises:
+            ConfigError: ``<file>: joints.<joint>.<key>: <what is wrong>`` (one line).
+        """
         path = Path(path)
+        where = Where(str(path))
         if not isinstance(cfg, dict):
-            raise ConfigError(f"{path}: a joint map must be a mapping with a 'joints' field")
-        allowed = ("robot", "held_weight", "description", "joints")
-        for k in cfg:
-            if k not in allowed:
-                raise ConfigError(unknown_name("field", str(k), allowed, str(path)))
+            raise where.error("a joint map must be a mapping with a 'joints' field")
+        cf.check_keys(cfg, ("robot", "held_weight", "description", "joints"), where)
         joints = cfg.get("joints")
         if not isinstance(joints, dict) or not joints:
-            raise ConfigError(f"{path}: field 'joints' must be a non-empty mapping")
-        held = _num(cfg.get("held_weight", DEFAULT_HELD_WEIGHT), f"{path}: held_weight")
-        if held < 0:
-            raise ConfigError(f"{path}: held_weight must be >= 0, got {held}")
+            raise where.at("joints").error("must be a non-empty mapping of robot joints")
+        held = cf.number(cfg, "held_weight", where, default=DEFAULT_HELD_WEIGHT, ge=0)
         rules = {}
         for jn, spec in joints.items():
-            where = f"{path}: joint {jn!r}"
+            if not isinstance(jn, str):
+                raise where.at("joints").error(f"keys must be robot joint names, got {jn!r}")
+            w = where.at("joints").at(jn)
             if not isinstance(spec, dict):
-                raise ConfigError(f"{where}: expected {{source: ...}} or {{value: ...}}")
+                raise w.error("expected {source: <coordinate>, ...} or {value: <rad>}")
             if ("source" in spec) == ("value" in spec):
-                raise ConfigError(f"{where}: give exactly one of 'source' or 'value'")
-            keys = MAPPED_KEYS if "source" in spec else FIXED_KEYS
-            for k in spec:
-                if k not in keys:
-                    raise ConfigError(unknown_name("key", str(k), keys, where))
-            w = spec.get("weight")
-            w = None if w is None else _num(w, f"{where}: weight")
-            if w is not None and w < 0:
-                raise ConfigError(f"{where}: weight must be >= 0, got {w}")
+                raise w.error("give exactly one of 'source' or 'value'")
+            cf.check_keys(spec, MAPPED_KEYS if "source" in spec else FIXED_KEYS, w)
+            weight = cf.number(spec, "weight", w, default=None, ge=0)
             if "value" in spec:
-                rules[jn] = JointRule(jn, value=_num(spec["value"], f"{where}: value"), weight=w)
+                rules[jn] = JointRule(jn, value=cf.number(spec, "value", w), weight=weight)
                 continue
-            if not isinstance(spec["source"], str) or not spec["source"]:
-                raise ConfigError(f"{where}: source must be a coordinate name")
-            sign = _num(spec.get("sign", 1), f"{where}: sign")
+            source = cf.string(spec, "source", w)
+            sign = cf.number(spec, "sign", w, default=1.0)
             if sign not in (1.0, -1.0):
-                raise ConfigError(f"{where}: sign must be +1 or -1, got {spec.get('sign')!r}")
+                raise w.at("sign").error(f"must be +1 or -1, got {spec.get('sign')!r}")
             rules[jn] = JointRule(
                 jn,
-                source=spec["source"],
+                source=source,
                 sign=sign,
-                offset=_num(spec.get("offset", 0.0), f"{where}: offset"),
-                scale=_num(spec.get("scale", 1.0), f"{where}: scale"),
-                weight=w,
+                offset=cf.number(spec, "offset", w, default=0.0),
+                scale=cf.number(spec, "scale", w, default=1.0),
+                weight=weight,
             )
-        robot = cfg.get("robot")
+        robot = cf.string(cfg, "robot", where, default=None)
         return cls(
             path.stem,
             path,
             rules,
-            None if robot is None else str(robot),
+            robot,
             held,
-            str(cfg.get("description", "") or ""),
+            cf.string(cfg, "description", where, default="", nonempty=False),
         )
 
     @property
@@ -267,23 +258,30 @@ class JointMap:
         Raises:
             ConfigError: Map written for another robot, unknown robot joint (lists the
                 robot's joints), fixed value outside the joint limits, or a source
-                coordinate the motion lacks (lists the motion's coordinates).
+                coordinate the motion lacks (lists the motion's coordinates); the message
+                names the map file and the field (``joints.<joint>.source``).
         """
+        where = Where(str(self.path))
         if self.robot is not None and self.robot != robot.name:
-            raise ConfigError(
-                f"{self.path}: joint map is for robot {self.robot!r}, not {robot.name!r}"
+            raise where.at("robot").error(
+                f"joint map is for robot {self.robot!r}, not {robot.name!r}"
             )
         for jn, rule in self.rules.items():
+            w = where.at("joints")
             if jn not in robot.joint_names:
                 raise ConfigError(
-                    unknown_name("robot joint", jn, robot.joint_names, f"{self.path}")
+                    unknown_name(f"{robot.name} joint", jn, robot.joint_names, str(w))
                 )
             if rule.is_fixed:
                 j = robot.joint_names.index(jn)
                 if not robot.q_min[j] <= rule.value <= robot.q_max[j]:
-                    raise ConfigError(
-                        f"{self.path}: joint {jn!r}: value {rule.value} rad outside the "
-                        f"limits [{robot.q_min[j]:.4f}, {robot.q_max[j]:.4f}] rad"
+                    raise (
+                        w.at(jn)
+                        .at("value")
+                        .error(
+                            f"{rule.value} rad outside the limits "
+                            f"[{robot.q_min[j]:.4f}, {robot.q_max[j]:.4f}] rad"
+                        )
                     )
         if motion is not None:
             for jn, rule in self.rules.items():
@@ -293,7 +291,8 @@ class JointMap:
                             "source coordinate",
                             rule.source,
                             motion.coordinate_names,
-                            f"{self.path}: joint {jn!r} (motion {motion.source or '?'})",
+                            f"{where.at('joints').at(jn).at('source')} "
+                            f"(motion {motion.source or '?'})",
                         )
                     )
 

@@ -21,8 +21,8 @@ from scipy.spatial.transform import Rotation
 
 from casretarget.bspline import UniformCubicBSpline
 from casretarget.constraints import default_terms
-from casretarget.data_paths import mocap_dir
-from casretarget.errors import ConfigError, DataError, unknown_name
+from casretarget.data_paths import resolve_input_path
+from casretarget.errors import ConfigError, unknown_name
 from casretarget.evaluation import max_violation, residual_series
 from casretarget.joint_map import JointMap, MappedMotion
 from casretarget.motion import Motion
@@ -34,31 +34,12 @@ from casretarget.motion_ops import (
     time_scale,
 )
 from casretarget.nlp import base_to_pose, build_nlp, violations
-from casretarget.problem import Problem
+from casretarget.problem import Problem, check_n_basis, check_references
 from casretarget.readers import read_motion
 from casretarget.robot import Robot, load_robot
 from casretarget.solvers import SolveResult, solve
 from casretarget.synthetic import synthetic_squat
 from casretarget.trajectory import Trajectory
-
-
-def resolve_input_path(spec: str, problem_path: Path | None = None) -> Path:
-    """``mocap:<rel>`` -> shared recordings folder; else relative to the problem file."""
-    if spec.startswith("mocap:"):
-        d = mocap_dir()
-        if d is None:
-            raise DataError(
-                f"input {spec!r} needs the shared recordings folder ../shared/data/mocap "
-                "(or set CASRETARGET_MOCAP_DIR); it was not found"
-            )
-        p = d / spec.removeprefix("mocap:")
-    else:
-        p = Path(spec)
-        if not p.is_absolute() and problem_path is not None:
-            p = problem_path.parent / p
-    if not p.is_file():
-        raise DataError(f"input file {p} does not exist")
-    return p
 
 
 def load_motion(problem: Problem) -> Motion:
@@ -90,6 +71,7 @@ def prepare_input(problem: Problem, robot: Robot) -> tuple[MappedMotion, Motion]
         frame, same times) for markers.
     """
     spec = problem.input
+    check_references(problem, robot)
     jmap = JointMap.load(spec.joint_map)
     motion = load_motion(problem)
     jmap.validate(robot, motion)
@@ -176,8 +158,7 @@ def smooth(
         mapped, motion = prepare_input(problem, robot)
     name = solver or problem.solver
     t = mapped.time
-    if len(t) < 8:
-        raise DataError(f"{problem.name}: only {len(t)} samples after preparation; need >= 8")
+    check_n_basis(problem, len(t))
     spline = UniformCubicBSpline(float(t[0]), float(t[-1]), problem.n_basis)
     terms = default_terms(robot, problem.tolerances)
     nlp = build_nlp(

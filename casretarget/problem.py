@@ -17,6 +17,14 @@ Example (``problems/g1_squat_opencap.yaml``)::
 
 ``input.synthetic: {kind: squat, duration_s: 4, depth_deg: 70}`` replaces ``file`` with the
 package's own synthetic squat (labelled synthetic in the report).
+
+Validation happens in three steps, each raising a one-line
+:class:`~casretarget.errors.ConfigError` ``<file>: <dotted.field>: <what is wrong>`` that
+lists the valid choices where there is a list (see :mod:`casretarget.config_fields`):
+:func:`problem_from_dict` (keys, types, ranges, names of solver, robot and joint map),
+:func:`check_references` (input file exists, robot builds, joint map and tracking-weight
+joints are robot joints; called by :func:`load_problem`) and :func:`check_n_basis` (N_B
+against the prepared motion's samples; called before the NLP is built).
 """
 
 from __future__ import annotations
@@ -24,6 +32,8 @@ from __future__ import annotations
 from dataclasses import dataclass, field
 from pathlib import Path
 
+from casretarget import config_fields as cf
+from casretarget.config_fields import Where
 from casretarget.errors import ConfigError, unknown_name
 from casretarget.yaml_io import read_yaml
 
@@ -39,7 +49,16 @@ TOLERANCE_DEFAULTS = {
     "stance_offset_m": 0.02,
     "toe_out_deg": 20.0,
 }
+SIGNED_TOLERANCES = ("com_margin_m", "zmp_margin_m")  # any finite value; all others > 0
+REGULARISATION_DEFAULTS = {"roughness": 1e-6, "base_smoothing": 1.0, "com_acceleration": 0.1}
 SOLVER_NAMES = ("ipopt", "penalty", "unconstrained")
+PENALTY_KEYS = ("lambda", "max_iter", "memory", "ftol", "gtol")
+UNCONSTRAINED_BASES = ("pelvis", "held")
+SYNTHETIC_KINDS = ("squat",)
+SYNTHETIC_KEYS = ("kind", "duration_s", "depth_deg", "n_reps", "rate_hz")
+MIN_BASIS = 4  # a cubic B-spline needs at least 4 basis functions
+MIN_SAMPLES = 8  # samples after preparation
+MIN_DT, MAX_DT = 1e-4, 1.0  # sample time range [s]
 TOP_KEYS = {
     "name",
     "description",
@@ -113,120 +132,283 @@ class Problem:
     solver: str = "ipopt"
     solver_options: dict = field(default_factory=dict)
     tracking_weights: dict = field(default_factory=dict)
-    regularisation: dict = field(
-        default_factory=lambda: {"roughness": 1e-6, "base_smoothing": 1.0, "com_acceleration": 0.1}
-    )
+    regularisation: dict = field(default_factory=lambda: dict(REGULARISATION_DEFAULTS))
     simulation: dict = field(default_factory=lambda: {"hold_s": 1.0})
     unconstrained_base: str = "pelvis"
     path: Path | None = None
     raw: dict = field(default_factory=dict)
 
 
-def _num(d: dict, key: str, where: str, positive: bool = True) -> float:
-    try:
-        v = float(d[key])
-    except (TypeError, ValueError):
-        raise ConfigError(f"{where}: field {key!r} must be a number, got {d[key]!r}") from None
-    if positive and not v > 0:
-        raise ConfigError(f"{where}: field {key!r} must be > 0, got {v}")
-    return v
-
-
-def _check_keys(d: dict, valid: set, where: str) -> None:
-    for k in d:
-        if k not in valid:
-            raise ConfigError(unknown_name("field", k, valid, where))
-
-
-def problem_from_dict(raw: dict, path: Path | None = None) -> Problem:
-    """Validate a parsed problem file (errors name the file and field)."""
-    where = str(path) if path else "<problem>"
-    if not isinstance(raw, dict):
-        raise ConfigError(f"{where}: a problem file must be a YAML mapping")
-    _check_keys(raw, TOP_KEYS, where)
-    for key in ("name", "robot", "input"):
-        if key not in raw:
-            raise ConfigError(f"{where}: missing field {key!r}")
-    inp = raw["input"]
-    if not isinstance(inp, dict):
-        raise ConfigError(f"{where}: field 'input' must be a mapping")
-    _check_keys(inp, INPUT_KEYS, f"{where}: input")
-    if ("file" in inp) == ("synthetic" in inp):
-        raise ConfigError(f"{where}: input needs exactly one of 'file' or 'synthetic'")
-    if "joint_map" not in inp:
-        raise ConfigError(f"{where}: missing field 'input.joint_map'")
-    rep = inp.get("repetition")
-    if rep is not None and (not isinstance(rep, int) or rep < 1):
-        raise ConfigError(f"{where}: input.repetition must be an integer >= 1, got {rep!r}")
-    crop = inp.get("crop_s")
-    if crop is not None and (len(crop) != 2 or not float(crop[1]) > float(crop[0])):
-        raise ConfigError(f"{where}: input.crop_s must be [t0, t1] with t1 > t0, got {crop!r}")
-    spec = InputSpec(
-        file=inp.get("file"),
-        synthetic=inp.get("synthetic"),
-        joint_map=str(inp["joint_map"]),
-        repetition=rep,
-        crop_s=tuple(float(c) for c in crop) if crop else None,
-        slowdown=_num(inp, "slowdown", f"{where}: input") if "slowdown" in inp else 1.0,
-        split_signal=str(inp.get("split_signal", "knee_angle_r")),
-    )
-    tol = dict(TOLERANCE_DEFAULTS)
-    tol_in = raw.get("tolerances") or {}
-    _check_keys(tol_in, set(TOLERANCE_DEFAULTS), f"{where}: tolerances")
-    for k in tol_in:
-        tol[k] = _num(
-            tol_in, k, f"{where}: tolerances", positive=k not in ("com_margin_m", "zmp_margin_m")
+def _name(raw: dict, where: Where) -> str:
+    name = cf.string(raw, "name", where)
+    if "/" in name or "\\" in name or name.strip() in (".", "..") or name.startswith("."):
+        raise where.at("name").error(
+            f"must be a plain folder name (no '/', not starting with '.'), got {name!r}"
         )
-    solver = raw.get("solver") or {}
+    return name
+
+
+def _robot_name(raw: dict, where: Where) -> str:
+    from casretarget.robot import builtin_robots
+
+    robot = cf.string(raw, "robot", where)
+    if Path(robot).suffix in (".yaml", ".yml"):
+        if not Path(robot).is_file():
+            raise where.at("robot").error(f"robot config {robot} does not exist")
+    elif robot not in builtin_robots():
+        raise ConfigError(
+            unknown_name("robot", robot, builtin_robots(), str(where.at("robot")))
+            + " or a path to a robot .yaml"
+        )
+    return robot
+
+
+def _joint_map_name(inp: dict, where: Where) -> str:
+    from casretarget.joint_map import builtin_joint_maps
+
+    jm = cf.string(inp, "joint_map", where)
+    w = where.at("joint_map")
+    if Path(jm).suffix in (".yaml", ".yml"):
+        if not Path(jm).is_file():
+            raise w.error(f"joint map {jm} does not exist")
+    elif jm not in builtin_joint_maps():
+        raise ConfigError(
+            unknown_name("joint map", jm, builtin_joint_maps(), str(w))
+            + " or a path to a joint map .yaml"
+        )
+    return jm
+
+
+def _synthetic(value, where: Where) -> dict:
+    syn = cf.mapping(value, where, optional=False)
+    cf.check_keys(syn, SYNTHETIC_KEYS, where)
+    out = {
+        "kind": cf.choice(syn, "kind", SYNTHETIC_KINDS, where, "squat", "synthetic kind"),
+        "duration_s": cf.number(syn, "duration_s", where, default=None, gt=0, le=600),
+        "depth_deg": cf.number(syn, "depth_deg", where, default=None, gt=0, le=170),
+        "n_reps": cf.integer(syn, "n_reps", where, default=None, ge=1),
+        "rate_hz": cf.number(syn, "rate_hz", where, default=None, gt=0, le=1000),
+    }
+    return {k: v for k, v in out.items() if k in syn and v is not None}
+
+
+def _input_spec(raw: dict, where: Where) -> InputSpec:
+    w = where.at("input")
+    inp = cf.mapping(raw["input"], w, optional=False)
+    cf.check_keys(inp, INPUT_KEYS, w)
+    if ("file" in inp) == ("synthetic" in inp):
+        raise w.error("needs exactly one of 'file' or 'synthetic'")
+    cf.require(inp, ["joint_map"], w)
+    crop = inp.get("crop_s")
+    if crop is not None:
+        wc = w.at("crop_s")
+        if not isinstance(crop, list | tuple) or len(crop) != 2:
+            raise wc.error(f"must be [t0, t1] in seconds, got {crop!r}")
+        crop = tuple(cf.to_number(c, wc) for c in crop)
+        if not crop[1] > crop[0]:
+            raise wc.error(f"must be [t0, t1] with t1 > t0, got {list(crop)}")
+    return InputSpec(
+        file=cf.string(inp, "file", w) if "file" in inp else None,
+        synthetic=_synthetic(inp["synthetic"], w.at("synthetic")) if "synthetic" in inp else None,
+        joint_map=_joint_map_name(inp, w),
+        repetition=cf.integer(inp, "repetition", w, default=None, ge=1),
+        crop_s=crop,
+        slowdown=cf.number(inp, "slowdown", w, default=1.0, gt=0),
+        split_signal=cf.string(inp, "split_signal", w, default="knee_angle_r"),
+    )
+
+
+def _tolerances(raw: dict, where: Where) -> dict:
+    w = where.at("tolerances")
+    tol_in = cf.mapping(raw.get("tolerances"), w)
+    cf.check_keys(tol_in, TOLERANCE_DEFAULTS, w)
+    tol = dict(TOLERANCE_DEFAULTS)
+    for k in tol_in:
+        tol[k] = cf.number(tol_in, k, w, gt=None if k in SIGNED_TOLERANCES else 0)
+    return tol
+
+
+def _solver(raw: dict, where: Where) -> tuple[str, dict]:
+    w = where.at("solver")
+    solver = raw.get("solver")
     if isinstance(solver, str):
         solver = {"name": solver}
-    name = solver.get("name", "ipopt")
-    if name not in SOLVER_NAMES:
-        raise ConfigError(unknown_name("solver", name, SOLVER_NAMES, f"{where}: solver.name"))
-    solver_options = {
-        "ipopt": dict(solver.get("options") or {}) if name == "ipopt" else {},
-        "penalty": dict(raw.get("penalty") or {}),
-    }
+    solver = cf.mapping(solver, w)
+    cf.check_keys(solver, ("name", "options"), w)
+    name = cf.choice(solver, "name", SOLVER_NAMES, w, "ipopt", "solver")
+    options = cf.mapping(solver.get("options"), w.at("options"))
+    wp = where.at("penalty")
+    penalty = cf.mapping(raw.get("penalty"), wp)
+    cf.check_keys(penalty, PENALTY_KEYS, wp)
+    if "lambda" in penalty:
+        wl = wp.at("lambda")
+        lam = cf.mapping(penalty["lambda"], wl)
+        penalty = {**penalty, "lambda": {str(k): cf.number(lam, k, wl, gt=0) for k in lam}}
+    options = _numeric_options(options, w.at("options"))
+    penalty = _numeric_options(penalty, wp)
+    solver_options = {"ipopt": dict(options) if name == "ipopt" else {}, "penalty": dict(penalty)}
     if name != "ipopt":
-        solver_options[name] = {**solver_options.get(name, {}), **(solver.get("options") or {})}
-    ub = (raw.get("unconstrained") or {}).get("base", "pelvis")
-    if ub not in ("pelvis", "held"):
-        raise ConfigError(unknown_name("unconstrained base", ub, ["pelvis", "held"], where))
-    reg = {
-        "roughness": 1e-6,
-        "base_smoothing": 1.0,
-        "com_acceleration": 0.1,
-        **(raw.get("regularisation") or {}),
-    }
-    _check_keys(
-        reg, {"roughness", "base_smoothing", "com_acceleration"}, f"{where}: regularisation"
-    )
-    n_basis = raw.get("n_basis", 30)
-    if not isinstance(n_basis, int) or n_basis < 4:
-        raise ConfigError(f"{where}: field 'n_basis' must be an integer >= 4, got {n_basis!r}")
+        solver_options[name] = {**solver_options.get(name, {}), **options}
+    return name, solver_options
+
+
+def _numeric_options(opts: dict, where: Where) -> dict:
+    """Solver options with the common numeric ones checked and converted."""
+    out = dict(opts)
+    for k in ("max_iter", "memory", "print_level"):
+        if k in out:
+            out[k] = cf.integer(out, k, where, ge=0)
+    for k in ("tol", "ftol", "gtol", "acceptable_tol", "constr_viol_tol"):
+        if k in out:
+            out[k] = cf.number(out, k, where, gt=0)
+    return out
+
+
+def _weights_section(raw: dict, key: str, valid: dict, where: Where) -> dict:
+    """A mapping of non-negative numbers with known keys and defaults (regularisation ...)."""
+    w = where.at(key)
+    d = cf.mapping(raw.get(key), w)
+    cf.check_keys(d, valid, w)
+    return {k: cf.number(d, k, w, default=default, ge=0) for k, default in valid.items()}
+
+
+def _tracking_weights(raw: dict, where: Where) -> dict:
+    w = where.at("tracking")
+    tracking = cf.mapping(raw.get("tracking"), w)
+    cf.check_keys(tracking, ("weights",), w)
+    ww = w.at("weights")
+    weights = cf.mapping(tracking.get("weights"), ww)
+    out = {}
+    for jn in weights:
+        if not isinstance(jn, str):
+            raise ww.error(f"keys must be robot joint names, got {jn!r}")
+        out[jn] = cf.number(weights, jn, ww, ge=0)
+    return out
+
+
+def problem_from_dict(raw, path: Path | None = None) -> Problem:
+    """Validate a parsed problem file: structure, types, ranges and names.
+
+    Checks every field's type and range, unknown keys (listing the valid ones), the solver,
+    robot and joint-map names (built-in or an existing ``.yaml``). Checks that need the robot
+    model, the motion file or the motion's length are in :func:`check_references` and
+    :func:`check_n_basis`.
+
+    Args:
+        raw: The parsed YAML.
+        path: The file it came from (used in messages).
+
+    Raises:
+        ConfigError: ``<file>: <dotted.field>: <what is wrong>`` (one line).
+    """
+    where = Where(str(path) if path else "<problem>")
+    if not isinstance(raw, dict):
+        raise where.error(f"a problem file must be a YAML mapping, got {type(raw).__name__}")
+    cf.check_keys(raw, TOP_KEYS, where)
+    cf.require(raw, ("name", "robot", "input"), where)
+    name, solver_options = _solver(raw, where)
+    wu = where.at("unconstrained")
+    unconstrained = cf.mapping(raw.get("unconstrained"), wu)
+    cf.check_keys(unconstrained, ("base",), wu)
+    ws = where.at("simulation")
+    simulation = cf.mapping(raw.get("simulation"), ws)
+    cf.check_keys(simulation, ("hold_s",), ws)
+    cf.mapping(raw.get("fpca"), where.at("fpca"))
     return Problem(
-        name=str(raw["name"]),
-        robot=str(raw["robot"]),
-        input=spec,
-        dt=_num(raw, "dt", where) if "dt" in raw else 0.01,
-        n_basis=n_basis,
-        description=str(raw.get("description", "")),
-        tolerances=tol,
+        name=_name(raw, where),
+        robot=_robot_name(raw, where),
+        input=_input_spec(raw, where),
+        dt=cf.number(raw, "dt", where, default=0.01, ge=MIN_DT, le=MAX_DT),
+        n_basis=cf.integer(raw, "n_basis", where, default=30, ge=MIN_BASIS),
+        description=cf.string(raw, "description", where, default="", nonempty=False),
+        tolerances=_tolerances(raw, where),
         solver=name,
         solver_options=solver_options,
-        tracking_weights=dict((raw.get("tracking") or {}).get("weights") or {}),
-        regularisation=reg,
-        simulation={"hold_s": 1.0, **(raw.get("simulation") or {})},
-        unconstrained_base=ub,
+        tracking_weights=_tracking_weights(raw, where),
+        regularisation=_weights_section(raw, "regularisation", REGULARISATION_DEFAULTS, where),
+        simulation={"hold_s": cf.number(simulation, "hold_s", ws, default=1.0, ge=0)},
+        unconstrained_base=cf.choice(
+            unconstrained, "base", UNCONSTRAINED_BASES, wu, "pelvis", "unconstrained base"
+        ),
         path=path,
         raw=raw,
     )
 
 
-def load_problem(path: str | Path) -> Problem:
-    """Read and validate a problem YAML file.
+def check_references(problem: Problem, robot=None) -> None:
+    """Check what a problem refers to: input file, robot model, joint map, joint names.
+
+    Loads the robot (cached) and the joint map, checks that every joint the map and
+    ``tracking.weights`` name is a robot joint and that the input file exists. The map's
+    source coordinates are checked against the motion when it is read
+    (:meth:`~casretarget.joint_map.JointMap.validate`).
+
+    Args:
+        problem: A problem from :func:`problem_from_dict`.
+        robot: The loaded robot (default: load ``problem.robot``).
 
     Raises:
-        ConfigError: Missing file, invalid YAML, unknown or malformed field (named).
+        ConfigError: Missing input file, unknown joint (lists the robot's joints), ...
+        RobotError: The robot model cannot be built.
     """
-    return problem_from_dict(read_yaml(path, "problem file"), Path(path))
+    from casretarget.data_paths import resolve_input_path
+    from casretarget.errors import DataError
+    from casretarget.joint_map import JointMap
+    from casretarget.robot import load_robot
+
+    where = Where(str(problem.path) if problem.path else "<problem>")
+    if problem.input.file is not None:
+        try:
+            resolve_input_path(problem.input.file, problem.path)
+        except DataError as e:
+            raise where.at("input.file").error(str(e)) from None
+    robot = robot or load_robot(problem.robot)
+    JointMap.load(problem.input.joint_map).validate(robot)
+    ww = str(where.at("tracking.weights"))
+    for jn in problem.tracking_weights:
+        if jn not in robot.joint_names:
+            raise ConfigError(unknown_name("robot joint", jn, robot.joint_names, ww))
+
+
+def check_n_basis(problem: Problem, n_samples: int, n_basis: int | None = None) -> None:
+    """Check N_B against the number of samples the prepared input has.
+
+    A cubic B-spline needs at least 4 basis functions; more basis functions than samples
+    leave coefficients that no sample determines.
+
+    Args:
+        problem: The problem (for ``dt`` and the file name).
+        n_samples: Samples after repetition split, crop, slow-down and resampling.
+        n_basis: N_B to check (default ``problem.n_basis``).
+
+    Raises:
+        ConfigError: ``n_basis`` outside ``[4, n_samples]`` or fewer than 8 samples.
+    """
+    where = Where(str(problem.path) if problem.path else problem.name or "<problem>")
+    nb = problem.n_basis if n_basis is None else n_basis
+    dur = (n_samples - 1) * problem.dt
+    got = f"{n_samples} samples ({dur:.3g} s at dt {problem.dt:g} s)"
+    if n_samples < MIN_SAMPLES:
+        raise where.at("input").error(
+            f"the prepared motion has only {got} after repetition/crop/slowdown; "
+            f"need >= {MIN_SAMPLES} samples"
+        )
+    if not MIN_BASIS <= nb <= n_samples:
+        raise where.at("n_basis").error(
+            f"{nb} basis functions for {got}: a cubic B-spline needs n_basis >= {MIN_BASIS}, "
+            f"and at most one per sample (valid: {MIN_BASIS}..{n_samples})"
+        )
+
+
+def load_problem(path: str | Path) -> Problem:
+    """Read and validate a problem YAML file (:func:`problem_from_dict` +
+    :func:`check_references`).
+
+    Raises:
+        ConfigError: Missing file, invalid YAML, unknown or malformed field, unknown robot,
+            joint map or joint, missing input file (named, with the valid choices).
+        RobotError: The robot model cannot be built.
+    """
+    problem = problem_from_dict(read_yaml(path, "problem file"), Path(path))
+    check_references(problem)
+    return problem

@@ -7,8 +7,9 @@ from pathlib import Path
 
 import pandas as pd
 
-from casretarget.pipeline import smooth
-from casretarget.problem import load_problem
+from casretarget.pipeline import prepare_input, smooth
+from casretarget.problem import check_n_basis, load_problem
+from casretarget.robot import load_robot
 
 
 def sweep_n_basis(
@@ -18,6 +19,9 @@ def sweep_n_basis(
     solver: str = "ipopt",
 ) -> pd.DataFrame:
     """Solve the problem for each N_B and write ``sweep_n_basis.csv``.
+
+    The input is prepared once; every N_B is checked against its length before the first
+    solve.
 
     Args:
         problem_path: Problem YAML.
@@ -30,9 +34,15 @@ def sweep_n_basis(
         ``iterations``, ``solve_time_s`` and the max violations.
     """
     base = load_problem(problem_path)
+    robot = load_robot(base.robot)
+    mapped, motion = prepare_input(base, robot)
+    for nb in n_basis:  # all N_B checked before the first solve
+        check_n_basis(base, mapped.n_frames, int(nb))
     rows = []
     for nb in n_basis:
-        r = smooth(replace(base, n_basis=int(nb)), solver)
+        r = smooth(
+            replace(base, n_basis=int(nb)), solver, mapped=mapped, robot=robot, motion=motion
+        )
         hist = r.solve.history
         rows.append(
             {
