@@ -5,9 +5,10 @@ from __future__ import annotations
 import argparse
 import json
 import sys
+import warnings
 from pathlib import Path
 
-from casretarget.errors import CasretargetError, ConfigError
+from casretarget.errors import CasretargetError, CasretargetWarning, ConfigError
 
 RESULTS = Path("results")
 DEBUG_HELP = "show the Python traceback of errors instead of a one-line message"
@@ -164,6 +165,16 @@ def _one_line(text: str) -> str:
     return " | ".join(line.strip() for line in str(text).splitlines() if line.strip())
 
 
+def _show_warning(message, category, filename, lineno, file=None, line=None):
+    if issubclass(category, CasretargetWarning):
+        print(f"casretarget: warning: {_one_line(message)}", file=sys.stderr)
+    else:
+        _default_showwarning(message, category, filename, lineno, file, line)
+
+
+_default_showwarning = warnings.showwarning
+
+
 def main(argv: list[str] | None = None) -> int:
     """Entry point of the ``casretarget`` console script.
 
@@ -174,27 +185,29 @@ def main(argv: list[str] | None = None) -> int:
     """
     args = build_parser().parse_args(argv)
     debug = getattr(args, "debug", False)
-    try:
-        return args.func(args)
-    except CasretargetError as e:
-        if debug:
-            raise
-        print(f"casretarget: error: {_one_line(e)}", file=sys.stderr)
-        return EXIT_BAD_INPUT
-    except KeyboardInterrupt:
-        if debug:
-            raise
-        print("casretarget: interrupted; earlier results are untouched", file=sys.stderr)
-        return EXIT_INTERRUPTED
-    except Exception as e:
-        if debug:
-            raise
-        print(
-            f"casretarget: internal error: {type(e).__name__}: {_one_line(e)} "
-            "(a bug; rerun with --debug for the traceback)",
-            file=sys.stderr,
-        )
-        return EXIT_INTERNAL
+    with warnings.catch_warnings():
+        warnings.showwarning = _show_warning
+        try:
+            return args.func(args)
+        except CasretargetError as e:
+            if debug:
+                raise
+            print(f"casretarget: error: {_one_line(e)}", file=sys.stderr)
+            return EXIT_BAD_INPUT
+        except KeyboardInterrupt:
+            if debug:
+                raise
+            print("casretarget: interrupted; earlier results are untouched", file=sys.stderr)
+            return EXIT_INTERRUPTED
+        except Exception as e:
+            if debug:
+                raise
+            print(
+                f"casretarget: internal error: {type(e).__name__}: {_one_line(e)} "
+                "(a bug; rerun with --debug for the traceback)",
+                file=sys.stderr,
+            )
+            return EXIT_INTERNAL
 
 
 if __name__ == "__main__":

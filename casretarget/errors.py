@@ -1,8 +1,10 @@
 """One exception tree for everything casretarget raises on purpose.
 
 Every error a user can cause (bad file, bad field, unknown joint, infeasible problem) is a
-:class:`CasretargetError`; the CLI prints its message and exits with status 2 instead of a
-traceback.
+:class:`CasretargetError`; the CLI prints its one-line message and exits with status 2
+instead of a traceback (``--debug`` shows the traceback). Recoverable problems in the input
+(a column with no samples, a header that contradicts the data) are a
+:class:`CasretargetWarning` issued with :func:`warnings.warn` and recorded in the report.
 """
 
 from __future__ import annotations
@@ -32,6 +34,14 @@ class SolverError(CasretargetError):
 
 class InfeasibleError(SolverError):
     """The constraints cannot be met within their tolerances (names which and where)."""
+
+
+class CasretargetWarning(UserWarning):
+    """Base class of the warnings casretarget issues (input it could recover from)."""
+
+
+class DataWarning(CasretargetWarning):
+    """A motion file has a recoverable problem (samples masked, header inconsistent)."""
 
 
 def unknown_name(kind: str, name: str, valid: Iterable[str], where: str = "") -> str:

@@ -257,6 +257,7 @@ def report_dict(r: SmoothingResult) -> dict:
             "repetition": p.input.repetition,
             "slowdown": p.input.slowdown,
             "crop_s": p.input.crop_s,
+            "warnings": list(r.mapped.meta.get("warnings", [])),
         },
         "n_frames": int(len(r.trajectory.time)),
         "dt_s": p.dt,

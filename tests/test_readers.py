@@ -5,7 +5,7 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from casretarget.errors import DataError
+from casretarget.errors import DataError, DataWarning
 from casretarget.readers import read_c3d, read_mot, read_motion, read_trc
 
 MOT_HEADER = "Coordinates\nversion=1\nnRows=3\nnColumns=4\ninDegrees={deg}\nendheader\n"
@@ -42,7 +42,8 @@ def test_mot_radians_spaces(tmp_path):
         "a.sto",
         MOT_HEADER.format(deg="no") + "time knee_angle_r pelvis_tx\n0 1.0 0.5\n0.005 nan 0.6\n",
     )
-    m = read_motion(p)
+    with pytest.warns(DataWarning, match="nRows=3 but the file has 2"):
+        m = read_motion(p)
     np.testing.assert_allclose(m.coordinate("knee_angle_r")[0], 1.0)
     assert np.isnan(m.coordinate("knee_angle_r")[1])
     assert m.rate_hz == pytest.approx(200.0)
@@ -164,3 +165,158 @@ def test_mocap_dir_env_override(tmp_path, monkeypatch):
     assert data_paths.mocap_dir() == tmp_path.resolve()
     monkeypatch.setenv(data_paths.ENV_VAR, str(tmp_path / "absent"))
     assert data_paths.mocap_dir() is None
+
+
+# --- bad files: clear errors naming file and line, or a warning and masked samples
+
+
+@pytest.mark.parametrize("reader, name", [(read_mot, "e.mot"), (read_trc, "e.trc")])
+@pytest.mark.parametrize("text", ["", "\n\n  \n"])
+def test_empty_file(tmp_path, reader, name, text):
+    p = write(tmp_path, name, text)
+    with pytest.raises(DataError, match=rf"{p}: file is empty"):
+        reader(p)
+
+
+def test_mot_truncated_in_header_or_before_data(tmp_path):
+    p = write(tmp_path, "t.mot", "Coordinates\nversion=1\ninDeg")
+    with pytest.raises(DataError, match=rf"{p}:3: no 'endheader'.*truncated"):
+        read_mot(p)
+    p = write(tmp_path, "t.mot", "inDegrees=no\nendheader\ntime\ta\n")
+    with pytest.raises(DataError, match=rf"{p}:3: no data rows"):
+        read_mot(p)
+
+
+def test_mot_truncated_last_row_dropped_with_warning(tmp_path):
+    text = MOT_HEADER.format(deg="no") + "time a b c\n0 1 2 3\n0.01 1 2 3\n0.02 1 2"
+    with pytest.warns(DataWarning) as w:
+        m = read_mot(write(tmp_path, "t.mot", text))
+    msgs = [str(x.message) for x in w]
+    assert any("line 10: last row has 3 of 4 values (file truncated?); dropped" in x for x in msgs)
+    assert any("line 3: header says nRows=3 but the file has 2 complete" in x for x in msgs)
+    assert m.n_frames == 2 and m.meta["warnings"] == msgs
+
+
+def test_mot_short_row_in_the_middle_is_an_error(tmp_path):
+    text = MOT_HEADER.format(deg="no") + "time a b c\n0 1 2 3\n0.01 1 2\n0.02 1 2 3\n"
+    p = write(tmp_path, "t.mot", text)
+    with pytest.raises(DataError, match=rf"{p}:9: 3 values, expected 4"):
+        read_mot(p)
+
+
+def test_mot_nan_only_column_masked_with_warning(tmp_path):
+    text = "inDegrees=no\nendheader\ntime\ta\tb\n0\t1\t\n0.01\t2\tnan\n0.02\t3\t\n"
+    with pytest.warns(DataWarning, match=r"1 coordinate\(s\) without any sample.*: b; kept"):
+        m = read_mot(write(tmp_path, "n.mot", text))
+    assert not m.mask[:, 1].any() and m.mask[:, 0].all()
+    assert "without any sample" in m.meta["warnings"][0]
+
+
+def test_mot_infinite_values_masked_with_warning(tmp_path):
+    text = "inDegrees=no\nendheader\ntime a b\n0 1 2\n0.01 inf 2\n0.02 3 -inf\n"
+    with pytest.warns(DataWarning, match=r"line 5: 2 infinite value\(s\) in coordinate\(s\) a, b"):
+        m = read_mot(write(tmp_path, "i.mot", text))
+    assert m.mask.tolist() == [[True, True], [False, True], [True, False]]
+
+
+@pytest.mark.parametrize(
+    "rows, line",
+    [("0 1\n0.02 1\n0.01 1\n", 6), ("0 1\n0.01 1\n0.01 1\n", 6), ("0.5 1\n0 1\n", 5)],
+)
+def test_mot_time_not_increasing_names_the_lines(tmp_path, rows, line):
+    p = write(tmp_path, "t.mot", "inDegrees=no\nendheader\ntime a\n" + rows)
+    with pytest.raises(DataError, match=rf"{p}:{line}: time .* is not after .* on line {line - 1}"):
+        read_mot(p)
+
+
+def test_mot_units_header(tmp_path):
+    p = write(tmp_path, "u.mot", "version=1\ninDegrees=radians\nendheader\ntime a\n0 1\n")
+    with pytest.raises(DataError, match=rf"{p}:2: unknown inDegrees value 'radians'.*yes or no"):
+        read_mot(p)
+    m = read_mot(write(tmp_path, "u.mot", "indegrees = YES\nendheader\ntime a\n0 90\n"))
+    np.testing.assert_allclose(m.coordinate("a"), [np.pi / 2])
+    text = "inDegrees=no\nendheader\ntime knee_angle_r pelvis_tx\n0 5 10\n0.01 95 10\n"
+    with pytest.warns(DataWarning, match=r"line 1: inDegrees=no but knee_angle_r exceed"):
+        read_mot(write(tmp_path, "d.mot", text))  # pelvis_tx is metres: not suspicious
+
+
+def test_mot_binary_garbage(tmp_path):
+    p = tmp_path / "b.mot"
+    p.write_bytes(b"inDegrees=no\nendheader\n\x00\x01\x02")
+    with pytest.raises(DataError, match=rf"{p}:3: binary data"):
+        read_mot(p)
+
+
+def test_trc_truncated_nan_marker_and_time(tmp_path):
+    rows = [
+        ["1", "0.00", "1", "2", "3", "", "", ""],
+        ["2", "0.01", "1", "2", "3", "", "", ""],
+        ["3", "0.02", "1", "2"],
+    ]
+    text = trc_text("m", "\t", rows).rstrip("\n")  # cut mid-row, no final newline
+    with pytest.warns(DataWarning) as w:
+        m = read_trc(write(tmp_path, "t.trc", text))
+    msgs = " / ".join(str(x.message) for x in w)
+    assert "line 9: last row has 4 of 8 cells and no final newline" in msgs
+    assert "1 marker(s) without any sample (all missing): M1" in msgs
+    assert "NumFrames=" not in msgs  # header says 2 frames
+    assert m.n_frames == 2 and not m.marker_mask[:, 1].any()
+    rows = [["1", "0.01", "1", "2", "3"], ["2", "0.00", "1", "2", "3"]]
+    p = write(tmp_path, "t.trc", trc_text("m", "\t", rows))
+    with pytest.raises(DataError, match=rf"{p}:8: time 0 s is not after 0.01 s on line 7"):
+        read_trc(p)
+
+
+@pytest.mark.parametrize(
+    "mutate, needle",
+    [
+        (lambda t: t.replace("100\t100\t2", "0\t100\t2"), "DataRate=0"),
+        (lambda t: t.replace("100\t100\t2", "inf\t100\t2"), "DataRate=inf"),
+        (lambda t: t.replace("\t2\tmm", "\tinf\tmm"), "NumMarkers/DataRate are not numbers"),
+        (
+            lambda t: t.replace("\tmm\n", "\tinches\n"),
+            r"unknown Units 'inches' \(valid: cm, m, mm\)",
+        ),
+    ],
+)
+def test_trc_bad_header_values(tmp_path, mutate, needle):
+    rows = [["1", "0.00", "1", "2", "3", "10", "20", "30"]]
+    p = write(tmp_path, "h.trc", mutate(trc_text("mm", "\t", rows)))
+    with pytest.raises(DataError, match=needle) as e:
+        read_trc(p)
+    assert f"{p}:3:" in str(e.value)
+
+
+def test_cli_shows_reader_warnings_and_reports_them(tmp_path, capsys):
+    import json
+
+    import yaml
+
+    from casretarget.cli import main
+    from casretarget.synthetic import synthetic_squat
+
+    m = synthetic_squat(duration=1.0, rate_hz=50.0, depth_deg=40.0)
+    lines = ["inDegrees=no", "endheader", "\t".join(["time", *m.coordinate_names])]
+    for t, row in zip(m.time, m.coordinates, strict=True):
+        cells = [f"{v:.8g}" for v in row]
+        cells[m.coordinate_index("ankle_angle_l")] = ""  # a column without samples
+        lines.append("\t".join([f"{t:.6f}", *cells]))
+    (tmp_path / "m.mot").write_text("\n".join(lines) + "\n")
+    problem = {
+        "name": "masked",
+        "robot": "g1",
+        "input": {"file": "m.mot", "joint_map": "g1_opensim"},
+        "dt": 0.05,
+        "n_basis": 5,
+        "solver": "unconstrained",
+    }
+    (tmp_path / "p.yaml").write_text(yaml.safe_dump(problem))
+    out = tmp_path / "out"
+    assert (
+        main(["run", str(tmp_path / "p.yaml"), "--out", str(out), "--no-sim", "--no-record"]) == 0
+    )
+    err = capsys.readouterr().err
+    assert "casretarget: warning: " in err and "ankle_angle_l; kept, masked" in err
+    assert "Traceback" not in err
+    rep = json.loads((out / "report.json").read_text())
+    assert any("ankle_angle_l" in w for w in rep["input"]["warnings"])
