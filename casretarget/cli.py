@@ -56,7 +56,9 @@ def _summary(rep: dict, out: Path) -> None:
     bad = [k for k, v in rep["within_tolerance"].items() if not v]
     if bad:
         print(f"  OUTSIDE TOLERANCE: {', '.join(bad)}")
-    for v in rep.get("failure", {}).get("violations", []):
+    if "failure" in rep:
+        print(f"  FAILED: {rep['failure']['message']}")
+    for v in rep.get("failure", {}).get("violations", [])[1:]:
         print(
             f"  violated {v['constraint']} at t = {v['time_s']:.2f} s: {v['value']:.3g} "
             f"not in [{v['lower']:.3g}, {v['upper']:.3g}]"

@@ -280,14 +280,42 @@ def report_dict(r: SmoothingResult) -> dict:
         "measured_limit_violations": r.mapped.limit_violations(r.robot),
         "joints": r.robot.joint_names,
     }
-    if r.failure:
-        rep["failure"] = {
-            "message": "solver did not succeed; worst constraint violations",
-            "violations": r.failure,
-        }
+    if not r.solve.success:
+        rep["failure"] = failure_dict(r)
     if r.simulation is not None:
         rep["simulation"] = r.simulation.metrics
     return rep
+
+
+def failure_dict(r: SmoothingResult) -> dict:
+    """The ``failure`` entry of a report whose solver did not succeed.
+
+    Returns:
+        ``status`` (the solver's), ``message`` (one line), ``worst_constraint``,
+        ``worst_sample`` (0-based index into ``trajectory.csv``), ``worst_time_s`` [s],
+        ``worst_excess`` (distance outside the bounds, in the constraint's units; all
+        ``None`` when no constraint is violated at the last iterate) and ``violations``
+        (the worst few, from :func:`casretarget.nlp.violations`).
+    """
+    w = r.failure[0] if r.failure else None
+    head = f"solver {r.solve.name} did not succeed ({r.solve.status})"
+    if w is None:
+        msg = f"{head}; no constraint is outside its bounds at the last iterate"
+    else:
+        msg = (
+            f"{head}; worst violated constraint {w['constraint']} at sample {w['sample']} "
+            f"(t = {w['time_s']:.3f} s): {w['value']:.4g} not in "
+            f"[{w['lower']:.4g}, {w['upper']:.4g}]"
+        )
+    return {
+        "status": r.solve.status,
+        "message": msg,
+        "worst_constraint": None if w is None else w["constraint"],
+        "worst_sample": None if w is None else w["sample"],
+        "worst_time_s": None if w is None else w["time_s"],
+        "worst_excess": None if w is None else w["excess"],
+        "violations": r.failure,
+    }
 
 
 def _atomic_write(path: Path, text: str) -> None:
