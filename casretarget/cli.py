@@ -79,21 +79,44 @@ def _summary(rep: dict, out: Path) -> None:
 
 
 def cmd_simulate(args) -> int:
-    from casretarget.pipeline import _atomic_write, _jsonable
+    import shutil
+
+    from casretarget.atomic import atomic_write_text, check_replaceable, replace_dir
+    from casretarget.errors import DataError
+    from casretarget.pipeline import _jsonable
     from casretarget.robot import load_robot
     from casretarget.simulate import simulate_result_dir
 
     d = Path(args.result_dir)
+    if not (d / "trajectory.csv").is_file():
+        raise DataError(f"{d}: not a result folder (no trajectory.csv)")
     rep_path = d / "report.json"
-    rep = json.loads(rep_path.read_text()) if rep_path.is_file() else {}
+    rep = {}
+    if rep_path.is_file():
+        try:
+            rep = json.loads(rep_path.read_text())
+        except (ValueError, UnicodeDecodeError) as e:
+            raise DataError(f"{rep_path}: not valid JSON: {e}") from None
+        if not isinstance(rep, dict):
+            raise DataError(f"{rep_path}: expected a JSON object")
     robot_name = args.robot or rep.get("robot")
     if not robot_name:
         raise CasretargetError(f"{d}: no report.json with 'robot'; pass --robot NAME")
-    res = simulate_result_dir(load_robot(robot_name), d, hold_s=args.hold)
     out = Path(args.out) if args.out else d
-    out.mkdir(parents=True, exist_ok=True)
+    same = out.resolve() == d.resolve()
+    if not same:
+        check_replaceable(out)
+    res = simulate_result_dir(load_robot(robot_name), d, hold_s=args.hold)
     rep["simulation"] = res.metrics
-    _atomic_write(out / "report.json", json.dumps(_jsonable(rep), indent=2))
+    text = json.dumps(_jsonable(rep), indent=2)
+    if same:  # only report.json changes: one atomic file replacement
+        atomic_write_text(rep_path, text)
+    else:  # a complete result folder: the run's files plus the updated report
+        with replace_dir(out) as tmp:
+            for f in d.iterdir():
+                if f.is_file() and not f.name.startswith("."):
+                    shutil.copy2(f, tmp / f.name)
+            (tmp / "report.json").write_text(text)
     print(json.dumps(_jsonable(res.metrics), indent=2))
     return 1 if res.metrics["fell"] else 0
 
@@ -144,7 +167,11 @@ def build_parser() -> argparse.ArgumentParser:
     s.add_argument("result_dir")
     s.add_argument("--robot", help="robot (default: from the folder's report.json)")
     s.add_argument("--hold", type=float, default=1.0, help="hold the last posture [s]")
-    s.add_argument("--out", help="folder for the updated report.json (default: result_dir)")
+    s.add_argument(
+        "--out",
+        help="write a copy of the result folder with the updated report.json there "
+        "(default: update result_dir/report.json in place)",
+    )
     s.set_defaults(func=cmd_simulate)
     f = sub.add_parser(
         parents=[common], name="fpca", help="functional PCA motion space + synthesis"

@@ -3,8 +3,10 @@
 Stages: :func:`prepare_input` (read, split, crop, slow down, resample, map joints) ->
 :func:`smooth` (build the NLP, solve it by name, evaluate) -> :func:`write_outputs`
 (``trajectory.csv``, ``coefficients.csv``, ``residuals.csv``, ``report.json``, figures,
-``recording.rrd``). Everything is computed before anything is written, and every file is
-written atomically, so a failing run leaves earlier results untouched.
+``recording.rrd``). Everything is computed before anything is written, and the result folder
+is built in a temporary sibling and renamed into place at the end
+(:mod:`casretarget.atomic`), so a failing or interrupted run leaves earlier results
+untouched.
 """
 
 from __future__ import annotations
@@ -19,6 +21,7 @@ import numpy as np
 import pandas as pd
 from scipy.spatial.transform import Rotation
 
+from casretarget.atomic import atomic_write_text, check_replaceable, replace_dir
 from casretarget.bspline import UniformCubicBSpline
 from casretarget.constraints import default_terms
 from casretarget.data_paths import resolve_input_path
@@ -319,15 +322,25 @@ def failure_dict(r: SmoothingResult) -> dict:
 
 
 def _atomic_write(path: Path, text: str) -> None:
-    tmp = path.with_suffix(path.suffix + ".tmp")
-    tmp.write_text(text)
-    tmp.replace(path)
+    """One file replaced atomically (kept for :mod:`casretarget.fpca_pipeline`)."""
+    atomic_write_text(path, text)
 
 
 def write_outputs(r: SmoothingResult, out: Path, record: bool = True, figures: bool = True) -> dict:
-    """Write every output of a run into ``out`` and return the report."""
-    out = Path(out)
-    out.mkdir(parents=True, exist_ok=True)
+    """Write every output of a run into the folder ``out`` and return the report.
+
+    The folder is built next to ``out`` and renamed over it at the end
+    (:func:`casretarget.atomic.replace_dir`): an error or interruption while writing leaves
+    the previous ``out`` as it was.
+
+    Raises:
+        ConfigError: ``out`` is a non-empty folder that is not a result folder.
+    """
+    with replace_dir(out) as tmp:
+        return _write_outputs(r, tmp, record, figures)
+
+
+def _write_outputs(r: SmoothingResult, out: Path, record: bool, figures: bool) -> dict:
     rep = report_dict(r)
     measured = Trajectory(
         r.mapped.time,
@@ -372,10 +385,8 @@ def write_outputs(r: SmoothingResult, out: Path, record: bool = True, figures: b
         )
     rep["record_time_s"] = time.perf_counter() - t0
     r.trajectory.save(out)
-    tmp = out / "residuals.csv.tmp"
-    r.residuals.to_csv(tmp, index=False, float_format="%.9g")
-    tmp.replace(out / "residuals.csv")
-    _atomic_write(out / "report.json", json.dumps(_jsonable(rep), indent=2))
+    r.residuals.to_csv(out / "residuals.csv", index=False, float_format="%.9g")
+    (out / "report.json").write_text(json.dumps(_jsonable(rep), indent=2))
     return rep
 
 
@@ -402,7 +413,12 @@ def run(
     simulate: bool = True,
     record: bool = True,
 ) -> dict:
-    """Run one problem end to end and write its outputs; returns the report."""
+    """Run one problem end to end and write its outputs; returns the report.
+
+    ``out`` is checked first (:func:`casretarget.atomic.check_replaceable`) so a solve is
+    not wasted on an output folder that may not be replaced.
+    """
+    check_replaceable(out)
     r = smooth(problem, solver)
     if simulate:
         from casretarget.simulate import simulate as simulate_fn

@@ -7,9 +7,12 @@ from pathlib import Path
 
 import pandas as pd
 
+from casretarget.atomic import check_replaceable, replace_dir
 from casretarget.pipeline import prepare_input, smooth
 from casretarget.problem import check_n_basis, load_problem
 from casretarget.robot import load_robot
+
+MARKER = "sweep_n_basis.csv"
 
 
 def sweep_n_basis(
@@ -21,7 +24,8 @@ def sweep_n_basis(
     """Solve the problem for each N_B and write ``sweep_n_basis.csv``.
 
     The input is prepared once; every N_B is checked against its length before the first
-    solve.
+    solve; the output folder is replaced atomically at the end
+    (:func:`casretarget.atomic.replace_dir`), so an interrupted sweep writes nothing.
 
     Args:
         problem_path: Problem YAML.
@@ -34,6 +38,8 @@ def sweep_n_basis(
         ``iterations``, ``solve_time_s`` and the max violations.
     """
     base = load_problem(problem_path)
+    d = Path(out) if out else Path("results") / f"{base.name}_sweep"
+    check_replaceable(d, MARKER)
     robot = load_robot(base.robot)
     mapped, motion = prepare_input(base, robot)
     for nb in n_basis:  # all N_B checked before the first solve
@@ -61,9 +67,6 @@ def sweep_n_basis(
             flush=True,
         )
     df = pd.DataFrame(rows)
-    d = Path(out) if out else Path("results") / f"{base.name}_sweep"
-    d.mkdir(parents=True, exist_ok=True)
-    tmp = d / "sweep_n_basis.csv.tmp"
-    df.to_csv(tmp, index=False)
-    tmp.replace(d / "sweep_n_basis.csv")
+    with replace_dir(d, MARKER) as tmp:
+        df.to_csv(tmp / MARKER, index=False)
     return df

@@ -1,4 +1,4 @@
-"""Outputs: failed solves are reported in report.json with the worst constraint.
+"""Outputs: failed solves are reported, result folders are replaced atomically.
 
 Everything here uses a tiny synthetic problem (21 samples, N_B = 5) so it runs in seconds.
 """
@@ -6,11 +6,18 @@ Everything here uses a tiny synthetic problem (21 samples, N_B = 5) so it runs i
 from __future__ import annotations
 
 import json
+import os
 from pathlib import Path
 
+import pytest
 import yaml
 
+from casretarget import atomic
 from casretarget.cli import main
+from casretarget.errors import ConfigError
+from casretarget.pipeline import smooth, write_outputs
+from casretarget.problem import problem_from_dict
+from casretarget.trajectory import Trajectory
 
 TINY = {
     "name": "tiny",
@@ -30,6 +37,19 @@ def problem_file(tmp_path, raw=TINY, name="tiny.yaml") -> Path:
     p = tmp_path / name
     p.write_text(yaml.safe_dump(raw))
     return p
+
+
+def snapshot(d: Path) -> dict[str, bytes]:
+    return {f.name: f.read_bytes() for f in sorted(d.iterdir())}
+
+
+def leftovers(parent: Path) -> list[str]:
+    return sorted(f.name for f in parent.iterdir() if f.name.startswith("."))
+
+
+@pytest.fixture(scope="module")
+def unconstrained_result():
+    return smooth(problem_from_dict(TINY), solver="unconstrained")
 
 
 # --- solver failure
@@ -59,3 +79,121 @@ def test_infeasible_problem_reports_the_constraint(tmp_path):
     rep = json.loads((out / "report.json").read_text())
     assert rep["solver"]["success"] is False
     assert rep["failure"]["worst_constraint"].startswith("com_margin")
+
+
+# --- atomic result folders
+
+
+class Boom(RuntimeError):
+    pass
+
+
+def test_failure_while_writing_keeps_the_previous_result(
+    tmp_path, monkeypatch, unconstrained_result
+):
+    out = tmp_path / "res"
+    write_outputs(unconstrained_result, out, record=False, figures=False)
+    before = snapshot(out)
+    assert {"report.json", "trajectory.csv", "coefficients.csv", "residuals.csv"} <= set(before)
+
+    def half_save(self, directory):  # writes one file, then dies
+        (Path(directory) / "trajectory.csv").write_text("time\n0\n")
+        raise Boom("disk full")
+
+    monkeypatch.setattr(Trajectory, "save", half_save)
+    with pytest.raises(Boom):
+        write_outputs(unconstrained_result, out, record=False, figures=False)
+    assert snapshot(out) == before
+    assert leftovers(tmp_path) == []
+
+
+@pytest.mark.parametrize("exc, code", [(KeyboardInterrupt, 130), (Boom, 3)])
+def test_cli_interrupted_while_writing(tmp_path, monkeypatch, capsys, exc, code):
+    out = tmp_path / "res"
+    raw = {**TINY, "solver": {"name": "unconstrained"}}
+    p = problem_file(tmp_path, raw)
+    assert main(["run", str(p), "--out", str(out), *RUN]) == 0
+    before = snapshot(out)
+
+    def dies(*args, **kwargs):
+        raise exc("stop")
+
+    monkeypatch.setattr(Trajectory, "save", dies)
+    assert main(["run", str(p), "--out", str(out), *RUN]) == code
+    err = capsys.readouterr().err
+    assert "Traceback" not in err and err.count("\n") == 1
+    assert snapshot(out) == before
+    assert leftovers(tmp_path) == []
+
+
+def test_replacing_drops_stale_files_and_refuses_foreign_folders(tmp_path, unconstrained_result):
+    out = tmp_path / "res"
+    write_outputs(unconstrained_result, out, record=False, figures=False)
+    (out / "recording.rrd").write_text("from an older run")
+    write_outputs(unconstrained_result, out, record=False, figures=False)
+    assert not (out / "recording.rrd").exists()  # would not match the new trajectory
+    assert (out.stat().st_mode & 0o777) == (0o777 & ~_umask())
+    foreign = tmp_path / "home"
+    foreign.mkdir()
+    (foreign / "notes.txt").write_text("mine")
+    with pytest.raises(ConfigError, match="not a casretarget result: refusing to replace"):
+        write_outputs(unconstrained_result, foreign, record=False, figures=False)
+    assert snapshot(foreign) == {"notes.txt": b"mine"}
+    (tmp_path / "file").write_text("x")
+    with pytest.raises(ConfigError, match="exists and is not a folder"):
+        atomic.check_replaceable(tmp_path / "file")
+
+
+def _umask() -> int:
+    m = os.umask(0)
+    os.umask(m)
+    return m
+
+
+def test_cli_refuses_foreign_output_before_solving(tmp_path, capsys, monkeypatch):
+    out = tmp_path / "mine"
+    out.mkdir()
+    (out / "notes.txt").write_text("mine")
+    monkeypatch.setattr("casretarget.pipeline.smooth", lambda *a, **k: pytest.fail("solved"))
+    assert main(["run", str(problem_file(tmp_path)), "--out", str(out), *RUN]) == 2
+    assert "refusing to replace" in capsys.readouterr().err
+    assert snapshot(out) == {"notes.txt": b"mine"}
+
+
+class FakeSim:
+    metrics = {"fell": False, "duration_s": 1.0}
+
+
+def test_simulate_command_writes_atomically(tmp_path, monkeypatch, unconstrained_result):
+    res = tmp_path / "res"
+    write_outputs(unconstrained_result, res, record=False, figures=False)
+    monkeypatch.setattr("casretarget.simulate.simulate_result_dir", lambda *a, **k: FakeSim())
+    copy = tmp_path / "copy"
+    assert main(["simulate", str(res), "--out", str(copy)]) == 0
+    assert set(snapshot(copy)) == set(snapshot(res))
+    assert json.loads((copy / "report.json").read_text())["simulation"]["fell"] is False
+    assert "simulation" not in json.loads((res / "report.json").read_text())
+    before = snapshot(copy)
+
+    def dies(*args, **kwargs):
+        raise KeyboardInterrupt
+
+    monkeypatch.setattr("shutil.copy2", dies)
+    assert main(["simulate", str(res), "--out", str(copy)]) == 130
+    assert snapshot(copy) == before and leftovers(tmp_path) == []
+    assert main(["simulate", str(res)]) == 0  # in place: only report.json is replaced
+    assert json.loads((res / "report.json").read_text())["simulation"]["duration_s"] == 1.0
+
+
+def test_sweep_interrupted_writes_nothing(tmp_path, monkeypatch):
+    out = tmp_path / "sweep"
+    out.mkdir()
+    (out / "sweep_n_basis.csv").write_text("previous")
+
+    def dies(*args, **kwargs):
+        raise KeyboardInterrupt
+
+    monkeypatch.setattr("casretarget.sweep.smooth", dies)
+    p = problem_file(tmp_path)
+    assert main(["sweep", str(p), "--n-basis", "5,6", "--out", str(out)]) == 130
+    assert snapshot(out) == {"sweep_n_basis.csv": b"previous"} and leftovers(tmp_path) == []
