@@ -424,4 +424,4 @@ def run(
         from casretarget.simulate import simulate as simulate_fn
 
         r.simulation = simulate_fn(r.robot, r.trajectory, hold_s=problem.simulation["hold_s"])
-    return write_outputs(r, out, record=record)
+    return write_outputs(r, out, record=record, figures=record)
