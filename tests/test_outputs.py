@@ -1,4 +1,4 @@
-"""Outputs: failed solves are reported, result folders are replaced atomically.
+"""Outputs: failed solves are reported, result folders are replaced atomically, runs repeat.
 
 Everything here uses a tiny synthetic problem (21 samples, N_B = 5) so it runs in seconds.
 """
@@ -7,6 +7,8 @@ from __future__ import annotations
 
 import json
 import os
+import subprocess
+import sys
 from pathlib import Path
 
 import pytest
@@ -197,3 +199,24 @@ def test_sweep_interrupted_writes_nothing(tmp_path, monkeypatch):
     p = problem_file(tmp_path)
     assert main(["sweep", str(p), "--n-basis", "5,6", "--out", str(out)]) == 130
     assert snapshot(out) == {"sweep_n_basis.csv": b"previous"} and leftovers(tmp_path) == []
+
+
+# --- same input, same output
+
+
+def test_two_runs_give_byte_identical_trajectories(tmp_path):
+    raw = {**TINY, "solver": {"name": "ipopt", "options": {"max_iter": 5}}}
+    p = problem_file(tmp_path, raw)
+    a, b, c = tmp_path / "a", tmp_path / "b", tmp_path / "c"
+    main(["run", str(p), "--out", str(a), *RUN])
+    main(["run", str(p), "--out", str(b), *RUN])
+    env = {**os.environ, "PYTHONHASHSEED": "12345"}  # another process, other set/dict orders
+    root = str(Path(__file__).resolve().parent.parent)  # this checkout, not an installed copy
+    env["PYTHONPATH"] = os.pathsep.join([root, os.environ.get("PYTHONPATH", "")])
+    cmd = [sys.executable, "-m", "casretarget.cli", "run", str(p), "--out", str(c), *RUN]
+    proc = subprocess.run(cmd, env=env, capture_output=True, text=True, timeout=600)
+    assert proc.returncode in (0, 1), proc.stderr
+    for name in ("trajectory.csv", "coefficients.csv", "residuals.csv"):
+        ref = (a / name).read_bytes()
+        assert (b / name).read_bytes() == ref, name
+        assert (c / name).read_bytes() == ref, name
