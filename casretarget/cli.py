@@ -5,11 +5,18 @@ from __future__ import annotations
 import argparse
 import json
 import sys
+import warnings
 from pathlib import Path
 
-from casretarget.errors import CasretargetError
+from casretarget.errors import CasretargetError, CasretargetWarning, ConfigError
 
 RESULTS = Path("results")
+DEBUG_HELP = "show the Python traceback of errors instead of a one-line message"
+EXIT_OK = 0
+EXIT_FAILED = 1  # ran, but the solver failed, a result is outside tolerance or the robot fell
+EXIT_BAD_INPUT = 2  # a CasretargetError: bad file, field, name; nothing was written
+EXIT_INTERNAL = 3  # an unexpected exception (a bug): rerun with --debug for the traceback
+EXIT_INTERRUPTED = 130
 
 
 def _out_dir(args, name: str) -> Path:
@@ -27,7 +34,7 @@ def cmd_run(args) -> int:
     ok = rep["solver"]["success"] and all(rep["within_tolerance"].values())
     if rep["solver"]["name"] == "unconstrained":
         ok = True
-    return 0 if ok else 1
+    return EXIT_OK if ok else EXIT_FAILED
 
 
 def _summary(rep: dict, out: Path) -> None:
@@ -49,7 +56,9 @@ def _summary(rep: dict, out: Path) -> None:
     bad = [k for k, v in rep["within_tolerance"].items() if not v]
     if bad:
         print(f"  OUTSIDE TOLERANCE: {', '.join(bad)}")
-    for v in rep.get("failure", {}).get("violations", []):
+    if "failure" in rep:
+        print(f"  FAILED: {rep['failure']['message']}")
+    for v in rep.get("failure", {}).get("violations", [])[1:]:
         print(
             f"  violated {v['constraint']} at t = {v['time_s']:.2f} s: {v['value']:.3g} "
             f"not in [{v['lower']:.3g}, {v['upper']:.3g}]"
@@ -70,21 +79,44 @@ def _summary(rep: dict, out: Path) -> None:
 
 
 def cmd_simulate(args) -> int:
-    from casretarget.pipeline import _atomic_write, _jsonable
+    import shutil
+
+    from casretarget.atomic import atomic_write_text, check_replaceable, replace_dir
+    from casretarget.errors import DataError
+    from casretarget.pipeline import _jsonable
     from casretarget.robot import load_robot
     from casretarget.simulate import simulate_result_dir
 
     d = Path(args.result_dir)
+    if not (d / "trajectory.csv").is_file():
+        raise DataError(f"{d}: not a result folder (no trajectory.csv)")
     rep_path = d / "report.json"
-    rep = json.loads(rep_path.read_text()) if rep_path.is_file() else {}
+    rep = {}
+    if rep_path.is_file():
+        try:
+            rep = json.loads(rep_path.read_text())
+        except (ValueError, UnicodeDecodeError) as e:
+            raise DataError(f"{rep_path}: not valid JSON: {e}") from None
+        if not isinstance(rep, dict):
+            raise DataError(f"{rep_path}: expected a JSON object")
     robot_name = args.robot or rep.get("robot")
     if not robot_name:
         raise CasretargetError(f"{d}: no report.json with 'robot'; pass --robot NAME")
-    res = simulate_result_dir(load_robot(robot_name), d, hold_s=args.hold)
     out = Path(args.out) if args.out else d
-    out.mkdir(parents=True, exist_ok=True)
+    same = out.resolve() == d.resolve()
+    if not same:
+        check_replaceable(out)
+    res = simulate_result_dir(load_robot(robot_name), d, hold_s=args.hold)
     rep["simulation"] = res.metrics
-    _atomic_write(out / "report.json", json.dumps(_jsonable(rep), indent=2))
+    text = json.dumps(_jsonable(rep), indent=2)
+    if same:  # only report.json changes: one atomic file replacement
+        atomic_write_text(rep_path, text)
+    else:  # a complete result folder: the run's files plus the updated report
+        with replace_dir(out) as tmp:
+            for f in d.iterdir():
+                if f.is_file() and not f.name.startswith("."):
+                    shutil.copy2(f, tmp / f.name)
+            (tmp / "report.json").write_text(text)
     print(json.dumps(_jsonable(res.metrics), indent=2))
     return 1 if res.metrics["fell"] else 0
 
@@ -107,16 +139,25 @@ def cmd_fpca(args) -> int:
 def cmd_sweep(args) -> int:
     from casretarget.sweep import sweep_n_basis
 
-    sweep_n_basis(
-        args.problem, [int(n) for n in args.n_basis.split(",")], out=args.out, solver=args.solver
-    )
-    return 0
+    try:
+        n_basis = [int(n) for n in args.n_basis.split(",")]
+    except ValueError:
+        raise ConfigError(
+            f"--n-basis must be comma-separated integers such as 10,20,30, got {args.n_basis!r}"
+        ) from None
+    df = sweep_n_basis(args.problem, n_basis, out=args.out, solver=args.solver)
+    return EXIT_OK if bool(df["success"].all()) else EXIT_FAILED
 
 
 def build_parser() -> argparse.ArgumentParser:
     p = argparse.ArgumentParser(prog="casretarget", description=__doc__.splitlines()[0])
+    p.add_argument("--debug", action="store_true", help=DEBUG_HELP)
+    common = argparse.ArgumentParser(add_help=False)
+    common.add_argument("--debug", action="store_true", default=argparse.SUPPRESS, help=DEBUG_HELP)
     sub = p.add_subparsers(dest="command", required=True)
-    r = sub.add_parser("run", help="retarget one problem file (smooth, simulate, record)")
+    r = sub.add_parser(
+        parents=[common], name="run", help="retarget one problem file (smooth, simulate, record)"
+    )
     r.add_argument("problem", help="problem YAML, e.g. problems/demo_squat.yaml")
     r.add_argument(
         "--solver",
@@ -127,13 +168,21 @@ def build_parser() -> argparse.ArgumentParser:
     r.add_argument("--no-sim", action="store_true", help="skip the MuJoCo check")
     r.add_argument("--no-record", action="store_true", help="skip recording.rrd and figures")
     r.set_defaults(func=cmd_run)
-    s = sub.add_parser("simulate", help="MuJoCo check of a result folder's trajectory.csv")
+    s = sub.add_parser(
+        parents=[common], name="simulate", help="MuJoCo check of a result folder's trajectory.csv"
+    )
     s.add_argument("result_dir")
     s.add_argument("--robot", help="robot (default: from the folder's report.json)")
     s.add_argument("--hold", type=float, default=1.0, help="hold the last posture [s]")
-    s.add_argument("--out", help="folder for the updated report.json (default: result_dir)")
+    s.add_argument(
+        "--out",
+        help="write a copy of the result folder with the updated report.json there "
+        "(default: update result_dir/report.json in place)",
+    )
     s.set_defaults(func=cmd_simulate)
-    f = sub.add_parser("fpca", help="functional PCA motion space + synthesis")
+    f = sub.add_parser(
+        parents=[common], name="fpca", help="functional PCA motion space + synthesis"
+    )
     f.add_argument("problem", help="FPCA problem YAML, e.g. problems/g1_squat_fpca.yaml")
     f.add_argument("--out", help="output folder (default results/<problem name>)")
     f.add_argument("--no-sim", action="store_true")
@@ -151,7 +200,7 @@ def build_parser() -> argparse.ArgumentParser:
         "with motions/, or the motions folder) after checking them against the problem",
     )
     f.set_defaults(func=cmd_fpca)
-    w = sub.add_parser("sweep", help="final cost vs N_B for one problem")
+    w = sub.add_parser(parents=[common], name="sweep", help="final cost vs N_B for one problem")
     w.add_argument("problem")
     w.add_argument("--n-basis", default="10,15,20,25,30,40,50")
     w.add_argument("--solver", default="ipopt", choices=["ipopt", "penalty"])
@@ -160,14 +209,53 @@ def build_parser() -> argparse.ArgumentParser:
     return p
 
 
+def _one_line(text: str) -> str:
+    return " | ".join(line.strip() for line in str(text).splitlines() if line.strip())
+
+
+def _show_warning(message, category, filename, lineno, file=None, line=None):
+    if issubclass(category, CasretargetWarning):
+        print(f"casretarget: warning: {_one_line(message)}", file=sys.stderr)
+    else:
+        _default_showwarning(message, category, filename, lineno, file, line)
+
+
+_default_showwarning = warnings.showwarning
+
+
 def main(argv: list[str] | None = None) -> int:
-    """Entry point of the ``casretarget`` console script."""
+    """Entry point of the ``casretarget`` console script.
+
+    Returns:
+        The exit status: 0 success, 1 ran but failed (solver, tolerance, fall; the report
+        says why), 2 bad input (one-line message naming the file and field), 3 internal
+        error, 130 interrupted. ``--debug`` re-raises instead (full traceback).
+    """
     args = build_parser().parse_args(argv)
-    try:
-        return args.func(args)
-    except CasretargetError as e:
-        print(f"casretarget: error: {e}", file=sys.stderr)
-        return 2
+    debug = getattr(args, "debug", False)
+    with warnings.catch_warnings():
+        warnings.showwarning = _show_warning
+        try:
+            return args.func(args)
+        except CasretargetError as e:
+            if debug:
+                raise
+            print(f"casretarget: error: {_one_line(e)}", file=sys.stderr)
+            return EXIT_BAD_INPUT
+        except KeyboardInterrupt:
+            if debug:
+                raise
+            print("casretarget: interrupted; earlier results are untouched", file=sys.stderr)
+            return EXIT_INTERRUPTED
+        except Exception as e:
+            if debug:
+                raise
+            print(
+                f"casretarget: internal error: {type(e).__name__}: {_one_line(e)} "
+                "(a bug; rerun with --debug for the traceback)",
+                file=sys.stderr,
+            )
+            return EXIT_INTERNAL
 
 
 if __name__ == "__main__":

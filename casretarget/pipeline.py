@@ -3,8 +3,10 @@
 Stages: :func:`prepare_input` (read, split, crop, slow down, resample, map joints) ->
 :func:`smooth` (build the NLP, solve it by name, evaluate) -> :func:`write_outputs`
 (``trajectory.csv``, ``coefficients.csv``, ``residuals.csv``, ``report.json``, figures,
-``recording.rrd``). Everything is computed before anything is written, and every file is
-written atomically, so a failing run leaves earlier results untouched.
+``recording.rrd``). Everything is computed before anything is written, and the result folder
+is built in a temporary sibling and renamed into place at the end
+(:mod:`casretarget.atomic`), so a failing or interrupted run leaves earlier results
+untouched.
 """
 
 from __future__ import annotations
@@ -19,10 +21,11 @@ import numpy as np
 import pandas as pd
 from scipy.spatial.transform import Rotation
 
+from casretarget.atomic import atomic_write_text, check_replaceable, replace_dir
 from casretarget.bspline import UniformCubicBSpline
 from casretarget.constraints import default_terms
-from casretarget.data_paths import mocap_dir
-from casretarget.errors import ConfigError, DataError, unknown_name
+from casretarget.data_paths import resolve_input_path
+from casretarget.errors import ConfigError, unknown_name
 from casretarget.evaluation import max_violation, residual_series
 from casretarget.joint_map import JointMap, MappedMotion
 from casretarget.motion import Motion
@@ -34,31 +37,12 @@ from casretarget.motion_ops import (
     time_scale,
 )
 from casretarget.nlp import base_to_pose, build_nlp, violations
-from casretarget.problem import Problem
+from casretarget.problem import Problem, check_n_basis, check_references
 from casretarget.readers import read_motion
 from casretarget.robot import Robot, load_robot
 from casretarget.solvers import SolveResult, solve
 from casretarget.synthetic import synthetic_squat
 from casretarget.trajectory import Trajectory
-
-
-def resolve_input_path(spec: str, problem_path: Path | None = None) -> Path:
-    """``mocap:<rel>`` -> shared recordings folder; else relative to the problem file."""
-    if spec.startswith("mocap:"):
-        d = mocap_dir()
-        if d is None:
-            raise DataError(
-                f"input {spec!r} needs the shared recordings folder ../shared/data/mocap "
-                "(or set CASRETARGET_MOCAP_DIR); it was not found"
-            )
-        p = d / spec.removeprefix("mocap:")
-    else:
-        p = Path(spec)
-        if not p.is_absolute() and problem_path is not None:
-            p = problem_path.parent / p
-    if not p.is_file():
-        raise DataError(f"input file {p} does not exist")
-    return p
 
 
 def load_motion(problem: Problem) -> Motion:
@@ -90,6 +74,7 @@ def prepare_input(problem: Problem, robot: Robot) -> tuple[MappedMotion, Motion]
         frame, same times) for markers.
     """
     spec = problem.input
+    check_references(problem, robot)
     jmap = JointMap.load(spec.joint_map)
     motion = load_motion(problem)
     jmap.validate(robot, motion)
@@ -176,8 +161,7 @@ def smooth(
         mapped, motion = prepare_input(problem, robot)
     name = solver or problem.solver
     t = mapped.time
-    if len(t) < 8:
-        raise DataError(f"{problem.name}: only {len(t)} samples after preparation; need >= 8")
+    check_n_basis(problem, len(t))
     spline = UniformCubicBSpline(float(t[0]), float(t[-1]), problem.n_basis)
     terms = default_terms(robot, problem.tolerances)
     nlp = build_nlp(
@@ -276,6 +260,7 @@ def report_dict(r: SmoothingResult) -> dict:
             "repetition": p.input.repetition,
             "slowdown": p.input.slowdown,
             "crop_s": p.input.crop_s,
+            "warnings": list(r.mapped.meta.get("warnings", [])),
         },
         "n_frames": int(len(r.trajectory.time)),
         "dt_s": p.dt,
@@ -298,26 +283,64 @@ def report_dict(r: SmoothingResult) -> dict:
         "measured_limit_violations": r.mapped.limit_violations(r.robot),
         "joints": r.robot.joint_names,
     }
-    if r.failure:
-        rep["failure"] = {
-            "message": "solver did not succeed; worst constraint violations",
-            "violations": r.failure,
-        }
+    if not r.solve.success:
+        rep["failure"] = failure_dict(r)
     if r.simulation is not None:
         rep["simulation"] = r.simulation.metrics
     return rep
 
 
+def failure_dict(r: SmoothingResult) -> dict:
+    """The ``failure`` entry of a report whose solver did not succeed.
+
+    Returns:
+        ``status`` (the solver's), ``message`` (one line), ``worst_constraint``,
+        ``worst_sample`` (0-based index into ``trajectory.csv``), ``worst_time_s`` [s],
+        ``worst_excess`` (distance outside the bounds, in the constraint's units; all
+        ``None`` when no constraint is violated at the last iterate) and ``violations``
+        (the worst few, from :func:`casretarget.nlp.violations`).
+    """
+    w = r.failure[0] if r.failure else None
+    head = f"solver {r.solve.name} did not succeed ({r.solve.status})"
+    if w is None:
+        msg = f"{head}; no constraint is outside its bounds at the last iterate"
+    else:
+        msg = (
+            f"{head}; worst violated constraint {w['constraint']} at sample {w['sample']} "
+            f"(t = {w['time_s']:.3f} s): {w['value']:.4g} not in "
+            f"[{w['lower']:.4g}, {w['upper']:.4g}]"
+        )
+    return {
+        "status": r.solve.status,
+        "message": msg,
+        "worst_constraint": None if w is None else w["constraint"],
+        "worst_sample": None if w is None else w["sample"],
+        "worst_time_s": None if w is None else w["time_s"],
+        "worst_excess": None if w is None else w["excess"],
+        "violations": r.failure,
+    }
+
+
 def _atomic_write(path: Path, text: str) -> None:
-    tmp = path.with_suffix(path.suffix + ".tmp")
-    tmp.write_text(text)
-    tmp.replace(path)
+    """One file replaced atomically (kept for :mod:`casretarget.fpca_pipeline`)."""
+    atomic_write_text(path, text)
 
 
 def write_outputs(r: SmoothingResult, out: Path, record: bool = True, figures: bool = True) -> dict:
-    """Write every output of a run into ``out`` and return the report."""
-    out = Path(out)
-    out.mkdir(parents=True, exist_ok=True)
+    """Write every output of a run into the folder ``out`` and return the report.
+
+    The folder is built next to ``out`` and renamed over it at the end
+    (:func:`casretarget.atomic.replace_dir`): an error or interruption while writing leaves
+    the previous ``out`` as it was.
+
+    Raises:
+        ConfigError: ``out`` is a non-empty folder that is not a result folder.
+    """
+    with replace_dir(out) as tmp:
+        return _write_outputs(r, tmp, record, figures)
+
+
+def _write_outputs(r: SmoothingResult, out: Path, record: bool, figures: bool) -> dict:
     rep = report_dict(r)
     measured = Trajectory(
         r.mapped.time,
@@ -362,10 +385,8 @@ def write_outputs(r: SmoothingResult, out: Path, record: bool = True, figures: b
         )
     rep["record_time_s"] = time.perf_counter() - t0
     r.trajectory.save(out)
-    tmp = out / "residuals.csv.tmp"
-    r.residuals.to_csv(tmp, index=False, float_format="%.9g")
-    tmp.replace(out / "residuals.csv")
-    _atomic_write(out / "report.json", json.dumps(_jsonable(rep), indent=2))
+    r.residuals.to_csv(out / "residuals.csv", index=False, float_format="%.9g")
+    (out / "report.json").write_text(json.dumps(_jsonable(rep), indent=2))
     return rep
 
 
@@ -392,10 +413,15 @@ def run(
     simulate: bool = True,
     record: bool = True,
 ) -> dict:
-    """Run one problem end to end and write its outputs; returns the report."""
+    """Run one problem end to end and write its outputs; returns the report.
+
+    ``out`` is checked first (:func:`casretarget.atomic.check_replaceable`) so a solve is
+    not wasted on an output folder that may not be replaced.
+    """
+    check_replaceable(out)
     r = smooth(problem, solver)
     if simulate:
         from casretarget.simulate import simulate as simulate_fn
 
         r.simulation = simulate_fn(r.robot, r.trajectory, hold_s=problem.simulation["hold_s"])
-    return write_outputs(r, out, record=record)
+    return write_outputs(r, out, record=record, figures=record)

@@ -7,8 +7,12 @@ from pathlib import Path
 
 import pandas as pd
 
-from casretarget.pipeline import smooth
-from casretarget.problem import load_problem
+from casretarget.atomic import check_replaceable, replace_dir
+from casretarget.pipeline import prepare_input, smooth
+from casretarget.problem import check_n_basis, load_problem
+from casretarget.robot import load_robot
+
+MARKER = "sweep_n_basis.csv"
 
 
 def sweep_n_basis(
@@ -18,6 +22,10 @@ def sweep_n_basis(
     solver: str = "ipopt",
 ) -> pd.DataFrame:
     """Solve the problem for each N_B and write ``sweep_n_basis.csv``.
+
+    The input is prepared once; every N_B is checked against its length before the first
+    solve; the output folder is replaced atomically at the end
+    (:func:`casretarget.atomic.replace_dir`), so an interrupted sweep writes nothing.
 
     Args:
         problem_path: Problem YAML.
@@ -30,9 +38,17 @@ def sweep_n_basis(
         ``iterations``, ``solve_time_s`` and the max violations.
     """
     base = load_problem(problem_path)
+    d = Path(out) if out else Path("results") / f"{base.name}_sweep"
+    check_replaceable(d, MARKER)
+    robot = load_robot(base.robot)
+    mapped, motion = prepare_input(base, robot)
+    for nb in n_basis:  # all N_B checked before the first solve
+        check_n_basis(base, mapped.n_frames, int(nb))
     rows = []
     for nb in n_basis:
-        r = smooth(replace(base, n_basis=int(nb)), solver)
+        r = smooth(
+            replace(base, n_basis=int(nb)), solver, mapped=mapped, robot=robot, motion=motion
+        )
         hist = r.solve.history
         rows.append(
             {
@@ -51,9 +67,6 @@ def sweep_n_basis(
             flush=True,
         )
     df = pd.DataFrame(rows)
-    d = Path(out) if out else Path("results") / f"{base.name}_sweep"
-    d.mkdir(parents=True, exist_ok=True)
-    tmp = d / "sweep_n_basis.csv.tmp"
-    df.to_csv(tmp, index=False)
-    tmp.replace(d / "sweep_n_basis.csv")
+    with replace_dir(d, MARKER) as tmp:
+        df.to_csv(tmp / MARKER, index=False)
     return df
