@@ -53,6 +53,8 @@ from casretarget.hessian import sparse_dm
 from casretarget.robot import SIDES, Robot
 from casretarget.symbolic import SymbolicKinematics, rpy_to_rot
 
+FOOT_ANCHOR = 1e-2  # left sole's pull to its standing (x, y, yaw) [1/m^2, 1/rad^2]
+
 
 @dataclass
 class Block:
@@ -414,10 +416,10 @@ def build_nlp(
     c0, base0, feet0 = initial_guess(robot, spline, t, q_meas, w_track, roughness)
     # Gauge: nothing in the problem depends on where the robot stands, so translating or
     # yawing base and feet together changes neither cost nor constraints. That flat direction
-    # makes the KKT matrix singular (Ipopt then regularises every iteration); the left sole's
-    # (x, y, yaw) is fixed at its standing pose to remove it.
-    lbw[nb * nj + nx * nt : nb * nj + nx * nt + 3] = feet0[0]
-    ubw[nb * nj + nx * nt : nb * nj + nx * nt + 3] = feet0[0]
+    # makes the KKT matrix singular (Ipopt then regularises every iteration). A tiny pull of
+    # the left sole's (x, y, yaw) towards its standing pose removes it (demo 31 -> 34
+    # iterations, G1 squat 51 -> 44). Fixing them by bounds took 74 iterations on the demo.
+    f = f + FOOT_ANCHOR * ca.sumsqr(feet[:3] - ca.DM(feet0[0]))
     nlp.w, nlp.f, nlp.tracking, nlp.g = w, f, tracking, ca.vertcat(*rows)
     nlp.lbw, nlp.ubw = lbw, ubw
     nlp.lbg, nlp.ubg = np.concatenate(lbg), np.concatenate(ubg)
@@ -485,7 +487,8 @@ def objective_hessian(
         h_x = sps.kron(d2.T @ d2, sps.diags(mask))
     else:
         h_x = sps.csr_matrix((nx * nt, nx * nt))
-    return sps.block_diag([h_c, h_x, sps.csr_matrix((6, 6))]).tocoo()
+    h_feet = sps.diags([2.0 * FOOT_ANCHOR] * 3 + [0.0] * 3)
+    return sps.block_diag([h_c, h_x, h_feet]).tocoo()
 
 
 def _hessian(nlp: RetargetingNLP, fn: ca.Function, wfn, terms, n_c: int, nx: int, nw: int):

@@ -137,6 +137,8 @@ class SmoothingResult:
     tracking_rmse_rad: float
     failure: list = field(default_factory=list)
     simulation: object | None = None
+    n_vars: int = 0
+    n_constraints: int = 0
 
 
 def smooth(
@@ -207,6 +209,8 @@ def smooth(
         mv,
         rmse,
         failure,
+        n_vars=int(nlp.w.numel()),
+        n_constraints=int(nlp.g.numel()),
     )
 
 
@@ -273,7 +277,10 @@ def report_dict(r: SmoothingResult) -> dict:
             "success": r.solve.success,
             "iterations": r.solve.iterations,
             "build_time_s": r.build_time_s,
+            "setup_time_s": r.solve.setup_time_s,
             "solve_time_s": r.solve.solve_time_s,
+            "n_vars": r.n_vars,
+            "n_constraints": r.n_constraints,
             "options": {k: v for k, v in r.solve.options.items() if k != "base"},
         },
         "tracking_rmse_rad": r.tracking_rmse_rad,

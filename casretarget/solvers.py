@@ -52,6 +52,8 @@ class SolveResult:
         solve_time_s: Wall time of the solve [s].
         history: Per-iteration ``iter``, ``objective``, ``inf_pr``.
         options: Options used.
+        setup_time_s: Solver set-up before iterating (Ipopt: ``nlpsol`` construction;
+            penalty: the penalty function and its gradient) [s].
     """
 
     name: str
@@ -62,6 +64,7 @@ class SolveResult:
     solve_time_s: float
     history: pd.DataFrame = field(default_factory=pd.DataFrame)
     options: dict = field(default_factory=dict)
+    setup_time_s: float = 0.0
 
 
 def solve_ipopt(nlp: RetargetingNLP, options: dict | None = None) -> SolveResult:
@@ -88,12 +91,14 @@ def solve_ipopt(nlp: RetargetingNLP, options: dict | None = None) -> SolveResult
         raise SolverError(unknown_name("linear solver", opts["linear_solver"], valid_ls))
     ipopt = {f"ipopt.{k}": v for k, v in opts.items()}
     ipopt.update({"print_time": False, "ipopt.sb": "yes"})
-    if nlp.hess_lag is not None and hessian == "blocks":
+    if nlp.jac_g is not None and hessian == "blocks":
+        ipopt["jac_g"] = nlp.jac_g
+    exact = opts.get("hessian_approximation", "exact") == "exact"
+    if nlp.hess_lag is not None and hessian == "blocks" and exact:
         ipopt["hess_lag"] = nlp.hess_lag
-        if nlp.jac_g is not None:
-            ipopt["jac_g"] = nlp.jac_g
     if opts["linear_solver"] == "spral":
         ipopt.setdefault("ipopt.spral_use_gpu", "no")
+    t_setup = time.perf_counter()
     try:
         solver = ca.nlpsol("retarget", "ipopt", {"x": nlp.w, "f": nlp.f, "g": nlp.g}, ipopt)
     except RuntimeError as e:
@@ -101,6 +106,7 @@ def solve_ipopt(nlp: RetargetingNLP, options: dict | None = None) -> SolveResult
             f"Ipopt could not be set up with options {opts}: {str(e).splitlines()[-1]}"
         ) from None
     t0 = time.perf_counter()
+    setup = t0 - t_setup
     sol = solver(x0=nlp.w0, lbx=nlp.lbw, ubx=nlp.ubw, lbg=nlp.lbg, ubg=nlp.ubg)
     dt = time.perf_counter() - t0
     st = solver.stats()
@@ -121,6 +127,7 @@ def solve_ipopt(nlp: RetargetingNLP, options: dict | None = None) -> SolveResult
         dt,
         hist,
         opts,
+        setup,
     )
 
 
@@ -143,6 +150,7 @@ def solve_penalty(nlp: RetargetingNLP, options: dict | None = None) -> SolveResu
     for b in nlp.blocks:
         if b.kind != "spline_lift":
             lam[b.start : b.stop] = lam_cfg.get(b.kind, 1e4)
+    t_setup = time.perf_counter()
     wr = ca.MX.sym("w", nlp.reduced.size1_in(0))
     f, _, g = nlp.reduced(wr)
     big = 1e20
@@ -171,6 +179,7 @@ def solve_penalty(nlp: RetargetingNLP, options: dict | None = None) -> SolveResu
         [b[1] if b[1] is not None else np.inf for b in bounds],
     )
     t0 = time.perf_counter()
+    setup = t0 - t_setup
     res = minimize(
         fun,
         x0,
@@ -197,6 +206,7 @@ def solve_penalty(nlp: RetargetingNLP, options: dict | None = None) -> SolveResu
         dt,
         history,
         {**opts, "lambda": lam_cfg},
+        setup,
     )
 
 

@@ -1,47 +1,312 @@
-"""Benchmark: build time, solve time, iterations, tracking RMSE and max violations of the three
-solvers on the shipped problems (a markdown table; the issue-note table comes from here).
+"""Solver benchmark: Ipopt (exact Hessian), Ipopt (limited-memory Hessian), penalty L-BFGS-B and
+unconstrained smoothing side by side, plus scaling in frames and N_B.
 
-Usage: ``python tools/bench_solvers.py [problems/demo_squat.yaml ...] [--solvers ipopt,penalty,unconstrained]``
-"""  # noqa: E501
+Writes to ``--out`` (default ``results/bench/``):
+
+* ``solvers.csv`` / ``solvers.md``: one row per problem and solver: problem, solver, n_frames,
+  n_basis, n_vars, n_constraints, build_s (NLP build + solver set-up), solve_s, iterations,
+  tracking_rmse_rad, every ``max_violation`` entry (recomputed with numeric Pinocchio),
+  sim_fell / sim_slip_m / sim_cop_margin_m (MuJoCo check), success, repeats;
+* ``scaling.csv`` + ``scaling.png``: time vs frames (the full G1 trial cropped to 100 .. 1300
+  frames, N_B = 30 per 391 frames as the reference) and vs N_B (391 frames, N_B 10 .. 60);
+* ``profile.txt``: where Ipopt's time goes on the paper-size problem (391 frames, N_B = 30):
+  Ipopt's own timing statistics (KKT factorisation vs function evaluations).
+
+Timings are the median of ``--repeat`` runs (default 3); a configuration whose first run takes
+longer than ``--max-repeat-s`` (default 60 s) is run once (``repeats`` column says so).
+
+Usage::
+
+    python tools/bench_solvers.py                      # everything (about an hour on 2 cores)
+    python tools/bench_solvers.py --quick              # demo problem + small scaling, minutes
+    python tools/bench_solvers.py --skip-scaling --problems problems/demo_squat.yaml
+"""
 
 from __future__ import annotations
 
 import argparse
+import contextlib
+import dataclasses
+import io
+import os
+import statistics
+import sys
+import tempfile
+import time
+from pathlib import Path
 
-from casretarget.pipeline import smooth
+import numpy as np
+import pandas as pd
+
+from casretarget.pipeline import prepare_input, smooth
 from casretarget.problem import load_problem
+from casretarget.robot import load_robot
+from casretarget.simulate import simulate
 
-DEFAULT = [
+DEFAULT_PROBLEMS = [
     "problems/demo_squat.yaml",
     "problems/g1_squat_opencap.yaml",
     "problems/talos_squat_opencap.yaml",
     "problems/g1_squats1_full.yaml",
 ]
+# name -> (solver, options)
+VARIANTS = {
+    "ipopt": ("ipopt", {}),
+    "ipopt_lbfgs": ("ipopt", {"hessian_approximation": "limited-memory", "max_iter": 100}),
+    "penalty": ("penalty", {}),
+    "unconstrained": ("unconstrained", {}),
+}
+
+
+def crop(mapped, n: int):
+    """The first ``n`` samples of a mapped motion."""
+    cut = {
+        f.name: getattr(mapped, f.name)[:n]
+        for f in dataclasses.fields(mapped)
+        if isinstance(getattr(mapped, f.name), np.ndarray) and f.name != "mapped"
+    }
+    return dataclasses.replace(mapped, **cut)
+
+
+def run_case(problem, variant: str, robot, mapped, motion, repeat: int, max_repeat_s: float, sim):
+    """Solve one problem with one solver variant; median timings over the repeats."""
+    name, opts = VARIANTS[variant]
+    prob = dataclasses.replace(problem, solver_options={**problem.solver_options, name: opts})
+    runs = []
+    for k in range(repeat):
+        t0 = time.perf_counter()
+        r = smooth(prob, name, mapped=mapped, robot=robot, motion=motion)
+        runs.append(r)
+        if k == 0 and time.perf_counter() - t0 > max_repeat_s:
+            break
+    r = runs[-1]
+    row = {
+        "problem": problem.name,
+        "solver": variant,
+        "n_frames": len(r.trajectory.time),
+        "n_basis": problem.n_basis,
+        "n_vars": r.n_vars,
+        "n_constraints": r.n_constraints,
+        "build_s": statistics.median(x.build_time_s + x.solve.setup_time_s for x in runs),
+        "solve_s": statistics.median(x.solve.solve_time_s for x in runs),
+        "iterations": r.solve.iterations,
+        "status": r.solve.status,
+        "success": bool(r.solve.success),
+        "tracking_rmse_rad": r.tracking_rmse_rad,
+        **{f"max_{k}": v for k, v in r.max_violation.items()},
+        "repeats": len(runs),
+    }
+    if sim:
+        m = simulate(robot, r.trajectory).metrics
+        row.update(
+            sim_fell=m["fell"],
+            sim_slip_m=m["max_foot_slip_m"],
+            sim_cop_margin_m=m["min_cop_margin_m"],
+        )
+    return row
+
+
+def markdown(df: pd.DataFrame) -> str:
+    """A compact markdown table of the solver comparison."""
+    cols = [
+        ("problem", "{}"),
+        ("solver", "{}"),
+        ("n_frames", "{}"),
+        ("n_vars", "{}"),
+        ("n_constraints", "{}"),
+        ("build_s", "{:.2f}"),
+        ("solve_s", "{:.2f}"),
+        ("iterations", "{}"),
+        ("status", "{}"),
+        ("tracking_rmse_rad", "{:.4f}"),
+    ]
+    extra = [
+        ("max_foot_tilt_rad", "tilt deg", 57.29578, "{:.2f}"),
+        ("max_foot_height_m", "height mm", 1e3, "{:.2f}"),
+        ("max_foot_slip_m", "slip mm", 1e3, "{:.2f}"),
+        ("max_com_outside_support_m", "CoM out mm", 1e3, "{:.1f}"),
+        ("max_static_torque_ratio", "torque ratio", 1.0, "{:.2f}"),
+    ]
+    head = [c for c, _ in cols] + [e[1] for e in extra if e[0] in df]
+    if "sim_fell" in df:
+        head += ["sim"]
+    lines = ["| " + " | ".join(head) + " |", "|" + "---|" * len(head)]
+    for _, row in df.iterrows():
+        cells = [fmt.format(row[c]) for c, fmt in cols]
+        cells += [fmt.format(row[k] * s) for k, _, s, fmt in extra if k in df]
+        if "sim_fell" in df:
+            cells.append(
+                "fell"
+                if row["sim_fell"]
+                else f"up, slip {row['sim_slip_m'] * 1e3:.1f} mm, "
+                f"CoP {row['sim_cop_margin_m'] * 1e3:.1f} mm"
+            )
+        lines.append("| " + " | ".join(cells) + " |")
+    return "\n".join(lines) + "\n"
+
+
+def scaling(
+    full_problem, robot, mapped, motion, frames, bases, solvers, repeat, max_repeat_s, pen_max
+):
+    """Time vs frames (N_B ~ 30 per 391 frames) and vs N_B (391 frames); the penalty solver
+    only up to ``pen_max`` frames (its 3000 L-BFGS iterations take minutes beyond)."""
+    rows = []
+    cases = [("frames", n, max(6, round(30 * n / 391))) for n in frames]
+    cases += [("n_basis", 391, nb) for nb in bases]
+    for sweep, n, nb in cases:
+        prob = dataclasses.replace(full_problem, n_basis=nb, name=f"{full_problem.name}_{n}")
+        sub = crop(mapped, n)
+        for v in solvers:
+            if v == "penalty" and (n > pen_max or sweep == "n_basis"):
+                continue
+            row = run_case(prob, v, robot, sub, motion, repeat, max_repeat_s, sim=False)
+            row["sweep"] = sweep
+            rows.append(row)
+            print(
+                f"  {sweep:8s} frames {n:5d} N_B {nb:3d} {v:14s} build {row['build_s']:6.2f} s "
+                f"solve {row['solve_s']:7.2f} s it {row['iterations']} {row['status']}",
+                flush=True,
+            )
+    return pd.DataFrame(rows)
+
+
+def plot_scaling(df: pd.DataFrame, path: Path) -> None:
+    """time vs frames and vs N_B, one line per solver."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    fig, axes = plt.subplots(1, 2, figsize=(11, 4.2))
+    for ax, sweep, x, label in (
+        (axes[0], "frames", "n_frames", "frames (N_B = 30 per 391 frames)"),
+        (axes[1], "n_basis", "n_basis", "N_B (391 frames)"),
+    ):
+        d = df[df["sweep"] == sweep]
+        for solver, g in d.groupby("solver"):
+            total = g["build_s"] + g["solve_s"]
+            ax.plot(g[x], g["solve_s"], "o-", label=f"{solver} solve")
+            ax.plot(g[x], total, "x--", alpha=0.5, label=f"{solver} build+solve")
+        ax.set_xlabel(label)
+        ax.set_ylabel("time [s]")
+        ax.set_yscale("log")
+        ax.grid(True, alpha=0.3)
+    axes[0].legend(fontsize=7)
+    fig.suptitle("casretarget solvers, G1 expert1 squats1 (cropped), 2 cores")
+    fig.tight_layout()
+    fig.savefig(path, dpi=120)
+    plt.close(fig)
+
+
+def profile(full_problem, robot, mapped, motion, path: Path) -> None:
+    """Ipopt timing statistics on the paper-size problem, captured from Ipopt's own output."""
+    prob = dataclasses.replace(
+        full_problem,
+        n_basis=30,
+        solver_options={"ipopt": {"print_level": 5, "print_timing_statistics": "yes"}},
+    )
+    sub = crop(mapped, 391)
+    with tempfile.TemporaryFile() as tmp:
+        saved = os.dup(1)
+        sys.stdout.flush()
+        os.dup2(tmp.fileno(), 1)  # Ipopt prints to the C-level stdout
+        try:
+            with contextlib.redirect_stdout(io.StringIO()):
+                r = smooth(prob, "ipopt", mapped=sub, robot=robot, motion=motion)
+        finally:
+            sys.stdout.flush()
+            os.dup2(saved, 1)
+            os.close(saved)
+        tmp.seek(0)
+        text = tmp.read().decode(errors="replace")
+    keep = [ln for ln in text.splitlines() if ":" in ln and ("." * 3 in ln or "Total" in ln)]
+    head = (
+        f"paper-size problem: 391 frames, N_B 30, G1 (expert1 squats1 cropped)\n"
+        f"build {r.build_time_s:.2f} s + Ipopt set-up {r.solve.setup_time_s:.2f} s, "
+        f"solve {r.solve.solve_time_s:.2f} s, {r.solve.iterations} iterations, "
+        f"{r.solve.status}\n\n"
+    )
+    path.write_text(head + "\n".join(keep) + "\n")
+    print(head, flush=True)
 
 
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    ap.add_argument("problems", nargs="*", default=DEFAULT)
-    ap.add_argument("--solvers", default="ipopt,penalty,unconstrained")
+    ap.add_argument("--problems", nargs="*", default=DEFAULT_PROBLEMS)
+    ap.add_argument("--solvers", default=",".join(VARIANTS), help=f"of {', '.join(VARIANTS)}")
+    ap.add_argument("--repeat", type=int, default=3)
+    ap.add_argument("--max-repeat-s", type=float, default=60.0)
+    ap.add_argument("--frames", default="100,200,391,800,1300")
+    ap.add_argument("--n-basis", default="10,20,30,45,60")
+    ap.add_argument("--scaling-solvers", default="ipopt,penalty,unconstrained")
+    ap.add_argument("--penalty-max-frames", type=int, default=391)
+    ap.add_argument("--penalty-max-iter", type=int, default=3000)
+    ap.add_argument("--append", action="store_true", help="keep other rows of solvers.csv")
+    ap.add_argument("--skip-table", action="store_true")
+    ap.add_argument("--skip-scaling", action="store_true")
+    ap.add_argument("--no-sim", action="store_true")
+    ap.add_argument("--quick", action="store_true", help="demo problem, 100/200 frames, N_B 10/20")
+    ap.add_argument("--out", default="results/bench")
     a = ap.parse_args()
-    print(
-        "| problem | solver | frames | status | iter | build s | solve s | RMSE rad | "
-        "tilt deg | height mm | slip mm | CoM outside mm | CoM margin mm |"
-    )
-    print("|---|---|---|---|---|---|---|---|---|---|---|---|---|")
-    for path in a.problems:
-        prob = load_problem(path)
-        for s in a.solvers.split(","):
-            r = smooth(prob, s)
-            mv = r.max_violation
-            print(
-                f"| {prob.name} | {s} | {len(r.trajectory.time)} | {r.solve.status} | "
-                f"{r.solve.iterations} | {r.build_time_s:.2f} | {r.solve.solve_time_s:.1f} | "
-                f"{r.tracking_rmse_rad:.4f} | {mv['foot_tilt_rad'] * 57.2958:.2f} | "
-                f"{mv['foot_height_m'] * 1e3:.2f} | {mv['foot_slip_m'] * 1e3:.2f} | "
-                f"{mv['com_outside_support_m'] * 1e3:.1f} | {mv['com_min_margin_m'] * 1e3:.1f} |",
-                flush=True,
-            )
+    if a.quick:
+        a.problems, a.frames, a.n_basis, a.repeat = [DEFAULT_PROBLEMS[0]], "100,200", "10,20", 1
+    solvers = a.solvers.split(",")
+    VARIANTS["penalty"] = ("penalty", {"max_iter": a.penalty_max_iter})
+    bad = [s for s in solvers + a.scaling_solvers.split(",") if s not in VARIANTS]
+    if bad:
+        sys.exit(f"unknown solver {bad[0]!r}; valid: {', '.join(VARIANTS)}")
+    out = Path(a.out)
+    out.mkdir(parents=True, exist_ok=True)
+    robots = {}
+    if not a.skip_table:
+        rows = []
+        old = out / "solvers.csv"
+        keep = pd.read_csv(old) if a.append and old.exists() else pd.DataFrame()
+        for path in a.problems:
+            prob = load_problem(path)
+            robot = robots.setdefault(prob.robot, load_robot(prob.robot))
+            mapped, motion = prepare_input(prob, robot)
+            for v in solvers:
+                row = run_case(
+                    prob, v, robot, mapped, motion, a.repeat, a.max_repeat_s, sim=not a.no_sim
+                )
+                rows.append(row)
+                print(
+                    f"{prob.name:22s} {v:14s} build {row['build_s']:6.2f} s solve "
+                    f"{row['solve_s']:7.2f} s it {row['iterations']:5d} {row['status']}",
+                    flush=True,
+                )
+                df = pd.DataFrame(rows)
+                if len(keep):
+                    new = set(zip(df["problem"], df["solver"], strict=True))
+                    mask = [
+                        (p, s) not in new
+                        for p, s in zip(keep["problem"], keep["solver"], strict=True)
+                    ]
+                    df = pd.concat([keep[mask], df], ignore_index=True)
+                df.to_csv(out / "solvers.csv", index=False)
+                (out / "solvers.md").write_text(markdown(df))
+        print(markdown(df))
+    if not a.skip_scaling:
+        full = load_problem("problems/g1_squats1_full.yaml")
+        robot = robots.setdefault(full.robot, load_robot(full.robot))
+        mapped, motion = prepare_input(full, robot)
+        profile(full, robot, mapped, motion, out / "profile.txt")
+        df = scaling(
+            full,
+            robot,
+            mapped,
+            motion,
+            [int(x) for x in a.frames.split(",")],
+            [int(x) for x in a.n_basis.split(",")],
+            a.scaling_solvers.split(","),
+            a.repeat,
+            a.max_repeat_s,
+            a.penalty_max_frames,
+        )
+        df.to_csv(out / "scaling.csv", index=False)
+        plot_scaling(df, out / "scaling.png")
+        print(f"wrote {out / 'scaling.csv'} and {out / 'scaling.png'}")
 
 
 if __name__ == "__main__":
