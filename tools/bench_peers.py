@@ -169,13 +169,14 @@ def save_method(out: Path, problem, robot, method: str, traj: Trajectory, row: d
 
 def bench_problem(path: str, methods, args) -> list[dict]:
     """All rows of one problem (a single ``note`` row when it is skipped)."""
-    problem = load_problem(path)
     try:
+        problem = load_problem(path)  # checks that the input file exists
         robot = load_robot(problem.robot)
         mapped, motion = prepare_input(problem, robot)
     except CasretargetError as e:
-        print(f"{problem.name}: skipped: {e}", file=sys.stderr)
-        return [{"problem": problem.name, "method": "", "note": f"skipped: {e}"}]
+        name = Path(path).stem
+        print(f"{name}: skipped: {e}", file=sys.stderr)
+        return [{"problem": name, "method": "", "note": f"skipped: {e}"}]
     if args.quick:
         n_full = mapped.n_frames
         mapped = crop_mapped(mapped, min(args.quick_frames, n_full))
