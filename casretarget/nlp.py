@@ -17,8 +17,9 @@ Decision variables ``w = [vec(C), x_1 .. x_NT, feet]`` with ``x_t = [base_t, q_t
 * ``feet = [x_l, y_l, yaw_l, x_r, y_r, yaw_r]``: the one ground pose each sole keeps.
 
 Objective: ``sum_tj w_tj (q_tj - qhat_tj)^2 / sum w`` (mean weighted squared tracking error,
-missing samples have weight 0) ``+ rho_c * mean_j int qdd_j^2 dt * T^3 / N_J`` (roughness,
-dimensionless; keeps coefficients with little data determined) ``+ rho_b * mean_t
+missing samples have weight 0) ``+ rho_c * mean_j (1/T) int qdd_j^2 dt`` (roughness: rho_c
+[s^4] times the time-averaged squared joint acceleration, so its weight does not grow with
+the motion's length; keeps coefficients with little data determined) ``+ rho_b * mean_t
 ||base_{t+1} - 2 base_t + base_{t-1}||^2 / dt^0`` (keeps the free base from jittering inside
 the contact tolerances) ``+ rho_a * mean_t ||a_com,t||^2`` (optional: CoM acceleration from
 central differences of the lifted CoM; quadratic, so it keeps the Hessian's objective part
@@ -53,6 +54,12 @@ from casretarget.hessian import sparse_dm
 from casretarget.robot import SIDES, Robot
 from casretarget.symbolic import SymbolicKinematics, rpy_to_rot
 
+# Default roughness weight [s^4]. It multiplies the *time-averaged* squared joint acceleration.
+# (It used to multiply int qdd^2 dt * T^3, which grows with the fourth power of the number of
+# repetitions: on the 26 s, 5-squat trial the penalty equalled the tracking error and
+# flattened every squat, knee 1.45 rad vs 1.83 measured.) 5.5e-4 reproduces the former
+# weight 1e-6 on a 4.84 s motion (the single-squat problems).
+ROUGHNESS = 5.5e-4
 FOOT_ANCHOR = 1e-2  # left sole's pull to its standing (x, y, yaw) [1/m^2, 1/rad^2]
 
 
@@ -240,7 +247,7 @@ def initial_guess(
     t: np.ndarray,
     q_meas: np.ndarray,
     weights: np.ndarray,
-    roughness: float = 1e-6,
+    roughness: float = ROUGHNESS,
 ) -> tuple[np.ndarray, ...]:
     """Unconstrained least-squares coefficients and a base that keeps the left sole still.
 
@@ -250,7 +257,7 @@ def initial_guess(
     Returns:
         ``(C (N_B, N_J), base (N_T, 6), feet (2, 3))``.
     """
-    c = spline.fit(t, q_meas, weights, roughness=roughness * (t[-1] - t[0]) ** 3)
+    c = spline.fit(t, q_meas, weights, roughness=roughness / (t[-1] - t[0]))
     c = np.clip(c, robot.q_min, robot.q_max)
     q = spline.evaluate(c, t)
     model, data = robot.model, robot.model.createData()
@@ -288,7 +295,7 @@ def build_nlp(
     q_meas: np.ndarray,
     weights: np.ndarray,
     terms: list[ConstraintTerm],
-    roughness: float = 1e-6,
+    roughness: float = ROUGHNESS,
     base_smoothing: float = 1.0,
     parallel: str = "serial",
     com_acceleration: float = 0.0,
@@ -302,7 +309,7 @@ def build_nlp(
         q_meas: Measured joint angles (N_T, N_J) [rad]; NaN = missing.
         weights: Tracking weights (N_T, N_J); set to 0 where ``q_meas`` is NaN.
         terms: Constraint terms (see :func:`casretarget.constraints.default_terms`).
-        roughness: Weight rho_c of the dimensionless roughness penalty.
+        roughness: Weight rho_c [s^4] of the time-averaged squared joint acceleration.
         base_smoothing: Weight rho_b of the base second-difference penalty.
         com_acceleration: Weight rho_a [s^4/m^2] of the mean squared CoM acceleration: a soft,
             convex stand-in for the ZMP constraint (the CoP shifts by z a / g).
@@ -326,7 +333,7 @@ def build_nlp(
     b = sparse_dm(spline.basis(t))
     db = sparse_dm(spline.basis(t, 1))
 
-    g2 = ca.DM(spline.gram(2) * (t[-1] - t[0]) ** 3)
+    g2 = ca.DM(spline.gram(2) / (t[-1] - t[0]))
     fn, blocks = frame_function(robot, terms)
     fmap = fn.map(nt, parallel, 2) if parallel != "serial" else fn.map(nt)
     n_gf = fn.size1_out(0)
@@ -428,7 +435,7 @@ def build_nlp(
     nlp.objective_hessian = objective_hessian(
         spline.basis(t),
         w_track,
-        spline.gram(2) * (t[-1] - t[0]) ** 3,
+        spline.gram(2) / (t[-1] - t[0]),
         nx,
         roughness,
         base_smoothing,

@@ -50,7 +50,7 @@ TOLERANCE_DEFAULTS = {
     "toe_out_deg": 20.0,
 }
 SIGNED_TOLERANCES = ("com_margin_m", "zmp_margin_m")  # any finite value; all others > 0
-REGULARISATION_DEFAULTS = {"roughness": 1e-6, "base_smoothing": 1.0, "com_acceleration": 0.1}
+REGULARISATION_DEFAULTS = {"roughness": 5.5e-4, "base_smoothing": 1.0, "com_acceleration": 0.1}
 SOLVER_NAMES = ("ipopt", "penalty", "unconstrained")
 PENALTY_KEYS = ("lambda", "max_iter", "memory", "ftol", "gtol")
 UNCONSTRAINED_BASES = ("pelvis", "held")

@@ -211,14 +211,15 @@ def profile(full_problem, robot, mapped, motion, path: Path) -> None:
         sys.stdout.flush()
         os.dup2(tmp.fileno(), 1)  # Ipopt prints to the C-level stdout
         try:
-            with contextlib.redirect_stdout(io.StringIO()):
+            buf = io.StringIO()  # CasADi routes Ipopt's output through Python's stdout
+            with contextlib.redirect_stdout(buf):
                 r = smooth(prob, "ipopt", mapped=sub, robot=robot, motion=motion)
         finally:
             sys.stdout.flush()
             os.dup2(saved, 1)
             os.close(saved)
         tmp.seek(0)
-        text = tmp.read().decode(errors="replace")
+        text = buf.getvalue() + tmp.read().decode(errors="replace")
     keep = [ln for ln in text.splitlines() if ":" in ln and ("." * 3 in ln or "Total" in ln)]
     head = (
         f"paper-size problem: 391 frames, N_B 30, G1 (expert1 squats1 cropped)\n"
