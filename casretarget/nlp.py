@@ -63,6 +63,29 @@ ROUGHNESS = 5.5e-4
 FOOT_ANCHOR = 1e-2  # left sole's pull to its standing (x, y, yaw) [1/m^2, 1/rad^2]
 
 
+# Robot- and term-dependent symbolic functions (kinematics trace, per-sample derivative
+# blocks) reused by every build in this process with the same robot model and terms: FPCA
+# motions, sweeps and benchmark repeats. Values keep the robot model alive, so id() keys
+# stay unique while cached.
+_SYMBOLIC_CACHE: dict = {}
+
+
+def _terms_key(robot: Robot, terms: list[ConstraintTerm]) -> tuple:
+    import hashlib
+    import pickle
+
+    return (id(robot.model), hashlib.sha1(pickle.dumps(terms)).hexdigest())
+
+
+def _cached(key: tuple, make):
+    """``make()`` once per key (see :data:`_SYMBOLIC_CACHE`)."""
+    if key not in _SYMBOLIC_CACHE:
+        if len(_SYMBOLIC_CACHE) > 256:
+            _SYMBOLIC_CACHE.clear()
+        _SYMBOLIC_CACHE[key] = make()
+    return _SYMBOLIC_CACHE[key]
+
+
 @dataclass
 class Block:
     """Rows of ``g`` that belong to one constraint term."""
@@ -334,11 +357,16 @@ def build_nlp(
     db = sparse_dm(spline.basis(t, 1))
 
     g2 = ca.DM(spline.gram(2) / (t[-1] - t[0]))
-    fn, blocks = frame_function(robot, terms)
+    tkey = _terms_key(robot, terms)
+    fn, blocks = _cached(("frame", tkey), lambda: frame_function(robot, terms))
     fmap = fn.map(nt, parallel, 2) if parallel != "serial" else fn.map(nt)
     n_gf = fn.size1_out(0)
     dt = float(np.median(np.diff(t))) if nt > 1 else 1.0
-    wfn, wblocks = window_function(robot, terms, dt) if nt > 2 else (None, [])
+    wfn, wblocks = (
+        _cached(("window", tkey, dt), lambda: window_function(robot, terms, dt))
+        if nt > 2
+        else (None, [])
+    )
     wmap = wfn.map(nt - 2) if wfn is not None else None
 
     def assemble(c, base, q_frames, feet, com_frames=None):
@@ -524,8 +552,14 @@ def _hessian(nlp: RetargetingNLP, fn: ca.Function, wfn, terms, n_c: int, nx: int
     n_gf = fn.size1_out(0)
     lam_fr, lam_c = ca.SX.sym("lg", n_gf), ca.SX.sym("lc", 3)
     g_fr, com_fr = fn(xb, qs, fs)
-    hfn, lr, lc = _block_function(
-        [xb, qs, fs], [lam_fr, lam_c], ca.dot(lam_fr, g_fr) + ca.dot(lam_c, com_fr), "frame_hess"
+    hfn, lr, lc = _cached(
+        ("frame_hess", id(fn)),
+        lambda: _block_function(
+            [xb, qs, fs],
+            [lam_fr, lam_c],
+            ca.dot(lam_fr, g_fr) + ca.dot(lam_c, com_fr),
+            "frame_hess",
+        ),
     )
     c0, _ = starts(lambda b: b.kind == "com_lift")
     lam_frames = ca.reshape(lam_g[: n_gf * nt], nt, n_gf).T
@@ -542,8 +576,11 @@ def _hessian(nlp: RetargetingNLP, fn: ca.Function, wfn, terms, n_c: int, nx: int
         n_gw = wfn.size1_out(0)
         cp, cc, cn, fw = (ca.SX.sym(n, k) for n, k in (("cp", 3), ("c", 3), ("cn", 3), ("f", 6)))
         lam_w = ca.SX.sym("lw", n_gw)
-        hw, wr_, wc_ = _block_function(
-            [cp, cc, cn, fw], [lam_w], ca.dot(lam_w, wfn(cp, cc, cn, fw)), "window_hess"
+        hw, wr_, wc_ = _cached(
+            ("window_hess", id(wfn)),
+            lambda: _block_function(
+                [cp, cc, cn, fw], [lam_w], ca.dot(lam_w, wfn(cp, cc, cn, fw)), "window_hess"
+            ),
         )
         w0_, _ = starts(lambda b: b.per_frame and b.first_sample == 1)
         lam_win = ca.reshape(lam_g[w0_ : w0_ + n_gw * nw], nw, n_gw).T
@@ -595,7 +632,10 @@ def _jacobian(nlp: RetargetingNLP, fn, wfn, terms, n_c: int, nx: int, nw: int, c
     # Frames: d[g_frame; com] / d[base_t, q_t, feet].
     xb, qs, fs = ca.SX.sym("b", 6), ca.SX.sym("q", nj), ca.SX.sym("f", 6)
     n_gf = fn.size1_out(0)
-    jfn, jr, jc = _jacobian_block([xb, qs, fs], ca.vertcat(*fn(xb, qs, fs)), "frame_jac")
+    jfn, jr, jc = _cached(
+        ("frame_jac", id(fn)),
+        lambda: _jacobian_block([xb, qs, fs], ca.vertcat(*fn(xb, qs, fs)), "frame_jac"),
+    )
     vals = jfn.map(nt)(x[:6, :], x[6 : 6 + nj, :], ca.repmat(feet, 1, nt))
     t_idx = np.arange(nt)[:, None]
     rows = np.where(jr[None, :] < n_gf, jr[None, :] * nt + t_idx, c0 + 3 * t_idx + jr - n_gf)
@@ -607,7 +647,10 @@ def _jacobian(nlp: RetargetingNLP, fn, wfn, terms, n_c: int, nx: int, nw: int, c
     if wfn is not None:
         w0 = min(b.start for b in nlp.blocks if b.per_frame and b.first_sample == 1)
         cp, cc, cn, fw = (ca.SX.sym(n, k) for n, k in (("cp", 3), ("c", 3), ("cn", 3), ("f", 6)))
-        jw, wr_, wc_ = _jacobian_block([cp, cc, cn, fw], wfn(cp, cc, cn, fw), "window_jac")
+        jw, wr_, wc_ = _cached(
+            ("window_jac", id(wfn)),
+            lambda: _jacobian_block([cp, cc, cn, fw], wfn(cp, cc, cn, fw), "window_jac"),
+        )
         com = x[6 + nj :, :]
         vals = jw.map(nw)(com[:, :-2], com[:, 1:-1], com[:, 2:], ca.repmat(feet, 1, nw))
         k_idx = np.arange(nw)[:, None]

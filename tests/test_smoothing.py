@@ -303,3 +303,26 @@ def test_velocity_limits_on_coefficients_bound_the_derivative():
     v = np.abs(spline.basis(t, 1) @ c).max(axis=0)
     assert np.all(v <= bound + 1e-12)
     assert np.all(v >= 0.5 * bound)  # not wildly conservative for a random spline
+
+
+def test_symbolic_cache_reuses_per_robot_functions():
+    """A second build with the same robot and terms reuses the traced SX functions; other
+    terms (a different tolerance) get their own."""
+    from casretarget.bspline import UniformCubicBSpline
+    from casretarget.nlp import build_nlp
+    from casretarget.problem import TOLERANCE_DEFAULTS
+
+    robot = load_robot("g1")
+    t = np.arange(10) * 0.02
+    q = np.tile(robot.standing[7:], (len(t), 1))
+    spline = UniformCubicBSpline(t[0], t[-1], 5)
+
+    def build(tol):
+        terms = default_terms(robot, {**TOLERANCE_DEFAULTS, **tol})
+        return build_nlp(robot, spline, t, q, np.ones_like(q), terms)
+
+    a, b, c = build({}), build({}), build({"foot_height_m": 0.002})
+    assert a.frame_function is b.frame_function
+    assert a.frame_function is not c.frame_function
+    x = a.w0 + 0.01
+    assert np.array_equal(np.array(a.jac_g(x, [])[1].full()), np.array(b.jac_g(x, [])[1].full()))
