@@ -353,10 +353,12 @@ def build_nlp(
     x = ca.reshape(w[nb * nj : nb * nj + nx * nt], nx, nt)
     base, q_lift, com_lift = x[:6, :], x[6 : 6 + nj, :], x[6 + nj :, :]
     feet = w[nb * nj + nx * nt :]
-    b = sparse_dm(spline.basis(t))
+    basis = spline.basis(t)
+    gram2 = spline.gram(2) / (t[-1] - t[0])
+    b = sparse_dm(basis)
     db = sparse_dm(spline.basis(t, 1))
 
-    g2 = ca.DM(spline.gram(2) / (t[-1] - t[0]))
+    g2 = ca.DM(gram2)
     tkey = _terms_key(robot, terms)
     fn, blocks = _cached(("frame", tkey), lambda: frame_function(robot, terms))
     fmap = fn.map(nt, parallel, 2) if parallel != "serial" else fn.map(nt)
@@ -461,9 +463,9 @@ def build_nlp(
     nlp.frame_function = fn
     nlp.w0 = nlp.pack(c0, base0, feet0)
     nlp.objective_hessian = objective_hessian(
-        spline.basis(t),
+        basis,
         w_track,
-        spline.gram(2) / (t[-1] - t[0]),
+        gram2,
         nx,
         roughness,
         base_smoothing,
@@ -526,6 +528,19 @@ def objective_hessian(
     return sps.block_diag([h_c, h_x, h_feet]).tocoo()
 
 
+def _feet_term_rows(nlp: RetargetingNLP, terms):
+    """``(block, residuals SX, feet SX)`` of every term on the foot poses alone."""
+    for b in nlp.blocks:
+        if b.per_frame or b.kind in ("com_lift", "spline_lift"):
+            continue
+        fsx = ca.SX.sym("f", 6)
+        for t in terms:
+            out = t.feet(fsx) if t.kind == b.kind else None
+            if out is not None:
+                yield b, out[0], fsx
+                break
+
+
 def _hessian(nlp: RetargetingNLP, fn: ca.Function, wfn, terms, n_c: int, nx: int, nw: int):
     """Exact ``hess_lag`` from per-sample SX blocks (see :mod:`casretarget.hessian`)."""
     from casretarget.hessian import HessianAssembler, _block_function
@@ -551,16 +566,13 @@ def _hessian(nlp: RetargetingNLP, fn: ca.Function, wfn, terms, n_c: int, nx: int
     xb, qs, fs = ca.SX.sym("b", 6), ca.SX.sym("q", nj), ca.SX.sym("f", 6)
     n_gf = fn.size1_out(0)
     lam_fr, lam_c = ca.SX.sym("lg", n_gf), ca.SX.sym("lc", 3)
-    g_fr, com_fr = fn(xb, qs, fs)
-    hfn, lr, lc = _cached(
-        ("frame_hess", id(fn)),
-        lambda: _block_function(
-            [xb, qs, fs],
-            [lam_fr, lam_c],
-            ca.dot(lam_fr, g_fr) + ca.dot(lam_c, com_fr),
-            "frame_hess",
-        ),
-    )
+
+    def frame_hess():
+        g_fr, com_fr = fn(xb, qs, fs)  # only on a cache miss
+        lagr = ca.dot(lam_fr, g_fr) + ca.dot(lam_c, com_fr)
+        return _block_function([xb, qs, fs], [lam_fr, lam_c], lagr, "frame_hess")
+
+    hfn, lr, lc = _cached(("frame_hess", id(fn)), frame_hess)
     c0, _ = starts(lambda b: b.kind == "com_lift")
     lam_frames = ca.reshape(lam_g[: n_gf * nt], nt, n_gf).T
     lam_com = ca.reshape(lam_g[c0 : c0 + 3 * nt], 3, nt)
@@ -594,19 +606,7 @@ def _hessian(nlp: RetargetingNLP, fn: ca.Function, wfn, terms, n_c: int, nx: int
         k_idx = np.arange(nw)[:, None]
         asm.add(ca.vec(vals), g_win(wr_[None, :], k_idx), g_win(wc_[None, :], k_idx))
     # Terms on the foot poses only.
-    for b in nlp.blocks:
-        term = next(
-            (
-                t
-                for t in terms
-                if t.kind == b.kind and not b.per_frame and t.feet(ca.SX.sym("f", 6)) is not None
-            ),
-            None,
-        )
-        if term is None:
-            continue
-        fsx = ca.SX.sym("f", 6)
-        gfe = term.feet(fsx)[0]
+    for b, gfe, fsx in _feet_term_rows(nlp, terms):
         lam_s = ca.SX.sym("ls", gfe.numel())
         hs, sr, sc = _block_function([fsx], [lam_s], ca.dot(lam_s, gfe), "feet_hess")
         asm.add(hs(feet, lam_g[b.start : b.stop]), n_feet0 + sr, n_feet0 + sc)
@@ -658,14 +658,8 @@ def _jacobian(nlp: RetargetingNLP, fn, wfn, terms, n_c: int, nx: int, nw: int, c
         cols = np.where(wc_[None, :] < 9, n_c + s_idx * nx + 6 + nj + wc_ % 3, n_feet0 + wc_ - 9)
         asm.add(ca.vec(vals), w0 + wr_[None, :] * nw + k_idx, cols)
     # Foot-pose terms (small, nonlinear in the feet only).
-    fsx = ca.SX.sym("f", 6)
-    for b in nlp.blocks:
-        if b.per_frame or b.kind in ("com_lift", "spline_lift"):
-            continue
-        term = next((t for t in terms if t.kind == b.kind and t.feet(fsx) is not None), None)
-        if term is None:
-            continue
-        jf, fr_, fc_ = _jacobian_block([fsx], term.feet(fsx)[0], "feet_jac")
+    for b, gfe, fsx in _feet_term_rows(nlp, terms):
+        jf, fr_, fc_ = _jacobian_block([fsx], gfe, "feet_jac")
         asm.add(jf(feet), b.start + fr_, n_feet0 + fc_)
     # Linear rows: constant Jacobian, evaluated once.
     for start, expr in const_rows:

@@ -252,7 +252,7 @@ def main() -> None:
     if a.quick:
         a.problems, a.frames, a.n_basis, a.repeat = [DEFAULT_PROBLEMS[0]], "100,200", "10,20", 1
     solvers = a.solvers.split(",")
-    VARIANTS["penalty"] = ("penalty", {"max_iter": a.penalty_max_iter})
+    VARIANTS["penalty"] = ("penalty", {"max_iter": a.penalty_max_iter})  # the CLI's cap
     bad = [s for s in solvers + a.scaling_solvers.split(",") if s not in VARIANTS]
     if bad:
         sys.exit(f"unknown solver {bad[0]!r}; valid: {', '.join(VARIANTS)}")
