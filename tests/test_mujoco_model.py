@@ -112,3 +112,16 @@ def test_standing_soles_on_floor(pair):
                 bottoms.extend(pts[:, 2])
     assert min(bottoms) == pytest.approx(0, abs=1e-3)
     assert max(bottoms) == pytest.approx(0, abs=1e-3)
+
+
+@pytest.mark.parametrize("robot_name", ["g1", "talos"])
+def test_foot_and_floor_contacts_are_stiff(robot_name):
+    """Foot and floor geoms use the 5 ms contact time constant (MuJoCo's 20 ms default let the
+    soles creep 5 mm on the G1 squat)."""
+    from casretarget.mujoco_model import CONTACT_SOLREF
+
+    mr = load_robot(robot_name).mujoco()
+    m = mr.model
+    floor = mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_GEOM, "floor")
+    for g in [floor, *(g for s in SIDES for g in mr.foot_geom_ids[s])]:
+        np.testing.assert_allclose(m.geom_solref[g], CONTACT_SOLREF)

@@ -152,6 +152,9 @@ def test_cli_writes_contract_files(tmp_path):
         assert key in rep
     for key in ("name", "status", "success", "iterations", "build_time_s", "solve_time_s"):
         assert key in rep["solver"]
+    for key in ("setup_time_s", "n_vars", "n_constraints"):  # added for the benchmarks
+        assert key in rep["solver"]
+    assert rep["solver"]["n_vars"] > rep["n_basis"] * rep["n_joints"]
     for key in (
         "joint_limit_rad",
         "joint_velocity_rad_s",
@@ -326,3 +329,50 @@ def test_symbolic_cache_reuses_per_robot_functions():
     assert a.frame_function is not c.frame_function
     x = a.w0 + 0.01
     assert np.array_equal(np.array(a.jac_g(x, [])[1].full()), np.array(b.jac_g(x, [])[1].full()))
+
+
+def test_roughness_is_a_time_average_independent_of_duration():
+    """rho * (1/T) int qdd^2 dt in the built NLP: a sine of the same frequency over 2 s and
+    over 6 s costs the same, rho * w^4 A^2 / 2 (the former T^3 normalisation grew 27x)."""
+    from casretarget.bspline import UniformCubicBSpline
+    from casretarget.constraints import FootOnGround
+    from casretarget.nlp import ROUGHNESS, build_nlp
+
+    robot = load_robot("g1")
+    omega, amp, nj = 2 * np.pi, 0.3, robot.n_joints
+    values = []
+    for duration in (2.0, 6.0):
+        spline = UniformCubicBSpline(0.0, duration, int(40 * duration) + 3)
+        t = np.linspace(0.0, duration, int(50 * duration) + 1)
+        q = np.tile(amp * np.sin(omega * t)[:, None], (1, nj))
+        nlp = build_nlp(
+            robot, spline, t, q, np.zeros_like(q), [FootOnGround(tol_m=0.001)]
+        )  # zero tracking weights: the coefficient block of the Hessian is the roughness alone
+        c = spline.fit(t, q, np.ones_like(q)).T.ravel()  # column-major, as in w
+        h = nlp.objective_hessian.tocsr()[: c.size, : c.size]
+        values.append(0.5 * c @ (h @ c))
+    np.testing.assert_allclose(values, ROUGHNESS * omega**4 * amp**2 / 2, rtol=0.02)
+
+
+def test_left_sole_anchor_removes_the_gauge():
+    """The objective pulls the left sole's (x, y, yaw) to its standing pose (curvature
+    2 * FOOT_ANCHOR) and leaves the right sole free."""
+    from casretarget.bspline import UniformCubicBSpline
+    from casretarget.nlp import FOOT_ANCHOR, build_nlp
+    from casretarget.problem import TOLERANCE_DEFAULTS
+
+    robot = load_robot("g1")
+    t = np.arange(10) * 0.02
+    q = np.tile(robot.standing[7:], (len(t), 1))
+    nlp = build_nlp(
+        robot,
+        UniformCubicBSpline(t[0], t[-1], 5),
+        t,
+        q,
+        np.ones_like(q),
+        default_terms(robot, TOLERANCE_DEFAULTS),
+    )
+    h = nlp.objective_hessian.tocsr()
+    n = nlp.w.numel()
+    np.testing.assert_allclose(h.diagonal()[n - 6 : n], [2 * FOOT_ANCHOR] * 3 + [0.0] * 3)
+    assert np.all(np.isinf(nlp.lbw[n - 6 :])) and np.all(np.isinf(nlp.ubw[n - 6 :]))
