@@ -8,7 +8,7 @@ import sys
 import warnings
 from pathlib import Path
 
-from casretarget.errors import CasretargetError, CasretargetWarning, ConfigError
+from casretarget.base.errors import CasretargetError, CasretargetWarning, ConfigError
 
 RESULTS = Path("results")
 DEBUG_HELP = "show the Python traceback of errors instead of a one-line message"
@@ -24,8 +24,8 @@ def _out_dir(args, name: str) -> Path:
 
 
 def cmd_run(args) -> int:
+    from casretarget.config.problem import load_problem
     from casretarget.pipeline import run
-    from casretarget.problem import load_problem
 
     problem = load_problem(args.problem)
     out = _out_dir(args, problem.name)
@@ -81,11 +81,10 @@ def _summary(rep: dict, out: Path) -> None:
 def cmd_simulate(args) -> int:
     import shutil
 
-    from casretarget.atomic import atomic_write_text, check_replaceable, replace_dir
-    from casretarget.errors import DataError
-    from casretarget.pipeline import _jsonable
-    from casretarget.robot import load_robot
-    from casretarget.simulate import simulate_result_dir
+    from casretarget.base.atomic import atomic_write_text, check_replaceable, jsonable, replace_dir
+    from casretarget.base.errors import DataError
+    from casretarget.check.simulate import simulate_result_dir
+    from casretarget.robots.model import load_robot
 
     d = Path(args.result_dir)
     if not (d / "trajectory.csv").is_file():
@@ -108,7 +107,7 @@ def cmd_simulate(args) -> int:
         check_replaceable(out)
     res = simulate_result_dir(load_robot(robot_name), d, hold_s=args.hold)
     rep["simulation"] = res.metrics
-    text = json.dumps(_jsonable(rep), indent=2)
+    text = json.dumps(jsonable(rep), indent=2)
     if same:  # only report.json changes: one atomic file replacement
         atomic_write_text(rep_path, text)
     else:  # a complete result folder: the run's files plus the updated report
@@ -117,12 +116,12 @@ def cmd_simulate(args) -> int:
                 if f.is_file() and not f.name.startswith("."):
                     shutil.copy2(f, tmp / f.name)
             (tmp / "report.json").write_text(text)
-    print(json.dumps(_jsonable(res.metrics), indent=2))
+    print(json.dumps(jsonable(res.metrics), indent=2))
     return 1 if res.metrics["fell"] else 0
 
 
 def cmd_fpca(args) -> int:
-    from casretarget.fpca_pipeline import run_fpca
+    from casretarget.fpca.pipeline import run_fpca
 
     rep = run_fpca(
         args.problem,

@@ -15,7 +15,7 @@ solver ``daqp``), warm-started from the previous frame's result, with the tasks
   (``robot.soles[side].link``): each sole frame is rigidly attached to its foot link, so a
   fixed foot-body pose is a fixed sole pose. No site is added, so the IK runs on exactly the
   (cached, read-only) model of the simulation check
-  (:func:`~casretarget.mujoco_model.build_mujoco_model`), joints matched **by name**
+  (:func:`~casretarget.robots.mujoco_model.build_mujoco_model`), joints matched **by name**
   (``qpos_adr``), free-flyer base ``root_joint`` left free (driven by the feet);
 * posture task to the target joint angles ``q̂_t`` (cost ``posture_cost * sqrt(w_t)`` per
   joint, ``w_t`` the tracking weights, so the squared cost matches the smoother's weighted
@@ -32,7 +32,7 @@ The first frame is solved from ``robot.standing`` (base) and ``q̂_0`` (joints) 
 :attr:`IKOptions.init_iterations` iterations so that every variant starts from a converged
 posture; that time is included in the solve time.
 
-**Output**: a per-sample :class:`~casretarget.trajectory.Trajectory` with **no spline**
+**Output**: a per-sample :class:`~casretarget.base.trajectory.Trajectory` with **no spline**
 (``spline=None``). Nothing is fitted: :meth:`Trajectory.joints_at` interpolates it linearly
 and differentiates it by finite differences, which is the same path ``casretarget simulate
 RESULT_DIR`` takes for a ``trajectory.csv`` without ``coefficients.csv``; the MuJoCo check
@@ -44,11 +44,12 @@ feed-forward, and the checker's joint-velocity margin uses ``np.gradient`` of th
 with the smoothed joints as posture targets.
 
 **Metrics** (:func:`evaluate`): the same for every method, from the output trajectory only:
-:func:`casretarget.evaluation.residual_series` / :func:`~casretarget.evaluation.max_violation`
+:func:`~casretarget.check.evaluation.residual_series` /
+:func:`~casretarget.check.evaluation.max_violation`
 (the independent checker behind ``report.json``), tracking RMSE against ``q̂`` with the
 formula of :func:`casretarget.pipeline.smooth`, joint velocity / acceleration RMS from finite
 differences of the samples (the same for splines and samples), and optionally
-:func:`casretarget.simulate.simulate`.
+:func:`casretarget.check.simulate.simulate`.
 """
 
 from __future__ import annotations
@@ -58,9 +59,9 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from casretarget.errors import ConfigError
-from casretarget.robot import SIDES, Robot
-from casretarget.trajectory import Trajectory
+from casretarget.base.errors import ConfigError
+from casretarget.base.trajectory import Trajectory
+from casretarget.robots.model import SIDES, Robot
 
 MINK_MISSING = "the per-frame IK baseline needs mink: pip install 'casretarget[bench]'"
 
@@ -253,7 +254,7 @@ def two_step(problem, robot: Robot, mapped, motion=None, options: IKOptions | No
     """Conventional two-step: unconstrained B-spline smoothing, then per-frame IK.
 
     Args:
-        problem: The :class:`~casretarget.problem.Problem`.
+        problem: The :class:`~casretarget.config.problem.Problem`.
         robot: The robot.
         mapped: Measured joint angles (:func:`casretarget.pipeline.prepare_input`).
         motion: Matching human motion (markers), if any.
@@ -300,14 +301,14 @@ def evaluate(robot: Robot, problem, mapped, traj: Trajectory, simulate: bool = T
     """Metrics of one method's output (flat dict, units in the key names).
 
     Keys: ``n_frames``, ``tracking_rmse_rad``, ``joint_velocity_rms_rad_s``,
-    ``joint_acceleration_rms_rad_s2``, every :func:`~casretarget.evaluation.max_violation`
+    ``joint_acceleration_rms_rad_s2``, every :func:`~casretarget.check.evaluation.max_violation`
     entry prefixed ``max_`` (``max_foot_tilt_rad``, ``max_com_min_margin_m``, ...),
     ``within_tolerance`` (all of :func:`casretarget.pipeline.within_tolerance`),
     ``outside_tolerance`` (names of the failing entries, ``;``-separated), and with
     ``simulate`` the MuJoCo metrics prefixed ``sim_`` (``sim_fell``, ``sim_max_foot_slip_m``,
     ``sim_min_cop_margin_m``, ...).
     """
-    from casretarget.evaluation import max_violation, residual_series
+    from casretarget.check.evaluation import max_violation, residual_series
     from casretarget.pipeline import within_tolerance
 
     res = residual_series(robot, traj)
@@ -324,7 +325,7 @@ def evaluate(robot: Robot, problem, mapped, traj: Trajectory, simulate: bool = T
         "outside_tolerance": ";".join(k for k, ok in wt.items() if not ok),
     }
     if simulate:
-        from casretarget.simulate import simulate as simulate_fn
+        from casretarget.check.simulate import simulate as simulate_fn
 
         sim = simulate_fn(robot, traj, hold_s=problem.simulation["hold_s"])
         row.update({f"sim_{k}": v for k, v in sim.metrics.items()})

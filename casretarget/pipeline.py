@@ -5,7 +5,7 @@ Stages: :func:`prepare_input` (read, split, crop, slow down, resample, map joint
 (``trajectory.csv``, ``coefficients.csv``, ``residuals.csv``, ``report.json``, figures,
 ``recording.rrd``). Everything is computed before anything is written, and the result folder
 is built in a temporary sibling and renamed into place at the end
-(:mod:`casretarget.atomic`), so a failing or interrupted run leaves earlier results
+(:mod:`casretarget.base.atomic`), so a failing or interrupted run leaves earlier results
 untouched.
 """
 
@@ -21,28 +21,28 @@ import numpy as np
 import pandas as pd
 from scipy.spatial.transform import Rotation
 
-from casretarget.atomic import atomic_write_text, check_replaceable, replace_dir
-from casretarget.bspline import UniformCubicBSpline
-from casretarget.constraints import default_terms
-from casretarget.data_paths import resolve_input_path
-from casretarget.errors import ConfigError, unknown_name
-from casretarget.evaluation import max_violation, residual_series
-from casretarget.joint_map import JointMap, MappedMotion
-from casretarget.motion import Motion
-from casretarget.motion_ops import (
+from casretarget.base.atomic import check_replaceable, jsonable, replace_dir
+from casretarget.base.bspline import UniformCubicBSpline
+from casretarget.base.data_paths import resolve_input_path
+from casretarget.base.errors import ConfigError, unknown_name
+from casretarget.base.motion import Motion
+from casretarget.base.trajectory import Trajectory
+from casretarget.check.evaluation import max_violation, residual_series
+from casretarget.config.problem import Problem, check_n_basis, check_references
+from casretarget.io.motion_ops import (
     crop,
     opensim_to_robot_frame,
     resample,
     split_repetitions,
     time_scale,
 )
-from casretarget.nlp import base_to_pose, build_nlp, violations
-from casretarget.problem import Problem, check_n_basis, check_references
-from casretarget.readers import read_motion
-from casretarget.robot import Robot, load_robot
-from casretarget.solvers import SolveResult, solve
-from casretarget.synthetic import synthetic_squat
-from casretarget.trajectory import Trajectory
+from casretarget.io.readers import read_motion
+from casretarget.io.synthetic import synthetic_squat
+from casretarget.robots.joint_map import JointMap, MappedMotion
+from casretarget.robots.model import Robot, load_robot
+from casretarget.smoothing.constraints import default_terms
+from casretarget.smoothing.nlp import base_to_pose, build_nlp, violations
+from casretarget.smoothing.solvers import SolveResult, solve
 
 
 def load_motion(problem: Problem) -> Motion:
@@ -232,7 +232,7 @@ def tolerance_lines(tol: dict) -> dict:
 
 def within_tolerance(mv: dict, tol: dict, slack: float = 1.05) -> dict:
     """Which ``max_violation`` entries are within the problem's tolerances."""
-    from casretarget.problem import TOLERANCE_DEFAULTS
+    from casretarget.config.problem import TOLERANCE_DEFAULTS
 
     tol = {**TOLERANCE_DEFAULTS, **tol}
     return {
@@ -305,7 +305,7 @@ def failure_dict(r: SmoothingResult) -> dict:
         ``worst_sample`` (0-based index into ``trajectory.csv``), ``worst_time_s`` [s],
         ``worst_excess`` (distance outside the bounds, in the constraint's units; all
         ``None`` when no constraint is violated at the last iterate) and ``violations``
-        (the worst few, from :func:`casretarget.nlp.violations`).
+        (the worst few, from :func:`casretarget.smoothing.nlp.violations`).
     """
     w = r.failure[0] if r.failure else None
     head = f"solver {r.solve.name} did not succeed ({r.solve.status})"
@@ -328,16 +328,11 @@ def failure_dict(r: SmoothingResult) -> dict:
     }
 
 
-def _atomic_write(path: Path, text: str) -> None:
-    """One file replaced atomically (kept for :mod:`casretarget.fpca_pipeline`)."""
-    atomic_write_text(path, text)
-
-
 def write_outputs(r: SmoothingResult, out: Path, record: bool = True, figures: bool = True) -> dict:
     """Write every output of a run into the folder ``out`` and return the report.
 
     The folder is built next to ``out`` and renamed over it at the end
-    (:func:`casretarget.atomic.replace_dir`): an error or interruption while writing leaves
+    (:func:`casretarget.base.atomic.replace_dir`): an error or interruption while writing leaves
     the previous ``out`` as it was.
 
     Raises:
@@ -362,12 +357,12 @@ def _write_outputs(r: SmoothingResult, out: Path, record: bool, figures: bool) -
         cop = (r.simulation.time, r.simulation.cop_xy)
     t0 = time.perf_counter()
     if figures:
-        from casretarget.figures import plot_joint_curves, plot_residuals
+        from casretarget.output.figures import plot_joint_curves, plot_residuals
 
         plot_joint_curves(out / "joints.png", measured, r.trajectory, sim_traj)
         plot_residuals(out / "residuals.png", r.residuals, tolerance_lines(r.problem.tolerances))
     if record:
-        from casretarget.recording import record_run
+        from casretarget.output.recording import record_run
 
         markers = None
         if r.motion is not None and r.motion.marker_names:
@@ -393,24 +388,8 @@ def _write_outputs(r: SmoothingResult, out: Path, record: bool, figures: bool) -
     rep["record_time_s"] = time.perf_counter() - t0
     r.trajectory.save(out)
     r.residuals.to_csv(out / "residuals.csv", index=False, float_format="%.9g")
-    (out / "report.json").write_text(json.dumps(_jsonable(rep), indent=2))
+    (out / "report.json").write_text(json.dumps(jsonable(rep), indent=2))
     return rep
-
-
-def _jsonable(x):
-    if isinstance(x, dict):
-        return {str(k): _jsonable(v) for k, v in x.items()}
-    if isinstance(x, (list, tuple)):
-        return [_jsonable(v) for v in x]
-    if isinstance(x, (np.floating, float)):
-        return None if not np.isfinite(x) else float(x)
-    if isinstance(x, np.integer):
-        return int(x)
-    if isinstance(x, np.bool_):
-        return bool(x)
-    if isinstance(x, np.ndarray):
-        return _jsonable(x.tolist())
-    return x
 
 
 def run(
@@ -422,13 +401,13 @@ def run(
 ) -> dict:
     """Run one problem end to end and write its outputs; returns the report.
 
-    ``out`` is checked first (:func:`casretarget.atomic.check_replaceable`) so a solve is
+    ``out`` is checked first (:func:`casretarget.base.atomic.check_replaceable`) so a solve is
     not wasted on an output folder that may not be replaced.
     """
     check_replaceable(out)
     r = smooth(problem, solver)
     if simulate:
-        from casretarget.simulate import simulate as simulate_fn
+        from casretarget.check.simulate import simulate as simulate_fn
 
         r.simulation = simulate_fn(r.robot, r.trajectory, hold_s=problem.simulation["hold_s"])
     return write_outputs(r, out, record=record, figures=record)

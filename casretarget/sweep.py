@@ -7,10 +7,10 @@ from pathlib import Path
 
 import pandas as pd
 
-from casretarget.atomic import check_replaceable, replace_dir
+from casretarget.base.atomic import check_replaceable, replace_dir
+from casretarget.config.problem import check_n_basis, load_problem
 from casretarget.pipeline import prepare_input, smooth
-from casretarget.problem import check_n_basis, load_problem
-from casretarget.robot import load_robot
+from casretarget.robots.model import load_robot
 
 MARKER = "sweep_n_basis.csv"
 
@@ -25,7 +25,7 @@ def sweep_n_basis(
 
     The input is prepared once; every N_B is checked against its length before the first
     solve; the output folder is replaced atomically at the end
-    (:func:`casretarget.atomic.replace_dir`), so an interrupted sweep writes nothing.
+    (:func:`casretarget.base.atomic.replace_dir`), so an interrupted sweep writes nothing.
 
     Args:
         problem_path: Problem YAML.

@@ -4,7 +4,7 @@ from __future__ import annotations
 
 import pytest
 
-from casretarget import data_paths
+from casretarget.base import data_paths
 
 
 @pytest.fixture(scope="session")

@@ -8,9 +8,9 @@ from pathlib import Path
 import numpy as np
 import pandas as pd
 
+from casretarget.config.problem import problem_from_dict
 from casretarget.pipeline import prepare_input
-from casretarget.problem import problem_from_dict
-from casretarget.robot import load_robot
+from casretarget.robots.model import load_robot
 
 ROOT = Path(__file__).resolve().parents[1]
 TINY = {

@@ -3,8 +3,8 @@
 import numpy as np
 import pytest
 
-from casretarget.bspline import UniformCubicBSpline
-from casretarget.errors import ConfigError
+from casretarget.base.bspline import UniformCubicBSpline
+from casretarget.base.errors import ConfigError
 
 SPLINE = UniformCubicBSpline(0.3, 4.1, 30)
 

@@ -1,14 +1,14 @@
-"""Tests of the multivariate FPCA (casretarget.fpca) and motion alignment (alignment)."""
+"""Tests of the multivariate FPCA (casretarget.fpca.analysis) and motion alignment (alignment)."""
 
 from __future__ import annotations
 
 import numpy as np
 import pytest
 
-from casretarget.alignment import align_on_landmark, linear_time_normalise
-from casretarget.bspline import UniformCubicBSpline
-from casretarget.errors import CasretargetError, ConfigError
-from casretarget.fpca import (
+from casretarget.base.bspline import UniformCubicBSpline
+from casretarget.base.errors import CasretargetError, ConfigError
+from casretarget.fpca.alignment import align_on_landmark, linear_time_normalise
+from casretarget.fpca.analysis import (
     MultivariateFPCA,
     class_representatives,
     fisher_ratio,

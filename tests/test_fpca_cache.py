@@ -1,4 +1,4 @@
-"""Cache of smoothed FPCA input motions (casretarget.smoothing_cache): hit / miss / adopt."""
+"""Cache of smoothed FPCA input motions (casretarget.fpca.cache): hit / miss / adopt."""
 
 from __future__ import annotations
 
@@ -10,11 +10,11 @@ import numpy as np
 import pandas as pd
 import pytest
 
-from casretarget import smoothing_cache as sc
-from casretarget.bspline import UniformCubicBSpline
-from casretarget.joint_map import MappedMotion
-from casretarget.problem import problem_from_dict
-from casretarget.trajectory import Trajectory
+from casretarget.base.bspline import UniformCubicBSpline
+from casretarget.base.trajectory import Trajectory
+from casretarget.config.problem import problem_from_dict
+from casretarget.fpca import cache as sc
+from casretarget.robots.joint_map import MappedMotion
 
 JOINTS = ["a_joint", "b_joint", "c_joint"]
 

@@ -8,9 +8,9 @@ import pandas as pd
 import pytest
 import yaml
 
-from casretarget import fpca_pipeline
-from casretarget.errors import ConfigError
-from casretarget.fpca_pipeline import load_fpca_config, run_fpca, subject_of
+from casretarget.base.errors import ConfigError
+from casretarget.fpca import pipeline as fpca_pipeline
+from casretarget.fpca.pipeline import load_fpca_config, run_fpca, subject_of
 from casretarget.pipeline import smooth
 
 

@@ -6,11 +6,11 @@ import numpy as np
 import pinocchio as pin
 import pytest
 
-from casretarget.errors import ConfigError
-from casretarget.joint_map import JointMap, builtin_joint_maps
-from casretarget.motion import Motion
-from casretarget.robot import load_robot
-from casretarget.synthetic import OPENSIM_COORDINATES, synthetic_squat
+from casretarget.base.errors import ConfigError
+from casretarget.base.motion import Motion
+from casretarget.io.synthetic import OPENSIM_COORDINATES, synthetic_squat
+from casretarget.robots.joint_map import JointMap, builtin_joint_maps
+from casretarget.robots.model import load_robot
 
 # Points used to judge directions: joint origins (oMi) per robot and side.
 POINTS = {

@@ -5,16 +5,16 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from casretarget.errors import DataError
-from casretarget.motion import Motion
-from casretarget.motion_ops import (
+from casretarget.base.errors import DataError
+from casretarget.base.motion import Motion
+from casretarget.io.motion_ops import (
     crop,
     opensim_to_robot_frame,
     resample,
     split_repetitions,
     time_scale,
 )
-from casretarget.synthetic import synthetic_squat
+from casretarget.io.synthetic import synthetic_squat
 
 
 def ramp(n=11, dt=0.1, gap=None):

@@ -7,8 +7,8 @@ import numpy as np
 import pinocchio as pin
 import pytest
 
-from casretarget.mujoco_model import build_mujoco_model
-from casretarget.robot import SIDES, load_robot
+from casretarget.robots.model import SIDES, load_robot
+from casretarget.robots.mujoco_model import build_mujoco_model
 
 ROBOTS = ["g1", "talos"]
 
@@ -118,7 +118,7 @@ def test_standing_soles_on_floor(pair):
 def test_foot_and_floor_contacts_are_stiff(robot_name):
     """Foot and floor geoms use the 5 ms contact time constant (MuJoCo's 20 ms default let the
     soles creep 5 mm on the G1 squat)."""
-    from casretarget.mujoco_model import CONTACT_SOLREF
+    from casretarget.robots.mujoco_model import CONTACT_SOLREF
 
     mr = load_robot(robot_name).mujoco()
     m = mr.model

@@ -14,12 +14,12 @@ from pathlib import Path
 import pytest
 import yaml
 
-from casretarget import atomic
+from casretarget.base import atomic
+from casretarget.base.errors import ConfigError
+from casretarget.base.trajectory import Trajectory
 from casretarget.cli import main
-from casretarget.errors import ConfigError
+from casretarget.config.problem import problem_from_dict
 from casretarget.pipeline import smooth, write_outputs
-from casretarget.problem import problem_from_dict
-from casretarget.trajectory import Trajectory
 
 TINY = {
     "name": "tiny",
@@ -169,7 +169,7 @@ class FakeSim:
 def test_simulate_command_writes_atomically(tmp_path, monkeypatch, unconstrained_result):
     res = tmp_path / "res"
     write_outputs(unconstrained_result, res, record=False, figures=False)
-    monkeypatch.setattr("casretarget.simulate.simulate_result_dir", lambda *a, **k: FakeSim())
+    monkeypatch.setattr("casretarget.check.simulate.simulate_result_dir", lambda *a, **k: FakeSim())
     copy = tmp_path / "copy"
     assert main(["simulate", str(res), "--out", str(copy)]) == 0
     assert set(snapshot(copy)) == set(snapshot(res))

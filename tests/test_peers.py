@@ -16,12 +16,12 @@ pytest.importorskip(
 )
 
 from casretarget import peers  # noqa: E402
-from casretarget.errors import ConfigError  # noqa: E402
-from casretarget.evaluation import max_violation  # noqa: E402
+from casretarget.base.errors import ConfigError  # noqa: E402
+from casretarget.base.trajectory import Trajectory  # noqa: E402
+from casretarget.check.evaluation import max_violation  # noqa: E402
+from casretarget.config.problem import problem_from_dict  # noqa: E402
 from casretarget.pipeline import prepare_input  # noqa: E402
-from casretarget.problem import problem_from_dict  # noqa: E402
-from casretarget.robot import load_robot  # noqa: E402
-from casretarget.trajectory import Trajectory  # noqa: E402
+from casretarget.robots.model import load_robot  # noqa: E402
 
 ROOT = Path(__file__).resolve().parents[1]
 SMALL = {

@@ -7,10 +7,10 @@ import copy
 import pytest
 import yaml
 
+from casretarget.base.errors import ConfigError
 from casretarget.cli import main
-from casretarget.errors import ConfigError
-from casretarget.joint_map import JointMap
-from casretarget.problem import check_n_basis, load_problem, problem_from_dict
+from casretarget.config.problem import check_n_basis, load_problem, problem_from_dict
+from casretarget.robots.joint_map import JointMap
 
 GOOD = {
     "name": "p",
@@ -153,8 +153,8 @@ def test_joint_map_errors_name_the_dotted_field(tmp_path):
     with pytest.raises(ConfigError, match=r"m\.yaml: joints\.right_knee_joint\.sign: must be"):
         JointMap.load(jm)
     jm.write_text("joints:\n  right_knee_joint: {source: knee_r}\n")
-    from casretarget.robot import load_robot
-    from casretarget.synthetic import synthetic_squat
+    from casretarget.io.synthetic import synthetic_squat
+    from casretarget.robots.model import load_robot
 
     with pytest.raises(ConfigError) as e:
         JointMap.load(jm).validate(load_robot("g1"), synthetic_squat())

@@ -1,5 +1,5 @@
 """Property-based tests: no input makes the readers or the problem loader raise anything but
-the project's own errors (:class:`~casretarget.errors.CasretargetError`).
+the project's own errors (:class:`~casretarget.base.errors.CasretargetError`).
 
 The generated files mix well-formed pieces (headers, column names, numbers) with broken ones
 (missing cells, junk, truncation at any byte) so that every branch of the parsers is reached,
@@ -18,10 +18,10 @@ import yaml
 from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 
-from casretarget.errors import CasretargetError
-from casretarget.motion import Motion
-from casretarget.problem import load_problem, problem_from_dict
-from casretarget.readers import read_mot, read_trc
+from casretarget.base.errors import CasretargetError
+from casretarget.base.motion import Motion
+from casretarget.config.problem import load_problem, problem_from_dict
+from casretarget.io.readers import read_mot, read_trc
 
 SETTINGS = settings(
     max_examples=150,

@@ -5,8 +5,8 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from casretarget.errors import DataError, DataWarning
-from casretarget.readers import read_c3d, read_mot, read_motion, read_trc
+from casretarget.base.errors import DataError, DataWarning
+from casretarget.io.readers import read_c3d, read_mot, read_motion, read_trc
 
 MOT_HEADER = "Coordinates\nversion=1\nnRows=3\nnColumns=4\ninDegrees={deg}\nendheader\n"
 
@@ -159,7 +159,7 @@ def test_c3d_roundtrip(tmp_path):
 
 
 def test_mocap_dir_env_override(tmp_path, monkeypatch):
-    from casretarget import data_paths
+    from casretarget.base import data_paths
 
     monkeypatch.setenv(data_paths.ENV_VAR, str(tmp_path))
     assert data_paths.mocap_dir() == tmp_path.resolve()
@@ -293,7 +293,7 @@ def test_cli_shows_reader_warnings_and_reports_them(tmp_path, capsys):
     import yaml
 
     from casretarget.cli import main
-    from casretarget.synthetic import synthetic_squat
+    from casretarget.io.synthetic import synthetic_squat
 
     m = synthetic_squat(duration=1.0, rate_hz=50.0, depth_deg=40.0)
     lines = ["inDegrees=no", "endheader", "\t".join(["time", *m.coordinate_names])]

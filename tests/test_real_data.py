@@ -5,10 +5,10 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from casretarget.joint_map import JointMap
-from casretarget.motion_ops import split_repetitions
-from casretarget.readers import read_motion
-from casretarget.robot import load_robot
+from casretarget.io.motion_ops import split_repetitions
+from casretarget.io.readers import read_motion
+from casretarget.robots.joint_map import JointMap
+from casretarget.robots.model import load_robot
 
 pytestmark = pytest.mark.data
 

@@ -14,10 +14,10 @@ from rerun.chunk import RrdReader
 from rerun.urdf import UrdfTree
 from scipy.spatial.transform import Rotation
 
-from casretarget import figures
-from casretarget.recording import LIMBS, limb_of, record_fpca, record_run
-from casretarget.robot import load_robot
-from casretarget.trajectory import Trajectory
+from casretarget.base.trajectory import Trajectory
+from casretarget.output import figures
+from casretarget.output.recording import LIMBS, limb_of, record_fpca, record_run
+from casretarget.robots.model import load_robot
 
 N = 50
 DT = 0.01

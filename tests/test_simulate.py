@@ -8,15 +8,15 @@ import numpy as np
 import pinocchio as pin
 import pytest
 
-from casretarget.robot import SIDES, load_robot
-from casretarget.simulate import (
+from casretarget.base.trajectory import Trajectory
+from casretarget.check.simulate import (
     METRIC_KEYS,
     convex_hull,
     polygon_margin,
     simulate,
     simulate_result_dir,
 )
-from casretarget.trajectory import Trajectory
+from casretarget.robots.model import SIDES, load_robot
 
 ROBOTS = ["g1", "talos"]
 ANKLE_PITCH = {"g1": "{}_ankle_pitch_joint", "talos": "leg_{}_5_joint"}

@@ -6,13 +6,13 @@ import casadi as ca
 import numpy as np
 import pytest
 
+from casretarget.base.errors import ConfigError
 from casretarget.cli import main
-from casretarget.constraints import default_terms
-from casretarget.errors import ConfigError
-from casretarget.nlp import frame_function
+from casretarget.config.problem import problem_from_dict
 from casretarget.pipeline import smooth, within_tolerance
-from casretarget.problem import problem_from_dict
-from casretarget.robot import load_robot
+from casretarget.robots.model import load_robot
+from casretarget.smoothing.constraints import default_terms
+from casretarget.smoothing.nlp import frame_function
 
 SMALL = {
     "name": "small_squat",
@@ -166,7 +166,7 @@ def test_cli_writes_contract_files(tmp_path):
         assert key in rep["max_violation"]
     import pandas as pd
 
-    from casretarget.trajectory import BASE_COLUMNS, Trajectory
+    from casretarget.base.trajectory import BASE_COLUMNS, Trajectory
 
     df = pd.read_csv(out / "trajectory.csv")
     robot = load_robot("g1")
@@ -232,9 +232,9 @@ def test_stance_and_static_torque_hold_after_solve(ipopt_result):
 @pytest.mark.parametrize("robot_name", ["g1", "talos"])
 def test_block_hessian_equals_casadi_hessian(robot_name):
     """The per-sample SX Hessian blocks assemble to CasADi's own Lagrangian Hessian."""
-    from casretarget.bspline import UniformCubicBSpline
-    from casretarget.nlp import build_nlp
-    from casretarget.problem import TOLERANCE_DEFAULTS
+    from casretarget.base.bspline import UniformCubicBSpline
+    from casretarget.config.problem import TOLERANCE_DEFAULTS
+    from casretarget.smoothing.nlp import build_nlp
 
     robot = load_robot(robot_name)
     t = np.arange(12) * 0.02
@@ -266,9 +266,9 @@ def test_block_hessian_equals_casadi_hessian(robot_name):
 @pytest.mark.parametrize("robot_name", ["g1", "talos"])
 def test_assembled_jacobian_equals_casadi(robot_name):
     """The per-sample block ``jac_g`` equals CasADi's own Jacobian of g (values and g)."""
-    from casretarget.bspline import UniformCubicBSpline
-    from casretarget.nlp import build_nlp
-    from casretarget.problem import TOLERANCE_DEFAULTS
+    from casretarget.base.bspline import UniformCubicBSpline
+    from casretarget.config.problem import TOLERANCE_DEFAULTS
+    from casretarget.smoothing.nlp import build_nlp
 
     robot = load_robot(robot_name)
     t = np.arange(12) * 0.02
@@ -293,8 +293,8 @@ def test_assembled_jacobian_equals_casadi(robot_name):
 
 def test_velocity_limits_on_coefficients_bound_the_derivative():
     """Bounding (c_i - c_{i-1}) / h bounds |q'(t)| everywhere (quadratic B-spline hull)."""
-    from casretarget.bspline import UniformCubicBSpline
-    from casretarget.constraints import JointVelocityLimits, SplineContext
+    from casretarget.base.bspline import UniformCubicBSpline
+    from casretarget.smoothing.constraints import JointVelocityLimits, SplineContext
 
     spline = UniformCubicBSpline(0.0, 4.0, 30)
     rng = np.random.default_rng(3)
@@ -311,9 +311,9 @@ def test_velocity_limits_on_coefficients_bound_the_derivative():
 def test_symbolic_cache_reuses_per_robot_functions():
     """A second build with the same robot and terms reuses the traced SX functions; other
     terms (a different tolerance) get their own."""
-    from casretarget.bspline import UniformCubicBSpline
-    from casretarget.nlp import build_nlp
-    from casretarget.problem import TOLERANCE_DEFAULTS
+    from casretarget.base.bspline import UniformCubicBSpline
+    from casretarget.config.problem import TOLERANCE_DEFAULTS
+    from casretarget.smoothing.nlp import build_nlp
 
     robot = load_robot("g1")
     t = np.arange(10) * 0.02
@@ -334,9 +334,9 @@ def test_symbolic_cache_reuses_per_robot_functions():
 def test_roughness_is_a_time_average_independent_of_duration():
     """rho * (1/T) int qdd^2 dt in the built NLP: a sine of the same frequency over 2 s and
     over 6 s costs the same, rho * w^4 A^2 / 2 (the former T^3 normalisation grew 27x)."""
-    from casretarget.bspline import UniformCubicBSpline
-    from casretarget.constraints import FootOnGround
-    from casretarget.nlp import ROUGHNESS, build_nlp
+    from casretarget.base.bspline import UniformCubicBSpline
+    from casretarget.smoothing.constraints import FootOnGround
+    from casretarget.smoothing.nlp import ROUGHNESS, build_nlp
 
     robot = load_robot("g1")
     omega, amp, nj = 2 * np.pi, 0.3, robot.n_joints
@@ -357,9 +357,9 @@ def test_roughness_is_a_time_average_independent_of_duration():
 def test_left_sole_anchor_removes_the_gauge():
     """The objective pulls the left sole's (x, y, yaw) to its standing pose (curvature
     2 * FOOT_ANCHOR) and leaves the right sole free."""
-    from casretarget.bspline import UniformCubicBSpline
-    from casretarget.nlp import FOOT_ANCHOR, build_nlp
-    from casretarget.problem import TOLERANCE_DEFAULTS
+    from casretarget.base.bspline import UniformCubicBSpline
+    from casretarget.config.problem import TOLERANCE_DEFAULTS
+    from casretarget.smoothing.nlp import FOOT_ANCHOR, build_nlp
 
     robot = load_robot("g1")
     t = np.arange(10) * 0.02

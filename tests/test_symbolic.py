@@ -5,8 +5,8 @@ import numpy as np
 import pinocchio as pin
 import pytest
 
-from casretarget.robot import load_robot
-from casretarget.symbolic import SymbolicKinematics
+from casretarget.robots.model import load_robot
+from casretarget.robots.symbolic import SymbolicKinematics
 
 
 def _random_q(model, rng):
@@ -101,8 +101,8 @@ def test_pinocchio_casadi_if_available(setup):
 
 def test_static_gravity_torques_match_pinocchio(setup):
     """Contact-free joints (waist, arms): torque = Pinocchio's generalized gravity."""
-    from casretarget.constraints import contact_free_joints
-    from casretarget.symbolic import quat_to_rot
+    from casretarget.robots.symbolic import quat_to_rot
+    from casretarget.smoothing.constraints import contact_free_joints
 
     robot, kin, _, _ = setup
     model, data = robot.model, robot.model.createData()

@@ -3,7 +3,7 @@
 Re-simulates a ``casretarget run`` result folder with the foot/floor contact time constant
 (``solref``), friction, MuJoCo's noslip solver and elliptic cones varied, to show where the
 sole creep of the default soft contact comes from (see ``CONTACT_SOLREF`` in
-:mod:`casretarget.mujoco_model`).
+:mod:`casretarget.robots.mujoco_model`).
 
 Usage: ``python tools/bench_contacts.py results/g1_squat_opencap [--robot g1]``
 """
@@ -15,8 +15,8 @@ import copy
 import json
 from pathlib import Path
 
-from casretarget.robot import load_robot
-from casretarget.simulate import SimulationOptions, simulate_result_dir
+from casretarget.check.simulate import SimulationOptions, simulate_result_dir
+from casretarget.robots.model import load_robot
 
 # name -> (solref time constant [s], friction, noslip iterations, elliptic cone + impratio 10)
 VARIANTS = {

@@ -14,8 +14,8 @@ import casadi as ca
 import numpy as np
 import pinocchio as pin
 
-from casretarget.robot import SIDES, load_robot
-from casretarget.symbolic import SymbolicKinematics
+from casretarget.robots.model import SIDES, load_robot
+from casretarget.robots.symbolic import SymbolicKinematics
 
 
 def bench(name: str, frames: int, repeat: int) -> None:

@@ -47,12 +47,13 @@ from pathlib import Path
 
 import numpy as np
 
-from casretarget.errors import CasretargetError
+from casretarget.base.atomic import jsonable
+from casretarget.base.errors import CasretargetError
+from casretarget.base.trajectory import Trajectory
+from casretarget.config.problem import load_problem
 from casretarget.peers import IKOptions, evaluate, mapped_ik, two_step
-from casretarget.pipeline import _jsonable, prepare_input, smooth
-from casretarget.problem import load_problem
-from casretarget.robot import load_robot
-from casretarget.trajectory import Trajectory
+from casretarget.pipeline import prepare_input, smooth
+from casretarget.robots.model import load_robot
 
 PROBLEMS = ["problems/demo_squat.yaml", "problems/g1_squat_opencap.yaml"]
 METHODS = ["ik1", "ik5", "unconstrained", "twostep1", "twostep5", "ipopt", "penalty"]
@@ -164,7 +165,7 @@ def save_method(out: Path, problem, robot, method: str, traj: Trajectory, row: d
     if traj.spline is not None:
         rep["basis"] = traj.spline.to_dict()
         rep["n_basis"] = traj.spline.n_basis
-    (out / "report.json").write_text(json.dumps(_jsonable(rep), indent=2))
+    (out / "report.json").write_text(json.dumps(jsonable(rep), indent=2))
 
 
 def bench_problem(path: str, methods, args) -> list[dict]:

@@ -1,4 +1,4 @@
-"""Time :func:`casretarget.recording.record_run` on a synthetic 391-frame G1 run.
+"""Time :func:`casretarget.output.recording.record_run` on a synthetic 391-frame G1 run.
 
 Usage: ``python tools/bench_recording.py [--frames 391] [--robot g1] [--repeat 3] [--out DIR]``
 
@@ -17,9 +17,9 @@ from pathlib import Path
 import numpy as np
 import pandas as pd
 
-from casretarget.recording import record_run
-from casretarget.robot import load_robot
-from casretarget.trajectory import Trajectory
+from casretarget.base.trajectory import Trajectory
+from casretarget.output.recording import record_run
+from casretarget.robots.model import load_robot
 
 
 def synthetic_inputs(robot_name: str, n: int, dt: float = 1 / 120) -> dict:

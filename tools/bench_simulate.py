@@ -1,4 +1,4 @@
-"""Time :func:`casretarget.simulate.simulate` on a synthetic squat and print the metrics.
+"""Time :func:`casretarget.check.simulate.simulate` on a synthetic squat and print the metrics.
 
 Usage: ``python tools/bench_simulate.py [g1 talos ...] [--duration 4] [--amplitude 0.3]``
 
@@ -16,9 +16,9 @@ import time
 import numpy as np
 import pinocchio as pin
 
-from casretarget.robot import SIDES, Robot, load_robot
-from casretarget.simulate import simulate
-from casretarget.trajectory import Trajectory
+from casretarget.base.trajectory import Trajectory
+from casretarget.check.simulate import simulate
+from casretarget.robots.model import SIDES, Robot, load_robot
 
 # (hip pitch, knee, ankle pitch) joint names per robot and side.
 SQUAT_JOINTS = {

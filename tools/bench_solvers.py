@@ -38,10 +38,10 @@ from pathlib import Path
 import numpy as np
 import pandas as pd
 
+from casretarget.check.simulate import simulate
+from casretarget.config.problem import load_problem
 from casretarget.pipeline import prepare_input, smooth
-from casretarget.problem import load_problem
-from casretarget.robot import load_robot
-from casretarget.simulate import simulate
+from casretarget.robots.model import load_robot
 
 DEFAULT_PROBLEMS = [
     "problems/demo_squat.yaml",

@@ -1,0 +1,51 @@
+"""Plane geometry of support polygons: convex hull and signed distance to a polygon [m].
+
+Used by the independent evaluation and by the MuJoCo check; it lives on the ground floor so
+that neither imports the other for it.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+
+def convex_hull(points: np.ndarray) -> np.ndarray:
+    """Convex hull of 2-D points, counter-clockwise, no repeated end (monotone chain)."""
+    pts = sorted({(float(x), float(y)) for x, y in np.asarray(points, float)})
+    if len(pts) <= 2:
+        return np.array(pts, float).reshape(-1, 2)
+
+    def cross(o, a, b):
+        return (a[0] - o[0]) * (b[1] - o[1]) - (a[1] - o[1]) * (b[0] - o[0])
+
+    lower: list = []
+    for p in pts:
+        while len(lower) >= 2 and cross(lower[-2], lower[-1], p) <= 0:
+            lower.pop()
+        lower.append(p)
+    upper: list = []
+    for p in reversed(pts):
+        while len(upper) >= 2 and cross(upper[-2], upper[-1], p) <= 0:
+            upper.pop()
+        upper.append(p)
+    return np.array(lower[:-1] + upper[:-1], float)
+
+
+def polygon_margin(p: np.ndarray, poly: np.ndarray) -> float:
+    """Signed distance of point ``p`` to convex polygon ``poly`` (ccw): positive inside."""
+    p = np.asarray(p, float)
+    if len(poly) == 0:
+        return float("nan")
+    if len(poly) == 1:
+        return -float(np.linalg.norm(p - poly[0]))
+    a, b = poly, np.roll(poly, -1, axis=0)
+    e = b - a
+    ap = p - a
+    seg_len2 = np.maximum((e**2).sum(1), 1e-300)
+    s = np.clip((ap * e).sum(1) / seg_len2, 0.0, 1.0)
+    dist = np.sqrt(((ap - s[:, None] * e) ** 2).sum(1)).min()
+    if len(poly) >= 3:
+        side = e[:, 0] * ap[:, 1] - e[:, 1] * ap[:, 0]
+        if np.all(side >= 0):
+            return float(dist)
+    return -float(dist)

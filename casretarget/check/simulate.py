@@ -1,0 +1,599 @@
+"""Physics check of a robot trajectory in MuJoCo: does the robot stay up when it tracks it?
+
+The robot (:mod:`casretarget.robots.mujoco_model`: feet-only contacts, one position servo per joint)
+starts in the first trajectory posture, tracks the joint trajectory with PD servos and then
+holds the last posture for ``hold_s``. The base is **not** driven: it moves only through
+contact forces, so a kinematically fine but dynamically infeasible motion falls or slides.
+
+Timeline (trajectory clock ``t``, ``t0 = trajectory.time[0]``):
+
+* **start**: base pose and joints of the first sample, zero velocity, the base shifted
+  vertically so that the lowest point of the foot collision geoms touches z = 0 (no drop, no
+  interpenetration);
+* **settle** ``t in [t0 - settle_s, t0)`` (default 0.3 s): servos hold the first posture so
+  that contacts and servo sag reach equilibrium. Settling is simulated and logged (negative
+  relative times) and a fall during it counts (``fell_time_s < t0``), but it is excluded
+  from the other metrics, whose references (sole positions, heights) are taken at ``t0``;
+* **track** ``t in [t0, t_end]``: servo targets from ``trajectory.joints_at(t)`` and
+  velocity feed-forward ``trajectory.joints_at(t, 1)``;
+* **hold** ``t in (t_end, t_end + hold_s]``: last posture, zero velocity.
+
+Servo law: ``tau = kp (q_ref - q) + kd (v_ref - qdot)``, clamped to the effort limits. It
+is realised by MuJoCo position actuators with ``kv = kd`` and ``ctrl = q_ref + (kd / kp)
+v_ref`` (exactly the same force), so that MuJoCo integrates the damping term implicitly.
+
+Integrator and timestep: ``implicitfast`` with ``dt = 2 ms``. The servos are stiff and
+strongly damped relative to light links (TALOS legs kp = 2000 N m/rad, kd = 150; G1 ankles
+kp = 500, kd = 20 on a 0.6 kg foot): an explicit (Euler) treatment of ``kd`` would need
+``dt < 2 I / kd``, i.e. well below 1 ms for a swinging foot, while ``implicitfast``
+integrates actuator and joint damping implicitly (unconditionally stable for them) at the
+cost of one extra factorisation per step; it skips the Coriolis derivatives of
+``implicit``, which are small at these speeds. The remaining explicit stiffness limit
+``dt < 2 sqrt(I / kp)`` is met at 2 ms thanks to the joints' rotor inertia (armature, see
+:mod:`casretarget.robots.mujoco_model`). Foot contacts use soft constraints with a 5 ms time
+constant (``solref = 0.005 s`` = 2.5 timesteps; MuJoCo's 20 ms default let the soles creep by 5 mm,
+see :data:`casretarget.robots.mujoco_model.CONTACT_SOLREF`). Measured: G1 and TALOS run about
+20-30x faster than real time on 2 cores (``tools/bench_simulate.py``); the Python loop only
+copies the precomputed targets each step and logs every 10 ms.
+
+Fell criterion (checked every log sample, 10 ms): torso z axis more than ``max_tilt_deg``
+(30 deg) away from the *commanded* torso z axis at that time (Pinocchio FK of the trajectory;
+for an upright reference this is tilt from vertical; a squat may lean the trunk by more than
+30 deg on purpose), **or** base height below ``min_height_ratio`` (50 %) of the commanded
+base height at that time (shifted like the start), **or** a MuJoCo instability warning
+(bad acceleration). After a fall the simulation continues ``post_fall_s`` (0.5 s, for the
+recorder) and then stops; metrics are computed up to the fall.
+
+Metrics (``SimulationResult.metrics``; the ``"simulation"`` entry of ``report.json``), over
+the logged samples of track + hold up to the fall (over the settle samples if it fell while
+settling):
+
+* ``fell`` / ``fell_reason`` (None if not) / ``fell_time_s`` (trajectory clock, None if not);
+* ``duration_s``: simulated time covered by the metrics [s];
+* ``base_drift_m``: max horizontal distance between the simulated base and the trajectory's
+  (commanded) base position at the same time (the simulation starts at the commanded one);
+* ``max_foot_slip_m``: max horizontal displacement of a sole centre while its foot stays in
+  contact, measured from where that contact phase began (the position at ``t0`` for a foot
+  in contact from the start), so steps are not slip;
+* ``max_foot_lift_m``: max height of a sole centre above its height at ``t0``;
+* ``tracking_rmse_rad``: RMS over samples and joints of simulated minus commanded joints;
+* ``max_torque_ratio``: peak over **every** timestep and joint of ``|actuator force| /
+  effort limit`` (1.0 means a servo saturated);
+* ``min_cop_margin_m``: minimum signed distance of the centre of pressure (normal-force
+  weighted mean of the contact points; exact for a flat floor) to the support polygon,
+  positive inside. The polygon is the convex hull of the sole rectangles
+  (:meth:`~casretarget.robots.model.Sole.corners`) of the feet in contact, at their simulated
+  poses. Only samples whose total normal force exceeds ``cop_force_ratio`` (20 %) of the
+  robot's weight count; None if no sample does. A foot is in contact when its normal force
+  exceeds ``contact_force_ratio`` (5 %) of the weight;
+* ``real_time_factor``: simulated seconds (settle included) per wall-clock second of the
+  stepping loop (model building excluded).
+"""
+
+from __future__ import annotations
+
+import copy
+import time as _time
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import mujoco
+import numpy as np
+
+from casretarget.base.errors import ConfigError, DataError, unknown_name
+from casretarget.base.geometry import convex_hull, polygon_margin
+from casretarget.base.trajectory import Trajectory
+from casretarget.robots.model import SIDES, Robot
+
+METRIC_KEYS = (
+    "fell",
+    "fell_reason",
+    "fell_time_s",
+    "duration_s",
+    "base_drift_m",
+    "max_foot_slip_m",
+    "max_foot_lift_m",
+    "tracking_rmse_rad",
+    "max_torque_ratio",
+    "min_cop_margin_m",
+    "real_time_factor",
+)
+
+_INTEGRATORS = {
+    "euler": mujoco.mjtIntegrator.mjINT_EULER,
+    "implicit": mujoco.mjtIntegrator.mjINT_IMPLICIT,
+    "implicitfast": mujoco.mjtIntegrator.mjINT_IMPLICITFAST,
+    "rk4": mujoco.mjtIntegrator.mjINT_RK4,
+}
+
+
+@dataclass
+class SimulationOptions:
+    """Knobs of :func:`simulate` (defaults are the documented ones).
+
+    Attributes:
+        timestep: Physics timestep [s].
+        integrator: ``"implicitfast"`` (default), ``"implicit"``, ``"euler"`` or ``"rk4"``.
+        settle_s: Settling time holding the first posture before the trajectory [s].
+        log_dt: Logging / metric sampling period [s] (a multiple of ``timestep``).
+        max_tilt_deg: Torso tilt from vertical beyond which the robot fell [deg].
+        min_height_ratio: Base height fraction of the initial height below which it fell.
+        contact_force_ratio: Foot normal force (fraction of weight) to count it in contact.
+        cop_force_ratio: Total normal force (fraction of weight) to evaluate the CoP.
+        post_fall_s: Simulated time kept after a fall before stopping [s].
+        gravity_feedforward: Add the quasi-static joint torques that hold each commanded
+            posture against gravity on both feet (see :func:`static_torques`) to the servos.
+    """
+
+    timestep: float = 0.002
+    integrator: str = "implicitfast"
+    settle_s: float = 0.3
+    log_dt: float = 0.01
+    max_tilt_deg: float = 30.0
+    min_height_ratio: float = 0.5
+    contact_force_ratio: float = 0.05
+    cop_force_ratio: float = 0.2
+    post_fall_s: float = 0.5
+    gravity_feedforward: bool = True
+    noslip_iterations: int = 0
+
+
+@dataclass
+class SimulationResult:
+    """Outcome of :func:`simulate`: metrics plus time series sampled every ``log_dt``.
+
+    Attributes:
+        metrics: The metrics dict (keys :data:`METRIC_KEYS`, JSON-serialisable).
+        joint_names: Joint order of ``joints`` / ``joints_ref`` / ``torques``.
+        time: Sample times, trajectory clock (N,) [s]; ``t < trajectory.time[0]`` is settle.
+        counted: (N,) samples the metrics were computed over.
+        base_pos: Simulated base position (N, 3) [m].
+        base_quat: Simulated base orientation (N, 4), ``xyzw``.
+        base_ref: Commanded base position (N, 3) [m].
+        joints: Simulated joints (N, N_J) [rad].
+        joints_ref: Commanded joints (N, N_J) [rad].
+        torques: Actuator forces (N, N_J) [N m].
+        com_xy: Centre-of-mass ground projection (N, 2) [m].
+        cop_xy: Centre of pressure (N, 2) [m], NaN when the normal force is not significant.
+        cop_margin: Signed CoP distance to the support polygon (N,) [m], NaN when not
+            evaluated.
+        foot_force: Normal force per foot, ``SIDES`` order (N, 2) [N].
+        in_contact: Foot-in-contact flags (N, 2).
+        sole_pos: Sole-centre positions (N, 2, 3) [m].
+        sole_corners: Sole rectangle corners, ground projection (N, 2, 4, 2) [m].
+        support_polygon: Per sample, the support polygon's vertices (K, 2), counter-clockwise
+            (K = 0 when no foot is in contact).
+        torso_tilt_deg: Torso tilt away from the commanded torso orientation (N,) [deg].
+    """
+
+    metrics: dict
+    joint_names: list[str]
+    time: np.ndarray
+    counted: np.ndarray
+    base_pos: np.ndarray
+    base_quat: np.ndarray
+    base_ref: np.ndarray
+    joints: np.ndarray
+    joints_ref: np.ndarray
+    torques: np.ndarray
+    com_xy: np.ndarray
+    cop_xy: np.ndarray
+    cop_margin: np.ndarray
+    foot_force: np.ndarray
+    in_contact: np.ndarray
+    sole_pos: np.ndarray
+    sole_corners: np.ndarray
+    support_polygon: list[np.ndarray] = field(repr=False)
+    torso_tilt_deg: np.ndarray = field(default_factory=lambda: np.zeros(0))
+    _t0: float = field(default=0.0, repr=False)
+
+    def to_trajectory(self, include_settle: bool = False) -> Trajectory:
+        """The simulated motion as a :class:`Trajectory` (10 ms samples, no spline).
+
+        Args:
+            include_settle: Keep the settling samples (negative relative times) too.
+        """
+        keep = np.ones(len(self.time), bool) if include_settle else self.time >= self._t0
+        return Trajectory(
+            self.time[keep].copy(),
+            self.base_pos[keep].copy(),
+            self.base_quat[keep].copy(),
+            self.joints[keep].copy(),
+            list(self.joint_names),
+        )
+
+
+def static_torques(robot: Robot, trajectory: Trajectory, moment_weight: float = 10.0):
+    """Quasi-static joint torques holding each trajectory sample on both soles [N m].
+
+    Per sample: generalized gravity ``g(q)`` (Pinocchio), sole wrenches ``w_l, w_r`` (world
+    axes at the sole frames) of minimum weighted norm (moments weighted ``moment_weight``
+    times forces) that balance the floating-base rows ``g_b = J_lb^T w_l + J_rb^T w_r``, and
+    the joint torques ``tau = g_j - J_lj^T w_l - J_rj^T w_r``. A position-controlled humanoid
+    uses such a feed-forward so its servos need no position error to carry the body: without
+    it the CoP sits under the ankles at the first instant and the body starts to tip.
+
+    Returns:
+        (N_T, N_J) torques in robot joint order.
+    """
+    import pinocchio as pin
+
+    model, data = robot.model, robot.model.createData()
+    idx, have = _joint_map(robot, trajectory)
+    fids = [robot.frame_id(robot.soles[s].frame) for s in SIDES]
+    d_inv = np.diag(1.0 / np.r_[1, 1, 1, [moment_weight] * 3, 1, 1, 1, [moment_weight] * 3])
+    out = np.zeros((trajectory.n_frames, robot.n_joints))
+    for k in range(trajectory.n_frames):
+        qj = robot.standing[7:].copy()
+        qj[have] = trajectory.joints[k, idx[have]]
+        quat = trajectory.base_quat[k] / np.linalg.norm(trajectory.base_quat[k])
+        q = np.concatenate([trajectory.base_pos[k], quat, qj])
+        g = pin.computeGeneralizedGravity(model, data, q)
+        jac = [pin.computeFrameJacobian(model, data, q, f, pin.LOCAL_WORLD_ALIGNED) for f in fids]
+        a = np.hstack([j[:, :6].T for j in jac]) @ d_inv
+        w = d_inv @ np.linalg.lstsq(a, g[:6], rcond=None)[0]
+        out[k] = g[6:] - jac[0][:, 6:].T @ w[:6] - jac[1][:, 6:].T @ w[6:]
+    return out
+
+
+def _torso_axes(robot: Robot, pos: np.ndarray, quat: np.ndarray, joints: np.ndarray):
+    """World z axis of the torso frame for each commanded sample (Pinocchio FK)."""
+    import pinocchio as pin
+
+    model, data = robot.model, robot.model.createData()
+    fid = robot.frame_id(robot.torso_frame)
+    out = np.zeros((len(pos), 3))
+    for k in range(len(pos)):
+        q = np.concatenate([pos[k], quat[k] / np.linalg.norm(quat[k]), joints[k]])
+        pin.framesForwardKinematics(model, data, q)
+        out[k] = data.oMf[fid].rotation[:, 2]
+    return out
+
+
+def _lowest_foot_z(m: mujoco.MjModel, d: mujoco.MjData, geom_ids: list[int]) -> float:
+    """Lowest world z of the foot geoms (exact for spheres and boxes, AABB otherwise)."""
+    zs = []
+    signs = np.array([[sx, sy, sz] for sx in (-1, 1) for sy in (-1, 1) for sz in (-1, 1)])
+    for g in geom_ids:
+        if m.geom_type[g] == mujoco.mjtGeom.mjGEOM_SPHERE:
+            zs.append(d.geom_xpos[g, 2] - m.geom_size[g, 0])
+            continue
+        if m.geom_type[g] == mujoco.mjtGeom.mjGEOM_BOX:
+            centre, half = np.zeros(3), m.geom_size[g]
+        else:
+            centre, half = m.geom_aabb[g, :3], m.geom_aabb[g, 3:]
+        local = centre + signs * half
+        world = d.geom_xpos[g] + local @ d.geom_xmat[g].reshape(3, 3).T
+        zs.append(world[:, 2].min())
+    return float(min(zs))
+
+
+def _joint_map(robot: Robot, trajectory: Trajectory) -> tuple[np.ndarray, np.ndarray]:
+    """Indices of trajectory columns per robot joint (-1: not in the trajectory)."""
+    unknown = [n for n in trajectory.joint_names if n not in robot.joint_names]
+    if unknown:
+        raise DataError(
+            f"trajectory joints {unknown} are not joints of robot {robot.name} "
+            f"(valid: {', '.join(robot.joint_names)})"
+        )
+    idx = np.array(
+        [
+            trajectory.joint_names.index(n) if n in trajectory.joint_names else -1
+            for n in robot.joint_names
+        ]
+    )
+    return idx, idx >= 0
+
+
+def _references(
+    robot: Robot, trajectory: Trajectory, t: np.ndarray
+) -> tuple[np.ndarray, np.ndarray]:
+    """Commanded joints and velocities at times ``t`` (clipped to the trajectory), robot order."""
+    idx, have = _joint_map(robot, trajectory)
+    q = np.tile(robot.standing[7:], (len(t), 1))
+    v = np.zeros_like(q)
+    q[:, have] = trajectory.joints_at(t)[:, idx[have]]
+    if trajectory.n_frames >= 2:
+        v[:, have] = trajectory.joints_at(t, 1)[:, idx[have]]
+    return q, v
+
+
+def simulate(
+    robot: Robot,
+    trajectory: Trajectory,
+    hold_s: float = 1.0,
+    options: SimulationOptions | None = None,
+) -> SimulationResult:
+    """Simulate ``robot`` tracking ``trajectory`` in MuJoCo (see the module docstring).
+
+    Args:
+        robot: The robot.
+        trajectory: Base pose + joints per sample; joints matched by name (robot joints the
+            trajectory lacks are held at ``robot.standing``).
+        hold_s: Time the last posture is held after the trajectory [s].
+        options: Timestep, integrator, thresholds (defaults: :class:`SimulationOptions`).
+
+    Returns:
+        The :class:`SimulationResult` (metrics + 10 ms time series).
+
+    Raises:
+        DataError: The trajectory names joints the robot does not have, or is empty.
+        ConfigError: Unknown integrator or non-positive timestep.
+    """
+    opt = options or SimulationOptions()
+    if trajectory.n_frames == 0:
+        raise DataError("simulate: the trajectory has no samples")
+    if opt.integrator not in _INTEGRATORS:
+        raise ConfigError(unknown_name("integrator", opt.integrator, _INTEGRATORS, "simulate"))
+    if opt.timestep <= 0 or opt.log_dt <= 0:
+        raise ConfigError("simulate: timestep and log_dt must be > 0")
+    mr = robot.mujoco()
+    m = copy.copy(mr.model)
+    m.opt.timestep = opt.timestep
+    m.opt.integrator = _INTEGRATORS[opt.integrator]
+    m.opt.noslip_iterations = int(opt.noslip_iterations)
+    d = mujoco.MjData(m)
+    dt = opt.timestep
+    every = max(1, int(round(opt.log_dt / dt)))
+    weight = float(m.body_subtreemass[0]) * float(np.linalg.norm(m.opt.gravity))
+
+    # ---- timeline and all servo targets upfront ------------------------------------------
+    t0, t_end = float(trajectory.time[0]), float(trajectory.time[-1])
+    n_settle = int(round(opt.settle_s / dt))
+    n_track = int(round((t_end - t0) / dt))
+    n_hold = int(round(max(hold_s, 0.0) / dt))
+    n_steps = n_settle + n_track + n_hold
+    t_step = t0 + (np.arange(n_steps) - n_settle) * dt  # trajectory time at each step start
+    q_ref, v_ref = _references(robot, trajectory, np.clip(t_step, t0, t_end))
+    v_ref[(t_step < t0) | (t_step > t_end)] = 0.0
+    ratio = np.divide(mr.kd, mr.kp, out=np.zeros_like(mr.kd), where=mr.kp > 0)
+    ctrl_all = q_ref + ratio * v_ref
+    if opt.gravity_feedforward:
+        tau = static_torques(robot, trajectory)
+        tau_t = np.column_stack(
+            [np.interp(np.clip(t_step, t0, t_end), trajectory.time, c) for c in tau.T]
+        )
+        ctrl_all += np.divide(tau_t, mr.kp, out=np.zeros_like(tau_t), where=mr.kp > 0)
+    ctrl_all = np.ascontiguousarray(ctrl_all)
+    # Log after steps k = every-1, 2*every-1, ...: state at time t_step[k] + dt.
+    log_steps = np.arange(every - 1, n_steps, every)
+    t_log = t_step[log_steps] + dt
+    q_ref_log, _ = _references(robot, trajectory, np.clip(t_log, t0, t_end))
+    base_ref_log, base_quat_ref_log = trajectory.base_at(np.clip(t_log, t0, t_end))
+    # Commanded torso z axis and base height per log sample: a fall is a departure from the
+    # motion, not a posture (a squat may lean the trunk forward by more than 30 deg).
+    torso_z_ref = _torso_axes(robot, base_ref_log, base_quat_ref_log, q_ref_log)
+
+    # ---- initial state: first sample, feet on the ground ---------------------------------
+    base0, quat0 = trajectory.base_at(np.array([t0]))
+    q0 = np.concatenate([base0[0], quat0[0], q_ref[0] if n_steps else robot.standing[7:]])
+    mr.pin_to_mj_qpos(q0, d.qpos)
+    d.qvel[:] = 0.0
+    mujoco.mj_kinematics(m, d)
+    foot_geoms = [g for s in SIDES for g in mr.foot_geom_ids[s]]
+    d.qpos[mr.root_qpos_adr + 2] -= _lowest_foot_z(m, d, foot_geoms)
+    d.ctrl[:] = ctrl_all[0] if n_steps else q0[7:]
+    mujoco.mj_forward(m, d)
+    z_base0 = float(d.qpos[mr.root_qpos_adr + 2])
+    z_shift = z_base0 - float(base_ref_log[0, 2])  # commanded base height -> simulated frame
+
+    geom_side = np.full(m.ngeom, -1, dtype=int)
+    for i, s in enumerate(SIDES):
+        geom_side[mr.foot_geom_ids[s]] = i
+    sole_pl = [
+        (robot.soles[s].placement.translation.copy(), robot.soles[s].placement.rotation.copy())
+        for s in SIDES
+    ]
+    corners_local = [robot.soles[s].corners() for s in SIDES]
+    foot_bodies = [mr.foot_body_ids[s] for s in SIDES]
+    cos_tilt = np.cos(np.radians(opt.max_tilt_deg))
+    rq, ra, rd = mr.root_qpos_adr, mr.qpos_adr, mr.actuator_ids
+
+    n_log = len(log_steps)
+    nj = robot.n_joints
+    L = {
+        "base_pos": np.zeros((n_log, 3)),
+        "base_quat": np.zeros((n_log, 4)),
+        "joints": np.zeros((n_log, nj)),
+        "torques": np.zeros((n_log, nj)),
+        "com_xy": np.zeros((n_log, 2)),
+        "cop_xy": np.full((n_log, 2), np.nan),
+        "cop_margin": np.full(n_log, np.nan),
+        "foot_force": np.zeros((n_log, 2)),
+        "in_contact": np.zeros((n_log, 2), bool),
+        "sole_pos": np.zeros((n_log, 2, 3)),
+        "sole_corners": np.zeros((n_log, 2, 4, 2)),
+        "torso_tilt_deg": np.zeros(n_log),
+    }
+    polygons: list[np.ndarray] = []
+    f6 = np.zeros(6)
+    peak = np.zeros(nj)
+    peak_ok = np.zeros(nj)  # peak up to the fall
+    fell_reason: str | None = None
+    fell_time: float | None = None
+    stop_at = n_steps
+
+    def log(i: int, t: float) -> None:
+        nonlocal fell_reason, fell_time
+        qpos = d.qpos
+        L["base_pos"][i] = qpos[rq : rq + 3]
+        L["base_quat"][i] = qpos[[rq + 4, rq + 5, rq + 6, rq + 3]]
+        L["joints"][i] = qpos[ra]
+        L["torques"][i] = d.actuator_force[rd]
+        L["com_xy"][i] = d.subtree_com[mr.root_body_id, :2]
+        for k, b in enumerate(foot_bodies):
+            R = d.xmat[b].reshape(3, 3)
+            p, Rs = sole_pl[k]
+            L["sole_pos"][i, k] = d.xpos[b] + R @ p
+            L["sole_corners"][i, k] = (L["sole_pos"][i, k] + corners_local[k] @ (R @ Rs).T)[:, :2]
+        fz = np.zeros(2)
+        wp = np.zeros(2)
+        for c in range(d.ncon):
+            con = d.contact[c]
+            side = geom_side[con.geom1] if geom_side[con.geom1] >= 0 else geom_side[con.geom2]
+            if side < 0:
+                continue
+            mujoco.mj_contactForce(m, d, c, f6)
+            fw = con.frame.reshape(3, 3).T @ f6[:3]
+            fz[side] += fw[2]
+            wp += fw[2] * con.pos[:2]
+        L["foot_force"][i] = fz
+        contact = fz > opt.contact_force_ratio * weight
+        L["in_contact"][i] = contact
+        pts = L["sole_corners"][i][contact].reshape(-1, 2)
+        poly = convex_hull(pts) if len(pts) else np.zeros((0, 2))
+        polygons.append(poly)
+        if fz.sum() > opt.cop_force_ratio * weight:
+            cop = wp / fz.sum()
+            L["cop_xy"][i] = cop
+            L["cop_margin"][i] = polygon_margin(cop, poly)
+        z_axis = d.xmat[mr.torso_body_id].reshape(3, 3)[:, 2]
+        c22 = float(z_axis @ torso_z_ref[i])
+        L["torso_tilt_deg"][i] = np.degrees(np.arccos(np.clip(c22, -1.0, 1.0)))
+        if fell_reason is None:
+            z = float(qpos[rq + 2])
+            z_ref = float(base_ref_log[i, 2]) + z_shift
+            if d.warning[mujoco.mjtWarning.mjWARN_BADQACC].number > 0 or not np.isfinite(z):
+                fell_reason = f"simulation unstable (bad accelerations) at t={t:.2f} s"
+            elif c22 < cos_tilt:
+                fell_reason = (
+                    f"torso tilted {L['torso_tilt_deg'][i]:.1f} deg away from the commanded "
+                    f"torso orientation (> {opt.max_tilt_deg:g} deg) at t={t:.2f} s"
+                )
+            elif z < opt.min_height_ratio * z_ref:
+                fell_reason = (
+                    f"base height {z:.3f} m < {opt.min_height_ratio:.0%} of the commanded "
+                    f"{z_ref:.3f} m at t={t:.2f} s"
+                )
+            if fell_reason is not None:
+                fell_time = t
+
+    # ---- stepping loop -------------------------------------------------------------------
+    ctrl = d.ctrl
+    act_force = d.actuator_force
+    absf = np.zeros(nj)
+    i_log = 0
+    next_log = log_steps[0] if n_log else n_steps
+    wall = _time.perf_counter()
+    k = 0
+    for k in range(n_steps):
+        ctrl[:] = ctrl_all[k]
+        mujoco.mj_step(m, d)
+        np.abs(act_force, out=absf)
+        np.maximum(peak, absf, out=peak)
+        if k == next_log:
+            log(i_log, float(t_log[i_log]))
+            i_log += 1
+            next_log = log_steps[i_log] if i_log < n_log else n_steps
+            if fell_time is not None and stop_at == n_steps:
+                stop_at = min(n_steps, k + 1 + int(round(opt.post_fall_s / dt)))
+            if fell_time is None:
+                peak_ok[:] = peak
+        if k + 1 >= stop_at:
+            break
+    wall = _time.perf_counter() - wall
+    sim_time = (k + 1) * dt if n_steps else 0.0
+
+    # ---- metrics --------------------------------------------------------------------------
+    n = i_log
+    for key in L:
+        L[key] = L[key][:n]
+    t_log = t_log[:n]
+    t_stop = fell_time if fell_time is not None else (t_log[-1] if n else t0)
+    counted = (t_log >= t0 - 1e-9) & (t_log <= t_stop + 1e-9)
+    if not counted.any():  # fell while settling
+        counted = t_log <= t_stop + 1e-9
+    metrics = _metrics(
+        robot,
+        mr,
+        L,
+        counted,
+        t_log,
+        q_ref_log[:n],
+        base_ref_log[:n],
+        peak_ok if fell_time is not None else peak,
+        fell_reason,
+        fell_time,
+        sim_time / wall if wall > 0 else float("inf"),
+    )
+    return SimulationResult(
+        metrics=metrics,
+        joint_names=list(robot.joint_names),
+        time=t_log,
+        counted=counted,
+        base_pos=L["base_pos"],
+        base_quat=L["base_quat"],
+        base_ref=base_ref_log[:n],
+        joints=L["joints"],
+        joints_ref=q_ref_log[:n],
+        torques=L["torques"],
+        com_xy=L["com_xy"],
+        cop_xy=L["cop_xy"],
+        cop_margin=L["cop_margin"],
+        foot_force=L["foot_force"],
+        in_contact=L["in_contact"],
+        sole_pos=L["sole_pos"],
+        sole_corners=L["sole_corners"],
+        support_polygon=polygons[:n],
+        torso_tilt_deg=L["torso_tilt_deg"],
+        _t0=t0 - 1e-9,
+    )
+
+
+def _metrics(
+    robot, mr, L, counted, t_log, q_ref, base_ref, peak, fell_reason, fell_time, rtf
+) -> dict:
+    idx = np.nonzero(counted)[0]
+    if len(idx) == 0:
+        nan = None
+        return {
+            "fell": fell_reason is not None,
+            "fell_reason": fell_reason,
+            "fell_time_s": fell_time,
+            "duration_s": 0.0,
+            "base_drift_m": nan,
+            "max_foot_slip_m": nan,
+            "max_foot_lift_m": nan,
+            "tracking_rmse_rad": nan,
+            "max_torque_ratio": float(np.max(peak / mr.effort_max)) if len(peak) else 0.0,
+            "min_cop_margin_m": nan,
+            "real_time_factor": float(rtf),
+        }
+    base_xy = L["base_pos"][idx, :2]
+    drift = float(np.linalg.norm(base_xy - base_ref[idx, :2], axis=1).max())
+    sole = L["sole_pos"][idx]
+    contact = L["in_contact"][idx]
+    slip = 0.0
+    for k in range(2):
+        anchor = None
+        for j in range(len(idx)):
+            if contact[j, k]:
+                if anchor is None:
+                    anchor = sole[j, k, :2]
+                slip = max(slip, float(np.linalg.norm(sole[j, k, :2] - anchor)))
+            else:
+                anchor = None
+    lift = float((sole[:, :, 2] - sole[0, :, 2]).max())
+    rmse = float(np.sqrt(np.mean((L["joints"][idx] - q_ref[idx]) ** 2)))
+    margins = L["cop_margin"][idx]
+    margins = margins[np.isfinite(margins)]
+    return {
+        "fell": fell_reason is not None,
+        "fell_reason": fell_reason,
+        "fell_time_s": None if fell_time is None else float(fell_time),
+        "duration_s": float(t_log[idx[-1]] - t_log[idx[0]]),
+        "base_drift_m": drift,
+        "max_foot_slip_m": float(slip),
+        "max_foot_lift_m": max(lift, 0.0),
+        "tracking_rmse_rad": rmse,
+        "max_torque_ratio": float(np.max(peak / mr.effort_max)),
+        "min_cop_margin_m": float(margins.min()) if len(margins) else None,
+        "real_time_factor": float(rtf),
+    }
+
+
+def simulate_result_dir(
+    robot: Robot, result_dir: Path, hold_s: float = 1.0, options: SimulationOptions | None = None
+) -> SimulationResult:
+    """:func:`simulate` the trajectory stored in ``result_dir`` (see :meth:`Trajectory.load`)."""
+    return simulate(robot, Trajectory.load(Path(result_dir)), hold_s=hold_s, options=options)

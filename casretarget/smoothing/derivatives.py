@@ -1,0 +1,115 @@
+"""Exact Lagrangian Hessian and constraint Jacobian of the retargeting NLP, assembled from
+per-sample SX blocks.
+
+CasADi's automatic Hessian of the MX graph differentiates the mapped kinematics once per
+colour of the Hessian sparsity, which costs ~0.7 ms per sample and iteration on G1; and
+``expand=True`` (one big SX graph) evaluates fast but takes ~0.07 s per sample to build. Here
+each sample's Hessian block is one small SX function (symbolic second derivatives of the
+frame residuals, CoM and window residuals), mapped over samples, and scattered into the upper
+triangle with one constant sparse matrix: fast to build and to evaluate. The objective is
+quadratic, so its Hessian is a constant computed once. Lifting equalities and spline terms are
+linear and contribute nothing. The constraint Jacobian is assembled the same way: per-sample
+SX Jacobian blocks of the frame and window residuals plus the constant Jacobian of the linear
+rows (lifting ties, spline terms), computed once.
+"""
+
+from __future__ import annotations
+
+import casadi as ca
+import numpy as np
+import scipy.sparse as sp
+
+
+def block_function(z_parts: list, lam: list, expr: ca.SX, name: str):
+    """SX function (parts..., lams...) -> nonzeros of the Hessian of expr w.r.t. the parts."""
+    z = ca.vertcat(*z_parts)
+    h = ca.hessian(expr, z)[0]
+    rows, cols = h.sparsity().get_triplet()
+    nz = ca.vertcat(*h.nonzeros()) if h.nnz() else ca.SX.zeros(0, 1)
+    return ca.Function(name, [*z_parts, *lam], [nz]), np.array(rows, int), np.array(cols, int)
+
+
+def sparse_dm(m: sp.spmatrix) -> ca.DM:
+    """scipy sparse -> CasADi DM with the same sparsity (``ca.DM(scipy)`` is ~100x slower)."""
+    m = sp.csc_matrix(m)
+    m.sort_indices()
+    sparsity = ca.Sparsity(m.shape[0], m.shape[1], m.indptr.tolist(), m.indices.tolist())
+    return ca.DM(sparsity, m.data.tolist())
+
+
+def jacobian_block(z_parts: list, expr: ca.SX, name: str):
+    """SX function (parts...) -> nonzeros of the Jacobian of expr w.r.t. the parts."""
+    j = ca.jacobian(expr, ca.vertcat(*z_parts))
+    rows, cols = j.sparsity().get_triplet()
+    nz = ca.vertcat(*j.nonzeros()) if j.nnz() else ca.SX.zeros(0, 1)
+    return ca.Function(name, z_parts, [nz]), np.array(rows, int), np.array(cols, int)
+
+
+class SparseAssembler:
+    """Collects (values, global rows, global cols) contributions into one sparse MX matrix.
+
+    Values are MX columns (symbolic blocks) or numeric arrays (constant entries); entries at the
+    same position are summed. With ``upper=True`` (Hessians: the blocks are symmetric) only the
+    upper triangle is kept.
+    """
+
+    def __init__(self, n_rows: int, n_cols: int, upper: bool = False) -> None:
+        self.shape = (n_rows, n_cols)
+        self.upper = upper
+        self.values: list = []
+        self.rows: list[np.ndarray] = []
+        self.cols: list[np.ndarray] = []
+
+    def add(self, values, rows: np.ndarray, cols: np.ndarray) -> None:
+        """``values`` (column, len(rows)) land at (rows, cols) of the full matrix."""
+        self.values.append(values)
+        self.rows.append(np.asarray(rows, int).ravel())
+        self.cols.append(np.asarray(cols, int).ravel())
+
+    def matrix(self) -> ca.MX:
+        """The assembled sparse MX matrix."""
+        r = np.concatenate(self.rows)
+        c = np.concatenate(self.cols)
+        keep = r <= c if self.upper else np.ones(len(r), bool)
+        idx = np.flatnonzero(keep)
+        rr, cc = r[keep], c[keep]
+        pattern = sp.csc_matrix((np.ones(len(rr)), (rr, cc)), shape=self.shape)
+        pattern.sum_duplicates()
+        pattern.sort_indices()
+        lookup = sp.csc_matrix(
+            (np.arange(pattern.nnz) + 1.0, pattern.indices, pattern.indptr), shape=pattern.shape
+        )
+        target = np.asarray(lookup[rr, cc]).ravel().astype(int) - 1
+        scatter = sp.csc_matrix((np.ones(len(idx)), (target, idx)), shape=(pattern.nnz, len(r)))
+        parts = [
+            v if isinstance(v, ca.MX) else ca.MX(ca.DM(np.asarray(v, float).reshape(-1, 1)))
+            for v in self.values
+        ]
+        nz = ca.mtimes(sparse_dm(scatter), ca.vertcat(*parts))
+        sparsity = ca.Sparsity(*self.shape, pattern.indptr.tolist(), pattern.indices.tolist())
+        return ca.MX(sparsity, nz)
+
+
+class HessianAssembler(SparseAssembler):
+    """Symmetric contributions -> ``hess_lag`` for ``nlpsol``."""
+
+    def __init__(self, n: int) -> None:
+        super().__init__(n, n, upper=True)
+
+    def build(self, w: ca.MX, lam_f: ca.MX, lam_g: ca.MX) -> ca.Function:
+        """``hess_lag(x, p, lam_f, lam_g) -> triu(H)`` for ``nlpsol``."""
+        h = self.matrix()
+        p = ca.MX.sym("p", 0, 1)
+        return ca.Function(
+            "hess_lag",
+            [w, p, lam_f, lam_g],
+            [h],
+            ["x", "p", "lam_f", "lam_g"],
+            ["triu_hess_gamma_x_x"],
+        )
+
+
+def jacobian_function(w: ca.MX, g: ca.MX, asm: SparseAssembler) -> ca.Function:
+    """``jac_g(x, p) -> (g, jac_g_x)`` for ``nlpsol`` from an assembled Jacobian."""
+    p = ca.MX.sym("p", 0, 1)
+    return ca.Function("jac_g", [w, p], [g, asm.matrix()], ["x", "p"], ["g", "jac_g_x"])

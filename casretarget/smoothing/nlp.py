@@ -1,0 +1,718 @@
+"""Builder of the retargeting NLP (no solving here; see :mod:`casretarget.smoothing.solvers`).
+
+Decision variables ``w = [vec(C), x_1 .. x_NT, feet]`` with ``x_t = [base_t, q_t, c_t]``:
+
+* ``C`` (N_B x N_J): B-spline coefficients of the actuated joints [rad], column-major.
+* ``base_t = [x, y, z, roll, pitch, yaw]`` per sample: floating-base position [m] and
+  Z-Y-X Euler angles [rad] (``R = Rz(yaw) Ry(pitch) Rx(roll)``). Euler angles are smooth and
+  unconstrained away from pitch = +-90 deg, which a standing/squatting pelvis never reaches;
+  a quaternion would need a unit-norm equality per sample.
+* ``q_t`` (N_J): joint angles of sample t, *lifted*: tied to the spline by the linear
+  equality ``q_t - B_t C = 0``. Lifting makes the constraint Jacobian and the Lagrangian
+  Hessian block-diagonal per sample (measured on G1, 391 samples: Hessian 0.1 s per
+  evaluation instead of 2.4 s with ``q_t = B_t C`` substituted).
+* ``c_t`` (3): the CoM of sample t [m], lifted with ``c_t - com(base_t, q_t) = 0`` so that
+  the ZMP term (central differences of the CoM over three samples) couples only 3 variables
+  per neighbouring sample.
+* ``feet = [x_l, y_l, yaw_l, x_r, y_r, yaw_r]``: the one ground pose each sole keeps.
+
+Objective: ``sum_tj w_tj (q_tj - qhat_tj)^2 / sum w`` (mean weighted squared tracking error,
+missing samples have weight 0) ``+ rho_c * mean_j (1/T) int qdd_j^2 dt`` (roughness: rho_c
+[s^4] times the time-averaged squared joint acceleration, so its weight does not grow with
+the motion's length; keeps coefficients with little data determined) ``+ rho_b * mean_t
+||base_{t+1} - 2 base_t + base_{t-1}||^2 / dt^0`` (keeps the free base from jittering inside
+the contact tolerances) ``+ rho_a * mean_t ||a_com,t||^2`` (optional: CoM acceleration from
+central differences of the lifted CoM; quadratic, so it keeps the Hessian's objective part
+constant). The first two are small: they pick one solution among near-equivalent ones
+without moving the fit.
+
+Constraints: the :mod:`casretarget.smoothing.constraints` terms. Frame terms are one SX function of
+(base_t, q_t, feet) mapped over samples, so derivatives stay sparse (each sample touches its
+own 6 + N_J variables and the 6 foot variables) and the graph is built in well under a
+second; the sparse basis matrix enters only linearly.
+"""
+
+from __future__ import annotations
+
+import time
+from dataclasses import dataclass, field
+
+import casadi as ca
+import numpy as np
+import pinocchio as pin
+from scipy.spatial.transform import Rotation
+
+from casretarget.base.bspline import UniformCubicBSpline
+from casretarget.robots.model import SIDES, Robot
+from casretarget.robots.symbolic import SymbolicKinematics, rpy_to_rot
+from casretarget.smoothing.constraints import (
+    ConstraintTerm,
+    FrameContext,
+    JointLimits,
+    SplineContext,
+    WindowContext,
+)
+from casretarget.smoothing.derivatives import sparse_dm
+
+# Default roughness weight [s^4]. It multiplies the *time-averaged* squared joint acceleration.
+# (It used to multiply int qdd^2 dt * T^3, which grows with the fourth power of the number of
+# repetitions: on the 26 s, 5-squat trial the penalty equalled the tracking error and
+# flattened every squat, knee 1.45 rad vs 1.83 measured.) 5.5e-4 reproduces the former
+# weight 1e-6 on a 4.84 s motion (the single-squat problems).
+ROUGHNESS = 5.5e-4
+FOOT_ANCHOR = 1e-2  # left sole's pull to its standing (x, y, yaw) [1/m^2, 1/rad^2]
+
+
+# Robot- and term-dependent symbolic functions (kinematics trace, per-sample derivative
+# blocks) reused by every build in this process with the same robot model and terms: FPCA
+# motions, sweeps and benchmark repeats. Values keep the robot model alive, so id() keys
+# stay unique while cached.
+_SYMBOLIC_CACHE: dict = {}
+
+
+def _terms_key(robot: Robot, terms: list[ConstraintTerm]) -> tuple:
+    import hashlib
+    import pickle
+
+    return (id(robot.model), hashlib.sha1(pickle.dumps(terms)).hexdigest())
+
+
+def _cached(key: tuple, make):
+    """``make()`` once per key (see :data:`_SYMBOLIC_CACHE`)."""
+    if key not in _SYMBOLIC_CACHE:
+        if len(_SYMBOLIC_CACHE) > 256:
+            _SYMBOLIC_CACHE.clear()
+        _SYMBOLIC_CACHE[key] = make()
+    return _SYMBOLIC_CACHE[key]
+
+
+@dataclass
+class Block:
+    """Rows of ``g`` that belong to one constraint term."""
+
+    kind: str
+    start: int
+    stop: int
+    labels: list[str]
+    per_frame: bool
+    n_samples: int = 0  # samples in the block's layout (per-frame and window blocks)
+    first_sample: int = 0  # sample index of the block's first column
+
+
+@dataclass
+class RetargetingNLP:
+    """The built problem: CasADi expressions, bounds and layout.
+
+    Attributes:
+        w: Decision variables (MX).
+        f: Objective (MX scalar).
+        g: Constraint residuals (MX).
+        lbw, ubw, lbg, ubg: Bounds.
+        w0: Initial guess (unconstrained least squares + base placed on the left foot).
+        blocks: Which rows of g belong to which term.
+        build_time_s: Seconds spent building.
+    """
+
+    robot: Robot
+    spline: UniformCubicBSpline
+    time: np.ndarray
+    q_meas: np.ndarray
+    weights: np.ndarray
+    terms: list[ConstraintTerm]
+    w: ca.MX = None
+    f: ca.MX = None
+    tracking: ca.MX = None
+    g: ca.MX = None
+    lbw: np.ndarray = None
+    ubw: np.ndarray = None
+    lbg: np.ndarray = None
+    ubg: np.ndarray = None
+    w0: np.ndarray = None
+    blocks: list[Block] = field(default_factory=list)
+    frame_function: ca.Function = None
+    reduced: ca.Function = None
+    hess_lag: ca.Function = None
+    objective_hessian: object = None
+    jac_g: ca.Function = None
+    reduced_lbg: np.ndarray = None
+    reduced_ubg: np.ndarray = None
+    build_time_s: float = 0.0
+
+    @property
+    def n_frames(self) -> int:
+        """Number of samples N_T."""
+        return len(self.time)
+
+    @property
+    def n_coef(self) -> int:
+        """Number of spline coefficients N_B * N_J."""
+        return self.spline.n_basis * self.robot.n_joints
+
+    def unpack(self, w: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """Split a solution into coefficients (N_B, N_J), base (N_T, 6) and feet (2, 3)."""
+        w = np.asarray(w, float).ravel()
+        nb, nj, nt = self.spline.n_basis, self.robot.n_joints, self.n_frames
+        c = w[: self.n_coef].reshape(nj, nb).T
+        x = w[self.n_coef : self.n_coef + (9 + nj) * nt].reshape(nt, 9 + nj)
+        feet = w[self.n_coef + (9 + nj) * nt :].reshape(2, 3)
+        return c, x[:, :6], feet
+
+    def reduce(self, w: np.ndarray) -> np.ndarray:
+        """Lifted variables -> reduced ones ``[vec(C), base, feet]`` (q_t dropped)."""
+        c, base, feet = self.unpack(w)
+        return np.concatenate([c.T.ravel(), base.ravel(), feet.ravel()])
+
+    def unreduce(self, wr: np.ndarray) -> np.ndarray:
+        """Reduced variables -> lifted ones."""
+        nb, nj, nt = self.spline.n_basis, self.robot.n_joints, self.n_frames
+        wr = np.asarray(wr, float).ravel()
+        c = wr[: nb * nj].reshape(nj, nb).T
+        return self.pack(c, wr[nb * nj : nb * nj + 6 * nt].reshape(nt, 6), wr[-6:].reshape(2, 3))
+
+    def pack(self, c: np.ndarray, base: np.ndarray, feet: np.ndarray) -> np.ndarray:
+        """Inverse of :meth:`unpack` (lifted joints and CoM set consistently)."""
+        q = self.spline.evaluate(c, self.time)
+        feet = np.asarray(feet, float).ravel()
+        com = np.array(
+            self.frame_function.map(self.n_frames)(
+                np.asarray(base).T, q.T, np.tile(feet[:, None], (1, self.n_frames))
+            )[1]
+        ).T
+        return np.concatenate([np.asarray(c).T.ravel(), np.hstack([base, q, com]).ravel(), feet])
+
+
+def base_to_pose(base: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """(N, 6) [x y z roll pitch yaw] -> positions (N, 3) [m], quaternions (N, 4) xyzw."""
+    base = np.atleast_2d(base)
+    return base[:, :3], Rotation.from_euler("xyz", base[:, 3:]).as_quat()
+
+
+def pose_to_base(pos: np.ndarray, quat: np.ndarray) -> np.ndarray:
+    """Inverse of :func:`base_to_pose`."""
+    return np.hstack([pos, Rotation.from_quat(quat).as_euler("xyz")])
+
+
+def frame_function(
+    robot: Robot, terms: list[ConstraintTerm], kin: SymbolicKinematics | None = None
+) -> tuple[ca.Function, list[Block]]:
+    """SX function ``(base (6), q (N_J), feet (6)) -> g_frame`` of all frame terms."""
+    kin = kin or SymbolicKinematics(robot.model)
+    xb = ca.SX.sym("base", 6)
+    q = ca.SX.sym("q", robot.n_joints)
+    feet = ca.SX.sym("feet", 6)
+    frames = [robot.soles[s].frame for s in SIDES]
+    wanted = sorted({j for t in terms for j in (getattr(t, "joints", None) or [])})
+    ids = tuple(robot.model.getJointId(j) for j in wanted)
+    pl, com, tq = (
+        kin.trace(rpy_to_rot(xb[3:6]), xb[0:3], q, frames, ids)
+        if ids
+        else (*kin.trace(rpy_to_rot(xb[3:6]), xb[0:3], q, frames), {})
+    )
+    ctx = FrameContext(
+        soles={s: pl[robot.soles[s].frame] for s in SIDES},
+        com=com,
+        feet={"left": (feet[0], feet[1], feet[2]), "right": (feet[3], feet[4], feet[5])},
+        corners={s: robot.soles[s].corners() for s in SIDES},
+        torques={j: tq[i] for j, i in zip(wanted, ids, strict=True)},
+    )
+    rows, blocks, start = [], [], 0
+    for term in terms:
+        out = term.frame(ctx)
+        if out is None:
+            continue
+        g, lb, ub = out
+        rows.append((g, lb, ub))
+        blocks.append(Block(term.kind, start, start + g.numel(), term.labels(), True))
+        start += g.numel()
+    g = ca.vertcat(*[r[0] for r in rows])
+    fn = ca.Function(
+        "frame_residuals", [xb, q, feet], [g, com], ["base", "q", "feet"], ["g", "com"]
+    )
+    fn.lb = np.concatenate([r[1] for r in rows])  # type: ignore[attr-defined]
+    fn.ub = np.concatenate([r[2] for r in rows])  # type: ignore[attr-defined]
+    return fn, blocks
+
+
+def window_function(robot: Robot, terms: list[ConstraintTerm], dt: float):
+    """SX function ``(com_prev, com, com_next, feet) -> g_window`` of the window terms.
+
+    Returns ``(function, blocks)`` or ``(None, [])`` if no term uses a window.
+    """
+    cp, c, cn = (ca.SX.sym(n, 3) for n in ("com_prev", "com", "com_next"))
+    feet = ca.SX.sym("feet", 6)
+    ctx = WindowContext(
+        cp,
+        c,
+        cn,
+        {"left": (feet[0], feet[1], feet[2]), "right": (feet[3], feet[4], feet[5])},
+        {s: robot.soles[s].corners() for s in SIDES},
+        dt,
+    )
+    rows, blocks, start = [], [], 0
+    for term in terms:
+        out = term.window(ctx)
+        if out is None:
+            continue
+        rows.append(out)
+        blocks.append(Block(term.kind, start, start + out[0].numel(), term.labels(), True))
+        start += out[0].numel()
+    if not rows:
+        return None, []
+    fn = ca.Function("window_residuals", [cp, c, cn, feet], [ca.vertcat(*[r[0] for r in rows])])
+    fn.lb = np.concatenate([r[1] for r in rows])  # type: ignore[attr-defined]
+    fn.ub = np.concatenate([r[2] for r in rows])  # type: ignore[attr-defined]
+    return fn, blocks
+
+
+def initial_guess(
+    robot: Robot,
+    spline: UniformCubicBSpline,
+    t: np.ndarray,
+    q_meas: np.ndarray,
+    weights: np.ndarray,
+    roughness: float = ROUGHNESS,
+) -> tuple[np.ndarray, ...]:
+    """Unconstrained least-squares coefficients and a base that keeps the left sole still.
+
+    The base at each sample is placed so that the left sole sits flat at its standing pose;
+    the right sole's pose is then averaged to give its fixed pose.
+
+    Returns:
+        ``(C (N_B, N_J), base (N_T, 6), feet (2, 3))``.
+    """
+    c = spline.fit(t, q_meas, weights, roughness=roughness / (t[-1] - t[0]))
+    c = np.clip(c, robot.q_min, robot.q_max)
+    q = spline.evaluate(c, t)
+    model, data = robot.model, robot.model.createData()
+    fl, fr = (robot.frame_id(robot.soles[s].frame) for s in SIDES)
+    pin.framesForwardKinematics(model, data, robot.standing)
+    target_l = data.oMf[fl].copy()
+    base = np.zeros((len(t), 6))
+    right = []
+    for k in range(len(t)):
+        qk = robot.standing.copy()
+        qk[:7] = [0, 0, 0, 0, 0, 0, 1]
+        qk[7:] = q[k]
+        pin.framesForwardKinematics(model, data, qk)
+        m_base = target_l * data.oMf[fl].inverse()
+        base[k] = np.r_[m_base.translation, Rotation.from_matrix(m_base.rotation).as_euler("xyz")]
+        right.append(m_base * data.oMf[fr])
+    yaw = lambda m: np.arctan2(m.rotation[1, 0], m.rotation[0, 0])  # noqa: E731
+    feet = np.array(
+        [
+            [target_l.translation[0], target_l.translation[1], yaw(target_l)],
+            [
+                np.mean([m.translation[0] for m in right]),
+                np.mean([m.translation[1] for m in right]),
+                np.mean([yaw(m) for m in right]),
+            ],
+        ]
+    )
+    return c, base, feet
+
+
+def build_nlp(
+    robot: Robot,
+    spline: UniformCubicBSpline,
+    t: np.ndarray,
+    q_meas: np.ndarray,
+    weights: np.ndarray,
+    terms: list[ConstraintTerm],
+    roughness: float = ROUGHNESS,
+    base_smoothing: float = 1.0,
+    parallel: str = "serial",
+    com_acceleration: float = 0.0,
+) -> RetargetingNLP:
+    """Build the NLP.
+
+    Args:
+        robot: Robot model.
+        spline: Basis over the motion's time interval.
+        t: Sample times (N_T,) [s].
+        q_meas: Measured joint angles (N_T, N_J) [rad]; NaN = missing.
+        weights: Tracking weights (N_T, N_J); set to 0 where ``q_meas`` is NaN.
+        terms: Constraint terms (see :func:`casretarget.smoothing.constraints.default_terms`).
+        roughness: Weight rho_c [s^4] of the time-averaged squared joint acceleration.
+        base_smoothing: Weight rho_b of the base second-difference penalty.
+        com_acceleration: Weight rho_a [s^4/m^2] of the mean squared CoM acceleration: a soft,
+            convex stand-in for the ZMP constraint (the CoP shifts by z a / g).
+        parallel: CasADi map parallelisation (``serial``, ``thread``, ``openmp``).
+
+    Returns:
+        The :class:`RetargetingNLP`.
+    """
+    t0 = time.perf_counter()
+    nb, nj, nt = spline.n_basis, robot.n_joints, len(t)
+    w_track = np.where(np.isfinite(q_meas), weights, 0.0)
+    q_hat = np.where(np.isfinite(q_meas), q_meas, 0.0)
+    nlp = RetargetingNLP(robot, spline, np.asarray(t, float), q_meas, w_track, terms)
+
+    nx = 9 + nj
+    w = ca.MX.sym("w", nb * nj + nx * nt + 6)
+    c = ca.reshape(w[: nb * nj], nb, nj)
+    x = ca.reshape(w[nb * nj : nb * nj + nx * nt], nx, nt)
+    base, q_lift, com_lift = x[:6, :], x[6 : 6 + nj, :], x[6 + nj :, :]
+    feet = w[nb * nj + nx * nt :]
+    basis = spline.basis(t)
+    gram2 = spline.gram(2) / (t[-1] - t[0])
+    b = sparse_dm(basis)
+    db = sparse_dm(spline.basis(t, 1))
+
+    g2 = ca.DM(gram2)
+    tkey = _terms_key(robot, terms)
+    fn, blocks = _cached(("frame", tkey), lambda: frame_function(robot, terms))
+    fmap = fn.map(nt, parallel, 2) if parallel != "serial" else fn.map(nt)
+    n_gf = fn.size1_out(0)
+    dt = float(np.median(np.diff(t))) if nt > 1 else 1.0
+    wfn, wblocks = (
+        _cached(("window", tkey, dt), lambda: window_function(robot, terms, dt))
+        if nt > 2
+        else (None, [])
+    )
+    wmap = wfn.map(nt - 2) if wfn is not None else None
+
+    def assemble(c, base, q_frames, feet, com_frames=None):
+        """Objective, tracking term, [frame; window; spline/feet residuals], spline samples
+        and (lifted CoM only) the CoM lifting residual."""
+        q = ca.mtimes(b, c)  # N_T x N_J, the spline at the samples
+        err = q - ca.DM(q_hat)
+        tracking = ca.sum1(ca.sum2(ca.DM(w_track) * err**2)) / max(float(w_track.sum()), 1e-12)
+        rough = ca.sum1(ca.sum2(c * ca.mtimes(g2, c))) / nj
+        d2 = base[:, 2:] - 2 * base[:, 1:-1] + base[:, :-2] if nt > 2 else ca.MX(0)
+        f = tracking + roughness * rough + base_smoothing * ca.sumsqr(d2) / max(nt, 1)
+        g_frames, com_all = fmap(base, q_frames, ca.repmat(feet, 1, nt))  # (n_g, N_T), (3, N_T)
+        rows = [ca.vec(g_frames.T)]  # all samples of residual 0, then residual 1, ...
+        cw = com_all if com_frames is None else com_frames
+        if com_acceleration > 0 and nt > 2:
+            acc = (cw[:, 2:] - 2 * cw[:, 1:-1] + cw[:, :-2]) / dt**2
+            f = f + com_acceleration * ca.sumsqr(acc) / (nt - 2)
+        if wfn is not None:
+            g_win = wmap(cw[:, :-2], cw[:, 1:-1], cw[:, 2:], ca.repmat(feet, 1, nt - 2))
+            rows.append(ca.vec(g_win.T))
+        sctx = SplineContext(c, b, db, spline.h)
+        linear = []  # (kind, residuals, lb, ub) of the spline and foot-pose terms
+        for term in terms:
+            for is_spline, out in ((True, term.spline(sctx)), (False, term.feet(feet))):
+                if out is not None:
+                    rows.append(out[0])
+                    linear.append((term.kind, *out, is_spline))
+        com_res = None if com_frames is None else ca.vec(com_all - com_frames)
+        return f, tracking, rows, q, com_res, linear
+
+    f, tracking, rows, q, com_res, linear = assemble(c, base, q_lift, feet, com_lift)
+    lift = ca.vec(q_lift - q.T)
+    lbg, ubg = [np.repeat(fn.lb, nt)], [np.repeat(fn.ub, nt)]
+    nlp.blocks = [
+        Block(bl.kind, bl.start * nt, bl.stop * nt, bl.labels, True, nt, 0) for bl in blocks
+    ]
+    start = n_gf * nt
+    if wfn is not None:
+        nw = nt - 2
+        lbg.append(np.repeat(wfn.lb, nw))
+        ubg.append(np.repeat(wfn.ub, nw))
+        nlp.blocks += [
+            Block(bl.kind, start + bl.start * nw, start + bl.stop * nw, bl.labels, True, nw, 1)
+            for bl in wblocks
+        ]
+        start += wfn.size1_out(0) * nw
+    const_rows = []  # (first row, MX) of rows linear in w: their Jacobian is a constant
+    for kind, gs, lb, ub, is_spline in linear:
+        lbg.append(lb)
+        ubg.append(ub)
+        nlp.blocks.append(Block(kind, start, start + gs.numel(), [], False))
+        if is_spline:
+            const_rows.append((start, gs))
+        start += gs.numel()
+    # The reduced problem (q_t = B_t C substituted) for gradient-only solvers.
+    wr = ca.MX.sym("w_reduced", nb * nj + 6 * nt + 6)
+    cr = ca.reshape(wr[: nb * nj], nb, nj)
+    br = ca.reshape(wr[nb * nj : nb * nj + 6 * nt], 6, nt)
+    fr, trr, rows_r, _, _, _ = assemble(cr, br, ca.mtimes(b, cr).T, wr[nb * nj + 6 * nt :])
+    nlp.reduced = ca.Function(
+        "reduced", [wr], [fr, trr, ca.vertcat(*rows_r)], ["w"], ["f", "tracking", "g"]
+    )
+    nlp.reduced_lbg, nlp.reduced_ubg = np.concatenate(lbg), np.concatenate(ubg)
+    # Lifted CoM (so accelerations in window terms touch 3 variables per sample, not 6 + N_J).
+    rows.append(com_res)
+    lbg.append(np.zeros(com_res.numel()))
+    ubg.append(np.zeros(com_res.numel()))
+    nlp.blocks.append(Block("com_lift", start, start + com_res.numel(), [], False))
+    start += com_res.numel()
+    rows.append(lift)
+    lbg.append(np.zeros(lift.numel()))
+    ubg.append(np.zeros(lift.numel()))
+    nlp.blocks.append(Block("spline_lift", start, start + lift.numel(), [], False))
+    const_rows.append((start, lift))
+
+    lbw = -np.inf * np.ones(w.numel())
+    ubw = np.inf * np.ones(w.numel())
+    for term in terms:
+        if isinstance(term, JointLimits):
+            lo, hi = term.bounds(nb)
+            lbw[: nb * nj], ubw[: nb * nj] = lo.T.ravel(), hi.T.ravel()
+    c0, base0, feet0 = initial_guess(robot, spline, t, q_meas, w_track, roughness)
+    # Gauge: nothing in the problem depends on where the robot stands, so translating or
+    # yawing base and feet together changes neither cost nor constraints. That flat direction
+    # makes the KKT matrix singular (Ipopt then regularises every iteration). A tiny pull of
+    # the left sole's (x, y, yaw) towards its standing pose removes it (demo 31 -> 34
+    # iterations, G1 squat 51 -> 44). Fixing them by bounds took 74 iterations on the demo.
+    f = f + FOOT_ANCHOR * ca.sumsqr(feet[:3] - ca.DM(feet0[0]))
+    nlp.w, nlp.f, nlp.tracking, nlp.g = w, f, tracking, ca.vertcat(*rows)
+    nlp.lbw, nlp.ubw = lbw, ubw
+    nlp.lbg, nlp.ubg = np.concatenate(lbg), np.concatenate(ubg)
+    nlp.frame_function = fn
+    nlp.w0 = nlp.pack(c0, base0, feet0)
+    nlp.objective_hessian = objective_hessian(
+        basis,
+        w_track,
+        gram2,
+        nx,
+        roughness,
+        base_smoothing,
+        com_acceleration,
+        dt,
+    )
+    nlp.hess_lag = _hessian(nlp, fn, wfn, terms, nb * nj, nx, nw=nt - 2)
+    nlp.jac_g = _jacobian(nlp, fn, wfn, terms, nb * nj, nx, nt - 2, const_rows)
+    nlp.build_time_s = time.perf_counter() - t0
+    return nlp
+
+
+def objective_hessian(
+    basis,
+    w_track: np.ndarray,
+    gram2: np.ndarray,
+    nx: int,
+    roughness: float,
+    base_smoothing: float,
+    com_acceleration: float,
+    dt: float,
+):
+    """Constant Hessian of the lifted NLP's quadratic objective, term by term (sparse COO).
+
+    Mirrors the objective of :func:`build_nlp` (tracking ``sum w (B c_j - q_hat)^2 / sum w``,
+    roughness ``rho_c sum_j c_j^T G2 c_j / N_J``, base and lifted-CoM second differences);
+    ``tests/test_smoothing.py`` checks it against CasADi's Hessian of that objective.
+
+    Args:
+        basis: Basis matrix B (N_T x N_B), scipy sparse.
+        w_track: Tracking weights (N_T, N_J).
+        gram2: Scaled Gram matrix of the second derivatives (N_B x N_B).
+        nx: Lifted variables per sample (6 + N_J + 3).
+        roughness: rho_c.
+        base_smoothing: rho_b.
+        com_acceleration: rho_a [s^4/m^2].
+        dt: Sample time [s].
+    """
+    import scipy.sparse as sps
+
+    b = sps.csr_matrix(basis)
+    nt, nj = w_track.shape
+    total = max(float(w_track.sum()), 1e-12)
+    blocks = [
+        2.0 / total * (b.T @ sps.diags(w_track[:, j]) @ b)
+        + 2.0 * roughness / nj * sps.csr_matrix(gram2)
+        for j in range(nj)
+    ]
+    h_c = sps.block_diag(blocks)
+    mask = np.zeros(nx)
+    if nt > 2:
+        mask[:6] = 2.0 * base_smoothing / nt
+        if com_acceleration > 0:
+            mask[nx - 3 :] = 2.0 * com_acceleration / ((nt - 2) * dt**4)
+        d2 = sps.diags([1.0, -2.0, 1.0], [0, 1, 2], shape=(nt - 2, nt))
+        h_x = sps.kron(d2.T @ d2, sps.diags(mask))
+    else:
+        h_x = sps.csr_matrix((nx * nt, nx * nt))
+    h_feet = sps.diags([2.0 * FOOT_ANCHOR] * 3 + [0.0] * 3)
+    return sps.block_diag([h_c, h_x, h_feet]).tocoo()
+
+
+def _feet_term_rows(nlp: RetargetingNLP, terms):
+    """``(block, residuals SX, feet SX)`` of every term on the foot poses alone."""
+    for b in nlp.blocks:
+        if b.per_frame or b.kind in ("com_lift", "spline_lift"):
+            continue
+        fsx = ca.SX.sym("f", 6)
+        for t in terms:
+            out = t.feet(fsx) if t.kind == b.kind else None
+            if out is not None:
+                yield b, out[0], fsx
+                break
+
+
+def _hessian(nlp: RetargetingNLP, fn: ca.Function, wfn, terms, n_c: int, nx: int, nw: int):
+    """Exact ``hess_lag`` from per-sample SX blocks (:mod:`casretarget.smoothing.derivatives`)."""
+    from casretarget.smoothing.derivatives import HessianAssembler, block_function
+
+    robot, nt = nlp.robot, nlp.n_frames
+    nj = robot.n_joints
+    n_feet0 = n_c + nx * nt
+    w = nlp.w
+    c_mx = w
+    x = ca.reshape(c_mx[n_c : n_c + nx * nt], nx, nt)
+    feet = w[n_feet0:]
+    lam_f = ca.MX.sym("lam_f")
+    lam_g = ca.MX.sym("lam_g", nlp.g.numel())
+    asm = HessianAssembler(w.numel())
+    hf = nlp.objective_hessian
+    asm.add(lam_f * ca.DM(hf.data), hf.row, hf.col)
+
+    def starts(kind_pred):
+        bl = [b for b in nlp.blocks if kind_pred(b)]
+        return (min(b.start for b in bl), max(b.stop for b in bl)) if bl else (None, None)
+
+    # Per-sample block over z_t = [base_t, q_t, feet].
+    xb, qs, fs = ca.SX.sym("b", 6), ca.SX.sym("q", nj), ca.SX.sym("f", 6)
+    n_gf = fn.size1_out(0)
+    lam_fr, lam_c = ca.SX.sym("lg", n_gf), ca.SX.sym("lc", 3)
+
+    def frame_hess():
+        g_fr, com_fr = fn(xb, qs, fs)  # only on a cache miss
+        lagr = ca.dot(lam_fr, g_fr) + ca.dot(lam_c, com_fr)
+        return block_function([xb, qs, fs], [lam_fr, lam_c], lagr, "frame_hess")
+
+    hfn, lr, lc = _cached(("frame_hess", id(fn)), frame_hess)
+    c0, _ = starts(lambda b: b.kind == "com_lift")
+    lam_frames = ca.reshape(lam_g[: n_gf * nt], nt, n_gf).T
+    lam_com = ca.reshape(lam_g[c0 : c0 + 3 * nt], 3, nt)
+    vals = hfn.map(nt)(x[:6, :], x[6 : 6 + nj, :], ca.repmat(feet, 1, nt), lam_frames, lam_com)
+
+    def g_frame(i, t):
+        return np.where(i < 6 + nj, n_c + t * nx + i, n_feet0 + i - 6 - nj)
+
+    t_idx = np.arange(nt)[:, None]
+    asm.add(ca.vec(vals), g_frame(lr[None, :], t_idx), g_frame(lc[None, :], t_idx))
+    # Window blocks over [c_{t-1}, c_t, c_{t+1}, feet], t = 1 .. N_T - 2.
+    if wfn is not None:
+        n_gw = wfn.size1_out(0)
+        cp, cc, cn, fw = (ca.SX.sym(n, k) for n, k in (("cp", 3), ("c", 3), ("cn", 3), ("f", 6)))
+        lam_w = ca.SX.sym("lw", n_gw)
+        hw, wr_, wc_ = _cached(
+            ("window_hess", id(wfn)),
+            lambda: block_function(
+                [cp, cc, cn, fw], [lam_w], ca.dot(lam_w, wfn(cp, cc, cn, fw)), "window_hess"
+            ),
+        )
+        w0_, _ = starts(lambda b: b.per_frame and b.first_sample == 1)
+        lam_win = ca.reshape(lam_g[w0_ : w0_ + n_gw * nw], nw, n_gw).T
+        com = x[6 + nj :, :]
+        vals = hw.map(nw)(com[:, :-2], com[:, 1:-1], com[:, 2:], ca.repmat(feet, 1, nw), lam_win)
+
+        def g_win(i, t):  # t = window column (sample t + 1)
+            s = t + i // 3  # samples t, t+1, t+2 for i in 0..8
+            return np.where(i < 9, n_c + s * nx + 6 + nj + i % 3, n_feet0 + i - 9)
+
+        k_idx = np.arange(nw)[:, None]
+        asm.add(ca.vec(vals), g_win(wr_[None, :], k_idx), g_win(wc_[None, :], k_idx))
+    # Terms on the foot poses only.
+    for b, gfe, fsx in _feet_term_rows(nlp, terms):
+        lam_s = ca.SX.sym("ls", gfe.numel())
+        hs, sr, sc = block_function([fsx], [lam_s], ca.dot(lam_s, gfe), "feet_hess")
+        asm.add(hs(feet, lam_g[b.start : b.stop]), n_feet0 + sr, n_feet0 + sc)
+    return asm.build(w, lam_f, lam_g)
+
+
+def _jacobian(nlp: RetargetingNLP, fn, wfn, terms, n_c: int, nx: int, nw: int, const_rows):
+    """``jac_g`` from per-sample SX Jacobian blocks plus the constant Jacobian of linear rows.
+
+    Row layout as built by :func:`build_nlp`: frame residual k of sample t at ``k N_T + t``,
+    window residual k of window t at ``w0 + k (N_T - 2) + t``, foot-pose terms, the CoM tie
+    ``com(x_t) - com_t`` at ``c0 + 3 t + i``, then the linear spline rows and spline tie.
+    """
+    from casretarget.smoothing.derivatives import (
+        SparseAssembler,
+        jacobian_block,
+        jacobian_function,
+    )
+
+    nt, nj = nlp.n_frames, nlp.robot.n_joints
+    w = nlp.w
+    n_feet0 = n_c + nx * nt
+    x = ca.reshape(w[n_c : n_c + nx * nt], nx, nt)
+    feet = w[n_feet0:]
+    asm = SparseAssembler(nlp.g.numel(), w.numel())
+    c0 = next(b.start for b in nlp.blocks if b.kind == "com_lift")
+    # Frames: d[g_frame; com] / d[base_t, q_t, feet].
+    xb, qs, fs = ca.SX.sym("b", 6), ca.SX.sym("q", nj), ca.SX.sym("f", 6)
+    n_gf = fn.size1_out(0)
+    jfn, jr, jc = _cached(
+        ("frame_jac", id(fn)),
+        lambda: jacobian_block([xb, qs, fs], ca.vertcat(*fn(xb, qs, fs)), "frame_jac"),
+    )
+    vals = jfn.map(nt)(x[:6, :], x[6 : 6 + nj, :], ca.repmat(feet, 1, nt))
+    t_idx = np.arange(nt)[:, None]
+    rows = np.where(jr[None, :] < n_gf, jr[None, :] * nt + t_idx, c0 + 3 * t_idx + jr - n_gf)
+    cols = np.where(jc[None, :] < 6 + nj, n_c + t_idx * nx + jc, n_feet0 + jc - 6 - nj)
+    asm.add(ca.vec(vals), rows, cols)
+    # CoM tie: -com_t.
+    i3 = np.arange(3)[None, :]
+    asm.add(-np.ones(3 * nt), c0 + 3 * t_idx + i3, n_c + t_idx * nx + 6 + nj + i3)
+    if wfn is not None:
+        w0 = min(b.start for b in nlp.blocks if b.per_frame and b.first_sample == 1)
+        cp, cc, cn, fw = (ca.SX.sym(n, k) for n, k in (("cp", 3), ("c", 3), ("cn", 3), ("f", 6)))
+        jw, wr_, wc_ = _cached(
+            ("window_jac", id(wfn)),
+            lambda: jacobian_block([cp, cc, cn, fw], wfn(cp, cc, cn, fw), "window_jac"),
+        )
+        com = x[6 + nj :, :]
+        vals = jw.map(nw)(com[:, :-2], com[:, 1:-1], com[:, 2:], ca.repmat(feet, 1, nw))
+        k_idx = np.arange(nw)[:, None]
+        s_idx = k_idx + wc_[None, :] // 3
+        cols = np.where(wc_[None, :] < 9, n_c + s_idx * nx + 6 + nj + wc_ % 3, n_feet0 + wc_ - 9)
+        asm.add(ca.vec(vals), w0 + wr_[None, :] * nw + k_idx, cols)
+    # Foot-pose terms (small, nonlinear in the feet only).
+    for b, gfe, fsx in _feet_term_rows(nlp, terms):
+        jf, fr_, fc_ = jacobian_block([fsx], gfe, "feet_jac")
+        asm.add(jf(feet), b.start + fr_, n_feet0 + fc_)
+    # Linear rows: constant Jacobian, evaluated once.
+    for start, expr in const_rows:
+        jl = ca.Function("jl", [w], [ca.jacobian(expr, w)])(nlp.w0).sparse().tocoo()
+        asm.add(jl.data, start + jl.row, jl.col)
+    return jacobian_function(w, nlp.g, asm)
+
+
+def violations(nlp: RetargetingNLP, g: np.ndarray, top: int = 5) -> list[dict]:
+    """The worst bound violations of ``g``: term, label, sample time, amount."""
+    g = np.asarray(g, float).ravel()
+    excess = np.maximum(g - nlp.ubg, 0) + np.maximum(nlp.lbg - g, 0)
+    out = []
+    for k in np.argsort(-excess)[:top]:
+        if excess[k] <= 0:
+            break
+        bl = next(b for b in nlp.blocks if b.start <= k < b.stop)
+        idx = k - bl.start
+        if bl.per_frame:
+            row, frame = divmod(idx, bl.n_samples)
+            frame += bl.first_sample
+            label = bl.labels[row] if row < len(bl.labels) else bl.kind
+        elif bl.kind == "foot_stance":
+            frame, label = 0, f"foot_stance:{('fore_aft_offset', 'width', 'toe_out')[idx]}"
+        else:
+            if bl.kind == "spline_lift":  # vec of (N_J x N_T)
+                frame, row = divmod(idx, nlp.robot.n_joints)
+            elif bl.kind == "com_lift":  # vec of (3 x N_T)
+                frame, row = divmod(idx, 3)
+            else:  # vec of (N_T x N_J)
+                row, frame = divmod(idx, nlp.n_frames)
+            label = (
+                f"{bl.kind}:{'xyz'[row]}"
+                if bl.kind == "com_lift"
+                else f"{bl.kind}:{nlp.robot.joint_names[row]}"
+            )
+        out.append(
+            {
+                "constraint": label,
+                "kind": bl.kind,
+                "time_s": float(nlp.time[frame]),
+                "sample": int(frame),
+                "value": float(g[k]),
+                "lower": float(nlp.lbg[k]),
+                "upper": float(nlp.ubg[k]),
+                "excess": float(excess[k]),
+            }
+        )
+    return out
+
+
+__all__ = ["RetargetingNLP", "build_nlp", "violations"]
