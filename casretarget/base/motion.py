@@ -43,9 +43,9 @@ class Motion:
 
     time: np.ndarray
     coordinate_names: list[str] = field(default_factory=list)
-    coordinates: np.ndarray | None = None
+    coordinates: np.ndarray = field(default_factory=lambda: np.empty((0, 0)))
     marker_names: list[str] = field(default_factory=list)
-    markers: np.ndarray | None = None
+    markers: np.ndarray = field(default_factory=lambda: np.empty((0, 0, 3)))
     source: str = ""
     landmark_time: float | None = None
     meta: dict = field(default_factory=dict)
@@ -55,10 +55,10 @@ class Motion:
         n = self.time.size
         self.coordinate_names = list(self.coordinate_names)
         self.marker_names = list(self.marker_names)
-        if self.coordinates is None:
+        if self.coordinates is None or np.size(self.coordinates) == 0:  # not given
             self.coordinates = np.zeros((n, len(self.coordinate_names)))
         self.coordinates = np.asarray(self.coordinates, dtype=float)
-        if self.markers is None:
+        if self.markers is None or np.size(self.markers) == 0:  # not given
             self.markers = np.zeros((n, len(self.marker_names), 3))
         self.markers = np.asarray(self.markers, dtype=float)
         where = self.source or "motion"

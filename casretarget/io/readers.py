@@ -197,7 +197,8 @@ def read_mot(path: str | Path, in_degrees: bool | None = None) -> Motion:
         raise DataError(f"{path}:{names_line}: duplicate column names {dup}")
     ncol = len(names)
     data_lines = [j for j in range(i + 1, len(lines)) if lines[j].strip()]
-    rows, linenos = [], []
+    rows: list[list[float]] = []
+    linenos: list[int] = []
     for j in data_lines:
         cells = _split(lines[j], tabs)
         while len(cells) > ncol and cells[-1] == "":
@@ -322,7 +323,9 @@ def read_trc(path: str | Path) -> Motion:
     ncol = 2 + 3 * n_markers
     data_lines = [j for j in range(5, len(lines)) if lines[j].strip()]
     cut_short = not text.endswith(("\n", "\r"))  # no final newline: last line may be cut
-    times, rows, linenos = [], [], []
+    times: list[float] = []
+    rows: list[list[float]] = []
+    linenos: list[int] = []
     for j in data_lines:
         line = lines[j]
         cells = _split(line, "\t" in line)

@@ -317,7 +317,7 @@ class JointMap:
         mapped = np.zeros(nj, dtype=bool)
         for jn, rule in self.rules.items():
             j = robot.joint_names.index(jn)
-            if rule.is_fixed:
+            if rule.source is None:  # fixed joint
                 joints[:, j] = rule.value
                 if rule.weight is not None:
                     weights[:, j] = rule.weight

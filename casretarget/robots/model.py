@@ -210,7 +210,7 @@ def _sole_from_collisions(urdf: Path, link: str, side: str) -> Sole:
     el = next((e for e in root.iter("link") if e.get("name") == link), None)
     if el is None:
         raise RobotError(
-            unknown_name("foot link", link, [e.get("name") for e in root.iter("link")], str(urdf))
+            unknown_name("foot link", link, [e.get("name", "") for e in root.iter("link")], str(urdf))
         )
     spheres, boxes = [], []
     for col in el.iter("collision"):
@@ -222,10 +222,12 @@ def _sole_from_collisions(urdf: Path, link: str, side: str) -> Sole:
         if any(abs(float(v)) > 1e-9 for v in rpy.split()):
             continue
         g = col.find("geometry")
-        if g.find("sphere") is not None:
-            spheres.append((xyz, float(g.find("sphere").get("radius"))))
-        elif g.find("box") is not None:
-            boxes.append((xyz, np.array([float(v) for v in g.find("box").get("size").split()])))
+        sphere = None if g is None else g.find("sphere")
+        box = None if g is None else g.find("box")
+        if sphere is not None:
+            spheres.append((xyz, float(sphere.get("radius", "nan"))))
+        elif box is not None:
+            boxes.append((xyz, np.array([float(v) for v in box.get("size", "").split()])))
     if len(spheres) >= 3:
         c = np.array([s[0] for s in spheres])
         r = max(s[1] for s in spheres)

@@ -222,7 +222,7 @@ def _build(robot, urdf_text: str) -> MujocoRobot:
                 g.friction = [FRICTION, 0.005, 0.0001]
                 g.solref = list(CONTACT_SOLREF)
                 g.name = g.name or f"{side}_foot_{i}"
-                foot_geom_names[side].append(g.name)
+                foot_geom_names[str(side)].append(g.name)
             else:
                 g.contype, g.conaffinity = 0, 0
                 g.group = FOOT_GROUP_HIDDEN
