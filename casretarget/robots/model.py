@@ -210,7 +210,9 @@ def _sole_from_collisions(urdf: Path, link: str, side: str) -> Sole:
     el = next((e for e in root.iter("link") if e.get("name") == link), None)
     if el is None:
         raise RobotError(
-            unknown_name("foot link", link, [e.get("name", "") for e in root.iter("link")], str(urdf))
+            unknown_name(
+                "foot link", link, [e.get("name", "") for e in root.iter("link")], str(urdf)
+            )
         )
     spheres, boxes = [], []
     for col in el.iter("collision"):

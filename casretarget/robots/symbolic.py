@@ -2,7 +2,9 @@
 
 ``pip install pin`` ships no ``pinocchio.casadi``, so this module rebuilds what retargeting
 needs from the model's numeric data (parents, joint placements, joint types/axes, inertias):
-frame placements, the total centre of mass and frame velocities. Supported joints:
+frame placements, the total centre of mass, frame velocities, inverse dynamics (recursive
+Newton-Euler, :meth:`SymbolicKinematics.rnea`) and the centroidal momentum with its rate
+(:meth:`SymbolicKinematics.centroidal`). Supported joints:
 free-flyer (root), revolute (RX/RY/RZ, unaligned), prismatic (PX/PY/PZ, unaligned); fixed
 URDF joints are Pinocchio frames and come for free. The CoM is summed backward in local
 frames, as Pinocchio does, which keeps the expressions small.
@@ -49,6 +51,34 @@ def rpy_to_rot(rpy: ca.SX) -> ca.SX:
             rotation_about(_AXES["X"], rpy[0]),
         ]
     )
+
+
+def _act_inv_motion(R, p, v, w):
+    """Motion (v, w) of a parent frame expressed in a child placed at (R, p) in it."""
+    return ca.mtimes(R.T, v - ca.cross(p, w)), ca.mtimes(R.T, w)
+
+
+def _act_force(R, p, f, n):
+    """Force (f, n) of a child placed at (R, p) expressed in the parent frame."""
+    f2 = ca.mtimes(R, f)
+    return f2, ca.mtimes(R, n) + ca.cross(p, f2)
+
+
+def _cross_motion(v1, w1, v2, w2):
+    """Spatial motion cross product ``(v1, w1) x (v2, w2)``."""
+    return ca.cross(w1, v2) + ca.cross(v1, w2), ca.cross(w1, w2)
+
+
+def _cross_force(v, w, f, n):
+    """Spatial force cross product ``(v, w) x* (f, n)``."""
+    return ca.cross(w, f), ca.cross(w, n) + ca.cross(v, f)
+
+
+def _inertia_times(inertia: pin.Inertia, v, w):
+    """Spatial momentum ``I (v, w)`` of a body inertia in its joint frame (Pinocchio's form)."""
+    m, c = float(inertia.mass), ca.DM(np.asarray(inertia.lever))
+    f = m * (v - ca.cross(c, w))
+    return f, ca.mtimes(ca.DM(np.asarray(inertia.inertia)), w) + ca.cross(c, f)
 
 
 def model_name(model: pin.Model, j: int) -> str:
@@ -186,6 +216,101 @@ class SymbolicKinematics:
         raise RobotError(
             f"static torque needs a revolute joint, {model_name(self.model, j)} is {name}"
         )
+
+    def _subspace(self, j: int) -> tuple[np.ndarray, np.ndarray]:
+        """Motion subspace (linear, angular) of 1-DoF joint j in its own frame."""
+        name = self.model.joints[j].shortname()
+        if name.startswith("JointModelP"):
+            axis = _AXES[name[-1]] if name[-1] in _AXES else np.asarray(self.model.joints[j].axis)
+            return axis, np.zeros(3)
+        return np.zeros(3), self._axis(j)
+
+    def _body_motions(self, base_R, base_p, q_joints, v, a, gravity: bool):
+        """Forward pass of RNEA: per joint (R, p) in parent, velocity and acceleration."""
+        model = self.model
+        ag = -np.asarray(model.gravity.linear) if gravity else np.zeros(3)
+        vel = {0: (ca.SX.zeros(3), ca.SX.zeros(3))}
+        acc = {0: (ca.DM(ag), ca.SX.zeros(3))}
+        place = {1: (base_R, base_p)}
+        a0v, a0w = _act_inv_motion(base_R, base_p, *acc[0])
+        vel[1] = (v[0:3], v[3:6])
+        acc[1] = (a0v + a[0:3], a0w + a[3:6])
+        for j in range(2, model.njoints):
+            par, k = model.parents[j], model.joints[j].idx_v
+            R, p = self._local(j, q_joints[model.joints[j].idx_q - 7])
+            place[j] = (R, p)
+            sv, sw = (ca.DM(x) for x in self._subspace(j))
+            pv, pw = _act_inv_motion(R, p, *vel[par])
+            vj = (pv + sv * v[k], pw + sw * v[k])
+            av, aw = _act_inv_motion(R, p, *acc[par])
+            cv, cw = _cross_motion(vj[0], vj[1], sv * v[k], sw * v[k])
+            vel[j], acc[j] = vj, (av + sv * a[k] + cv, aw + sw * a[k] + cw)
+        return place, vel, acc
+
+    def _body_forces(self, vel, acc) -> dict:
+        """Per-body spatial force ``I a + v x* I v`` in its joint frame."""
+        out = {}
+        for j in range(1, self.model.njoints):
+            iv = _inertia_times(self.model.inertias[j], *vel[j])
+            ia = _inertia_times(self.model.inertias[j], *acc[j])
+            cf, cn = _cross_force(vel[j][0], vel[j][1], *iv)
+            out[j] = (ia[0] + cf, ia[1] + cn)
+        return out
+
+    def rnea(self, base_R, base_p, q_joints, v, a) -> ca.SX:
+        """Generalised forces ``tau = M(q) a + C(q, v) v + g(q)`` (nv,), as ``pinocchio.rnea``.
+
+        Args:
+            base_R: Root rotation (3x3, world from base).
+            base_p: Root position [m] (3,).
+            q_joints: Actuated joint coordinates (N_J,) [rad or m].
+            v: Generalised velocity (nv,): base linear [m/s] and angular [rad/s] velocity in
+                the base frame (Pinocchio's free-flyer convention), then joint rates.
+            a: Generalised acceleration (nv,), same convention.
+
+        Returns:
+            ``tau`` (nv,): base wrench (force [N], moment [N m]) in the base frame, then joint
+            torques [N m] (forces [N] for prismatic joints).
+        """
+        model = self.model
+        place, vel, acc = self._body_motions(base_R, base_p, q_joints, v, a, gravity=True)
+        force = self._body_forces(vel, acc)
+        tau = [ca.SX.zeros(1)] * model.nv
+        for j in range(model.njoints - 1, 1, -1):
+            sv, sw = self._subspace(j)
+            f, n = force[j]
+            tau[model.joints[j].idx_v] = ca.dot(ca.DM(sv), f) + ca.dot(ca.DM(sw), n)
+            R, p = place[j]
+            pf, pn = _act_force(R, p, f, n)
+            par = model.parents[j]
+            force[par] = (force[par][0] + pf, force[par][1] + pn)
+        return ca.vertcat(force[1][0], force[1][1], *tau[6:])
+
+    def centroidal(self, base_R, base_p, q_joints, v, a) -> tuple[ca.SX, ca.SX]:
+        """Centroidal momentum and rate (``pinocchio.computeCentroidalMomentumTimeVariation``).
+
+        Args: as :meth:`rnea`.
+
+        Returns:
+            ``(h_g, dh_g)``, each (6,): linear momentum [kg m/s] and angular momentum about the
+            CoM [kg m^2/s] in world axes, and their time derivatives (no gravity).
+        """
+        model = self.model
+        place, vel, acc = self._body_motions(base_R, base_p, q_joints, v, a, gravity=False)
+        force = self._body_forces(vel, acc)
+        mom = {j: _inertia_times(model.inertias[j], *vel[j]) for j in range(1, model.njoints)}
+        for j in range(model.njoints - 1, 1, -1):  # sum subtrees into the root frame
+            par = model.parents[j]
+            R, p = place[j]
+            for d in (mom, force):
+                f, n = _act_force(R, p, d[j][0], d[j][1])
+                d[par] = (d[par][0] + f, d[par][1] + n)
+        _, com = self.trace(base_R, base_p, q_joints, [])
+        out = []
+        for f, n in (mom[1], force[1]):
+            fw, nw = _act_force(base_R, base_p, f, n)  # world axes, about the world origin
+            out.append(ca.vertcat(fw, nw - ca.cross(com, fw)))
+        return out[0], out[1]
 
     def forward(self, q: ca.SX, frames: list[str]):
         """:meth:`trace` for a Pinocchio configuration ``q`` (nq,) with unit quaternion."""
