@@ -19,7 +19,6 @@ from pathlib import Path
 
 import numpy as np
 import pandas as pd
-from scipy.spatial.transform import Rotation
 
 from casretarget.base.atomic import check_replaceable, jsonable, replace_dir
 from casretarget.base.bspline import UniformCubicBSpline
@@ -38,8 +37,9 @@ from casretarget.io.motion_ops import (
 )
 from casretarget.io.readers import read_motion
 from casretarget.io.synthetic import synthetic_squat
-from casretarget.robots.joint_map import JointMap, MappedMotion
+from casretarget.robots.joint_map import JointMap, MappedMotion, pelvis_base
 from casretarget.robots.model import Robot, load_robot
+from casretarget.robots.timescale import SlowdownChoice, automatic_slowdown
 from casretarget.smoothing.constraints import default_terms
 from casretarget.smoothing.nlp import base_to_pose, build_nlp, violations
 from casretarget.smoothing.solvers import SolveResult, solve
@@ -66,6 +66,36 @@ def load_motion(problem: Problem) -> Motion:
     return read_motion(resolve_input_path(spec.file, problem.path))
 
 
+def _map(problem: Problem, robot: Robot, jmap: JointMap, motion: Motion):
+    """Resample to ``dt``, bring to the robot frame, map onto the robot's joints."""
+    motion = resample(motion, problem.dt)
+    if motion.meta.get("frame", "opensim") == "opensim":
+        motion = opensim_to_robot_frame(motion)
+    return motion, jmap.apply(motion, robot)
+
+
+def auto_slowdown(problem: Problem, robot: Robot, jmap: JointMap, motion: Motion) -> SlowdownChoice:
+    """``input.slowdown: auto``: the factor for the motion as prepared so far (unit speed).
+
+    The balance criterion uses the problem's ``com_margin_m`` and ``zmp_margin_m`` (when the
+    ZMP term is on, else 5 mm), the torque criterion its ``static_torque_ratio``.
+    """
+    _, mapped = _map(problem, robot, jmap, motion)
+    tol = problem.tolerances
+    zmp = tol.get("zmp_margin_m", -1.0)
+    return automatic_slowdown(
+        robot,
+        mapped.time,
+        mapped.joints,
+        mapped.weights,
+        problem.n_basis,
+        base=pelvis_base(robot, mapped),
+        torque_ratio=tol.get("static_torque_ratio", 0.9),
+        com_margin_m=tol.get("com_margin_m", 0.02),
+        zmp_margin_m=zmp if zmp >= 0 else 0.005,
+    )
+
+
 def prepare_input(problem: Problem, robot: Robot) -> tuple[MappedMotion, Motion]:
     """Motion -> measured robot joint angles at the problem's sample time.
 
@@ -88,36 +118,17 @@ def prepare_input(problem: Problem, robot: Robot) -> tuple[MappedMotion, Motion]
         motion = reps[spec.repetition - 1]
     if spec.crop_s is not None:
         motion = crop(motion, *spec.crop_s, rebase=True)
-    if spec.slowdown != 1.0:
-        motion = time_scale(motion, spec.slowdown)
-    motion = resample(motion, problem.dt)
-    if motion.meta.get("frame", "opensim") == "opensim":
-        motion = opensim_to_robot_frame(motion)
-    mapped = jmap.apply(motion, robot)
+    choice = auto_slowdown(problem, robot, jmap, motion) if spec.slowdown == "auto" else None
+    factor = float(choice.factor if choice is not None else spec.slowdown)
+    if factor != 1.0:
+        motion = time_scale(motion, factor)
+    motion, mapped = _map(problem, robot, jmap, motion)
+    mapped.meta["slowdown_used"] = factor
+    if choice is not None:
+        mapped.meta["slowdown_auto"] = choice.to_dict()
     for jn, w in problem.tracking_weights.items():
         mapped.weights[:, robot.joint_index(jn)] *= float(w)
     return mapped, motion
-
-
-def pelvis_base(robot: Robot, mapped: MappedMotion) -> np.ndarray | None:
-    """Base trajectory [x y z roll pitch yaw] following the measured pelvis, scaled to the robot.
-
-    Displacements from the first sample are scaled by robot/human pelvis height; rotations
-    are applied relative to the first sample on top of the standing orientation.
-    """
-    if mapped.pelvis is None or not np.all(np.isfinite(mapped.pelvis[0])):
-        return None
-    st = robot.standing
-    pel = pd.DataFrame(mapped.pelvis).interpolate(limit_direction="both").to_numpy()
-    scale = st[2] / max(pel[0, 2], 1e-3)
-    pos = st[:3] + (pel - pel[0]) * scale
-    r_st = Rotation.from_quat(st[3:7])
-    if mapped.pelvis_quat is not None and np.all(np.isfinite(mapped.pelvis_quat)):
-        rq = Rotation.from_quat(mapped.pelvis_quat)
-        rot = rq * rq[0].inv() * r_st
-    else:
-        rot = Rotation.from_quat(np.tile(st[3:7], (len(pel), 1)))
-    return np.hstack([pos, rot.as_euler("xyz")])
 
 
 @dataclass
@@ -263,6 +274,12 @@ def report_dict(r: SmoothingResult) -> dict:
             "joint_map": p.input.joint_map,
             "repetition": p.input.repetition,
             "slowdown": p.input.slowdown,
+            "slowdown_used": r.mapped.meta.get("slowdown_used", p.input.slowdown),
+            **(
+                {"slowdown_auto": r.mapped.meta["slowdown_auto"]}
+                if "slowdown_auto" in r.mapped.meta
+                else {}
+            ),
             "crop_s": p.input.crop_s,
             "warnings": list(r.mapped.meta.get("warnings", [])),
         },

@@ -56,7 +56,7 @@ def test_good_problem_loads_and_numbers_may_be_yaml_strings(tmp_path):
         ("inptu", {}, ["unknown field 'inptu'", "valid: description, dt"]),
         ("input.slowdwn", 2, ["unknown field 'input.slowdwn'", "slowdown"]),
         ("input.slowdown", -1, ["input.slowdown: must be > 0, got -1"]),
-        ("input.slowdown", "fast", ["input.slowdown: must be a number, got 'fast'"]),
+        ("input.slowdown", "fast", ["input.slowdown: must be a number > 0 or 'auto', got 'fast'"]),
         ("input.slowdown", True, ["input.slowdown: must be a number, got True"]),
         ("input.repetition", True, ["input.repetition: must be an integer >= 1"]),
         ("input.repetition", 0, ["input.repetition: must be an integer >= 1, got 0"]),

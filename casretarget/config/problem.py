@@ -88,7 +88,9 @@ class InputSpec:
         joint_map: Built-in joint-map name or path.
         repetition: 1-based repetition to keep, or None for the whole recording.
         crop_s: Optional (t0, t1) crop [s] (after repetition split, before slow-down).
-        slowdown: Time scaling factor (2 = half speed) [-].
+        slowdown: Time scaling factor (2 = half speed) [-], or ``"auto"``: the smallest
+            factor >= 1 at which the measured motion keeps the joint speed, torque and
+            balance limits (:func:`casretarget.robots.timescale.automatic_slowdown`).
         split_signal: Coordinate used to split repetitions.
     """
 
@@ -97,7 +99,7 @@ class InputSpec:
     joint_map: str = ""
     repetition: int | None = None
     crop_s: tuple[float, float] | None = None
-    slowdown: float = 1.0
+    slowdown: float | str = 1.0
     split_signal: str = "knee_angle_r"
 
 
@@ -192,6 +194,16 @@ def _synthetic(value, where: Where) -> dict:
     return {k: v for k, v in out.items() if k in syn and v is not None}
 
 
+def _slowdown(inp: dict, w: Where) -> float | str:
+    """``input.slowdown``: a factor > 0, or ``auto`` (see :mod:`casretarget.robots.timescale`)."""
+    v = inp.get("slowdown")
+    if v == "auto":
+        return "auto"
+    if isinstance(v, str):
+        raise w.at("slowdown").error(f"must be a number > 0 or 'auto', got {v!r}")
+    return cf.number(inp, "slowdown", w, default=1.0, gt=0)
+
+
 def _input_spec(raw: dict, where: Where) -> InputSpec:
     w = where.at("input")
     inp = cf.mapping(raw["input"], w, optional=False)
@@ -213,7 +225,7 @@ def _input_spec(raw: dict, where: Where) -> InputSpec:
         joint_map=_joint_map_name(inp, w),
         repetition=cf.integer(inp, "repetition", w, default=None, ge=1),
         crop_s=crop,
-        slowdown=cf.number(inp, "slowdown", w, default=1.0, gt=0),
+        slowdown=_slowdown(inp, w),
         split_signal=cf.string(inp, "split_signal", w, default="knee_angle_r"),
     )
 

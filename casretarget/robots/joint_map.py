@@ -24,6 +24,7 @@ from dataclasses import dataclass, field
 from pathlib import Path
 
 import numpy as np
+import pandas as pd
 from scipy.spatial.transform import Rotation
 
 from casretarget.base import fields as cf
@@ -32,6 +33,7 @@ from casretarget.base.fields import Where
 from casretarget.base.motion import Motion
 from casretarget.base.yaml_io import read_yaml
 from casretarget.io.motion_ops import OPENSIM_TO_ROBOT, PELVIS_TRANSLATIONS
+from casretarget.robots.model import Robot
 
 JOINT_MAPS_DIR = Path(__file__).parent / "joint_maps"
 MAPPED_KEYS = ("source", "sign", "offset", "scale", "weight")
@@ -352,3 +354,24 @@ class JointMap:
             landmark_time=motion.landmark_time,
             meta=dict(motion.meta, joint_map=str(self.path), robot=robot.name),
         )
+
+
+def pelvis_base(robot: Robot, mapped: MappedMotion) -> np.ndarray | None:
+    """Base trajectory [x y z roll pitch yaw] following the measured pelvis, scaled to the robot.
+
+    Displacements from the first sample are scaled by robot/human pelvis height; rotations
+    are applied relative to the first sample on top of the standing orientation.
+    """
+    if mapped.pelvis is None or not np.all(np.isfinite(mapped.pelvis[0])):
+        return None
+    st = robot.standing
+    pel = pd.DataFrame(mapped.pelvis).interpolate(limit_direction="both").to_numpy()
+    scale = st[2] / max(pel[0, 2], 1e-3)
+    pos = st[:3] + (pel - pel[0]) * scale
+    r_st = Rotation.from_quat(st[3:7])
+    if mapped.pelvis_quat is not None and np.all(np.isfinite(mapped.pelvis_quat)):
+        rq = Rotation.from_quat(mapped.pelvis_quat)
+        rot = rq * rq[0].inv() * r_st
+    else:
+        rot = Rotation.from_quat(np.tile(st[3:7], (len(pel), 1)))
+    return np.hstack([pos, rot.as_euler("xyz")])
