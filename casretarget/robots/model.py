@@ -55,7 +55,30 @@ def builtin_robots() -> list[str]:
     return sorted(p.stem for p in ROBOTS_DIR.glob("*.yaml"))
 
 
+def python_package_roots(path: Path) -> list[tuple[str, Path]]:
+    """(package, folder of the package) for each installed top-level package holding ``path``."""
+    import importlib.util
+
+    path = path.resolve()
+    out = []
+    for anc in path.parents:
+        if (anc / "__init__.py").is_file() and not (anc.parent / "__init__.py").is_file():
+            spec = importlib.util.find_spec(anc.name)
+            if spec is not None and spec.submodule_search_locations:
+                out.append((anc.name, anc))
+    return out
+
+
 def _resolve_uri(uri: str, base: Path) -> Path:
+    if uri.startswith("python://"):
+        # python://<package>/rest: a file inside an installed Python package (a wheel)
+        import importlib.util
+
+        pkg, _, rest = uri.removeprefix("python://").partition("/")
+        spec = importlib.util.find_spec(pkg)
+        if spec is None or not spec.submodule_search_locations:
+            raise RobotError(f"cannot resolve {uri!r}: Python package {pkg!r} is not installed")
+        return Path(list(spec.submodule_search_locations)[0]) / rest
     if uri.startswith("example-robot-data://"):
         return example_robot_data_dir() / uri.removeprefix("example-robot-data://")
     if uri.startswith("package://example-robot-data/robots/"):
