@@ -138,3 +138,61 @@ def test_polygon_helpers():
     assert polygon_margin([2.0, 0.5], square) == pytest.approx(-1.0)
     assert polygon_margin([2.0, 2.0], square) == pytest.approx(-np.sqrt(2))
     assert polygon_margin([0.5, 1.0], square) == pytest.approx(0.0)
+
+
+# Metrics recorded with the single-function `simulate` (before it was split into set-up,
+# stepping, logging, fall detection and metrics), MuJoCo 4.1.0: the split must reproduce
+# them to the last digit (the time series hashed the same too).
+RECORDED_MUJOCO = "4.1.0"
+RECORDED = {
+    "g1_stand": {
+        "fell": False,
+        "fell_reason": None,
+        "fell_time_s": None,
+        "duration_s": 0.8,
+        "base_drift_m": 0.00015043672268173945,
+        "max_foot_slip_m": 9.370187542333273e-07,
+        "max_foot_lift_m": 4.784136649338411e-09,
+        "tracking_rmse_rad": 1.698971309953435e-05,
+        "max_torque_ratio": 0.21034423032834257,
+        "min_cop_margin_m": 0.07405026008223589,
+    },
+    "g1_lean": {
+        "fell": True,
+        "fell_reason": "torso tilted 31.1 deg away from the commanded torso orientation "
+        "(> 30 deg) at t=0.27 s",
+        "fell_time_s": 0.27,
+        "duration_s": 0.27,
+        "base_drift_m": 0.38845993675167345,
+        "max_foot_slip_m": 0.01628613861837806,
+        "max_foot_lift_m": 0.03774985840097112,
+        "tracking_rmse_rad": 0.016996062662053057,
+        "max_torque_ratio": 1.0,
+        "min_cop_margin_m": -0.003000597200996602,
+    },
+}
+
+
+@pytest.mark.parametrize("case", sorted(RECORDED))
+def test_metrics_match_recorded_values(case):
+    """Standing (0.5 s + 0.3 s hold) and a 0.35 rad lean (falls) give the recorded metrics."""
+    import mujoco
+
+    robot = load_robot("g1")
+    if case == "g1_stand":
+        res = simulate(robot, constant_trajectory(robot, robot.standing, 0.5), hold_s=0.3)
+    else:
+        q = leaning_posture(robot, 0.35)
+        res = simulate(robot, constant_trajectory(robot, q, 1.0), hold_s=0.5)
+    got = {k: v for k, v in res.metrics.items() if k != "real_time_factor"}
+    want = RECORDED[case]
+    assert tuple(got) == tuple(k for k in METRIC_KEYS if k != "real_time_factor")
+    if mujoco.__version__ == RECORDED_MUJOCO:
+        assert got == want
+    else:  # another MuJoCo build may differ in the last digits
+        assert {k: v for k, v in got.items() if not isinstance(v, float)} == {
+            k: v for k, v in want.items() if not isinstance(v, float)
+        }
+        for k, v in want.items():
+            if isinstance(v, float):
+                assert got[k] == pytest.approx(v, rel=1e-6, abs=1e-12), k

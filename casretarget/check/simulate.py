@@ -306,6 +306,11 @@ def simulate(
 ) -> SimulationResult:
     """Simulate ``robot`` tracking ``trajectory`` in MuJoCo (see the module docstring).
 
+    Stages: :func:`_mujoco_model` (set-up), :func:`_timeline` (all servo targets and log
+    references upfront), :func:`_place_on_ground` (initial state), :func:`_step` (the
+    stepping loop, logging through :class:`_Logger`, whose :meth:`_Logger.check_fall` is the
+    fall detection) and :func:`_result` (metrics).
+
     Args:
         robot: The robot.
         trajectory: Base pose + joints per sample; joints matched by name (robot joints the
@@ -321,23 +326,72 @@ def simulate(
         ConfigError: Unknown integrator or non-positive timestep.
     """
     opt = options or SimulationOptions()
+    _check_inputs(trajectory, opt)
+    mr, m, d = _mujoco_model(robot, opt)
+    tl = _timeline(robot, trajectory, hold_s, opt, mr)
+    z_shift = _place_on_ground(robot, trajectory, mr, m, d, tl)
+    logger = _Logger(robot, mr, m, d, tl, opt, z_shift)
+    stepping = _step(m, d, tl, logger, opt)
+    return _result(robot, mr, tl, logger, stepping)
+
+
+def _check_inputs(trajectory: Trajectory, opt: SimulationOptions) -> None:
+    """Reject an empty trajectory, an unknown integrator and non-positive time steps."""
     if trajectory.n_frames == 0:
         raise DataError("simulate: the trajectory has no samples")
     if opt.integrator not in _INTEGRATORS:
         raise ConfigError(unknown_name("integrator", opt.integrator, _INTEGRATORS, "simulate"))
     if opt.timestep <= 0 or opt.log_dt <= 0:
         raise ConfigError("simulate: timestep and log_dt must be > 0")
+
+
+def _mujoco_model(robot: Robot, opt: SimulationOptions):
+    """The robot's MuJoCo model (a copy with ``opt``'s timestep/integrator) and fresh data."""
     mr = robot.mujoco()
     m = copy.copy(mr.model)
     m.opt.timestep = opt.timestep
     m.opt.integrator = _INTEGRATORS[opt.integrator]
     m.opt.noslip_iterations = int(opt.noslip_iterations)
-    d = mujoco.MjData(m)
+    return mr, m, mujoco.MjData(m)
+
+
+@dataclass
+class _Timeline:
+    """Every servo target and every logged reference, computed before stepping.
+
+    Attributes:
+        t0: First trajectory time [s].
+        t_end: Last trajectory time [s].
+        dt: Physics timestep [s].
+        n_steps: Settle + track + hold steps.
+        ctrl_all: Actuator targets per step (n_steps, N_J) [rad].
+        q_first: Commanded joints of the first step (the initial posture) [rad].
+        log_steps: Steps after which the state is logged.
+        t_log: Trajectory time of each log sample (state after the step) [s].
+        q_ref_log: Commanded joints per log sample [rad].
+        base_ref_log: Commanded base position per log sample [m].
+        torso_z_ref: Commanded torso z axis per log sample (world).
+    """
+
+    t0: float
+    t_end: float
+    dt: float
+    n_steps: int
+    ctrl_all: np.ndarray
+    q_first: np.ndarray
+    log_steps: np.ndarray
+    t_log: np.ndarray
+    q_ref_log: np.ndarray
+    base_ref_log: np.ndarray
+    torso_z_ref: np.ndarray
+
+
+def _timeline(
+    robot: Robot, trajectory: Trajectory, hold_s: float, opt: SimulationOptions, mr
+) -> _Timeline:
+    """Servo targets for settle + track + hold and the references of every log sample."""
     dt = opt.timestep
     every = max(1, int(round(opt.log_dt / dt)))
-    weight = float(m.body_subtreemass[0]) * float(np.linalg.norm(m.opt.gravity))
-
-    # ---- timeline and all servo targets upfront ------------------------------------------
     t0, t_end = float(trajectory.time[0]), float(trajectory.time[-1])
     n_settle = int(round(opt.settle_s / dt))
     n_track = int(round((t_end - t0) / dt))
@@ -354,153 +408,247 @@ def simulate(
             [np.interp(np.clip(t_step, t0, t_end), trajectory.time, c) for c in tau.T]
         )
         ctrl_all += np.divide(tau_t, mr.kp, out=np.zeros_like(tau_t), where=mr.kp > 0)
-    ctrl_all = np.ascontiguousarray(ctrl_all)
     # Log after steps k = every-1, 2*every-1, ...: state at time t_step[k] + dt.
     log_steps = np.arange(every - 1, n_steps, every)
     t_log = t_step[log_steps] + dt
     q_ref_log, _ = _references(robot, trajectory, np.clip(t_log, t0, t_end))
     base_ref_log, base_quat_ref_log = trajectory.base_at(np.clip(t_log, t0, t_end))
-    # Commanded torso z axis and base height per log sample: a fall is a departure from the
-    # motion, not a posture (a squat may lean the trunk forward by more than 30 deg).
-    torso_z_ref = _torso_axes(robot, base_ref_log, base_quat_ref_log, q_ref_log)
+    return _Timeline(
+        t0=t0,
+        t_end=t_end,
+        dt=dt,
+        n_steps=n_steps,
+        ctrl_all=np.ascontiguousarray(ctrl_all),
+        q_first=q_ref[0] if n_steps else robot.standing[7:],
+        log_steps=log_steps,
+        t_log=t_log,
+        q_ref_log=q_ref_log,
+        base_ref_log=base_ref_log,
+        # Commanded torso z axis per log sample: a fall is a departure from the motion,
+        # not a posture (a squat may lean the trunk forward by more than 30 deg).
+        torso_z_ref=_torso_axes(robot, base_ref_log, base_quat_ref_log, q_ref_log),
+    )
 
-    # ---- initial state: first sample, feet on the ground ---------------------------------
-    base0, quat0 = trajectory.base_at(np.array([t0]))
-    q0 = np.concatenate([base0[0], quat0[0], q_ref[0] if n_steps else robot.standing[7:]])
+
+def _place_on_ground(robot: Robot, trajectory: Trajectory, mr, m, d, tl: _Timeline) -> float:
+    """Initial state: first sample, zero velocity, lowest foot point at z = 0.
+
+    Returns:
+        The shift from the commanded base height to the simulated one [m].
+    """
+    base0, quat0 = trajectory.base_at(np.array([tl.t0]))
+    q0 = np.concatenate([base0[0], quat0[0], tl.q_first])
     mr.pin_to_mj_qpos(q0, d.qpos)
     d.qvel[:] = 0.0
     mujoco.mj_kinematics(m, d)
     foot_geoms = [g for s in SIDES for g in mr.foot_geom_ids[s]]
     d.qpos[mr.root_qpos_adr + 2] -= _lowest_foot_z(m, d, foot_geoms)
-    d.ctrl[:] = ctrl_all[0] if n_steps else q0[7:]
+    d.ctrl[:] = tl.ctrl_all[0] if tl.n_steps else q0[7:]
     mujoco.mj_forward(m, d)
     z_base0 = float(d.qpos[mr.root_qpos_adr + 2])
-    z_shift = z_base0 - float(base_ref_log[0, 2])  # commanded base height -> simulated frame
+    return z_base0 - float(tl.base_ref_log[0, 2])
 
-    geom_side = np.full(m.ngeom, -1, dtype=int)
-    for i, s in enumerate(SIDES):
-        geom_side[mr.foot_geom_ids[s]] = i
-    sole_pl = [
-        (robot.soles[s].placement.translation.copy(), robot.soles[s].placement.rotation.copy())
-        for s in SIDES
-    ]
-    corners_local = [robot.soles[s].corners() for s in SIDES]
-    foot_bodies = [mr.foot_body_ids[s] for s in SIDES]
-    cos_tilt = np.cos(np.radians(opt.max_tilt_deg))
-    rq, ra, rd = mr.root_qpos_adr, mr.qpos_adr, mr.actuator_ids
 
-    n_log = len(log_steps)
-    nj = robot.n_joints
-    L = {
-        "base_pos": np.zeros((n_log, 3)),
-        "base_quat": np.zeros((n_log, 4)),
-        "joints": np.zeros((n_log, nj)),
-        "torques": np.zeros((n_log, nj)),
-        "com_xy": np.zeros((n_log, 2)),
-        "cop_xy": np.full((n_log, 2), np.nan),
-        "cop_margin": np.full(n_log, np.nan),
-        "foot_force": np.zeros((n_log, 2)),
-        "in_contact": np.zeros((n_log, 2), bool),
-        "sole_pos": np.zeros((n_log, 2, 3)),
-        "sole_corners": np.zeros((n_log, 2, 4, 2)),
-        "torso_tilt_deg": np.zeros(n_log),
-    }
-    polygons: list[np.ndarray] = []
-    f6 = np.zeros(6)
-    peak = np.zeros(nj)
-    peak_ok = np.zeros(nj)  # peak up to the fall
-    fell_reason: str | None = None
-    fell_time: float | None = None
-    stop_at = n_steps
+LOG_SERIES = (
+    "base_pos",
+    "base_quat",
+    "joints",
+    "torques",
+    "com_xy",
+    "cop_xy",
+    "cop_margin",
+    "foot_force",
+    "in_contact",
+    "sole_pos",
+    "sole_corners",
+    "torso_tilt_deg",
+)
 
-    def log(i: int, t: float) -> None:
-        nonlocal fell_reason, fell_time
+
+class _Logger:
+    """Samples the MuJoCo state every ``log_dt`` into preallocated series; detects a fall.
+
+    Attributes:
+        series: Name (:data:`LOG_SERIES`) -> array with one row per log sample.
+        polygons: Support polygon of every logged sample.
+        fell_reason: Why the robot fell (None while it has not).
+        fell_time: Trajectory time of the fall [s] (None while it has not).
+    """
+
+    def __init__(self, robot: Robot, mr, m, d, tl: _Timeline, opt: SimulationOptions, z_shift):
+        self.mr, self.m, self.d, self.tl, self.opt = mr, m, d, tl, opt
+        self.z_shift = z_shift
+        self.weight = float(m.body_subtreemass[0]) * float(np.linalg.norm(m.opt.gravity))
+        self.geom_side = np.full(m.ngeom, -1, dtype=int)
+        for i, s in enumerate(SIDES):
+            self.geom_side[mr.foot_geom_ids[s]] = i
+        self.sole_pl = [
+            (robot.soles[s].placement.translation.copy(), robot.soles[s].placement.rotation.copy())
+            for s in SIDES
+        ]
+        self.corners_local = [robot.soles[s].corners() for s in SIDES]
+        self.foot_bodies = [mr.foot_body_ids[s] for s in SIDES]
+        self.cos_tilt = np.cos(np.radians(opt.max_tilt_deg))
+        n, nj = len(tl.log_steps), robot.n_joints
+        self.series: dict[str, np.ndarray] = {
+            "base_pos": np.zeros((n, 3)),
+            "base_quat": np.zeros((n, 4)),
+            "joints": np.zeros((n, nj)),
+            "torques": np.zeros((n, nj)),
+            "com_xy": np.zeros((n, 2)),
+            "cop_xy": np.full((n, 2), np.nan),
+            "cop_margin": np.full(n, np.nan),
+            "foot_force": np.zeros((n, 2)),
+            "in_contact": np.zeros((n, 2), bool),
+            "sole_pos": np.zeros((n, 2, 3)),
+            "sole_corners": np.zeros((n, 2, 4, 2)),
+            "torso_tilt_deg": np.zeros(n),
+        }
+        self.polygons: list[np.ndarray] = []
+        self.fell_reason: str | None = None
+        self.fell_time: float | None = None
+        self._f6 = np.zeros(6)
+
+    def record(self, i: int, t: float) -> None:
+        """Log sample ``i`` (trajectory time ``t`` [s]) and check for a fall."""
+        self._log_bodies(i)
+        self._log_contacts(i)
+        z_axis = self.d.xmat[self.mr.torso_body_id].reshape(3, 3)[:, 2]
+        cos_tilt = float(z_axis @ self.tl.torso_z_ref[i])
+        self.series["torso_tilt_deg"][i] = np.degrees(np.arccos(np.clip(cos_tilt, -1.0, 1.0)))
+        if self.fell_reason is None:
+            self.fell_reason = self.check_fall(i, t, cos_tilt)
+            if self.fell_reason is not None:
+                self.fell_time = t
+
+    def _log_bodies(self, i: int) -> None:
+        """Base pose, joints, actuator forces, CoM and sole poses of sample ``i``."""
+        L, d, rq = self.series, self.d, self.mr.root_qpos_adr
         qpos = d.qpos
         L["base_pos"][i] = qpos[rq : rq + 3]
         L["base_quat"][i] = qpos[[rq + 4, rq + 5, rq + 6, rq + 3]]
-        L["joints"][i] = qpos[ra]
-        L["torques"][i] = d.actuator_force[rd]
-        L["com_xy"][i] = d.subtree_com[mr.root_body_id, :2]
-        for k, b in enumerate(foot_bodies):
+        L["joints"][i] = qpos[self.mr.qpos_adr]
+        L["torques"][i] = d.actuator_force[self.mr.actuator_ids]
+        L["com_xy"][i] = d.subtree_com[self.mr.root_body_id, :2]
+        for k, b in enumerate(self.foot_bodies):
             R = d.xmat[b].reshape(3, 3)
-            p, Rs = sole_pl[k]
+            p, Rs = self.sole_pl[k]
             L["sole_pos"][i, k] = d.xpos[b] + R @ p
-            L["sole_corners"][i, k] = (L["sole_pos"][i, k] + corners_local[k] @ (R @ Rs).T)[:, :2]
+            L["sole_corners"][i, k] = (L["sole_pos"][i, k] + self.corners_local[k] @ (R @ Rs).T)[
+                :, :2
+            ]
+
+    def _log_contacts(self, i: int) -> None:
+        """Normal force per foot, contact flags, support polygon and CoP of sample ``i``."""
+        L, m, d, weight = self.series, self.m, self.d, self.weight
         fz = np.zeros(2)
         wp = np.zeros(2)
         for c in range(d.ncon):
             con = d.contact[c]
-            side = geom_side[con.geom1] if geom_side[con.geom1] >= 0 else geom_side[con.geom2]
+            g1 = self.geom_side[con.geom1]
+            side = g1 if g1 >= 0 else self.geom_side[con.geom2]
             if side < 0:
                 continue
-            mujoco.mj_contactForce(m, d, c, f6)
-            fw = con.frame.reshape(3, 3).T @ f6[:3]
+            mujoco.mj_contactForce(m, d, c, self._f6)
+            fw = con.frame.reshape(3, 3).T @ self._f6[:3]
             fz[side] += fw[2]
             wp += fw[2] * con.pos[:2]
         L["foot_force"][i] = fz
-        contact = fz > opt.contact_force_ratio * weight
+        contact = fz > self.opt.contact_force_ratio * weight
         L["in_contact"][i] = contact
         pts = L["sole_corners"][i][contact].reshape(-1, 2)
         poly = convex_hull(pts) if len(pts) else np.zeros((0, 2))
-        polygons.append(poly)
-        if fz.sum() > opt.cop_force_ratio * weight:
+        self.polygons.append(poly)
+        if fz.sum() > self.opt.cop_force_ratio * weight:
             cop = wp / fz.sum()
             L["cop_xy"][i] = cop
             L["cop_margin"][i] = polygon_margin(cop, poly)
-        z_axis = d.xmat[mr.torso_body_id].reshape(3, 3)[:, 2]
-        c22 = float(z_axis @ torso_z_ref[i])
-        L["torso_tilt_deg"][i] = np.degrees(np.arccos(np.clip(c22, -1.0, 1.0)))
-        if fell_reason is None:
-            z = float(qpos[rq + 2])
-            z_ref = float(base_ref_log[i, 2]) + z_shift
-            if d.warning[mujoco.mjtWarning.mjWARN_BADQACC].number > 0 or not np.isfinite(z):
-                fell_reason = f"simulation unstable (bad accelerations) at t={t:.2f} s"
-            elif c22 < cos_tilt:
-                fell_reason = (
-                    f"torso tilted {L['torso_tilt_deg'][i]:.1f} deg away from the commanded "
-                    f"torso orientation (> {opt.max_tilt_deg:g} deg) at t={t:.2f} s"
-                )
-            elif z < opt.min_height_ratio * z_ref:
-                fell_reason = (
-                    f"base height {z:.3f} m < {opt.min_height_ratio:.0%} of the commanded "
-                    f"{z_ref:.3f} m at t={t:.2f} s"
-                )
-            if fell_reason is not None:
-                fell_time = t
 
-    # ---- stepping loop -------------------------------------------------------------------
-    ctrl = d.ctrl
-    act_force = d.actuator_force
-    absf = np.zeros(nj)
+    def check_fall(self, i: int, t: float, cos_tilt: float) -> str | None:
+        """Why sample ``i`` is a fall (instability, torso tilt, base height), or None."""
+        opt = self.opt
+        z = float(self.d.qpos[self.mr.root_qpos_adr + 2])
+        z_ref = float(self.tl.base_ref_log[i, 2]) + self.z_shift
+        if self.d.warning[mujoco.mjtWarning.mjWARN_BADQACC].number > 0 or not np.isfinite(z):
+            return f"simulation unstable (bad accelerations) at t={t:.2f} s"
+        if cos_tilt < self.cos_tilt:
+            return (
+                f"torso tilted {self.series['torso_tilt_deg'][i]:.1f} deg away from the "
+                f"commanded torso orientation (> {opt.max_tilt_deg:g} deg) at t={t:.2f} s"
+            )
+        if z < opt.min_height_ratio * z_ref:
+            return (
+                f"base height {z:.3f} m < {opt.min_height_ratio:.0%} of the commanded "
+                f"{z_ref:.3f} m at t={t:.2f} s"
+            )
+        return None
+
+
+@dataclass
+class _Stepping:
+    """What the stepping loop measured.
+
+    Attributes:
+        n_logged: Log samples taken.
+        sim_time: Simulated time, settle included [s].
+        wall: Wall-clock time of the loop [s].
+        peak: Peak ``|actuator force|`` per joint, up to the fall if it fell [N m].
+    """
+
+    n_logged: int
+    sim_time: float
+    wall: float
+    peak: np.ndarray
+
+
+def _step(m, d, tl: _Timeline, logger: _Logger, opt: SimulationOptions) -> _Stepping:
+    """Step through the timeline; stop ``post_fall_s`` after a fall.
+
+    The loop only copies the precomputed targets and tracks the peak force every step
+    (measured: 20-30x real time on 2 cores, ``tools/bench_simulate.py``).
+    """
+    n_steps, dt = tl.n_steps, tl.dt
+    nj = tl.ctrl_all.shape[1]
+    ctrl, act_force = d.ctrl, d.actuator_force
+    absf, peak, peak_ok = np.zeros(nj), np.zeros(nj), np.zeros(nj)
+    n_log = len(tl.log_steps)
     i_log = 0
-    next_log = log_steps[0] if n_log else n_steps
+    next_log = tl.log_steps[0] if n_log else n_steps
+    stop_at = n_steps
     wall = _time.perf_counter()
     k = 0
     for k in range(n_steps):
-        ctrl[:] = ctrl_all[k]
+        ctrl[:] = tl.ctrl_all[k]
         mujoco.mj_step(m, d)
         np.abs(act_force, out=absf)
         np.maximum(peak, absf, out=peak)
         if k == next_log:
-            log(i_log, float(t_log[i_log]))
+            logger.record(i_log, float(tl.t_log[i_log]))
             i_log += 1
-            next_log = log_steps[i_log] if i_log < n_log else n_steps
-            if fell_time is not None and stop_at == n_steps:
+            next_log = tl.log_steps[i_log] if i_log < n_log else n_steps
+            if logger.fell_time is not None and stop_at == n_steps:
                 stop_at = min(n_steps, k + 1 + int(round(opt.post_fall_s / dt)))
-            if fell_time is None:
+            if logger.fell_time is None:
                 peak_ok[:] = peak
         if k + 1 >= stop_at:
             break
     wall = _time.perf_counter() - wall
-    sim_time = (k + 1) * dt if n_steps else 0.0
+    return _Stepping(
+        n_logged=i_log,
+        sim_time=(k + 1) * dt if n_steps else 0.0,
+        wall=wall,
+        peak=peak_ok if logger.fell_time is not None else peak,
+    )
 
-    # ---- metrics --------------------------------------------------------------------------
-    n = i_log
-    for key in L:
-        L[key] = L[key][:n]
-    t_log = t_log[:n]
-    t_stop = fell_time if fell_time is not None else (t_log[-1] if n else t0)
-    counted = (t_log >= t0 - 1e-9) & (t_log <= t_stop + 1e-9)
+
+def _result(robot: Robot, mr, tl: _Timeline, logger: _Logger, st: _Stepping) -> SimulationResult:
+    """Trim the series to the logged samples, choose the counted ones, compute the metrics."""
+    n = st.n_logged
+    L = {key: v[:n] for key, v in logger.series.items()}
+    t_log = tl.t_log[:n]
+    fell_time = logger.fell_time
+    t_stop = fell_time if fell_time is not None else (t_log[-1] if n else tl.t0)
+    counted = (t_log >= tl.t0 - 1e-9) & (t_log <= t_stop + 1e-9)
     if not counted.any():  # fell while settling
         counted = t_log <= t_stop + 1e-9
     metrics = _metrics(
@@ -509,34 +657,23 @@ def simulate(
         L,
         counted,
         t_log,
-        q_ref_log[:n],
-        base_ref_log[:n],
-        peak_ok if fell_time is not None else peak,
-        fell_reason,
+        tl.q_ref_log[:n],
+        tl.base_ref_log[:n],
+        st.peak,
+        logger.fell_reason,
         fell_time,
-        sim_time / wall if wall > 0 else float("inf"),
+        st.sim_time / st.wall if st.wall > 0 else float("inf"),
     )
     return SimulationResult(
         metrics=metrics,
         joint_names=list(robot.joint_names),
         time=t_log,
         counted=counted,
-        base_pos=L["base_pos"],
-        base_quat=L["base_quat"],
-        base_ref=base_ref_log[:n],
-        joints=L["joints"],
-        joints_ref=q_ref_log[:n],
-        torques=L["torques"],
-        com_xy=L["com_xy"],
-        cop_xy=L["cop_xy"],
-        cop_margin=L["cop_margin"],
-        foot_force=L["foot_force"],
-        in_contact=L["in_contact"],
-        sole_pos=L["sole_pos"],
-        sole_corners=L["sole_corners"],
-        support_polygon=polygons[:n],
-        torso_tilt_deg=L["torso_tilt_deg"],
-        _t0=t0 - 1e-9,
+        base_ref=tl.base_ref_log[:n],
+        joints_ref=tl.q_ref_log[:n],
+        support_polygon=logger.polygons[:n],
+        _t0=tl.t0 - 1e-9,
+        **L,
     )
 
 
