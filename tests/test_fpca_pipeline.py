@@ -148,6 +148,11 @@ def test_run_fpca_synthetic(tmp_path, monkeypatch):
         ({"standardise_floor": -1}, "standardise_floor"),
         ({"joint_weights": {"left_knee_joint": 0}}, "joint_weights"),
         ({"classes": {"a": [{**_syn(40), "subject": 3}], "b": [_syn(50)]}}, "subject"),
+        ({"slowdown": True}, r": slowdown: must be a number, got True"),  # was read as 1.0
+        ({"synthesis": {"u": [True]}}, r"synthesis\.u\[0\]: must be a number"),
+        ({"joint_map": "nomap"}, r": joint_map: unknown joint map 'nomap'"),
+        ({"name": "a/b"}, r": name: must be a plain folder name"),
+        ({"alignment": {"n_samples": 1.5}}, r"alignment\.n_samples: must be an integer"),
     ],
 )
 def test_config_errors_name_file_and_field(tmp_path, over, match):

@@ -10,7 +10,9 @@ timing assertions (``deadline=None``).
 from __future__ import annotations
 
 import copy
+import re
 import warnings
+from pathlib import Path
 
 import numpy as np
 import pytest
@@ -18,9 +20,10 @@ import yaml
 from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 
-from casretarget.base.errors import CasretargetError
+from casretarget.base.errors import CasretargetError, ConfigError
 from casretarget.base.motion import Motion
 from casretarget.config.problem import load_problem, problem_from_dict
+from casretarget.fpca.config import fpca_config_from_dict, load_fpca_config
 from casretarget.io.readers import read_mot, read_trc
 
 SETTINGS = settings(
@@ -213,20 +216,38 @@ FIELDS = [
 
 
 @st.composite
-def mutated_problem(draw):
-    raw = copy.deepcopy(GOOD)
+def mutated(draw, good: dict, fields: list[str]):
+    """``good`` with 1-3 of ``fields`` (dotted; ``a.0`` = list item 0) removed or replaced."""
+    raw = copy.deepcopy(good)
     for _ in range(draw(st.integers(1, 3))):
-        *parents, last = draw(st.sampled_from(FIELDS)).split(".")
+        path = draw(st.sampled_from(fields)).split(".")
         d = raw
-        for k in parents:
-            if not isinstance(d.get(k), dict):
-                d[k] = {}
-            d = d[k]
-        if draw(st.integers(0, 4)) == 0:
+        for k, nxt in zip(path[:-1], path[1:], strict=True):
+            key = min(int(k), len(d) - 1) if isinstance(d, list) else k
+            child = d[key] if isinstance(d, list) else d.get(key)
+            if nxt.isdigit() and not (isinstance(child, list) and child):
+                child = [{}]
+            elif not nxt.isdigit() and not isinstance(child, dict):
+                child = {}
+            d[key] = child
+            d = child
+        last = path[-1]
+        drop = draw(st.integers(0, 4)) == 0
+        if isinstance(d, list):
+            i = min(int(last), len(d) - 1)
+            if drop and len(d) > 1:
+                d.pop(i)
+            else:
+                d[i] = draw(values)
+        elif drop:
             d.pop(last, None)
         else:
             d[last] = draw(values)
     return raw
+
+
+def mutated_problem():
+    return mutated(GOOD, FIELDS)
 
 
 @SETTINGS
@@ -258,3 +279,130 @@ def test_problem_yaml_text_raises_only_project_errors(scratch, text):
         load_problem(p)
     except CasretargetError:
         pass
+
+
+# --- FPCA problem files: validated by the same field machinery, fuzzed the same way
+
+GOOD_FPCA = {
+    "name": "f",
+    "description": "d",
+    "robot": "g1",
+    "joint_map": "g1_opensim",
+    "dt": 0.04,
+    "slowdown": 1.0,
+    "n_basis": 6,
+    "tolerances": {"foot_height_m": 0.001},
+    "alignment": {"method": "landmark", "before_s": 0.5, "after_s": 0.5},
+    "classes": {
+        "a": [{"synthetic": {"kind": "squat", "depth_deg": 40}}, "mocap:s1/x.mot"],
+        "b": [{"file": "s2/y.mot", "repetitions": [1, 2], "subject": "s2"}],
+    },
+    "synthesis": {"pair": ["a", "b"], "u": [0.3, 0.7], "variance": 0.9, "n_components": 2},
+    "max_motions_per_file": 2,
+    "split_signal": "knee_angle_r",
+    "solver": {"name": "ipopt", "options": {"max_iter": 10}},
+    "centring": "subject",
+    "standardise": True,
+    "standardise_floor": 0.1,
+    "joint_weights": {"left_knee_joint": 2.0},
+}
+FPCA_FIELDS = [
+    "name",
+    "description",
+    "robot",
+    "joint_map",
+    "dt",
+    "slowdown",
+    "n_basis",
+    "tolerances.foot_height_m",
+    "alignment",
+    "alignment.method",
+    "alignment.before_s",
+    "alignment.n_samples",
+    "classes",
+    "classes.a",
+    "classes.a.0",
+    "classes.a.0.synthetic",
+    "classes.a.1",
+    "classes.b.0.file",
+    "classes.b.0.repetitions",
+    "classes.b.0.repetitions.0",
+    "classes.b.0.subject",
+    "classes.c",
+    "synthesis",
+    "synthesis.pair",
+    "synthesis.pair.1",
+    "synthesis.u",
+    "synthesis.u.0",
+    "synthesis.variance",
+    "synthesis.n_components",
+    "max_motions_per_file",
+    "split_signal",
+    "solver.name",
+    "centring",
+    "standardise",
+    "standardise_floor",
+    "joint_weights",
+    "joint_weights.left_knee_joint",
+    "extra",
+]
+# fields that are numbers: a YAML true/false must never pass for one (the hand-written
+# validator before read ``true`` as 1.0)
+FPCA_NUMBER_FIELDS = [
+    "dt",
+    "slowdown",
+    "n_basis",
+    "alignment.before_s",
+    "alignment.n_samples",
+    "synthesis.u.0",
+    "synthesis.variance",
+    "synthesis.n_components",
+    "max_motions_per_file",
+    "standardise_floor",
+    "joint_weights.left_knee_joint",
+    "classes.b.0.repetitions.0",
+]
+
+
+def test_good_fpca_problem_is_valid():
+    cfg = fpca_config_from_dict(copy.deepcopy(GOOD_FPCA), Path("f.yaml"))
+    assert cfg.pair == ("a", "b") and cfg.u == [0.3, 0.7] and cfg.standardise is True
+    assert cfg.classes["a"][1] == {"file": "mocap:s1/x.mot"}
+
+
+@SETTINGS
+@given(raw=mutated(GOOD_FPCA, FPCA_FIELDS))
+def test_fpca_loader_raises_only_project_errors(scratch, raw):
+    p = scratch / "f.yaml"
+    p.write_text(yaml.safe_dump(raw, allow_unicode=True))
+    try:
+        load_fpca_config(p)
+    except CasretargetError as exc:
+        assert str(exc).startswith(str(p)) and "\n" not in str(exc)
+
+
+@SETTINGS
+@given(raw=values)
+def test_fpca_problem_from_any_object_raises_only_project_errors(raw):
+    try:
+        fpca_config_from_dict(raw, Path("<fpca>"))
+    except CasretargetError:
+        pass
+
+
+@SETTINGS
+@given(field=st.sampled_from(FPCA_NUMBER_FIELDS), flag=st.booleans())
+def test_fpca_bool_is_never_a_number(field, flag):
+    raw = copy.deepcopy(GOOD_FPCA)
+    *parents, last = field.split(".")
+    d = raw
+    for k in parents:
+        d = d[int(k)] if isinstance(d, list) else d[k]
+    if isinstance(d, list):
+        d[int(last)] = flag
+    else:
+        d[last] = flag
+    with pytest.raises(ConfigError) as e:
+        fpca_config_from_dict(raw, Path("f.yaml"))
+    dotted = re.sub(r"\.(\d+)", r"[\1]", field)  # classes.b.0.repetitions.0 -> b[0]...[0]
+    assert str(e.value).startswith(f"f.yaml: {dotted}: must be "), str(e.value)

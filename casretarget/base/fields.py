@@ -166,3 +166,44 @@ def choice(
     if v not in valid:
         raise ConfigError(unknown_name(kind or key.replace("_", " "), v, valid, str(where.at(key))))
     return v
+
+
+def boolean(d: dict, key: str, where: Where, default=_MISSING) -> bool:
+    """Field ``key`` of ``d`` as ``true`` / ``false`` (numbers and strings are not booleans)."""
+    w = where.at(key)
+    if key not in d or (d[key] is None and default is not _MISSING):
+        return _default(default, w)
+    v = d[key]
+    if not isinstance(v, bool):
+        raise w.error(f"must be true or false, got {_show(v)}")
+    return v
+
+
+def index(where: Where, i: int) -> Where:
+    """The location of item ``i`` of the list at ``where`` (``classes.a`` -> ``classes.a[0]``)."""
+    return Where(where.file, f"{where.field}[{i}]")
+
+
+def number_list(
+    value, where: Where, ge: float | None = None, le: float | None = None, nonempty: bool = True
+) -> list[float]:
+    """A list of finite numbers within ``[ge, le]`` (items named ``field[i]`` in messages)."""
+    if not isinstance(value, list) or (nonempty and not value):
+        raise where.error(
+            f"must be a {'non-empty ' if nonempty else ''}list of numbers, got {_show(value)}"
+        )
+    out = []
+    for i, x in enumerate(value):
+        wi = index(where, i)
+        v = to_number(x, wi)
+        if (ge is not None and not v >= ge) or (le is not None and not v <= le):
+            lo = "-inf" if ge is None else f"{ge:g}"
+            hi = "inf" if le is None else f"{le:g}"
+            raise wi.error(f"must be in [{lo}, {hi}], got {_show(x)}")
+        out.append(v)
+    return out
+
+
+def show(value) -> str:
+    """``repr(value)`` cut to 60 characters, as the messages above show a wrong value."""
+    return _show(value)

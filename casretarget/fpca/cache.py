@@ -241,7 +241,7 @@ def adopt(
     robot: Robot,
     mapped: MappedMotion,
     record: dict,
-    input_path: Path | None = None,
+    input_path: Path | str | None = None,
 ) -> tuple[CachedMotion | None, str]:
     """Check a pre-cache motion folder against the current problem and adopt it.
 

@@ -85,10 +85,10 @@ standardisation variants), ``joint_<joint>.png``, ``report.json`` and ``recordin
 from __future__ import annotations
 
 import json
-import math
 import time
 from dataclasses import dataclass
 from pathlib import Path
+from typing import cast
 
 import numpy as np
 import pandas as pd
@@ -96,8 +96,8 @@ import pandas as pd
 from casretarget.base.atomic import atomic_write_text, jsonable
 from casretarget.base.bspline import UniformCubicBSpline
 from casretarget.base.errors import ConfigError, DataError, unknown_name
-from casretarget.base.yaml_io import read_yaml
-from casretarget.config.problem import Problem, problem_from_dict
+from casretarget.base.trajectory import Trajectory
+from casretarget.config.problem import Problem
 from casretarget.fpca import cache as smoothing_cache
 from casretarget.fpca.alignment import align_on_landmark, linear_time_normalise
 from casretarget.fpca.analysis import (
@@ -108,6 +108,13 @@ from casretarget.fpca.analysis import (
     nearest_centroid_loo_accuracy,
     silhouette,
     synthesize,
+)
+from casretarget.fpca.config import (
+    CENTRINGS,
+    FpcaConfig,
+    fpca_config_from_dict,
+    load_fpca_config,
+    motion_problem,
 )
 from casretarget.io.motion_ops import split_repetitions
 from casretarget.pipeline import (
@@ -120,62 +127,17 @@ from casretarget.pipeline import (
 from casretarget.robots.joint_map import MappedMotion
 from casretarget.robots.model import Robot, load_robot
 
+__all__ = [
+    "FpcaConfig",
+    "InputMotion",
+    "fpca_config_from_dict",
+    "load_fpca_config",
+    "run_fpca",
+    "subject_of",
+]
+
 RESULTS = Path("results")
-FPCA_KEYS = {
-    "name",
-    "description",
-    "robot",
-    "joint_map",
-    "dt",
-    "slowdown",
-    "n_basis",
-    "tolerances",
-    "alignment",
-    "classes",
-    "synthesis",
-    "max_motions_per_file",
-    "split_signal",
-    "solver",
-    "regularisation",
-    "tracking",
-    "simulation",
-    "centring",
-    "standardise",
-    "standardise_floor",
-    "joint_weights",
-}
-CENTRINGS = ("grand", "subject")
-SHARED_KEYS = ("dt", "n_basis", "tolerances", "solver", "regularisation", "tracking", "simulation")
-ALIGNMENT_KEYS = {"method", "before_s", "after_s", "n_samples"}
-SYNTHESIS_KEYS = {"pair", "u", "variance", "n_components"}
-ENTRY_KEYS = {"file", "synthetic", "repetitions", "subject"}
 PLOT_JOINTS = ("right_ankle_pitch_joint", "right_knee_joint")
-DEFAULT_SOLVER = {"name": "ipopt", "options": {"linear_solver": "mumps"}}
-
-
-@dataclass
-class FpcaConfig:
-    """A validated FPCA problem file."""
-
-    name: str
-    description: str
-    robot: str
-    joint_map: str
-    slowdown: float
-    alignment: dict
-    classes: dict[str, list[dict]]
-    pair: tuple[str, str]
-    u: list[float]
-    variance: float
-    n_components: int | None
-    max_motions_per_file: int | None
-    split_signal: str
-    shared: dict
-    path: Path
-    centring: str = "grand"
-    standardise: bool = False
-    standardise_floor: float = 0.1
-    joint_weights: dict | None = None
 
 
 @dataclass
@@ -191,191 +153,6 @@ class InputMotion:
     subject: str = ""
 
 
-def load_fpca_config(path: str | Path) -> FpcaConfig:
-    """Read and validate an FPCA problem file (errors name the file and field)."""
-    return fpca_config_from_dict(read_yaml(path, "FPCA problem file"), Path(path))
-
-
-def fpca_config_from_dict(raw: dict, path: Path) -> FpcaConfig:
-    """Validate a parsed FPCA problem file."""
-    where = str(path)
-    if not isinstance(raw, dict):
-        raise ConfigError(f"{where}: an FPCA problem file must be a YAML mapping")
-    for k in raw:
-        if k not in FPCA_KEYS:
-            raise ConfigError(unknown_name("field", k, FPCA_KEYS, where))
-    for k in ("name", "robot", "joint_map", "classes"):
-        if k not in raw:
-            raise ConfigError(f"{where}: missing field {k!r}")
-    slowdown = _number(raw, "slowdown", where, 1.0)
-    al = raw.get("alignment") or {"method": "landmark"}
-    if not isinstance(al, dict):
-        raise ConfigError(f"{where}: field 'alignment' must be a mapping")
-    for k in al:
-        if k not in ALIGNMENT_KEYS:
-            raise ConfigError(unknown_name("field", k, ALIGNMENT_KEYS, f"{where}: alignment"))
-    al = {"method": "landmark", **al}
-    if al["method"] not in ("landmark", "linear"):
-        raise ConfigError(
-            unknown_name(
-                "alignment method",
-                al["method"],
-                ["landmark", "linear"],
-                f"{where}: alignment.method",
-            )
-        )
-    for k in ("before_s", "after_s"):
-        if k in al and al[k] is not None:
-            al[k] = _number(al, k, f"{where}: alignment", None, positive=False)
-    classes_raw = raw["classes"]
-    if not isinstance(classes_raw, dict) or len(classes_raw) < 2:
-        raise ConfigError(
-            f"{where}: field 'classes' must map at least 2 class names to lists of files"
-        )
-    classes: dict[str, list[dict]] = {}
-    for cls, entries in classes_raw.items():
-        fw = f"{where}: classes.{cls}"
-        if not isinstance(entries, list) or not entries:
-            raise ConfigError(f"{fw} must be a non-empty list of files or {{synthetic: ...}}")
-        out = []
-        for i, e in enumerate(entries):
-            ew = f"{fw}[{i}]"
-            if isinstance(e, str):
-                e = {"file": e}
-            if not isinstance(e, dict):
-                raise ConfigError(f"{ew} must be a file name or a mapping, got {e!r}")
-            for k in e:
-                if k not in ENTRY_KEYS:
-                    raise ConfigError(unknown_name("field", k, ENTRY_KEYS, ew))
-            if ("file" in e) == ("synthetic" in e):
-                raise ConfigError(f"{ew} needs exactly one of 'file' or 'synthetic'")
-            if "synthetic" in e and not isinstance(e["synthetic"], dict):
-                raise ConfigError(f"{ew}.synthetic must be a mapping")
-            if "subject" in e and (not isinstance(e["subject"], str) or not e["subject"]):
-                raise ConfigError(f"{ew}.subject must be a non-empty string, got {e['subject']!r}")
-            reps = e.get("repetitions")
-            if reps is not None and (
-                not isinstance(reps, list)
-                or not all(isinstance(r, int) and not isinstance(r, bool) and r >= 1 for r in reps)
-            ):
-                raise ConfigError(f"{ew}.repetitions must be a list of integers >= 1, got {reps!r}")
-            out.append(dict(e))
-        classes[str(cls)] = out
-    syn = raw.get("synthesis") or {}
-    if not isinstance(syn, dict):
-        raise ConfigError(f"{where}: field 'synthesis' must be a mapping")
-    for k in syn:
-        if k not in SYNTHESIS_KEYS:
-            raise ConfigError(unknown_name("field", k, SYNTHESIS_KEYS, f"{where}: synthesis"))
-    names = list(classes)
-    pair = syn.get("pair", names[:2])
-    if not isinstance(pair, list) or len(pair) != 2:
-        raise ConfigError(f"{where}: synthesis.pair must be a list of 2 class names, got {pair!r}")
-    for c in pair:
-        if c not in classes:
-            raise ConfigError(unknown_name("class", c, names, f"{where}: synthesis.pair"))
-    us = syn.get("u", [0.3, 0.5, 0.7])
-    if not isinstance(us, list) or not us:
-        raise ConfigError(f"{where}: synthesis.u must be a non-empty list of numbers in [0, 1]")
-    try:
-        us = [float(x) for x in us]
-    except (TypeError, ValueError):
-        raise ConfigError(f"{where}: synthesis.u must be numbers, got {us!r}") from None
-    if not all(0.0 <= x <= 1.0 for x in us):
-        raise ConfigError(f"{where}: synthesis.u values must be in [0, 1], got {us!r}")
-    variance = _number(syn, "variance", f"{where}: synthesis", 0.99)
-    if not variance <= 1.0:
-        raise ConfigError(f"{where}: synthesis.variance must be in (0, 1], got {variance}")
-    nc = syn.get("n_components")
-    if nc is not None and (not isinstance(nc, int) or isinstance(nc, bool) or nc < 1):
-        raise ConfigError(f"{where}: synthesis.n_components must be an integer >= 1, got {nc!r}")
-    mmf = raw.get("max_motions_per_file")
-    if mmf is not None and (not isinstance(mmf, int) or isinstance(mmf, bool) or mmf < 1):
-        raise ConfigError(
-            f"{where}: field 'max_motions_per_file' must be an integer >= 1, got {mmf!r}"
-        )
-    centring = raw.get("centring", "grand")
-    if centring not in CENTRINGS:
-        raise ConfigError(unknown_name("centring", centring, CENTRINGS, f"{where}: centring"))
-    standardise = raw.get("standardise", False)
-    if not isinstance(standardise, bool):
-        raise ConfigError(
-            f"{where}: field 'standardise' must be true or false, got {standardise!r}"
-        )
-    floor = _number(raw, "standardise_floor", where, 0.1)
-    jw = raw.get("joint_weights")
-    if jw is not None:
-        if not isinstance(jw, dict) or not jw:
-            raise ConfigError(f"{where}: field 'joint_weights' must map joint names to weights")
-        try:
-            jw = {str(k): float(v) for k, v in jw.items()}
-        except (TypeError, ValueError):
-            raise ConfigError(f"{where}: joint_weights must be numbers, got {jw!r}") from None
-        bad = {k: v for k, v in jw.items() if not (math.isfinite(v) and v > 0)}
-        if bad:
-            raise ConfigError(f"{where}: joint_weights must be > 0, got {bad}")
-    shared = {k: raw[k] for k in SHARED_KEYS if k in raw}
-    shared.setdefault("solver", DEFAULT_SOLVER)
-    cfg = FpcaConfig(
-        name=str(raw["name"]),
-        description=str(raw.get("description", "")),
-        robot=str(raw["robot"]),
-        joint_map=str(raw["joint_map"]),
-        slowdown=slowdown,
-        alignment=al,
-        classes=classes,
-        pair=(str(pair[0]), str(pair[1])),
-        u=us,
-        variance=variance,
-        n_components=nc,
-        max_motions_per_file=mmf,
-        split_signal=str(raw.get("split_signal", "knee_angle_r")),
-        shared=shared,
-        path=path,
-        centring=centring,
-        standardise=standardise,
-        standardise_floor=floor,
-        joint_weights=jw,
-    )
-    # validate the shared settings once (dt, n_basis, tolerances, solver ...) with a dummy input
-    _motion_problem(cfg, "check", {"file": "check"}, None)
-    return cfg
-
-
-def _number(d: dict, key: str, where: str, default, positive: bool = True) -> float:
-    if key not in d or d[key] is None:
-        return default
-    try:
-        v = float(d[key])
-    except (TypeError, ValueError):
-        raise ConfigError(f"{where}: field {key!r} must be a number, got {d[key]!r}") from None
-    if not math.isfinite(v) or (positive and not v > 0) or (not positive and v < 0):
-        raise ConfigError(
-            f"{where}: field {key!r} must be {'> 0' if positive else '>= 0'}, got {d[key]!r}"
-        )
-    return v
-
-
-def _motion_problem(cfg: FpcaConfig, name: str, source: dict, repetition: int | None) -> Problem:
-    """A per-motion run problem with the FPCA file's shared settings."""
-    inp = {
-        **source,
-        "joint_map": cfg.joint_map,
-        "slowdown": cfg.slowdown,
-        "split_signal": cfg.split_signal,
-    }
-    if repetition is not None:
-        inp["repetition"] = repetition
-    raw = {
-        "name": name,
-        "description": cfg.description,
-        "robot": cfg.robot,
-        "input": inp,
-        **cfg.shared,
-    }
-    return problem_from_dict(raw, cfg.path)
-
-
 def _slug(s: str) -> str:
     return "".join(ch if ch.isalnum() or ch in "-_." else "_" for ch in s).strip("_")
 
@@ -386,9 +163,9 @@ def collect_motions(cfg: FpcaConfig, robot: Robot, log=print) -> list[InputMotio
     for cls, entries in cfg.classes.items():
         for i, e in enumerate(entries):
             if "synthetic" in e:
-                src = {"synthetic": dict(e["synthetic"])}
+                src: dict = {"synthetic": dict(e["synthetic"])}
                 mid = f"{cls}_synthetic{i + 1}"
-                prob = _motion_problem(cfg, f"{cfg.name}_{mid}", src, None)
+                prob = motion_problem(cfg, f"{cfg.name}_{mid}", src, None)
                 mapped, _ = prepare_input(prob, robot)
                 desc = json.dumps(e["synthetic"], sort_keys=True)
                 subj = e.get("subject", "synthetic")
@@ -396,7 +173,7 @@ def collect_motions(cfg: FpcaConfig, robot: Robot, log=print) -> list[InputMotio
                 continue
             spec = str(e["file"])
             src = {"file": spec}
-            probe = _motion_problem(cfg, "probe", src, None)
+            probe = motion_problem(cfg, "probe", src, None)
             n_reps = len(split_repetitions(load_motion(probe), signal=cfg.split_signal))
             reps = e.get("repetitions") or list(range(1, n_reps + 1))
             bad = [r for r in reps if r > n_reps]
@@ -410,7 +187,7 @@ def collect_motions(cfg: FpcaConfig, robot: Robot, log=print) -> list[InputMotio
             stem = _slug(spec.removeprefix("mocap:").rsplit(".", 1)[0].replace("/", "_"))
             for k in reps:
                 mid = f"{cls}_{stem}_r{k}"
-                prob = _motion_problem(cfg, f"{cfg.name}_{mid}", src, k)
+                prob = motion_problem(cfg, f"{cfg.name}_{mid}", src, k)
                 mapped, _ = prepare_input(prob, robot)
                 motions.append(InputMotion(mid, cls, spec, k, prob, mapped, subject_of(e)))
             log(f"  read {spec} ({cls}): {n_reps} repetitions, using {len(reps)}", flush=True)
@@ -451,9 +228,9 @@ def align_motions(
         missing = ~np.isfinite(mm.joints)
         w = np.where(missing, 0.0, mm.weights)
         parts = [_fill_nan(mm.joints), w]
-        if has_pel:
+        if has_pel and mm.pelvis is not None:
             parts.append(_fill_nan(mm.pelvis))
-        if has_quat:
+        if has_quat and mm.pelvis_quat is not None:
             parts.append(_fill_nan(mm.pelvis_quat))
         blocks.append(np.hstack(parts))
     times = [m.mapped.time for m in motions]
@@ -473,7 +250,10 @@ def align_motions(
         n = al.get("n_samples")
         if n is None:
             n = int(round(np.median([tt[-1] - tt[0] for tt in times]) / dt)) + 1
-        t, aligned, info = linear_time_normalise(times, blocks, int(n), return_info=True)
+        t, aligned, info = cast(
+            tuple[np.ndarray, list[np.ndarray], dict],
+            linear_time_normalise(times, blocks, int(n), return_info=True),
+        )
         lm_common = None
     out = []
     for m, a in zip(motions, aligned, strict=True):
@@ -549,6 +329,71 @@ def _adopt_source(adopt_dir: Path, motion_id: str) -> Path:
     return d / "motions" / motion_id if (d / "motions").is_dir() else d / motion_id
 
 
+@dataclass
+class _SmoothedMotion:
+    """One input motion after smoothing or from the cache (what :func:`smooth_inputs` logs)."""
+
+    basis: UniformCubicBSpline
+    coefficients: np.ndarray
+    status: str
+    success: bool
+    iterations: int
+    rmse: float
+    max_violation: dict
+    cache_state: str
+    why: str
+
+
+def _smooth_or_reuse(
+    m: InputMotion,
+    mm: MappedMotion,
+    robot: Robot,
+    d: Path,
+    use_cache: bool,
+    adopt_dir: Path | None,
+) -> _SmoothedMotion:
+    """The cached folder ``d`` if its key matches, else an adopted one, else smooth anew."""
+    record = smoothing_cache.cache_record(m.problem, robot, mm)
+    hit, why = None, "--no-cache"
+    if use_cache:
+        hit, why = smoothing_cache.lookup(d, record, robot)
+    if hit is None and use_cache and adopt_dir is not None:
+        src = _adopt_source(adopt_dir, m.motion_id)
+        hit, why_adopt = smoothing_cache.adopt(src, d, m.problem, robot, mm, record, mm.source)
+        why = why_adopt if hit is not None else f"{why}; not adopted: {why_adopt}"
+    if hit is not None:
+        rep, sol = hit.report, hit.report["solver"]
+        if hit.code_changed:
+            why += " (smoothing code changed since it was computed; --no-cache recomputes)"
+        return _SmoothedMotion(
+            hit.basis,
+            hit.coefficients,
+            sol["status"],
+            sol["success"],
+            sol["iterations"],
+            rep["tracking_rmse_rad"],
+            rep["max_violation"],
+            hit.status,
+            why,
+        )
+    r = smooth(m.problem, mapped=mm, robot=robot)
+    write_outputs(r, d, record=False, figures=False)
+    smoothing_cache.stamp(d, record)
+    if r.trajectory.coefficients is None:
+        raise DataError(f"motion {m.motion_id}: the smoothing gave no B-spline coefficients")
+    return _SmoothedMotion(
+        r.spline,
+        r.trajectory.coefficients,
+        r.solve.status,
+        r.solve.success,
+        r.solve.iterations,
+        r.tracking_rmse_rad,
+        r.max_violation,
+        "computed",
+        why,
+    )
+
+
 def smooth_inputs(
     motions: list[InputMotion],
     aligned: list[MappedMotion],
@@ -564,44 +409,19 @@ def smooth_inputs(
         ``(coefficients (N, N_B, N_J), basis, rows)`` with one report row per motion
         (``cache``: ``hit`` / ``adopted`` / ``computed`` and the reason).
     """
-    coefs, rows, basis = [], [], None
+    coefs, rows = [], []
+    basis: UniformCubicBSpline | None = None
     for i, (m, mm) in enumerate(zip(motions, aligned, strict=True)):
         t0 = time.perf_counter()
-        d = out / "motions" / m.motion_id
-        record = smoothing_cache.cache_record(m.problem, robot, mm)
-        hit, why = None, "--no-cache"
-        if use_cache:
-            hit, why = smoothing_cache.lookup(d, record, robot)
-        if hit is None and use_cache and adopt_dir is not None:
-            hit, why_adopt = smoothing_cache.adopt(
-                _adopt_source(adopt_dir, m.motion_id), d, m.problem, robot, mm, record, mm.source
-            )
-            why = why_adopt if hit is not None else f"{why}; not adopted: {why_adopt}"
-        if hit is not None:
-            rep = hit.report
-            b, c = hit.basis, hit.coefficients
-            status, success = rep["solver"]["status"], rep["solver"]["success"]
-            iters, rmse = rep["solver"]["iterations"], rep["tracking_rmse_rad"]
-            mv = rep["max_violation"]
-            cache_state = hit.status
-            if hit.code_changed:
-                why += " (smoothing code changed since it was computed; --no-cache recomputes)"
-        else:
-            r = smooth(m.problem, mapped=mm, robot=robot)
-            write_outputs(r, d, record=False, figures=False)
-            smoothing_cache.stamp(d, record)
-            b, c = r.spline, r.trajectory.coefficients
-            status, success, iters = r.solve.status, r.solve.success, r.solve.iterations
-            rmse, mv = r.tracking_rmse_rad, r.max_violation
-            cache_state = "computed"
+        s = _smooth_or_reuse(m, mm, robot, out / "motions" / m.motion_id, use_cache, adopt_dir)
         if basis is None:
-            basis = b
-        elif b.to_dict() != basis.to_dict():
+            basis = s.basis
+        elif s.basis.to_dict() != basis.to_dict():
             raise DataError(
-                f"motion {m.motion_id}: basis {b.to_dict()} differs from {basis.to_dict()}"
+                f"motion {m.motion_id}: basis {s.basis.to_dict()} differs from {basis.to_dict()}"
             )
-        wt = within_tolerance(mv, m.problem.tolerances)
-        coefs.append(c)
+        within = all(within_tolerance(s.max_violation, m.problem.tolerances).values())
+        coefs.append(s.coefficients)
         rows.append(
             {
                 "motion_id": m.motion_id,
@@ -609,21 +429,22 @@ def smooth_inputs(
                 "subject": m.subject,
                 "source_file": m.source_file,
                 "repetition": m.repetition,
-                "solver_status": status,
-                "solver_success": success,
-                "tracking_rmse_rad": rmse,
-                "within_tolerance": all(wt.values()),
-                "cache": cache_state,
-                "cache_reason": why,
+                "solver_status": s.status,
+                "solver_success": s.success,
+                "tracking_rmse_rad": s.rmse,
+                "within_tolerance": within,
+                "cache": s.cache_state,
+                "cache_reason": s.why,
             }
         )
-        note = "" if why == cache_state else f" ({why})"
+        note = "" if s.why == s.cache_state else f" ({s.why})"
         log(
-            f"  [{i + 1}/{len(motions)}] {m.motion_id}: {cache_state}{note}, {status}, "
-            f"{iters} it, {time.perf_counter() - t0:.1f} s, rmse {rmse:.4f} rad, "
-            f"within tol {all(wt.values())}",
+            f"  [{i + 1}/{len(motions)}] {m.motion_id}: {s.cache_state}{note}, {s.status}, "
+            f"{s.iterations} it, {time.perf_counter() - t0:.1f} s, rmse {s.rmse:.4f} rad, "
+            f"within tol {within}",
             flush=True,
         )
+    assert basis is not None  # collect_motions guarantees >= 3 motions
     return np.stack(coefs), basis, rows
 
 
@@ -698,6 +519,131 @@ def _variant_name(centring: str, standardise: bool) -> str:
     return f"{centring}-centred" + (", standardised" if standardise else "")
 
 
+@dataclass
+class InputSet:
+    """Stage 1 (collect): the prepared motions and their labels.
+
+    Attributes:
+        motions: Every repetition of every class entry, prepared like ``casretarget run``.
+        dt: Sample time of the prepared motions [s].
+    """
+
+    motions: list[InputMotion]
+    dt: float
+
+    @property
+    def ids(self) -> list[str]:
+        """Motion ids (folder names under ``motions/``)."""
+        return [m.motion_id for m in self.motions]
+
+    @property
+    def labels(self) -> list[str]:
+        """Class of every motion."""
+        return [m.cls for m in self.motions]
+
+    @property
+    def subjects(self) -> list[str]:
+        """Subject of every motion."""
+        return [m.subject for m in self.motions]
+
+
+@dataclass
+class AlignedSet:
+    """Stage 2 (align): all motions on one common time grid.
+
+    Attributes:
+        t: Common time grid [s].
+        motions: The aligned motions (same order as :class:`InputSet`).
+        info: What the alignment did (:func:`align_on_landmark` / ``linear_time_normalise``).
+    """
+
+    t: np.ndarray
+    motions: list[MappedMotion]
+    info: dict
+
+
+@dataclass
+class SmoothedSet:
+    """Stage 3 (smooth inputs): the constrained-smoothed inputs in one basis.
+
+    Attributes:
+        coefficients: (N, N_B, N_J) B-spline coefficients [rad].
+        basis: The common basis.
+        rows: One ``report.json`` row per motion (solver, tolerance, cache state).
+    """
+
+    coefficients: np.ndarray
+    basis: UniformCubicBSpline
+    rows: list[dict]
+
+
+@dataclass
+class FpcaSpace:
+    """Stage 4 (fit the space): the FPCA of the smoothed inputs.
+
+    Attributes:
+        fpca: The fitted :class:`MultivariateFPCA`.
+        params: Its options (centring, standardisation, joint weights).
+        scores: ``scores.csv`` (motion id, class, source, repetition, subject, fpc1 ...).
+        explained: ``explained_variance.csv``.
+    """
+
+    fpca: MultivariateFPCA
+    params: dict
+    scores: pd.DataFrame
+    explained: pd.DataFrame
+
+    @property
+    def n_components(self) -> int:
+        """Number of components of the fit."""
+        return int(self.fpca.scores_.shape[1])
+
+    @property
+    def cumulative(self) -> np.ndarray:
+        """Cumulative explained-variance ratio per component count."""
+        return np.cumsum(self.fpca.explained_variance_ratio_)
+
+
+@dataclass
+class SeparabilityResult:
+    """Stage 5 (separability): how well the FPC scores separate the classes.
+
+    Attributes:
+        chosen: :func:`separability` of the chosen FPCA options.
+        comparison: One row per centring x standardisation variant.
+        per_subject: ``{subject: {class: motion count}}``.
+        balanced: Every subject gives equally many motions to each class.
+        notes: Caveats of subject centring for this set.
+    """
+
+    chosen: dict
+    comparison: list[dict]
+    per_subject: dict[str, dict[str, int]]
+    balanced: bool
+    notes: list[str]
+
+
+@dataclass
+class SynthesisResult:
+    """Stage 6 (synthesise): blends of the class representatives, re-smoothed (and simulated).
+
+    Attributes:
+        n_components: Components used for the synthesis.
+        representatives: Mean score vector per class.
+        points: Score vector of every synthesized motion (``u<u>`` -> (K,)).
+        reports: One ``report.json`` row per synthesized motion.
+        curves: Re-smoothed trajectory of every synthesized motion.
+        ok: Every synthesized motion is within tolerance and did not fall.
+    """
+
+    n_components: int
+    representatives: dict[str, np.ndarray]
+    points: dict[str, np.ndarray]
+    reports: list[dict]
+    curves: dict[str, Trajectory]
+    ok: bool
+
+
 def run_fpca(
     problem_path: str | Path,
     out: str | Path | None = None,
@@ -708,6 +654,11 @@ def run_fpca(
     adopt_motions: str | Path | None = None,
 ) -> dict:
     """Run the FPCA experiment of an FPCA problem file and write its outputs.
+
+    Stages, each returning a dataclass: :func:`collect_inputs` -> :func:`align_inputs` ->
+    :func:`smooth_input_set` -> :func:`fit_space` -> :func:`class_separability` ->
+    :func:`synthesise` -> :func:`write_figures` / :func:`write_recording` /
+    :func:`build_report`.
 
     Args:
         problem_path: FPCA problem YAML (module docstring).
@@ -730,61 +681,106 @@ def run_fpca(
     robot = load_robot(cfg.robot)
     params = _fpca_params(cfg, robot, cfg.centring, cfg.standardise)
     log(f"{cfg.name}: robot {robot.name}, classes {list(cfg.classes)}", flush=True)
+    inputs = collect_inputs(cfg, robot, log)
+    aligned = align_inputs(inputs, cfg, log)
+    adopt_dir = Path(adopt_motions) if adopt_motions else None
+    smoothed = smooth_input_set(inputs, aligned, robot, out, use_cache, adopt_dir, log)
+    space = fit_space(inputs, smoothed, params)
+    write_space(space, out)
+    sep = class_separability(cfg, robot, inputs, smoothed, space)
+    _log_separability(cfg, space, sep, log)
+    synth = synthesise(cfg, robot, inputs, aligned, smoothed, space, out, record, simulate, log)
+    write_figures(cfg, robot, aligned.t, smoothed.basis, space, sep, synth, out)
+    if record:
+        write_recording(cfg, robot, aligned.t, smoothed.basis, space, synth, out)
+    cache = {"enabled": use_cache, "adopt_from": str(adopt_motions) if adopt_motions else None}
+    report = build_report(cfg, robot, inputs, aligned, smoothed, space, sep, synth, cache)
+    report["elapsed_s"] = time.perf_counter() - t_start
+    report["summary"] = build_summary(cfg, inputs, aligned, smoothed, space, sep, synth, out)
+    report["summary"]["elapsed_s"] = round(report["elapsed_s"], 1)
+    report["ok"] = synth.ok
+    atomic_write_text(out / "report.json", json.dumps(jsonable(report), indent=2))
+    log(f"  wrote {out} in {report['elapsed_s']:.0f} s", flush=True)
+    return report
+
+
+def collect_inputs(cfg: FpcaConfig, robot: Robot, log=print) -> InputSet:
+    """Stage 1: read, split and prepare every motion (:func:`collect_motions`)."""
     motions = collect_motions(cfg, robot, log)
-    ids = [m.motion_id for m in motions]
-    labels = [m.cls for m in motions]
-    subjects = [m.subject for m in motions]
-    dt = motions[0].problem.dt
-    t, aligned, info = align_motions(motions, cfg, dt)
+    return InputSet(motions, motions[0].problem.dt)
+
+
+def align_inputs(inputs: InputSet, cfg: FpcaConfig, log=print) -> AlignedSet:
+    """Stage 2: all motions on one common time grid (:func:`align_motions`)."""
+    t, aligned, info = align_motions(inputs.motions, cfg, inputs.dt)
     log(
-        f"  aligned {len(motions)} motions ({info['method']}): {len(t)} samples, "
+        f"  aligned {len(inputs.motions)} motions ({info['method']}): {len(t)} samples, "
         f"{t[-1] - t[0]:.2f} s",
         flush=True,
     )
+    return AlignedSet(t, aligned, info)
 
-    # --- constrained smoothing of every aligned motion, same basis (or the cache)
-    c, basis, motion_rows = smooth_inputs(
-        motions,
-        aligned,
-        robot,
-        out,
-        use_cache=use_cache,
-        adopt_dir=Path(adopt_motions) if adopt_motions else None,
-        log=log,
+
+def smooth_input_set(
+    inputs: InputSet,
+    aligned: AlignedSet,
+    robot: Robot,
+    out: Path,
+    use_cache: bool = True,
+    adopt_dir: Path | None = None,
+    log=print,
+) -> SmoothedSet:
+    """Stage 3: constrained smoothing of every aligned motion, same basis (or the cache)."""
+    c, basis, rows = smooth_inputs(
+        inputs.motions, aligned.motions, robot, out, use_cache, adopt_dir, log
     )
+    return SmoothedSet(c, basis, rows)
 
-    # --- FPCA
-    fpca = MultivariateFPCA(None, **params).fit(c, basis, groups=subjects)
+
+def fit_space(inputs: InputSet, smoothed: SmoothedSet, params: dict) -> FpcaSpace:
+    """Stage 4: fit the FPCA on the stacked coefficients; the scores and variance tables."""
+    fpca = MultivariateFPCA(None, **params).fit(
+        smoothed.coefficients, smoothed.basis, groups=inputs.subjects
+    )
     scores = fpca.scores_
-    k_all = scores.shape[1]
-    fpc_cols = [f"fpc{k + 1}" for k in range(k_all)]
+    motions = inputs.motions
     scores_df = pd.DataFrame(
         {
-            "motion_id": ids,
-            "class": labels,
+            "motion_id": inputs.ids,
+            "class": inputs.labels,
             "source_file": [m.source_file for m in motions],
             "repetition": [m.repetition if m.repetition is not None else "" for m in motions],
-            "subject": subjects,
+            "subject": inputs.subjects,
         }
     )
-    for k, col in enumerate(fpc_cols):
-        scores_df[col] = scores[:, k]
+    for k in range(scores.shape[1]):
+        scores_df[f"fpc{k + 1}"] = scores[:, k]
     ratio = fpca.explained_variance_ratio_
-    cum = np.cumsum(ratio)
     ev_df = pd.DataFrame(
         {
-            "component": np.arange(1, k_all + 1),
+            "component": np.arange(1, scores.shape[1] + 1),
             "explained_variance": fpca.explained_variance_,
             "ratio": ratio,
-            "cumulative": cum,
+            "cumulative": np.cumsum(ratio),
         }
     )
-    out.mkdir(parents=True, exist_ok=True)
-    _atomic_csv(scores_df, out / "scores.csv")
-    _atomic_csv(ev_df, out / "explained_variance.csv")
+    return FpcaSpace(fpca, params, scores_df, ev_df)
 
-    # --- separability of the chosen variant and of the alternatives
-    sep = separability(c, basis, labels, subjects, params, fpca)
+
+def write_space(space: FpcaSpace, out: Path) -> None:
+    """``scores.csv`` and ``explained_variance.csv`` (written as soon as the fit is done)."""
+    out.mkdir(parents=True, exist_ok=True)
+    _atomic_csv(space.scores, out / "scores.csv")
+    _atomic_csv(space.explained, out / "explained_variance.csv")
+
+
+def class_separability(
+    cfg: FpcaConfig, robot: Robot, inputs: InputSet, smoothed: SmoothedSet, space: FpcaSpace
+) -> SeparabilityResult:
+    """Stage 5: separability of the chosen variant and of the alternatives; subject balance."""
+    c, basis = smoothed.coefficients, smoothed.basis
+    labels, subjects = inputs.labels, inputs.subjects
+    sep = separability(c, basis, labels, subjects, space.params, space.fpca)
     comparison = []
     for cen in CENTRINGS:
         for std in (False, True):
@@ -804,25 +800,38 @@ def run_fpca(
         for s in dict.fromkeys(subjects)
     }
     balanced = len({tuple(v.values()) for v in per_subject.values()}) == 1
-    centring_notes = []
-    if cfg.centring == "subject":
-        for s, v in per_subject.items():
-            if sum(1 for n in v.values() if n > 0) < 2:
-                centring_notes.append(
-                    f"subject {s} has motions of only one class: its mean carries that class, "
-                    "so subject centring removes part of the class difference"
-                )
-        if len(per_subject) == 1:
-            centring_notes.append("only one subject: subject centring equals grand centring")
+    return SeparabilityResult(
+        sep, comparison, per_subject, balanced, _centring_notes(cfg, per_subject)
+    )
+
+
+def _centring_notes(cfg: FpcaConfig, per_subject: dict[str, dict[str, int]]) -> list[str]:
+    """Caveats of subject centring: one-class subjects, a single subject."""
+    notes: list[str] = []
+    if cfg.centring != "subject":
+        return notes
+    for s, v in per_subject.items():
+        if sum(1 for n in v.values() if n > 0) < 2:
+            notes.append(
+                f"subject {s} has motions of only one class: its mean carries that class, "
+                "so subject centring removes part of the class difference"
+            )
+    if len(per_subject) == 1:
+        notes.append("only one subject: subject centring equals grand centring")
+    return notes
+
+
+def _log_separability(cfg: FpcaConfig, space: FpcaSpace, sep: SeparabilityResult, log) -> None:
+    ratio, s = space.fpca.explained_variance_ratio_, sep.chosen
     log(
-        f"  FPCA ({_variant_name(cfg.centring, cfg.standardise)}): {k_all} components, "
-        f"ratios {np.round(ratio[:5], 4).tolist()}; LOO nearest-centroid accuracy 2/3 FPCs "
-        f"{sep['loo_nearest_centroid_accuracy_2']}/{sep['loo_nearest_centroid_accuracy_3']} "
-        f"(strict {sep['loo_strict_nearest_centroid_accuracy_2']}/"
-        f"{sep['loo_strict_nearest_centroid_accuracy_3']})",
+        f"  FPCA ({_variant_name(cfg.centring, cfg.standardise)}): {space.n_components} "
+        f"components, ratios {np.round(ratio[:5], 4).tolist()}; LOO nearest-centroid accuracy "
+        f"2/3 FPCs {s['loo_nearest_centroid_accuracy_2']}/{s['loo_nearest_centroid_accuracy_3']}"
+        f" (strict {s['loo_strict_nearest_centroid_accuracy_2']}/"
+        f"{s['loo_strict_nearest_centroid_accuracy_3']})",
         flush=True,
     )
-    for row in comparison:
+    for row in sep.comparison:
         log(
             f"    {row['variant']:30s} ev2 {row.get('explained_variance_ratio_2')} "
             f"LOO2 {row.get('loo_nearest_centroid_accuracy_2')} "
@@ -831,123 +840,176 @@ def run_fpca(
             f"strict3 {row.get('loo_strict_nearest_centroid_accuracy_3')}",
             flush=True,
         )
-    reps_scores = class_representatives(scores, labels)
-    m_syn = cfg.n_components or fpca.components_for(cfg.variance)
-    m_syn = min(m_syn, k_all)
-    log(f"  synthesis with {m_syn} components", flush=True)
 
-    # --- synthesis + re-smoothing + simulation
+
+def synthesise(
+    cfg: FpcaConfig,
+    robot: Robot,
+    inputs: InputSet,
+    aligned: AlignedSet,
+    smoothed: SmoothedSet,
+    space: FpcaSpace,
+    out: Path,
+    record: bool,
+    simulate: bool,
+    log=print,
+) -> SynthesisResult:
+    """Stage 6: blend the class representatives for each ``u``, re-smooth, simulate."""
+    fpca, k_all = space.fpca, space.n_components
+    reps_scores = {str(c): v for c, v in class_representatives(fpca.scores_, inputs.labels).items()}
+    m_syn = min(cfg.n_components or fpca.components_for(cfg.variance), k_all)
+    log(f"  synthesis with {m_syn} components", flush=True)
+    weights = _synthesis_weights(robot, inputs, aligned)
     a, b = cfg.pair
-    mapped_mask = aligned[0].mapped.copy()
-    w_all = np.stack([mm.weights for mm in aligned])
-    held_w = np.median(w_all.reshape(-1, w_all.shape[-1]), axis=0)
-    syn_weights = np.where(mapped_mask, 1.0, held_w)[None, :].repeat(len(t), axis=0)
-    base_problem = motions[0].problem
-    for jn, w in base_problem.tracking_weights.items():
-        syn_weights[:, robot.joint_index(jn)] *= float(w)
-    synth_points, synth_reports, synth_curves = {}, [], {}
-    ok = True
+    res = SynthesisResult(m_syn, reps_scores, {}, [], {}, True)
     for u in cfg.u:
         name = _u_name(u)
         t0 = time.perf_counter()
         coef_hat = synthesize(fpca, reps_scores[a], reps_scores[b], u, m_syn)
         f_hat = np.zeros(k_all)
         f_hat[:m_syn] = (u * reps_scores[a] + (1 - u) * reps_scores[b])[:m_syn]
-        synth_points[name] = f_hat
-        q_hat = basis.evaluate(coef_hat, t)
-        src = f"fpca:{cfg.name}:u={u:g}*{a}+(1-u)*{b}"
-        mm = MappedMotion(
-            t.copy(),
-            list(robot.joint_names),
-            q_hat,
-            syn_weights.copy(),
-            mapped_mask.copy(),
-            None,
-            None,
-            src,
-            aligned[0].landmark_time,
-            {
-                "synthetic": True,
-                "frame": "robot",
-                "description": (
-                    f"FPCA synthesis f = {u:g} f_{a} + {1 - u:g} f_{b} with "
-                    f"{m_syn} components, reconstructed in the common basis as the grand "
-                    f"mean + sum f_k xi_k ({_variant_name(cfg.centring, cfg.standardise)})"
-                ),
-                "fpca_u": u,
-                "fpca_n_components": m_syn,
-            },
-        )
-        prob = _motion_problem(cfg, f"{cfg.name}_synth_{name}", {"file": src}, None)
+        res.points[name] = f_hat
+        q_hat = smoothed.basis.evaluate(coef_hat, aligned.t)
+        mm = _synthesized_motion(cfg, robot, aligned, q_hat, weights, u, m_syn)
+        prob = motion_problem(cfg, f"{cfg.name}_synth_{name}", {"file": mm.source}, None)
         r = smooth(prob, mapped=mm, robot=robot)
         if simulate:
             from casretarget.check.simulate import simulate as simulate_fn
 
             r.simulation = simulate_fn(robot, r.trajectory, hold_s=prob.simulation["hold_s"])
         write_outputs(r, out / f"synth_{name}", record=record, figures=record)
-        wt = within_tolerance(r.max_violation, prob.tolerances)
-        sim = r.simulation.metrics if r.simulation is not None else None
-        fell = bool(sim["fell"]) if sim is not None else None
-        this_ok = all(wt.values()) and not fell
-        ok = ok and this_ok
-        synth_curves[name] = r.trajectory
-        synth_reports.append(
-            {
-                "name": name,
-                "u": u,
-                "formula": f"f = {u:g} * f_{a} + {1 - u:g} * f_{b}",
-                "n_components": m_syn,
-                "scores": f_hat[:m_syn].tolist(),
-                "solver": {
-                    "status": r.solve.status,
-                    "success": r.solve.success,
-                    "iterations": r.solve.iterations,
-                },
-                "tracking_rmse_rad": r.tracking_rmse_rad,
-                "max_violation": r.max_violation,
-                "within_tolerance": wt,
-                "all_within_tolerance": all(wt.values()),
-                "simulation": sim,
-                "ok": this_ok,
-                "dir": f"synth_{name}",
-            }
-        )
+        row = _synthesis_row(cfg, r, prob, name, u, m_syn, f_hat)
+        res.ok = res.ok and row["ok"]
+        res.curves[name] = r.trajectory
+        res.reports.append(row)
+        sim = row["simulation"]
         log(
             f"  synth {name}: {r.solve.status}, {time.perf_counter() - t0:.1f} s, within tol "
-            f"{all(wt.values())}"
+            f"{row['all_within_tolerance']}"
             + (
-                f", fell {fell}, slip {sim['max_foot_slip_m']:.4f} m, "
+                f", fell {bool(sim['fell'])}, slip {sim['max_foot_slip_m']:.4f} m, "
                 f"min CoP margin {sim['min_cop_margin_m']}"
                 if sim
                 else ""
             ),
             flush=True,
         )
+    return res
 
-    # --- figures
+
+def _synthesis_weights(robot: Robot, inputs: InputSet, aligned: AlignedSet) -> np.ndarray:
+    """Tracking weights of a synthesized motion: 1 for mapped joints, else the median held
+    weight of the inputs, times the problem's tracking weights (n_samples, N_J)."""
+    mapped_mask = aligned.motions[0].mapped
+    w_all = np.stack([mm.weights for mm in aligned.motions])
+    held_w = np.median(w_all.reshape(-1, w_all.shape[-1]), axis=0)
+    syn_weights = np.where(mapped_mask, 1.0, held_w)[None, :].repeat(len(aligned.t), axis=0)
+    for jn, w in inputs.motions[0].problem.tracking_weights.items():
+        syn_weights[:, robot.joint_index(jn)] *= float(w)
+    return syn_weights
+
+
+def _synthesized_motion(
+    cfg: FpcaConfig,
+    robot: Robot,
+    aligned: AlignedSet,
+    q_hat: np.ndarray,
+    weights: np.ndarray,
+    u: float,
+    m_syn: int,
+) -> MappedMotion:
+    """The synthesized joint curves as a measured input in robot frame."""
+    a, b = cfg.pair
+    first = aligned.motions[0]
+    return MappedMotion(
+        aligned.t.copy(),
+        list(robot.joint_names),
+        q_hat,
+        weights.copy(),
+        first.mapped.copy(),
+        None,
+        None,
+        f"fpca:{cfg.name}:u={u:g}*{a}+(1-u)*{b}",
+        first.landmark_time,
+        {
+            "synthetic": True,
+            "frame": "robot",
+            "description": (
+                f"FPCA synthesis f = {u:g} f_{a} + {1 - u:g} f_{b} with "
+                f"{m_syn} components, reconstructed in the common basis as the grand "
+                f"mean + sum f_k xi_k ({_variant_name(cfg.centring, cfg.standardise)})"
+            ),
+            "fpca_u": u,
+            "fpca_n_components": m_syn,
+        },
+    )
+
+
+def _synthesis_row(cfg: FpcaConfig, r, prob: Problem, name, u, m_syn, f_hat) -> dict:
+    """The ``report.json`` entry of one synthesized motion."""
+    a, b = cfg.pair
+    wt = within_tolerance(r.max_violation, prob.tolerances)
+    sim = r.simulation.metrics if r.simulation is not None else None
+    fell = bool(sim["fell"]) if sim is not None else None
+    return {
+        "name": name,
+        "u": u,
+        "formula": f"f = {u:g} * f_{a} + {1 - u:g} * f_{b}",
+        "n_components": m_syn,
+        "scores": f_hat[:m_syn].tolist(),
+        "solver": {
+            "status": r.solve.status,
+            "success": r.solve.success,
+            "iterations": r.solve.iterations,
+        },
+        "tracking_rmse_rad": r.tracking_rmse_rad,
+        "max_violation": r.max_violation,
+        "within_tolerance": wt,
+        "all_within_tolerance": all(wt.values()),
+        "simulation": sim,
+        "ok": all(wt.values()) and not fell,
+        "dir": f"synth_{name}",
+    }
+
+
+def write_figures(
+    cfg: FpcaConfig,
+    robot: Robot,
+    t: np.ndarray,
+    basis: UniformCubicBSpline,
+    space: FpcaSpace,
+    sep: SeparabilityResult,
+    synth: SynthesisResult,
+    out: Path,
+) -> None:
+    """Score planes (FPC 1-2, 1-3), the separability bars, representative joint curves."""
     from casretarget.output.figures import plot_fpca_joint, plot_fpca_scores, plot_fpca_separability
 
     variant = _variant_name(cfg.centring, cfg.standardise)
+    cum, s = space.cumulative, sep.chosen
     for dims, k in (((1, 2), 2), ((1, 3), 3)):
-        if k_all < k:
+        if space.n_components < k:
             continue
         title = (
             f"{variant} FPCA; {k} FPCs explain {cum[k - 1]:.1%}\n"
             f"LOO nearest-centroid accuracy ({k} FPCs) "
-            f"{_fmt(sep[f'loo_nearest_centroid_accuracy_{k}'])}, strict "
-            f"{_fmt(sep[f'loo_strict_nearest_centroid_accuracy_{k}'])}; silhouette "
-            f"{_fmt(sep[f'silhouette_{k}'])}"
+            f"{_fmt(s[f'loo_nearest_centroid_accuracy_{k}'])}, strict "
+            f"{_fmt(s[f'loo_strict_nearest_centroid_accuracy_{k}'])}; silhouette "
+            f"{_fmt(s[f'silhouette_{k}'])}"
         )
         plot_fpca_scores(
             out / f"scores_fpc{dims[0]}_fpc{dims[1]}.png",
-            scores_df,
-            reps_scores,
-            synth_points,
+            space.scores,
+            synth.representatives,
+            synth.points,
             dims,
             title=title,
         )
-    plot_fpca_separability(out / "separability.png", comparison, chosen=variant)
-    rep_coefs = {cls: fpca.inverse_transform(v, m_syn) for cls, v in reps_scores.items()}
+    plot_fpca_separability(out / "separability.png", sep.comparison, chosen=variant)
+    rep_coefs = {
+        cls: space.fpca.inverse_transform(v, synth.n_components)
+        for cls, v in synth.representatives.items()
+    }
     for jn in PLOT_JOINTS:
         if jn not in robot.joint_names:
             continue
@@ -957,71 +1019,79 @@ def run_fpca(
             for cls, cc in rep_coefs.items()
             if cls in cfg.pair
         }
-        for name, tr in synth_curves.items():
+        for name, tr in synth.curves.items():
             curves[f"{name} re-smoothed"] = tr.joints[:, j]
         plot_fpca_joint(out / f"joint_{jn.removesuffix('_joint')}.png", t, curves, jn)
 
-    # --- recording
-    if record:
-        from casretarget.output.recording import record_fpca
 
-        tt = np.linspace(t[0], t[-1], len(t))
-        comp_curves, mean_curves = {}, {}
-        jsel = [
-            jn
-            for jn in (*PLOT_JOINTS, "right_hip_pitch_joint", "left_knee_joint")
-            if jn in robot.joint_names
-        ]
-        for jn in jsel:
-            j = robot.joint_names.index(jn)
-            comp_curves[jn] = (
-                tt,
-                np.stack(
-                    [basis.evaluate(fpca.components_[k], tt)[:, j] for k in range(min(k_all, 5))]
-                ),
-            )
-            mean_curves[jn] = (tt, basis.evaluate(fpca.mean_, tt)[:, j])
-        record_fpca(
-            out / "recording.rrd",
-            scores=scores_df,
-            representatives=reps_scores,
-            synthesized=synth_points,
-            components_curves=comp_curves,
-            mean_curves=mean_curves,
-            motion_recordings={},
-            description=f"{cfg.description}\n\n{variant} FPCA; synthesis f = u f_{a} + "
-            f"(1 - u) f_{b}",
+def write_recording(
+    cfg: FpcaConfig,
+    robot: Robot,
+    t: np.ndarray,
+    basis: UniformCubicBSpline,
+    space: FpcaSpace,
+    synth: SynthesisResult,
+    out: Path,
+) -> None:
+    """``recording.rrd``: scores, representatives, synthesized points, mean and FPC curves."""
+    from casretarget.output.recording import record_fpca
+
+    fpca = space.fpca
+    tt = np.linspace(t[0], t[-1], len(t))
+    comp_curves, mean_curves = {}, {}
+    jsel = [
+        jn
+        for jn in (*PLOT_JOINTS, "right_hip_pitch_joint", "left_knee_joint")
+        if jn in robot.joint_names
+    ]
+    for jn in jsel:
+        j = robot.joint_names.index(jn)
+        comp_curves[jn] = (
+            tt,
+            np.stack(
+                [
+                    basis.evaluate(fpca.components_[k], tt)[:, j]
+                    for k in range(min(space.n_components, 5))
+                ]
+            ),
         )
+        mean_curves[jn] = (tt, basis.evaluate(fpca.mean_, tt)[:, j])
+    a, b = cfg.pair
+    record_fpca(
+        out / "recording.rrd",
+        scores=space.scores,
+        representatives=synth.representatives,
+        synthesized=synth.points,
+        components_curves=comp_curves,
+        mean_curves=mean_curves,
+        motion_recordings={},
+        description=f"{cfg.description}\n\n{_variant_name(cfg.centring, cfg.standardise)} "
+        f"FPCA; synthesis f = u f_{a} + (1 - u) f_{b}",
+    )
 
-    counts = {cls: labels.count(cls) for cls in cfg.classes}
-    ev2 = float(cum[1]) if k_all >= 2 else None
-    ev3 = float(cum[2]) if k_all >= 3 else None
-    cache_counts = {
-        s: sum(1 for r in motion_rows if r["cache"] == s) for s in ("hit", "adopted", "computed")
-    }
-    fpca_setup = {
-        "variant": variant,
+
+def _cache_counts(rows: list[dict]) -> dict[str, int]:
+    return {s: sum(1 for r in rows if r["cache"] == s) for s in ("hit", "adopted", "computed")}
+
+
+def _ev(space: FpcaSpace, k: int) -> float | None:
+    """Cumulative explained-variance ratio of the first ``k`` components (None if fewer)."""
+    return float(space.cumulative[k - 1]) if space.n_components >= k else None
+
+
+def _fpca_setup(
+    cfg: FpcaConfig, robot: Robot, inputs: InputSet, smoothed: SmoothedSet, space, sep
+) -> dict:
+    """The ``fpca_setup`` entry of ``report.json``: options, their meaning, subject balance."""
+    fpca = space.fpca
+    c, basis, subjects = smoothed.coefficients, smoothed.basis, inputs.subjects
+    return {
+        "variant": _variant_name(cfg.centring, cfg.standardise),
         "centring": cfg.centring,
         "standardise": cfg.standardise,
         "standardise_floor": cfg.standardise_floor if cfg.standardise else None,
         "joint_weights": cfg.joint_weights,
-        "description": (
-            (
-                "each motion minus the mean function of its subject (over all that subject's "
-                "motions, both classes); FPCA of these within-subject deviations (pooled "
-                f"covariance, N - {len(per_subject)} degrees of freedom)"
-                if cfg.centring == "subject"
-                else "each motion minus the grand mean function (all motions)"
-            )
-            + (
-                "; every joint weighted by 1 / sd_j^2 in the inner product, sd_j = RMS over "
-                "time of its standard deviation in the centred data, floored at "
-                f"{cfg.standardise_floor:g} x the median sd"
-                if cfg.standardise
-                else ""
-            )
-            + (f"; joint weights {cfg.joint_weights}" if cfg.joint_weights else "")
-        ),
+        "description": _fpca_description(cfg, len(sep.per_subject)),
         "explained_variance_of": (
             "the "
             + ("weighted " if cfg.standardise or cfg.joint_weights else "")
@@ -1032,125 +1102,188 @@ def run_fpca(
             "unweighted": _between_subject_share(c, basis, subjects, np.ones(robot.n_joints)),
             "fpca_weights": _between_subject_share(c, basis, subjects, fpca.joint_weights_),
         },
-        "subjects": per_subject,
-        "balanced": balanced,
-        "notes": centring_notes,
+        "subjects": sep.per_subject,
+        "balanced": sep.balanced,
+        "notes": sep.notes,
         "joint_sd_rad": dict(zip(robot.joint_names, fpca.joint_sd_.tolist(), strict=True)),
         "joint_weights_used": dict(
             zip(robot.joint_names, fpca.joint_weights_.tolist(), strict=True)
         ),
     }
-    report = {
+
+
+def _fpca_description(cfg: FpcaConfig, n_subjects: int) -> str:
+    """What the FPCA is fitted on, in words."""
+    return (
+        (
+            "each motion minus the mean function of its subject (over all that subject's "
+            "motions, both classes); FPCA of these within-subject deviations (pooled "
+            f"covariance, N - {n_subjects} degrees of freedom)"
+            if cfg.centring == "subject"
+            else "each motion minus the grand mean function (all motions)"
+        )
+        + (
+            "; every joint weighted by 1 / sd_j^2 in the inner product, sd_j = RMS over "
+            "time of its standard deviation in the centred data, floored at "
+            f"{cfg.standardise_floor:g} x the median sd"
+            if cfg.standardise
+            else ""
+        )
+        + (f"; joint weights {cfg.joint_weights}" if cfg.joint_weights else "")
+    )
+
+
+SEPARABILITY_NOTE = (
+    "loo_nearest_centroid_accuracy_k: leave-one-out nearest class centroid in "
+    "the first k FPC scores of the FPCA fitted on all motions (the held-out motion "
+    "is part of the FPCA and of its subject's mean); loo_strict_*: the FPCA, the "
+    "subject means and the standardisation are refitted without the held-out "
+    "motion, which is then projected (centred on its subject's mean over that "
+    "subject's other motions); silhouette_k (1 = tight separate classes, 0 = "
+    "overlap) and fisher_ratio_k = trace(S_between) / trace(S_within) in the first "
+    "k scores"
+)
+
+
+def _separability_entry(sep: SeparabilityResult) -> dict:
+    """The ``separability`` entry of ``report.json``."""
+    s = sep.chosen
+    return {
+        **s,
+        "loo_nearest_centroid_accuracy": {
+            str(k): s[f"loo_nearest_centroid_accuracy_{k}"] for k in (1, 2, 3)
+        },
+        "loo_strict_nearest_centroid_accuracy": {
+            str(k): s[f"loo_strict_nearest_centroid_accuracy_{k}"] for k in (1, 2, 3)
+        },
+        "note": SEPARABILITY_NOTE,
+        "comparison": sep.comparison,
+    }
+
+
+def _synthesis_entry(cfg: FpcaConfig, sep: SeparabilityResult, synth: SynthesisResult) -> dict:
+    """The ``synthesis`` entry of ``report.json``."""
+    reconstruction = "coefficients = grand mean (all motions) + sum_{k <= m} f_k xi_k"
+    if cfg.centring == "subject":
+        reconstruction += (
+            "; the scores are within-subject deviations, so a synthesized motion is "
+            "the blended within-subject class deviation added to the grand mean (an "
+            "average subject)"
+            + (
+                "; with every subject giving equally many motions to each class, "
+                "u = 1 / 0 with all components are exactly the class means"
+                if sep.balanced
+                else "; the subjects are unbalanced across classes, so u = 1 / 0 "
+                "differ from the class means by the class-weighted subject offsets"
+            )
+        )
+    return {
+        "pair": list(cfg.pair),
+        "formula": f"f = u f_a + (1 - u) f_b, u = 1 is {cfg.pair[0]}",
+        "reconstruction": reconstruction,
+        "variance": cfg.variance,
+        "n_components": synth.n_components,
+        "motions": synth.reports,
+    }
+
+
+def build_report(
+    cfg: FpcaConfig,
+    robot: Robot,
+    inputs: InputSet,
+    aligned: AlignedSet,
+    smoothed: SmoothedSet,
+    space: FpcaSpace,
+    sep: SeparabilityResult,
+    synth: SynthesisResult,
+    cache: dict,
+) -> dict:
+    """Stage 7: the ``report.json`` content (without ``elapsed_s``, ``summary``, ``ok``).
+
+    Args:
+        cache: ``{"enabled": ..., "adopt_from": ...}`` of the cache options.
+    """
+    rows, basis = smoothed.rows, smoothed.basis
+    return {
         "problem": cfg.name,
         "description": cfg.description,
         "robot": robot.name,
         "problem_file": str(cfg.path),
-        "n_motions": len(motions),
-        "classes": counts,
-        "motions": motion_rows,
+        "n_motions": len(inputs.motions),
+        "classes": {cls: inputs.labels.count(cls) for cls in cfg.classes},
+        "motions": rows,
         "cache": {
-            "enabled": use_cache,
-            "adopt_from": str(adopt_motions) if adopt_motions else None,
-            **cache_counts,
+            **cache,
+            **_cache_counts(rows),
             "code_changed": [
-                r["motion_id"] for r in motion_rows if "smoothing code changed" in r["cache_reason"]
+                r["motion_id"] for r in rows if "smoothing code changed" in r["cache_reason"]
             ],
         },
-        "dt_s": dt,
+        "dt_s": inputs.dt,
         "n_basis": basis.n_basis,
         "basis": basis.to_dict(),
         "slowdown": cfg.slowdown,
-        "alignment": _alignment_summary(info, ids),
-        "fpca_setup": fpca_setup,
-        "fpca": fpca.to_dict(),
-        "explained_variance_ratio_2": ev2,
-        "explained_variance_ratio_3": ev3,
-        "separability": {
-            **sep,
-            "loo_nearest_centroid_accuracy": {
-                str(k): sep[f"loo_nearest_centroid_accuracy_{k}"] for k in (1, 2, 3)
-            },
-            "loo_strict_nearest_centroid_accuracy": {
-                str(k): sep[f"loo_strict_nearest_centroid_accuracy_{k}"] for k in (1, 2, 3)
-            },
-            "note": "loo_nearest_centroid_accuracy_k: leave-one-out nearest class centroid in "
-            "the first k FPC scores of the FPCA fitted on all motions (the held-out motion "
-            "is part of the FPCA and of its subject's mean); loo_strict_*: the FPCA, the "
-            "subject means and the standardisation are refitted without the held-out "
-            "motion, which is then projected (centred on its subject's mean over that "
-            "subject's other motions); silhouette_k (1 = tight separate classes, 0 = "
-            "overlap) and fisher_ratio_k = trace(S_between) / trace(S_within) in the first "
-            "k scores",
-            "comparison": comparison,
-        },
-        "representatives": {cls: v.tolist() for cls, v in reps_scores.items()},
-        "synthesis": {
-            "pair": list(cfg.pair),
-            "formula": f"f = u f_a + (1 - u) f_b, u = 1 is {a}",
-            "reconstruction": (
-                "coefficients = grand mean (all motions) + sum_{k <= m} f_k xi_k"
-                + (
-                    "; the scores are within-subject deviations, so a synthesized motion is "
-                    "the blended within-subject class deviation added to the grand mean (an "
-                    "average subject)"
-                    + (
-                        "; with every subject giving equally many motions to each class, "
-                        "u = 1 / 0 with all components are exactly the class means"
-                        if balanced
-                        else "; the subjects are unbalanced across classes, so u = 1 / 0 "
-                        "differ from the class means by the class-weighted subject offsets"
-                    )
-                    if cfg.centring == "subject"
-                    else ""
-                )
-            ),
-            "variance": cfg.variance,
-            "n_components": m_syn,
-            "motions": synth_reports,
-        },
-        "elapsed_s": time.perf_counter() - t_start,
+        "alignment": _alignment_summary(aligned.info, inputs.ids),
+        "fpca_setup": _fpca_setup(cfg, robot, inputs, smoothed, space, sep),
+        "fpca": space.fpca.to_dict(),
+        "explained_variance_ratio_2": _ev(space, 2),
+        "explained_variance_ratio_3": _ev(space, 3),
+        "separability": _separability_entry(sep),
+        "representatives": {cls: v.tolist() for cls, v in synth.representatives.items()},
+        "synthesis": _synthesis_entry(cfg, sep, synth),
     }
-    summary = {
-        "problem": cfg.name,
-        "n_motions": len(motions),
-        "classes": counts,
-        "alignment": info["method"],
-        "fpca": variant,
-        "n_frames": len(t),
-        "explained_variance_ratio_2": ev2,
-        "explained_variance_ratio_3": ev3,
-        "loo_nearest_centroid_accuracy_2": sep["loo_nearest_centroid_accuracy_2"],
-        "loo_nearest_centroid_accuracy_3": sep["loo_nearest_centroid_accuracy_3"],
-        "loo_strict_nearest_centroid_accuracy_2": sep["loo_strict_nearest_centroid_accuracy_2"],
-        "loo_strict_nearest_centroid_accuracy_3": sep["loo_strict_nearest_centroid_accuracy_3"],
-        "n_components_synthesis": m_syn,
-        "input_motions_within_tolerance": sum(r["within_tolerance"] for r in motion_rows),
-        "input_motions_cache": cache_counts,
-        "synthesized": {
-            s["name"]: {
-                "within_tolerance": s["all_within_tolerance"],
-                "foot_slip_m": s["max_violation"]["foot_slip_m"],
-                "foot_height_m": s["max_violation"]["foot_height_m"],
-                "foot_tilt_rad": s["max_violation"]["foot_tilt_rad"],
-                "com_outside_support_m": s["max_violation"]["com_outside_support_m"],
-                **(
-                    {
-                        "sim_fell": s["simulation"]["fell"],
-                        "sim_max_foot_slip_m": s["simulation"]["max_foot_slip_m"],
-                        "sim_min_cop_margin_m": s["simulation"]["min_cop_margin_m"],
-                    }
-                    if s["simulation"]
-                    else {}
-                ),
+
+
+def _synthesized_summary(s: dict) -> dict:
+    """One synthesized motion in the summary: tolerance, worst violations, simulation."""
+    mv, sim = s["max_violation"], s["simulation"]
+    return {
+        "within_tolerance": s["all_within_tolerance"],
+        "foot_slip_m": mv["foot_slip_m"],
+        "foot_height_m": mv["foot_height_m"],
+        "foot_tilt_rad": mv["foot_tilt_rad"],
+        "com_outside_support_m": mv["com_outside_support_m"],
+        **(
+            {
+                "sim_fell": sim["fell"],
+                "sim_max_foot_slip_m": sim["max_foot_slip_m"],
+                "sim_min_cop_margin_m": sim["min_cop_margin_m"],
             }
-            for s in synth_reports
-        },
-        "ok": ok,
-        "out": str(out),
-        "elapsed_s": round(report["elapsed_s"], 1),
+            if sim
+            else {}
+        ),
     }
-    report["summary"] = summary
-    report["ok"] = ok
-    atomic_write_text(out / "report.json", json.dumps(jsonable(report), indent=2))
-    log(f"  wrote {out} in {report['elapsed_s']:.0f} s", flush=True)
-    return report
+
+
+def build_summary(
+    cfg: FpcaConfig,
+    inputs: InputSet,
+    aligned: AlignedSet,
+    smoothed: SmoothedSet,
+    space: FpcaSpace,
+    sep: SeparabilityResult,
+    synth: SynthesisResult,
+    out: Path,
+) -> dict:
+    """The ``summary`` entry of ``report.json`` (``elapsed_s`` is added by :func:`run_fpca`)."""
+    s = sep.chosen
+    return {
+        "problem": cfg.name,
+        "n_motions": len(inputs.motions),
+        "classes": {cls: inputs.labels.count(cls) for cls in cfg.classes},
+        "alignment": aligned.info["method"],
+        "fpca": _variant_name(cfg.centring, cfg.standardise),
+        "n_frames": len(aligned.t),
+        "explained_variance_ratio_2": _ev(space, 2),
+        "explained_variance_ratio_3": _ev(space, 3),
+        "loo_nearest_centroid_accuracy_2": s["loo_nearest_centroid_accuracy_2"],
+        "loo_nearest_centroid_accuracy_3": s["loo_nearest_centroid_accuracy_3"],
+        "loo_strict_nearest_centroid_accuracy_2": s["loo_strict_nearest_centroid_accuracy_2"],
+        "loo_strict_nearest_centroid_accuracy_3": s["loo_strict_nearest_centroid_accuracy_3"],
+        "n_components_synthesis": synth.n_components,
+        "input_motions_within_tolerance": sum(r["within_tolerance"] for r in smoothed.rows),
+        "input_motions_cache": _cache_counts(smoothed.rows),
+        "synthesized": {row["name"]: _synthesized_summary(row) for row in synth.reports},
+        "ok": synth.ok,
+        "out": str(out),
+    }
