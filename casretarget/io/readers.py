@@ -20,6 +20,7 @@ from __future__ import annotations
 
 import math
 import warnings
+from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
@@ -147,38 +148,96 @@ def read_mot(path: str | Path, in_degrees: bool | None = None) -> Motion:
     text = _read_text(path)
     lines = text.splitlines()
     warn = _Warnings(path)
+    head = _mot_header(path, lines)
+    if in_degrees is None:
+        in_degrees = _mot_in_degrees(path, head)
+    i, tabs, names = _mot_column_names(path, lines, head.end)
+    data, linenos = _mot_rows(path, lines, i, tabs, names, warn)
+    _check_time(path, data[:, 0].tolist(), linenos)
+    coord_names = names[1:]
+    coords = _mask_bad_values(data[:, 1:].copy(), coord_names, linenos, warn, "coordinate")
+    _mot_to_radians(coords, coord_names, in_degrees, head, warn)
+    meta = {
+        "format": "mot",
+        "frame": "opensim",
+        "in_degrees": bool(in_degrees),
+        "header": head.header,
+    }
+    n_rows = head.header.get(head.keys.get("nrows", "nRows"), "")
+    if n_rows.isascii() and n_rows.isdigit() and int(n_rows) != len(linenos):
+        meta["n_rows_header"] = int(n_rows)
+        if int(n_rows) > len(linenos):
+            warn(
+                f"line {head.line['nrows']}: header says nRows={n_rows} but the file has "
+                f"{len(linenos)} complete data rows (file truncated?)"
+            )
+    if warn.messages:
+        meta["warnings"] = warn.messages
+    return Motion(
+        time=data[:, 0],
+        coordinate_names=coord_names,
+        coordinates=coords,
+        source=str(path),
+        meta=meta,
+    )
+
+
+@dataclass
+class _MotHeader:
+    """The ``key=value`` lines before ``endheader``.
+
+    Attributes:
+        header: Key -> value as written.
+        line: Lower-case key -> 1-based line number.
+        keys: Lower-case key -> key as written.
+        end: 0-based index of the ``endheader`` line.
+    """
+
+    header: dict[str, str]
+    line: dict[str, int]
+    keys: dict[str, str]
+    end: int
+
+
+def _mot_header(path: Path, lines: list[str]) -> _MotHeader:
+    """Parse the header up to ``endheader`` (DataError if there is none)."""
     header: dict[str, str] = {}
     header_line: dict[str, int] = {}
-    end = None
     for i, line in enumerate(lines):
         s = line.strip()
         if s.lower() == "endheader":
-            end = i
-            break
+            return _MotHeader(header, header_line, {k.lower(): k for k in header}, i)
         if "=" in s:
             k, _, v = s.partition("=")
             header[k.strip()] = v.strip()
             header_line[k.strip().lower()] = i + 1
-    if end is None:
+    raise DataError(
+        f"{path}:{len(lines)}: no 'endheader' line found (OpenSim .mot/.sto; "
+        "file truncated in the header?)"
+    )
+
+
+def _mot_in_degrees(path: Path, head: _MotHeader) -> bool:
+    """The header's ``inDegrees=yes|no``."""
+    if "indegrees" not in head.keys:
         raise DataError(
-            f"{path}:{len(lines)}: no 'endheader' line found (OpenSim .mot/.sto; "
-            "file truncated in the header?)"
+            f"{path}:{head.end + 1}: header has no inDegrees=yes|no line; pass in_degrees="
         )
-    keys = {k.lower(): k for k in header}
-    if in_degrees is None:
-        if "indegrees" not in keys:
-            raise DataError(
-                f"{path}:{end + 1}: header has no inDegrees=yes|no line; pass in_degrees="
-            )
-        flag = header[keys["indegrees"]]
-        if flag.lower() not in IN_DEGREES:
-            raise DataError(
-                unknown_name(
-                    "inDegrees value", flag, IN_DEGREES, f"{path}:{header_line['indegrees']}"
-                )
-                + "; expected yes or no"
-            )
-        in_degrees = IN_DEGREES[flag.lower()]
+    flag = head.header[head.keys["indegrees"]]
+    if flag.lower() not in IN_DEGREES:
+        raise DataError(
+            unknown_name("inDegrees value", flag, IN_DEGREES, f"{path}:{head.line['indegrees']}")
+            + "; expected yes or no"
+        )
+    return IN_DEGREES[flag.lower()]
+
+
+def _mot_column_names(path: Path, lines: list[str], end: int) -> tuple[int, bool, list[str]]:
+    """The column-name line after ``endheader``.
+
+    Returns:
+        ``(index of that line, tab-separated, names)``; the first name is ``time``.
+    """
     i = end + 1
     while i < len(lines) and not lines[i].strip():
         i += 1
@@ -186,18 +245,28 @@ def read_mot(path: str | Path, in_degrees: bool | None = None) -> Motion:
         raise DataError(f"{path}:{end + 2}: no column-name line after 'endheader'")
     tabs = "\t" in lines[i]
     names = [c for c in _split(lines[i], tabs) if c != ""]
-    names_line = i + 1
     if not names or names[0].lower() != "time":
         raise DataError(
-            f"{path}:{names_line}: first column must be 'time', got "
-            f"{names[0] if names else 'nothing'!r}"
+            f"{path}:{i + 1}: first column must be 'time', got {names[0] if names else 'nothing'!r}"
         )
     if len(set(names)) != len(names):
         dup = sorted({n for n in names if names.count(n) > 1})
-        raise DataError(f"{path}:{names_line}: duplicate column names {dup}")
+        raise DataError(f"{path}:{i + 1}: duplicate column names {dup}")
+    return i, tabs, names
+
+
+def _mot_rows(
+    path: Path, lines: list[str], i: int, tabs: bool, names: list[str], warn: _Warnings
+) -> tuple[np.ndarray, list[int]]:
+    """The data rows after the column names (a short last row is dropped with a warning).
+
+    Returns:
+        ``(data (N, len(names)), 1-based line number of every row)``.
+    """
     ncol = len(names)
     data_lines = [j for j in range(i + 1, len(lines)) if lines[j].strip()]
-    rows, linenos = [], []
+    rows: list[list[float]] = []
+    linenos: list[int] = []
     for j in data_lines:
         cells = _split(lines[j], tabs)
         while len(cells) > ncol and cells[-1] == "":
@@ -217,47 +286,27 @@ def read_mot(path: str | Path, in_degrees: bool | None = None) -> Motion:
         if not np.isfinite(rows[-1][0]):
             raise DataError(f"{path}:{j + 1}: time is missing or not finite")
     if not rows:
-        raise DataError(f"{path}:{names_line}: no data rows after the column names")
-    data = np.array(rows, dtype=float)
-    _check_time(path, data[:, 0].tolist(), linenos)
-    coord_names = names[1:]
-    coords = _mask_bad_values(data[:, 1:].copy(), coord_names, linenos, warn, "coordinate")
-    rot = np.array([not is_translation(n) for n in coord_names], dtype=bool)
+        raise DataError(f"{path}:{i + 1}: no data rows after the column names")
+    return np.array(rows, dtype=float), linenos
+
+
+def _mot_to_radians(
+    coords: np.ndarray, names: list[str], in_degrees: bool, head: _MotHeader, warn: _Warnings
+) -> None:
+    """Rotational columns degrees -> radians in place; warn if ``inDegrees=no`` looks wrong."""
+    rot = np.array([not is_translation(n) for n in names], dtype=bool)
     if in_degrees:
         coords[:, rot] = np.deg2rad(coords[:, rot])
     elif rot.any():
         with np.errstate(invalid="ignore"):
             big = np.nanmax(np.abs(coords[:, rot]), axis=0, initial=0.0) > MAX_RADIANS
         if big.any():
-            cols = [n for n, b in zip(np.array(coord_names)[rot], big, strict=True) if b]
+            cols = [n for n, b in zip(np.array(names)[rot], big, strict=True) if b]
             warn(
-                f"line {header_line.get('indegrees', end + 1)}: inDegrees=no but "
+                f"line {head.line.get('indegrees', head.end + 1)}: inDegrees=no but "
                 f"{', '.join(cols[:5])}{' ...' if len(cols) > 5 else ''} exceed "
                 f"{MAX_RADIANS:.3g} rad: are the values degrees?"
             )
-    meta = {
-        "format": "mot",
-        "frame": "opensim",
-        "in_degrees": bool(in_degrees),
-        "header": header,
-    }
-    n_rows = header.get(keys.get("nrows", "nRows"), "")
-    if n_rows.isascii() and n_rows.isdigit() and int(n_rows) != len(rows):
-        meta["n_rows_header"] = int(n_rows)
-        if int(n_rows) > len(rows):
-            warn(
-                f"line {header_line['nrows']}: header says nRows={n_rows} but the file has "
-                f"{len(rows)} complete data rows (file truncated?)"
-            )
-    if warn.messages:
-        meta["warnings"] = warn.messages
-    return Motion(
-        time=data[:, 0],
-        coordinate_names=coord_names,
-        coordinates=coords,
-        source=str(path),
-        meta=meta,
-    )
 
 
 def read_trc(path: str | Path) -> Motion:
@@ -284,6 +333,43 @@ def read_trc(path: str | Path) -> Motion:
     text = _read_text(path)
     lines = text.splitlines()
     warn = _Warnings(path)
+    header, units, n_markers, rate = _trc_header(path, lines)
+    names = _trc_marker_names(path, lines, n_markers)
+    cut_short = not text.endswith(("\n", "\r"))  # no final newline: last line may be cut
+    times, rows, linenos = _trc_rows(path, lines, n_markers, cut_short, warn)
+    _check_time(path, times, linenos)
+    markers = np.array(rows, dtype=float).reshape(len(rows), n_markers, 3)
+    markers = _mask_bad_values(markers, names, linenos, warn, "marker") * LENGTH_UNITS[units]
+    meta = {
+        "format": "trc",
+        "frame": "opensim",
+        "units": units,
+        "data_rate_hz": rate,
+        "header": header,
+    }
+    n_frames = header.get("NumFrames", "")
+    if n_frames.isascii() and n_frames.isdigit() and int(n_frames) > len(rows):
+        warn(
+            f"line 3: header says NumFrames={n_frames} but the file has {len(rows)} data "
+            "rows (file truncated?)"
+        )
+    if warn.messages:
+        meta["warnings"] = warn.messages
+    return Motion(
+        time=np.array(times),
+        marker_names=names,
+        markers=markers,
+        source=str(path),
+        meta=meta,
+    )
+
+
+def _trc_header(path: Path, lines: list[str]) -> tuple[dict[str, str], str, int, float]:
+    """Lines 1-3 of a ``.trc``.
+
+    Returns:
+        ``(header key -> value, units (lower case), number of markers, data rate [Hz])``.
+    """
     if len(lines) < 5:
         raise DataError(f"{path}:{len(lines)}: a .trc needs 5 header lines, file ends early")
     if not lines[0].strip().startswith("PathFileType"):
@@ -309,6 +395,11 @@ def read_trc(path: str | Path) -> Motion:
         raise DataError(f"{path}:3: NumMarkers/DataRate are not numbers") from None
     if not (math.isfinite(rate) and rate > 0):
         raise DataError(f"{path}:3: DataRate={header['DataRate']}, expected a rate > 0 [Hz]")
+    return header, units, n_markers, rate
+
+
+def _trc_marker_names(path: Path, lines: list[str], n_markers: int) -> list[str]:
+    """Line 4: ``Frame#  Time  <marker names>`` (as many names as ``NumMarkers``)."""
     tabs4 = "\t" in lines[3]
     cells4 = [c for c in _split(lines[3], tabs4) if c != ""]
     if len(cells4) < 2 or not cells4[0].startswith("Frame"):
@@ -319,10 +410,25 @@ def read_trc(path: str | Path) -> Motion:
     if len(set(names)) != len(names):
         dup = sorted({n for n in names if names.count(n) > 1})
         raise DataError(f"{path}:4: duplicate marker names {dup}")
+    return names
+
+
+def _trc_rows(
+    path: Path, lines: list[str], n_markers: int, cut_short: bool, warn: _Warnings
+) -> tuple[list[float], list[list[float]], list[int]]:
+    """The frame rows from line 6 on (short rows padded with NaN).
+
+    Args:
+        cut_short: The file has no final newline: a short last row is dropped with a warning.
+
+    Returns:
+        ``(times [s], 3 x n_markers values per row, 1-based line number of every row)``.
+    """
     ncol = 2 + 3 * n_markers
     data_lines = [j for j in range(5, len(lines)) if lines[j].strip()]
-    cut_short = not text.endswith(("\n", "\r"))  # no final newline: last line may be cut
-    times, rows, linenos = [], [], []
+    times: list[float] = []
+    rows: list[list[float]] = []
+    linenos: list[int] = []
     for j in data_lines:
         line = lines[j]
         cells = _split(line, "\t" in line)
@@ -351,31 +457,7 @@ def read_trc(path: str | Path) -> Motion:
         linenos.append(j + 1)
     if not rows:
         raise DataError(f"{path}:5: no data rows after the header")
-    _check_time(path, times, linenos)
-    markers = np.array(rows, dtype=float).reshape(len(rows), n_markers, 3)
-    markers = _mask_bad_values(markers, names, linenos, warn, "marker") * LENGTH_UNITS[units]
-    meta = {
-        "format": "trc",
-        "frame": "opensim",
-        "units": units,
-        "data_rate_hz": rate,
-        "header": header,
-    }
-    n_frames = header.get("NumFrames", "")
-    if n_frames.isascii() and n_frames.isdigit() and int(n_frames) > len(rows):
-        warn(
-            f"line 3: header says NumFrames={n_frames} but the file has {len(rows)} data "
-            "rows (file truncated?)"
-        )
-    if warn.messages:
-        meta["warnings"] = warn.messages
-    return Motion(
-        time=np.array(times),
-        marker_names=names,
-        markers=markers,
-        source=str(path),
-        meta=meta,
-    )
+    return times, rows, linenos
 
 
 def read_c3d(path: str | Path) -> Motion:
