@@ -167,7 +167,8 @@ def _hull2d(p: np.ndarray) -> np.ndarray:
     def cross(o, a, b):
         return (a[0] - o[0]) * (b[1] - o[1]) - (a[1] - o[1]) * (b[0] - o[0])
 
-    lower, upper = [], []
+    lower: list = []
+    upper: list = []
     for q in pts:
         while len(lower) >= 2 and cross(lower[-2], lower[-1], q) <= 0:
             lower.pop()
@@ -292,7 +293,7 @@ def _log_points_series(rec, entity, t, pos, labels=None, radius=0.01, color=None
         indexes=[_time_col(t[keep])],
         columns=rr.Points3D.columns(**kwargs).partition(lengths),
     )
-    static = {"radii": [radius]}
+    static: dict = {"radii": [radius]}
     if color is not None:
         static["colors"] = [color]
     if labels is not None:
@@ -372,95 +373,122 @@ def record_run(
     ok = False
     try:
         rec.log("world", rr.ViewCoordinates.RIGHT_HAND_Z_UP, static=True)
-        centre = np.nanmean(traj.base_pos[:, :2], axis=0) if n else np.zeros(2)
-        centre = np.nan_to_num(centre)
-        extent = np.nan_to_num(np.ptp(traj.base_pos[:, :2], axis=0)) if n else np.zeros(2)
-        half = np.maximum(1.5, extent / 2 + 1.0)
-        rec.log(
-            "world/floor",
-            rr.Boxes3D(
-                centers=[[centre[0], centre[1], -0.005]],
-                half_sizes=[[half[0], half[1], 0.005]],
-                colors=[(200, 200, 200, 255)],
-                fill_mode="solid",
-            ),
-            static=True,
-        )
+        _log_floor(rec, traj)
         _log_robot(rec, robot, traj, "robot")
         if simulated is not None and simulated.n_frames:
             _log_robot(rec, robot, simulated, "simulated", tint=_SIM_TINT)
-
-        com, strips = _kinematics(robot, traj)
-        _log_points_series(
-            rec, "world/com", traj.time, com[:, None, :], radius=0.025, color=(220, 30, 30)
-        )
-        ground = com.copy()
-        ground[:, 2] = 0.0
-        _log_points_series(
-            rec, "world/com_ground", traj.time, ground[:, None, :], radius=0.02, color=(120, 0, 0)
-        )
-        flat = [s for row in strips for s in row]
-        rec.send_columns(
-            "world/support",
-            indexes=[_time_col(traj.time)],
-            columns=rr.LineStrips3D.columns(strips=flat).partition([len(r) for r in strips]),
-        )
-        rec.log(
-            "world/support",
-            rr.LineStrips3D.from_fields(
-                colors=[(40, 40, 200), (40, 40, 200), (30, 160, 30)], radii=[0.004]
-            ),
-            static=True,
-        )
+        _log_balance(rec, robot, traj)
         if markers is not None:
-            mt, names, mpos = markers
-            mpos = np.asarray(mpos, float)
-            if mpos.ndim != 3 or mpos.shape[0] != len(mt) or mpos.shape[1] != len(names):
-                raise DataError(
-                    f"markers: positions {mpos.shape} do not match {len(mt)} times and "
-                    f"{len(names)} names"
-                )
-            _log_points_series(
-                rec,
-                "world/markers",
-                mt,
-                mpos,
-                labels=list(names),
-                radius=0.012,
-                color=(40, 170, 40),
-            )
+            _log_markers(rec, markers)
         if cop is not None:
-            ct, cxy = cop
-            cxy = np.asarray(cxy, float).reshape(len(ct), 2)
-            p = np.column_stack([cxy, np.zeros(len(ct))])[:, None, :]
-            _log_points_series(rec, "world/cop", ct, p, radius=0.02, color=(255, 127, 14))
-
+            _log_cop(rec, cop)
         _log_joint_plots(rec, traj, measured, simulated)
         if residuals is not None and len(residuals):
             _log_residuals(rec, residuals, tolerances or {})
         if iterations is not None and len(iterations):
-            it = iterations["iter"].to_numpy()
-            for c in ("objective", "inf_pr"):
-                if c in iterations.columns:
-                    _scalars(
-                        rec, f"plots/solver/{c}", it, iterations[c].to_numpy(), timeline="iteration"
-                    )
-                    _series_style(rec, f"plots/solver/{c}", c, _COLORS["smoothed"])
-        head = (
-            f"# casretarget run\n\n**robot:** {robot.name} ({robot.n_joints} joints)  \n"
-            f"**samples:** {n}"
-            + (f", {traj.time[0]:.3f} s to {traj.time[-1]:.3f} s" if n else "")
-            + "\n\n"
-        )
-        rec.log(
-            "description",
-            rr.TextDocument(head + description, media_type=rr.MediaType.MARKDOWN),
-            static=True,
-        )
+            _log_solver(rec, iterations)
+        _log_run_description(rec, robot, traj, description)
         ok = True
     finally:
         _finish(rec, tmp, path, ok)
     return path
+
+
+def _log_cop(rec, cop: tuple) -> None:
+    """Simulated centre of pressure ``(time (N,), xy (N, 2) [m])`` on the floor."""
+    ct, cxy = cop
+    cxy = np.asarray(cxy, float).reshape(len(ct), 2)
+    p = np.column_stack([cxy, np.zeros(len(ct))])[:, None, :]
+    _log_points_series(rec, "world/cop", ct, p, radius=0.02, color=(255, 127, 14))
+
+
+def _log_run_description(rec, robot: Robot, traj: Trajectory, description: str) -> None:
+    """The markdown description: robot, samples, then the caller's text."""
+    n = traj.n_frames
+    head = (
+        f"# casretarget run\n\n**robot:** {robot.name} ({robot.n_joints} joints)  \n"
+        f"**samples:** {n}"
+        + (f", {traj.time[0]:.3f} s to {traj.time[-1]:.3f} s" if n else "")
+        + "\n\n"
+    )
+    rec.log(
+        "description",
+        rr.TextDocument(head + description, media_type=rr.MediaType.MARKDOWN),
+        static=True,
+    )
+
+
+def _log_floor(rec, traj: Trajectory) -> None:
+    """A grey floor slab under the base path (at least 3 m x 3 m, 1 m margin)."""
+    n = traj.n_frames
+    centre = np.nanmean(traj.base_pos[:, :2], axis=0) if n else np.zeros(2)
+    centre = np.nan_to_num(centre)
+    extent = np.nan_to_num(np.ptp(traj.base_pos[:, :2], axis=0)) if n else np.zeros(2)
+    half = np.maximum(1.5, extent / 2 + 1.0)
+    rec.log(
+        "world/floor",
+        rr.Boxes3D(
+            centers=[[centre[0], centre[1], -0.005]],
+            half_sizes=[[half[0], half[1], 0.005]],
+            colors=[(200, 200, 200, 255)],
+            fill_mode="solid",
+        ),
+        static=True,
+    )
+
+
+def _log_balance(rec, robot: Robot, traj: Trajectory) -> None:
+    """Centre of mass, its ground projection and the sole / support outlines per sample."""
+    com, strips = _kinematics(robot, traj)
+    _log_points_series(
+        rec, "world/com", traj.time, com[:, None, :], radius=0.025, color=(220, 30, 30)
+    )
+    ground = com.copy()
+    ground[:, 2] = 0.0
+    _log_points_series(
+        rec, "world/com_ground", traj.time, ground[:, None, :], radius=0.02, color=(120, 0, 0)
+    )
+    flat = [s for row in strips for s in row]
+    rec.send_columns(
+        "world/support",
+        indexes=[_time_col(traj.time)],
+        columns=rr.LineStrips3D.columns(strips=flat).partition([len(r) for r in strips]),
+    )
+    rec.log(
+        "world/support",
+        rr.LineStrips3D.from_fields(
+            colors=[(40, 40, 200), (40, 40, 200), (30, 160, 30)], radii=[0.004]
+        ),
+        static=True,
+    )
+
+
+def _log_markers(rec, markers: tuple) -> None:
+    """Mocap markers ``(time (N,), names (M,), positions (N, M, 3) [m])`` with labels."""
+    mt, names, mpos = markers
+    mpos = np.asarray(mpos, float)
+    if mpos.ndim != 3 or mpos.shape[0] != len(mt) or mpos.shape[1] != len(names):
+        raise DataError(
+            f"markers: positions {mpos.shape} do not match {len(mt)} times and {len(names)} names"
+        )
+    _log_points_series(
+        rec,
+        "world/markers",
+        mt,
+        mpos,
+        labels=list(names),
+        radius=0.012,
+        color=(40, 170, 40),
+    )
+
+
+def _log_solver(rec, iterations: pd.DataFrame) -> None:
+    """Objective and primal infeasibility per solver iteration (``iteration`` timeline)."""
+    it = iterations["iter"].to_numpy()
+    for c in ("objective", "inf_pr"):
+        if c in iterations.columns:
+            _scalars(rec, f"plots/solver/{c}", it, iterations[c].to_numpy(), timeline="iteration")
+            _series_style(rec, f"plots/solver/{c}", c, _COLORS["smoothed"])
 
 
 def _log_joint_plots(rec, traj, measured, simulated) -> None:
@@ -571,9 +599,43 @@ def record_fpca(
             raise DataError(f"FPCA scores: missing column {c!r}")
     fpcs = _score_columns(scores)
     classes = list(dict.fromkeys(scores["class"].astype(str)))
-    colors = _class_colors(classes)
     joints = list(components_curves)
-    bp = rrb.Blueprint(
+    rec, tmp = _open(path, application_id, _fpca_blueprint(joints))
+    ok = False
+    try:
+        _log_fpca_scores(rec, scores, classes, fpcs)
+        for entity, pts, color in (
+            ("fpca/representatives", representatives, (0, 0, 0)),
+            ("fpca/synthesized", synthesized, (214, 39, 40)),
+        ):
+            if pts:
+                _log_score_points(rec, entity, pts, color)
+        for j in joints:
+            _log_fpca_components(rec, j, components_curves[j], mean_curves.get(j))
+        table = "| motion | recording |\n|---|---|\n" + "".join(
+            f"| {m} | [{p}]({p}) |\n" for m, p in motion_recordings.items()
+        )
+        rec.log(
+            "fpca/motions", rr.TextDocument(table, media_type=rr.MediaType.MARKDOWN), static=True
+        )
+        head = (
+            f"# FPCA\n\n**motions:** {len(scores)} in {len(classes)} classes  \n"
+            f"**components:** {len(fpcs)}  \n**joints:** {', '.join(joints)}\n\n"
+        )
+        rec.log(
+            "description",
+            rr.TextDocument(head + description, media_type=rr.MediaType.MARKDOWN),
+            static=True,
+        )
+        ok = True
+    finally:
+        _finish(rec, tmp, path, ok)
+    return path
+
+
+def _fpca_blueprint(joints: list[str]) -> rrb.Blueprint:
+    """Score planes on the left, component curves and the texts on the right."""
+    return rrb.Blueprint(
         rrb.Horizontal(
             rrb.Vertical(
                 rrb.Spatial2DView(
@@ -599,69 +661,51 @@ def record_fpca(
         ),
         collapse_panels=False,
     )
-    rec, tmp = _open(path, application_id, bp)
-    ok = False
-    try:
-        for cls in classes:
-            sub = scores[scores["class"].astype(str) == cls]
-            s = np.column_stack([sub[c].to_numpy(float) for c in fpcs])
-            s3 = np.column_stack([s, np.zeros((len(s), max(0, 3 - s.shape[1])))])[:, :3]
-            labels = [str(m) for m in sub["motion_id"]]
-            rec.log(
-                f"fpca/scores2d/{cls}",
-                rr.Points2D(
-                    s3[:, :2], labels=labels, colors=[colors[cls]], radii=[0.05], show_labels=False
-                ),
-                static=True,
-            )
-            rec.log(
-                f"fpca/scores3d/{cls}",
-                rr.Points3D(
-                    s3, labels=labels, colors=[colors[cls]], radii=[0.05], show_labels=False
-                ),
-                static=True,
-            )
-        for entity, pts, color in (
-            ("fpca/representatives", representatives, (0, 0, 0)),
-            ("fpca/synthesized", synthesized, (214, 39, 40)),
-        ):
-            if not pts:
-                continue
-            names = [str(k) for k in pts]
-            p = np.array([_pad(v, 3) for v in pts.values()])
-            rec.log(
-                entity,
-                rr.Points2D(p[:, :2], labels=names, colors=[color], radii=[0.1]),
-                static=True,
-            )
-            rec.log(entity, rr.Points3D(p, labels=names, colors=[color], radii=[0.1]), static=True)
-        for j in joints:
-            t, curves = components_curves[j]
-            curves = np.atleast_2d(np.asarray(curves, float))
-            for k, curve in enumerate(curves, start=1):
-                e = f"fpca/components/{j}/fpc{k}"
-                _scalars(rec, e, t, curve)
-                _series_style(rec, e, f"fpc{k}", _class_colors(range(10))[(k - 1) % 10])
-            if j in mean_curves:
-                tm, m = mean_curves[j]
-                _scalars(rec, f"fpca/components/{j}/mean", tm, m)
-                _series_style(rec, f"fpca/components/{j}/mean", "mean", (0, 0, 0), 2.5)
-        table = "| motion | recording |\n|---|---|\n" + "".join(
-            f"| {m} | [{p}]({p}) |\n" for m, p in motion_recordings.items()
-        )
+
+
+def _log_fpca_scores(rec, scores: pd.DataFrame, classes: list[str], fpcs: list[str]) -> None:
+    """Every motion's first 2 / 3 scores as labelled points, one entity per class."""
+    colors = _class_colors(classes)
+    for cls in classes:
+        sub = scores[scores["class"].astype(str) == cls]
+        s = np.column_stack([sub[c].to_numpy(float) for c in fpcs])
+        s3 = np.column_stack([s, np.zeros((len(s), max(0, 3 - s.shape[1])))])[:, :3]
+        labels = [str(m) for m in sub["motion_id"]]
         rec.log(
-            "fpca/motions", rr.TextDocument(table, media_type=rr.MediaType.MARKDOWN), static=True
-        )
-        head = (
-            f"# FPCA\n\n**motions:** {len(scores)} in {len(classes)} classes  \n"
-            f"**components:** {len(fpcs)}  \n**joints:** {', '.join(joints)}\n\n"
-        )
-        rec.log(
-            "description",
-            rr.TextDocument(head + description, media_type=rr.MediaType.MARKDOWN),
+            f"fpca/scores2d/{cls}",
+            rr.Points2D(
+                s3[:, :2], labels=labels, colors=[colors[cls]], radii=[0.05], show_labels=False
+            ),
             static=True,
         )
-        ok = True
-    finally:
-        _finish(rec, tmp, path, ok)
-    return path
+        rec.log(
+            f"fpca/scores3d/{cls}",
+            rr.Points3D(s3, labels=labels, colors=[colors[cls]], radii=[0.05], show_labels=False),
+            static=True,
+        )
+
+
+def _log_score_points(rec, entity: str, pts: Mapping[str, np.ndarray], color) -> None:
+    """Named score vectors (representatives, synthesized) as large 2-D and 3-D points."""
+    names = [str(k) for k in pts]
+    p = np.array([_pad(v, 3) for v in pts.values()])
+    rec.log(
+        entity,
+        rr.Points2D(p[:, :2], labels=names, colors=[color], radii=[0.1]),
+        static=True,
+    )
+    rec.log(entity, rr.Points3D(p, labels=names, colors=[color], radii=[0.1]), static=True)
+
+
+def _log_fpca_components(rec, joint: str, components: tuple, mean: tuple | None) -> None:
+    """The principal functions ``(t, curves (K, N_T))`` of one joint, and its mean curve."""
+    t, curves = components
+    curves = np.atleast_2d(np.asarray(curves, float))
+    for k, curve in enumerate(curves, start=1):
+        e = f"fpca/components/{joint}/fpc{k}"
+        _scalars(rec, e, t, curve)
+        _series_style(rec, e, f"fpc{k}", _class_colors(range(10))[(k - 1) % 10])
+    if mean is not None:
+        tm, m = mean
+        _scalars(rec, f"fpca/components/{joint}/mean", tm, m)
+        _series_style(rec, f"fpca/components/{joint}/mean", "mean", (0, 0, 0), 2.5)
