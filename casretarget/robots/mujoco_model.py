@@ -183,6 +183,20 @@ def _urdf_with_compiler(text: str) -> str:
 
 
 def _build(robot, urdf_text: str) -> MujocoRobot:
+    """Compile the MuJoCo model: URDF + free base, feet-only contacts, floor, servos."""
+    spec = _spec_from_urdf(robot, urdf_text)
+    foot_geom_names = _feet_only_collisions(robot, spec)
+    _add_floor(spec)
+    _add_servos(robot, spec)
+    try:
+        model = spec.compile()
+    except Exception as e:
+        raise RobotError(f"robot {robot.name}: MuJoCo cannot compile {robot.urdf_path}: {e}") from e
+    return _mujoco_robot(robot, model, foot_geom_names)
+
+
+def _spec_from_urdf(robot, urdf_text: str) -> mujoco.MjSpec:
+    """The URDF as an editable MuJoCo spec with its options and a free root joint."""
     try:
         spec = mujoco.MjSpec.from_string(_urdf_with_compiler(urdf_text))
     except Exception as e:  # mujoco raises ValueError with the parser message
@@ -190,15 +204,20 @@ def _build(robot, urdf_text: str) -> MujocoRobot:
     spec.modelname = robot.name
     spec.option.timestep = DEFAULT_TIMESTEP
     spec.option.integrator = mujoco.mjtIntegrator.mjINT_IMPLICITFAST
-
     root = spec.worldbody.first_body()
     if root is None:
         raise RobotError(f"robot {robot.name}: URDF has no link")
     root.add_freejoint(name="root_joint")
+    return spec
 
-    # Feet-only collisions.
-    foot_links = {side: robot.soles[side].link for side in ("left", "right")}
-    foot_of_link = {link: side for side, link in foot_links.items()}
+
+def _feet_only_collisions(robot, spec: mujoco.MjSpec) -> dict[str, list[str]]:
+    """Keep the sole links' collision geoms (primitives if any), disable all others.
+
+    Returns:
+        Side -> names of its collision geoms.
+    """
+    foot_of_link = {robot.soles[side].link: side for side in ("left", "right")}
     foot_geom_names: dict[str, list[str]] = {"left": [], "right": []}
     for body in spec.bodies:
         if body.name == "world":
@@ -222,10 +241,15 @@ def _build(robot, urdf_text: str) -> MujocoRobot:
                 g.friction = [FRICTION, 0.005, 0.0001]
                 g.solref = list(CONTACT_SOLREF)
                 g.name = g.name or f"{side}_foot_{i}"
-                foot_geom_names[side].append(g.name)
+                foot_geom_names[str(side)].append(g.name)
             else:
                 g.contype, g.conaffinity = 0, 0
                 g.group = FOOT_GROUP_HIDDEN
+    return foot_geom_names
+
+
+def _add_floor(spec: mujoco.MjSpec) -> None:
+    """The floor plane z = 0 (collides with the feet only)."""
     spec.worldbody.add_geom(
         name="floor",
         type=mujoco.mjtGeom.mjGEOM_PLANE,
@@ -238,10 +262,10 @@ def _build(robot, urdf_text: str) -> MujocoRobot:
         rgba=[0.8, 0.8, 0.8, 1],
     )
 
-    # Position servos, robot.joint_names order.
-    kp = np.asarray(robot.gains, float)[:, 0]
-    kd = np.asarray(robot.gains, float)[:, 1]
-    effort = np.asarray(robot.effort_max, float)
+
+def _add_servos(robot, spec: mujoco.MjSpec) -> None:
+    """One position servo per joint (``robot.joint_names`` order), armature, effort limits."""
+    kp, kd, effort = _servo_gains(robot)
     armature = joint_armature(robot)
     joint_names_mj = {j.name for j in spec.joints}
     for i, jn in enumerate(robot.joint_names):
@@ -257,10 +281,15 @@ def _build(robot, urdf_text: str) -> MujocoRobot:
         else:
             act.forcelimited = mujoco.mjtLimited.mjLIMITED_FALSE
 
-    try:
-        model = spec.compile()
-    except Exception as e:
-        raise RobotError(f"robot {robot.name}: MuJoCo cannot compile {robot.urdf_path}: {e}") from e
+
+def _servo_gains(robot) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """``(kp [N m/rad], kd [N m s/rad], effort limit [N m])`` per joint."""
+    gains = np.asarray(robot.gains, float)
+    return gains[:, 0], gains[:, 1], np.asarray(robot.effort_max, float)
+
+
+def _mujoco_robot(robot, model: mujoco.MjModel, foot_geom_names: dict) -> MujocoRobot:
+    """The compiled model with the index maps the simulation needs."""
 
     def body_id(name: str) -> int:
         bid = mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_BODY, name)
@@ -268,25 +297,22 @@ def _build(robot, urdf_text: str) -> MujocoRobot:
             raise RobotError(f"robot {robot.name}: link {name!r} is not a MuJoCo body")
         return bid
 
-    jids = [mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_JOINT, jn) for jn in robot.joint_names]
+    def ids(kind, names) -> list[int]:
+        return [mujoco.mj_name2id(model, kind, n) for n in names]
+
+    kp, kd, effort = _servo_gains(robot)
+    jids = ids(mujoco.mjtObj.mjOBJ_JOINT, robot.joint_names)
     root_jid = mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_JOINT, "root_joint")
     return MujocoRobot(
         model=model,
         joint_names=list(robot.joint_names),
         qpos_adr=np.array([model.jnt_qposadr[j] for j in jids], dtype=int),
         dof_adr=np.array([model.jnt_dofadr[j] for j in jids], dtype=int),
-        actuator_ids=np.array(
-            [
-                mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_ACTUATOR, jn)
-                for jn in robot.joint_names
-            ],
-            dtype=int,
-        ),
+        actuator_ids=np.array(ids(mujoco.mjtObj.mjOBJ_ACTUATOR, robot.joint_names), dtype=int),
         foot_geom_ids={
-            side: [mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_GEOM, n) for n in names]
-            for side, names in foot_geom_names.items()
+            side: ids(mujoco.mjtObj.mjOBJ_GEOM, names) for side, names in foot_geom_names.items()
         },
-        foot_body_ids={side: body_id(link) for side, link in foot_links.items()},
+        foot_body_ids={side: body_id(robot.soles[side].link) for side in ("left", "right")},
         torso_body_id=body_id(_frame_body(robot, robot.torso_frame)),
         root_body_id=int(model.jnt_bodyid[root_jid]),
         root_qpos_adr=int(model.jnt_qposadr[root_jid]),
