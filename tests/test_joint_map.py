@@ -28,9 +28,16 @@ POINTS = {
         "elbow": "arm_{s}_4_joint",
         "hand": "arm_{s}_6_joint",
     },
+    "jvrc1": {
+        "knee": "{S}_KNEE",
+        "ankle": "{S}_ANKLE_R",
+        "shoulder": "{S}_SHOULDER_Y",
+        "elbow": "{S}_ELBOW_P",
+        "hand": "{S}_WRIST_Y",
+    },
 }
 SIDE = {"r": "right", "l": "left"}
-ROBOTS = [("g1", "g1_opensim"), ("talos", "talos_opensim")]
+ROBOTS = [("g1", "g1_opensim"), ("talos", "talos_opensim"), ("jvrc1", "jvrc1_opensim")]
 
 
 def one_coordinate(values: dict[str, float]) -> Motion:
@@ -55,7 +62,7 @@ class Pose:
         pin.updateFramePlacements(m, self.data)
 
     def p(self, point: str, side: str) -> np.ndarray:
-        jn = POINTS[self.name][point].format(s=SIDE[side])
+        jn = POINTS[self.name][point].format(s=SIDE[side], S=side.upper())
         return self.data.oMi[self.robot.model.getJointId(jn)].translation.copy()
 
     def frame(self, name: str) -> pin.SE3:
@@ -74,7 +81,7 @@ def rm(request):
 
 
 def test_builtin_maps_listed():
-    assert {"g1_opensim", "talos_opensim"} <= set(builtin_joint_maps())
+    assert {"g1_opensim", "talos_opensim", "jvrc1_opensim"} <= set(builtin_joint_maps())
 
 
 @pytest.mark.parametrize("side", ["r", "l"])
@@ -177,6 +184,7 @@ def test_arm_adduction_moves_arm_to_midline(rm, side):
 ARM_AXES = {
     "g1": (("{s}_shoulder_yaw_joint", 2, -1.0), ("{s}_wrist_roll_joint", 0, 1.0)),
     "talos": (("arm_{s}_3_joint", 2, -1.0), ("arm_{s}_5_joint", 2, -1.0)),
+    "jvrc1": (("{S}_SHOULDER_Y", 2, -1.0), ("{S}_ELBOW_Y", 2, -1.0)),
 }
 
 
@@ -184,7 +192,7 @@ def elbow_flexion(pose, side):
     """Angle between the upper-arm and forearm long axes [rad] (0 = straight)."""
     axes = []
     for jn, col, sign in ARM_AXES[pose.name]:
-        jid = pose.robot.model.getJointId(jn.format(s=SIDE[side]))
+        jid = pose.robot.model.getJointId(jn.format(s=SIDE[side], S=side.upper()))
         axes.append(sign * pose.data.oMi[jid].rotation[:, col])
     return float(np.arccos(np.clip(axes[0] @ axes[1], -1, 1)))
 
@@ -214,7 +222,7 @@ def test_squat_lowers_pelvis_and_stays_within_limits(rm):
     assert mm.pelvis[k, 2] < mm.pelvis[0, 2] - 0.1  # z up in the robot frame
     assert mm.pelvis[k, 0] < mm.pelvis[0, 0]  # hips move back
     assert mm.limit_violations(robot) == []
-    knee = "right_knee_joint" if rm[0] == "g1" else "leg_right_4_joint"
+    knee = {"g1": "right_knee_joint", "talos": "leg_right_4_joint", "jvrc1": "R_KNEE"}[rm[0]]
     j = robot.joint_names.index(knee)
     assert 0 < mm.joints[k, j] < robot.q_max[j] - 1.0
 

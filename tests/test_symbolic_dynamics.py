@@ -72,3 +72,27 @@ def test_static_rnea_is_gravity_and_newton_euler_holds():
     R = pin.Quaternion(q[6], q[3], q[4], q[5]).toRotationMatrix()
     mass = sum(model.inertias[j].mass for j in range(model.njoints))
     np.testing.assert_allclose(R @ tau[:3], dh[:3] - mass * model.gravity.linear, atol=1e-8)
+
+
+def test_unaligned_joints_match_pinocchio():
+    """iCub's joints are ``RevoluteUnaligned``: kinematics and dynamics of the tracer still
+    equal Pinocchio's (the generic JointModel has no ``axis``: a bug until this test)."""
+    from casretarget.robots.model import example_robot_data_dir
+
+    urdf = example_robot_data_dir() / "icub_description/robots/icub_reduced.urdf"
+    model = pin.buildModelFromUrdf(str(urdf), pin.JointModelFreeFlyer())
+    assert any("Unaligned" in model.joints[j].shortname() for j in range(2, model.njoints))
+    data = model.createData()
+    f_rnea, f_cm = _functions(model)
+    q, v, a = _random_state(model, np.random.default_rng(2))
+    np.testing.assert_allclose(
+        np.array(f_rnea(q, v, a)).ravel(), pin.rnea(model, data, q, v, a), atol=1e-9
+    )
+    kin = SymbolicKinematics(model)
+    qs = ca.SX.sym("q", model.nq)
+    _, com = kin.forward(qs, [])
+    np.testing.assert_allclose(
+        np.array(ca.Function("c", [qs], [com])(q)).ravel(),
+        pin.centerOfMass(model, data, q),
+        atol=1e-9,
+    )

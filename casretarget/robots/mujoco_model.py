@@ -63,6 +63,10 @@ _COMPILER = {
     "strippath": "false",
     "inertiafromgeom": "false",
 }
+# Massless jointed links (Romeo's fingers) do not compile in MuJoCo: only then are these
+# bounds set (G1 has massless fixed links that the bounds would make 4e-6 kg heavier than in
+# Pinocchio).
+_MASS_BOUNDS = {"boundmass": "1e-6", "boundinertia": "1e-10"}
 
 
 @dataclass
@@ -172,33 +176,52 @@ def joint_armature(robot) -> np.ndarray:
     return out
 
 
-def _urdf_with_compiler(text: str) -> str:
+#: Mesh files MuJoCo reads; URDF visuals/collisions with others (COLLADA .dae: JVRC-1, Romeo,
+#: iCub) are dropped from the MuJoCo model (the feet then get boxes from their soles).
+MUJOCO_MESH_SUFFIXES = (".stl", ".obj", ".msh")
+SOLE_BOX_HALF_HEIGHT = 0.005  # [m]
+
+
+def _drop_unreadable_meshes(root: ET.Element) -> None:
+    for link in root.iter("link"):
+        for tag in ("visual", "collision"):
+            for el in list(link.findall(tag)):
+                mesh = el.find("geometry/mesh")
+                name = "" if mesh is None else mesh.get("filename", "")
+                if mesh is not None and not name.lower().endswith(MUJOCO_MESH_SUFFIXES):
+                    link.remove(el)
+
+
+def _urdf_with_compiler(text: str, bound_mass: bool = False) -> str:
     root = ET.fromstring(text)
     for el in root.findall("mujoco"):
         root.remove(el)
+    _drop_unreadable_meshes(root)
     mj = ET.Element("mujoco")
-    ET.SubElement(mj, "compiler", _COMPILER)
+    ET.SubElement(mj, "compiler", {**_COMPILER, **(_MASS_BOUNDS if bound_mass else {})})
     root.insert(0, mj)
     return ET.tostring(root, encoding="unicode")
 
 
-def _build(robot, urdf_text: str) -> MujocoRobot:
+def _build(robot, urdf_text: str, bound_mass: bool = False) -> MujocoRobot:
     """Compile the MuJoCo model: URDF + free base, feet-only contacts, floor, servos."""
-    spec = _spec_from_urdf(robot, urdf_text)
+    spec = _spec_from_urdf(robot, urdf_text, bound_mass)
     foot_geom_names = _feet_only_collisions(robot, spec)
     _add_floor(spec)
     _add_servos(robot, spec)
     try:
         model = spec.compile()
     except Exception as e:
+        if "mass and inertia of moving bodies" in str(e) and not bound_mass:
+            return _build(robot, urdf_text, bound_mass=True)
         raise RobotError(f"robot {robot.name}: MuJoCo cannot compile {robot.urdf_path}: {e}") from e
     return _mujoco_robot(robot, model, foot_geom_names)
 
 
-def _spec_from_urdf(robot, urdf_text: str) -> mujoco.MjSpec:
+def _spec_from_urdf(robot, urdf_text: str, bound_mass: bool = False) -> mujoco.MjSpec:
     """The URDF as an editable MuJoCo spec with its options and a free root joint."""
     try:
-        spec = mujoco.MjSpec.from_string(_urdf_with_compiler(urdf_text))
+        spec = mujoco.MjSpec.from_string(_urdf_with_compiler(urdf_text, bound_mass))
     except Exception as e:  # mujoco raises ValueError with the parser message
         raise RobotError(f"robot {robot.name}: MuJoCo cannot read {robot.urdf_path}: {e}") from e
     spec.modelname = robot.name
@@ -231,9 +254,8 @@ def _feet_only_collisions(robot, spec: mujoco.MjSpec) -> dict[str, list[str]]:
             prims = {i for i, g in enumerate(coll) if g.type != mujoco.mjtGeom.mjGEOM_MESH}
             chosen = prims or set(range(len(coll)))
             if not chosen:
-                raise RobotError(
-                    f"robot {robot.name}: foot link {body.name!r} has no collision geometry"
-                )
+                coll.append(_sole_box(robot, body, side))
+                chosen = {len(coll) - 1}
         for i, g in enumerate(coll):
             if i in chosen:
                 g.contype, g.conaffinity = 1, 0
@@ -246,6 +268,32 @@ def _feet_only_collisions(robot, spec: mujoco.MjSpec) -> dict[str, list[str]]:
                 g.contype, g.conaffinity = 0, 0
                 g.group = FOOT_GROUP_HIDDEN
     return foot_geom_names
+
+
+def _sole_box(robot, body, side: str):
+    """A thin box whose bottom face is the sole rectangle (for feet without primitives)."""
+    sole = robot.soles[side]
+    centre = sole.placement.translation + sole.placement.rotation @ [0, 0, SOLE_BOX_HALF_HEIGHT]
+    return body.add_geom(
+        name=f"{side}_sole_box",
+        type=mujoco.mjtGeom.mjGEOM_BOX,
+        size=[sole.length / 2, sole.width / 2, SOLE_BOX_HALF_HEIGHT],
+        pos=list(map(float, centre)),
+        quat=list(map(float, pin_quat_wxyz(sole.placement.rotation))),
+        rgba=[0.9, 0.5, 0.1, 0.6],
+        contype=1,
+        conaffinity=0,
+        mass=0,
+    )
+
+
+def pin_quat_wxyz(rotation: np.ndarray) -> np.ndarray:
+    """Quaternion ``[w x y z]`` of a rotation matrix."""
+    w = np.sqrt(max(1.0 + np.trace(rotation), 1e-12)) / 2
+    x = (rotation[2, 1] - rotation[1, 2]) / (4 * w)
+    y = (rotation[0, 2] - rotation[2, 0]) / (4 * w)
+    z = (rotation[1, 0] - rotation[0, 1]) / (4 * w)
+    return np.array([w, x, y, z])
 
 
 def _add_floor(spec: mujoco.MjSpec) -> None:

@@ -79,7 +79,8 @@ class Onboarding:
         torso: Link whose tilt decides "fell".
         standing: Joint name -> standing angle [rad] (joints not listed are 0).
         gains: Joint name -> (kp [N m/rad], kd [N m s/rad]).
-        keypoints: Keypoint name -> link name.
+        keypoints: Keypoint name -> ``{frame, offset [m], weight, ...}``.
+        effort: The URDF's effort limits (N_J,) [N m].
         notes: Human-readable lines on each guess (printed and written as comments).
     """
 
@@ -92,7 +93,8 @@ class Onboarding:
     torso: str
     standing: dict[str, float]
     gains: dict[str, tuple[float, float]]
-    keypoints: dict[str, str]
+    keypoints: dict[str, dict]
+    effort: np.ndarray
     notes: list[str] = field(default_factory=list)
 
 
@@ -190,7 +192,23 @@ def _limb(model: pin.Model, data, chain: list[int], word: str) -> Limb:
     a, b = sorted(np.argsort(gaps)[-2:])
     named = [i for i, j in enumerate(chain) if word in model.names[j].lower()]
     middle = named[0] if named and a < named[0] <= b else a + 1
-    return Limb(list(chain), chain[a], chain[middle], chain[min(b + 1, len(chain) - 1)])
+    # The proximal keypoint is the limb's pitch axis (it carries a squat or an arm swing;
+    # G1's three hip axes do not meet and its yaw joint sits 10 cm below the pitch axis).
+    pitch = [i for i in range(middle) if _is_pitch(model, data, chain[i])]
+    proximal = pitch[0] if pitch else a
+    return Limb(list(chain), chain[proximal], chain[middle], chain[min(b + 1, len(chain) - 1)])
+
+
+def _is_pitch(model: pin.Model, data, joint: int) -> bool:
+    """Whether a revolute joint turns about the world y axis in the zero posture."""
+    name = model.joints[joint].shortname()
+    if name.startswith("JointModelR") and name[-1] in "XYZ" and "Unbounded" not in name:
+        axis = np.eye(3)["XYZ".index(name[-1])]
+    elif name == "JointModelRevoluteUnaligned":
+        axis = np.asarray(model.joints[joint].extract().axis)
+    else:
+        return False
+    return abs((data.oMi[joint].rotation @ axis)[1]) > 0.99
 
 
 def _package_dirs(urdf: Path) -> list[str]:
@@ -297,6 +315,11 @@ def _standing(model, legs: dict[str, Limb], soles: dict, feet: dict) -> tuple[np
     return q, float(np.linalg.norm(r[8:10]) / 10)
 
 
+def _placeholder_efforts(effort: np.ndarray) -> bool:
+    """Effort limits that cannot be real: all equal, or some zero or negative."""
+    return bool(np.ptp(effort) == 0 or np.any(effort <= 0))
+
+
 def _load_proxy(model: pin.Model, q: np.ndarray, legs: dict[str, Limb]) -> np.ndarray:
     """Gravity torque scale of each joint m g l [N m] (N_J,): the mass it carries times the
     distance to that mass's CoM. A leg joint carries the rest of the body (the robot stands
@@ -317,8 +340,7 @@ def _load_proxy(model: pin.Model, q: np.ndarray, legs: dict[str, Limb]) -> np.nd
 
 def _gains(model: pin.Model, q: np.ndarray, legs: dict[str, Limb]) -> dict:
     effort = model.effortLimit[6:]
-    placeholder = np.ptp(effort) == 0 or np.any(effort <= 0)
-    scale = _load_proxy(model, q, legs) if placeholder else effort
+    scale = _load_proxy(model, q, legs) if _placeholder_efforts(effort) else effort
     out = {}
     for i, j in enumerate(range(2, model.njoints)):
         kp = round(float(np.clip(KP_PER_EFFORT * scale[i], 5.0, 5000.0)), 1)
@@ -326,15 +348,55 @@ def _gains(model: pin.Model, q: np.ndarray, legs: dict[str, Limb]) -> dict:
     return out
 
 
-def _keypoints(model, legs: dict[str, Limb], arms: dict[str, Limb], torso: str) -> dict:
-    out = {"pelvis": model.frames[_body_frames(model, 1)[0]].name, "torso": torso}
+def _keypoints(model, data, legs, arms, torso: str, soles: dict) -> dict[str, dict]:
+    """Keypoint -> ``{frame, offset, weight, ...}`` in the schema of
+    :mod:`casretarget.robots.keypoint_ik` (weights as in the hand-written G1/TALOS files)."""
+    out: dict[str, dict] = {}
+    pelvis = model.frames[_body_frames(model, 1)[0]].name
+    hips = [data.oMi[leg.proximal].translation for leg in legs.values()]
+    out["pelvis"] = {
+        "frame": pelvis,
+        "offset": _offset(data, model, pelvis, np.mean(hips, axis=0)),
+        "weight": 0.0,
+        "direction_weight": 0.0,
+        "orientation_weight": 0.3,
+    }
+    if arms:
+        shoulders = [data.oMi[arm.proximal].translation for arm in arms.values()]
+        out["neck"] = {
+            "frame": torso,
+            "offset": _offset(data, model, torso, np.mean(shoulders, axis=0)),
+            "weight": 0.3,
+            "direction_weight": 0.5,
+        }
     for side, leg in legs.items():
+        s = side[0]
         for key, j in (("hip", leg.proximal), ("knee", leg.middle), ("ankle", leg.distal)):
-            out[f"{side}_{key}"] = _link_of(model, j)
+            out[f"{key}_{s}"] = {"frame": _link_of(model, j)}
+        half = round(soles[side]["length"] / 2, 4)
+        out[f"heel_{s}"] = {"frame": f"{side}_sole", "offset": [-half, 0.0, 0.0], "weight": 0.3}
+        out[f"toe_{s}"] = {
+            "frame": f"{side}_sole",
+            "offset": [half, 0.0, 0.0],
+            "weight": 0.3,
+            "direction_weight": 0.5,
+        }
     for side, arm in arms.items():
-        for key, j in (("shoulder", arm.proximal), ("elbow", arm.middle), ("wrist", arm.distal)):
-            out[f"{side}_{key}"] = _link_of(model, j)
+        s = side[0]
+        out[f"shoulder_{s}"] = {"frame": _link_of(model, arm.proximal), "weight": 0.1}
+        for key, j in (("elbow", arm.middle), ("wrist", arm.distal)):
+            out[f"{key}_{s}"] = {
+                "frame": _link_of(model, j),
+                "weight": 0.1,
+                "direction_weight": 0.3,
+            }
     return out
+
+
+def _offset(data, model, frame: str, point: np.ndarray) -> list[float]:
+    """``point`` (world, zero posture) in ``frame`` [m], rounded to 0.1 mm."""
+    local = data.oMf[model.getFrameId(frame)].actInv(point)
+    return [round(float(v), 4) + 0.0 for v in local]
 
 
 def guess_robot(urdf: str | Path, name: str | None = None) -> Onboarding:
@@ -390,7 +452,8 @@ def guess_robot(urdf: str | Path, name: str | None = None) -> Onboarding:
             if abs(standing[model.joints[j].idx_q]) > 1e-6
         },
         gains=_gains(model, standing, legs),
-        keypoints=_keypoints(model, legs, arms, torso),
+        keypoints=_keypoints(model, data, legs, arms, torso, soles),
+        effort=model.effortLimit[6:].copy(),
         notes=notes,
     )
 
@@ -414,8 +477,7 @@ def _notes(model, legs, arms, feet, soles, torso, com_offset, mass) -> list[str]
     notes.append(
         f"torso link {torso}; standing CoM {1000 * com_offset:.1f} mm from the feet's middle"
     )
-    effort = model.effortLimit[6:]
-    if np.ptp(effort) == 0 or np.any(effort <= 0):
+    if _placeholder_efforts(model.effortLimit[6:]):
         notes.append(
             "effort limits look like placeholders (all equal or <= 0): kp = 6 x the gravity "
             "torque scale m g l of each joint instead; torque limits mean little until real "
@@ -463,15 +525,26 @@ def robot_yaml(ob: Onboarding, yaml_dir: Path) -> str:
         f"torso: {ob.torso}  # guess: the link where the arms part",
         "standing:  # guess: feet flat and level, CoM over the middle of the feet, knees bent",
         *[f"  {j}: {q(v)}" for j, v in ob.standing.items()],
-        "gains:  # guess: kp = 6 x effort limit [N m/rad], kd = kp / 30 [N m s/rad]",
+        "gains:  # guess: kp = 6 x "
+        + ("gravity torque scale m g l" if _placeholder_efforts(ob.effort) else "effort limit")
+        + " [N m/rad], kd = kp / 30 [N m s/rad]",
         *[
             f"  - {{match: {j}, kp: {q(kp)}, kd: {q(kd)}}}"
             for j, (kp, kd) in sorted(ob.gains.items(), key=lambda item: -len(item[0]))
         ],
-        "keypoints:  # guess: links at the hip/knee/ankle/shoulder/elbow/wrist by chain position",
-        *[f"  {k}: {v}" for k, v in ob.keypoints.items()],
+        "keypoints:  # guess: hip/knee/ankle/shoulder/elbow/wrist links by chain position",
+        *[f"  {k}: {_flow(v)}" for k, v in ob.keypoints.items()],
     ]
     return "\n".join(lines) + "\n"
+
+
+def _flow(d: dict) -> str:
+    """A one-line YAML mapping."""
+    items = []
+    for k, v in d.items():
+        text = "[" + ", ".join(f"{x:g}" for x in v) + "]" if isinstance(v, list) else v
+        items.append(f"{k}: {text:g}" if isinstance(text, float) else f"{k}: {text}")
+    return "{" + ", ".join(items) + "}"
 
 
 def write_robot_yaml(ob: Onboarding, out: str | Path) -> Path:

@@ -86,17 +86,23 @@ def model_name(model: pin.Model, j: int) -> str:
     return model.names[j]
 
 
+def _unaligned_axis(jm) -> np.ndarray:
+    """Axis of a revolute/prismatic *unaligned* joint (the generic ``JointModel`` variant has
+    no ``axis``: the concrete model from ``extract()`` has; iCub's joints are unaligned)."""
+    return np.asarray(jm.extract().axis, float)
+
+
 def _joint_motion(jm, qi: ca.SX) -> tuple[ca.SX, ca.SX]:
     """(R, p) of a 1-DoF joint's motion for its coordinate ``qi``."""
     name = jm.shortname()
     if name.startswith("JointModelR") and name[-1] in _AXES and "Unbounded" not in name:
         return rotation_about(_AXES[name[-1]], qi), ca.SX.zeros(3)
     if name == "JointModelRevoluteUnaligned":
-        return rotation_about(np.asarray(jm.axis), qi), ca.SX.zeros(3)
+        return rotation_about(_unaligned_axis(jm), qi), ca.SX.zeros(3)
     if name.startswith("JointModelP") and name[-1] in _AXES:
         return ca.SX.eye(3), ca.DM(_AXES[name[-1]]) * qi
     if name == "JointModelPrismaticUnaligned":
-        return ca.SX.eye(3), ca.DM(np.asarray(jm.axis)) * qi
+        return ca.SX.eye(3), ca.DM(_unaligned_axis(jm)) * qi
     raise RobotError(
         f"joint type {name} is not supported by casretarget.robots.symbolic "
         "(valid: free-flyer root, revolute, prismatic, fixed)"
@@ -212,7 +218,7 @@ class SymbolicKinematics:
         if name.startswith("JointModelR") and name[-1] in _AXES:
             return _AXES[name[-1]]
         if name == "JointModelRevoluteUnaligned":
-            return np.asarray(jm.axis)
+            return _unaligned_axis(jm)
         raise RobotError(
             f"static torque needs a revolute joint, {model_name(self.model, j)} is {name}"
         )
@@ -221,7 +227,7 @@ class SymbolicKinematics:
         """Motion subspace (linear, angular) of 1-DoF joint j in its own frame."""
         name = self.model.joints[j].shortname()
         if name.startswith("JointModelP"):
-            axis = _AXES[name[-1]] if name[-1] in _AXES else np.asarray(self.model.joints[j].axis)
+            axis = _AXES[name[-1]] if name[-1] in _AXES else _unaligned_axis(self.model.joints[j])
             return axis, np.zeros(3)
         return np.zeros(3), self._axis(j)
 
