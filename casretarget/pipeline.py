@@ -12,10 +12,11 @@ untouched.
 from __future__ import annotations
 
 import json
-import math
 import time
+from collections.abc import Mapping
 from dataclasses import dataclass, field
 from pathlib import Path
+from typing import TYPE_CHECKING
 
 import numpy as np
 import pandas as pd
@@ -26,8 +27,9 @@ from casretarget.base.data_paths import resolve_input_path
 from casretarget.base.errors import ConfigError, unknown_name
 from casretarget.base.motion import Motion
 from casretarget.base.trajectory import Trajectory
-from casretarget.check.evaluation import max_violation, residual_series
+from casretarget.check.evaluation import COLUMN_ORDER, max_violation, ordered, residual_series
 from casretarget.config.problem import Problem, check_n_basis, check_references
+from casretarget.config.settings import Tolerances
 from casretarget.io.motion_ops import (
     crop,
     opensim_to_robot_frame,
@@ -40,9 +42,24 @@ from casretarget.io.synthetic import synthetic_squat
 from casretarget.robots.joint_map import JointMap, MappedMotion, pelvis_base
 from casretarget.robots.model import Robot, load_robot
 from casretarget.robots.timescale import SlowdownChoice, automatic_slowdown
-from casretarget.smoothing.constraints import default_terms
+from casretarget.smoothing.constraints import build_terms, default_terms
 from casretarget.smoothing.nlp import base_to_pose, build_nlp, violations
 from casretarget.smoothing.solvers import SolveResult, solve
+
+if TYPE_CHECKING:
+    from casretarget.check.simulate import SimulationResult
+
+# Key order of within_tolerance as written before the terms judged themselves.
+WITHIN_ORDER = (
+    "joint_limit_rad",
+    "joint_velocity_rad_s",
+    "foot_tilt_rad",
+    "foot_height_m",
+    "foot_slip_m",
+    "com_outside_support_m",
+    "static_torque_ratio",
+    "zmp_outside_support_m",
+)
 
 
 def load_motion(problem: Problem) -> Motion:
@@ -63,6 +80,8 @@ def load_motion(problem: Problem) -> Motion:
             if k not in valid:
                 raise ConfigError(unknown_name("field", k, valid, "input.synthetic"))
         return synthetic_squat(**{valid[k]: v for k, v in syn.items()})
+    if spec.file is None:  # problem_from_dict requires exactly one of file/synthetic
+        raise ConfigError(f"{problem.path}: input: needs exactly one of 'file' or 'synthetic'")
     return read_motion(resolve_input_path(spec.file, problem.path))
 
 
@@ -138,7 +157,7 @@ class SmoothingResult:
     problem: Problem
     robot: Robot
     mapped: MappedMotion
-    motion: Motion
+    motion: Motion | None
     spline: UniformCubicBSpline
     trajectory: Trajectory
     solve: SolveResult
@@ -147,7 +166,7 @@ class SmoothingResult:
     max_violation: dict
     tracking_rmse_rad: float
     failure: list = field(default_factory=list)
-    simulation: object | None = None
+    simulation: SimulationResult | None = None
     n_vars: int = 0
     n_constraints: int = 0
 
@@ -225,37 +244,22 @@ def smooth(
     )
 
 
-def tolerance_lines(tol: dict) -> dict:
-    """Tolerance per residual column (for plots and recordings)."""
-    out = {}
-    for s in ("left", "right"):
-        out[f"foot_tilt_{s}_rad"] = math.radians(tol["foot_tilt_deg"])
-        out[f"foot_height_{s}_m"] = tol["foot_height_m"]
-        out[f"foot_slip_{s}_m"] = tol["foot_slip_m"]
-        out[f"foot_yaw_{s}_rad"] = math.radians(tol["foot_yaw_deg"])
-    out["com_margin_m"] = tol["com_margin_m"]
-    out["zmp_margin_m"] = max(tol["zmp_margin_m"], 0.0)
-    out["joint_limit_margin_rad"] = 0.0
-    out["joint_velocity_margin_rad_s"] = 0.0
-    out["static_torque_ratio"] = tol["static_torque_ratio"]
-    return out
+def tolerance_lines(tol: Tolerances | Mapping) -> dict:
+    """Tolerance per residual column (for plots and recordings), from every term."""
+    out: dict = {}
+    for term in build_terms(None, tol):
+        out.update(term.tolerance_lines())
+    return ordered(out, COLUMN_ORDER)
 
 
-def within_tolerance(mv: dict, tol: dict, slack: float = 1.05) -> dict:
-    """Which ``max_violation`` entries are within the problem's tolerances."""
-    from casretarget.config.problem import TOLERANCE_DEFAULTS
-
-    tol = {**TOLERANCE_DEFAULTS, **tol}
-    return {
-        "joint_limit_rad": mv["joint_limit_rad"] <= 1e-6,
-        "joint_velocity_rad_s": mv["joint_velocity_rad_s"] <= 1e-6,
-        "foot_tilt_rad": mv["foot_tilt_rad"] <= slack * math.radians(tol["foot_tilt_deg"]),
-        "foot_height_m": mv["foot_height_m"] <= slack * tol["foot_height_m"],
-        "foot_slip_m": mv["foot_slip_m"] <= slack * tol["foot_slip_m"],
-        "com_outside_support_m": mv["com_outside_support_m"] <= 1e-6,
-        "static_torque_ratio": mv["static_torque_ratio"] <= 1.01 * tol["static_torque_ratio"],
-        "zmp_outside_support_m": tol["zmp_margin_m"] < 0 or mv["zmp_outside_support_m"] <= 1e-6,
-    }
+def within_tolerance(mv: dict, tol: Tolerances | Mapping, slack: float = 1.05) -> dict:
+    """Which ``max_violation`` entries are within the problem's tolerances (every term's
+    :meth:`~casretarget.smoothing.constraints.ConstraintTerm.within`; ``slack``: relative
+    margin on the sampled contact tolerances)."""
+    out: dict = {}
+    for term in build_terms(None, tol):
+        out.update(term.within(mv, slack))
+    return ordered(out, WITHIN_ORDER)
 
 
 def report_dict(r: SmoothingResult) -> dict:

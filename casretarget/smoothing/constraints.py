@@ -1,27 +1,66 @@
-"""Constraint terms of the retargeting problem: one small class per kind.
+"""Constraint terms of the retargeting problem: one class per term, owning everything about it.
 
-Each term produces residuals ``g`` with bounds ``lb <= g <= ub``. *Frame* terms give an SX
-expression per sample from a :class:`FrameContext` (sole placements, CoM and the foot-pose
-decision variables of one sample); they are mapped over all samples. *Spline* terms give a
-linear expression of the spline coefficients. Ipopt uses them as constraints, the penalty
-solver as ``lambda * sum(max(g - ub, 0)^2 + max(lb - g, 0)^2)``: both consume the same list.
+A term class holds, in one place:
+
+* ``kind`` (names its block of rows, its penalty weight and its report entries) and
+  ``penalty_weight`` (the penalty solvers' default lambda, in the residual's own units);
+* ``tolerance_fields``: the fields of :class:`~casretarget.config.settings.Tolerances` it
+  reads, and :meth:`ConstraintTerm.from_tolerances` building it from them;
+* the hooks giving a :class:`Residual` ``lb <= g <= ub``: *frame* terms an SX expression per
+  sample from a :class:`FrameContext` (mapped over all samples), *window* terms one from three
+  consecutive samples (:class:`WindowContext`), *spline* terms a linear expression of the
+  spline coefficients (:class:`SplineContext`), *feet* terms one of the fixed foot poses;
+  :meth:`ConstraintTerm.coefficient_bounds` for variable bounds; :meth:`labels` per frame row;
+* its **numeric measure** for the independent evaluation (:mod:`casretarget.check.evaluation`):
+  :meth:`ConstraintTerm.measure` (residual columns from a numeric :class:`Samples`),
+  :meth:`ConstraintTerm.violation` (entries of the report's ``max_violation``),
+  :meth:`ConstraintTerm.within` (entries of ``within_tolerance``) and
+  :meth:`ConstraintTerm.tolerance_lines` (the tolerance drawn next to each column).
+
+Ipopt uses the residuals as constraints, the penalty solvers as ``lambda * sum(max(g - ub,
+0)^2 + max(lb - g, 0)^2)``: both consume the same list.
 
 Tolerances are explicit because a spline with N_B << N_T cannot meet contact equalities
 exactly at every sample. Where a bound is a norm (slip, tilt) it is written squared, which is
-smooth; the report recomputes the plain values afterwards.
+smooth; the measures recompute the plain values with numeric Pinocchio.
+
+**Adding a term**: write its class here (``kind``, ``penalty_weight``, ``tolerance_fields``,
+``from_tolerances``, its hooks, its measure), add it to :data:`TERM_TYPES` and any tolerance
+field it reads to :class:`~casretarget.config.settings.Tolerances`; ``tests/test_terms.py``
+then checks its hooks' Jacobians against finite differences, its shapes and labels, and that
+its measure is computed, without further edits.
 """
 
 from __future__ import annotations
 
+from collections.abc import Mapping
 from dataclasses import dataclass, field
+from typing import ClassVar, NamedTuple
 
 import casadi as ca
 import numpy as np
 
 from casretarget.base.errors import ConfigError, unknown_name
+from casretarget.base.geometry import polygon_margin
+from casretarget.config.settings import Tolerances
 from casretarget.robots.model import SIDES, Robot
 
 INF = np.inf
+EXACT = 1e-6  # slack of "within tolerance" for hard limits (joint limits, support) [units]
+
+
+class Residual(NamedTuple):
+    """Rows ``lb <= g <= ub`` of one hook (a NamedTuple so ``g, lb, ub = r`` still works).
+
+    Attributes:
+        g: Residuals (SX or MX column).
+        lb: Lower bounds (``g.numel()``,).
+        ub: Upper bounds (``g.numel()``,).
+    """
+
+    g: ca.SX | ca.MX
+    lb: np.ndarray
+    ub: np.ndarray
 
 
 @dataclass
@@ -61,64 +100,197 @@ class SplineContext:
 
 
 @dataclass
+class WindowContext:
+    """Symbolic quantities of three consecutive samples (for accelerations).
+
+    Attributes:
+        com_prev, com, com_next: CoM at t - dt, t, t + dt [m].
+        feet: side -> (x, y, yaw) fixed foot poses.
+        corners: side -> sole rectangle corners.
+        dt: Sample time [s].
+    """
+
+    com_prev: ca.SX
+    com: ca.SX
+    com_next: ca.SX
+    feet: dict
+    corners: dict
+    dt: float
+
+
+@dataclass
+class Samples:
+    """Numeric quantities of a trajectory at its samples, for the terms' measures.
+
+    Computed once by :func:`casretarget.check.evaluation.sample_trajectory` (numeric
+    Pinocchio, nothing from the solver).
+
+    Attributes:
+        robot: The robot.
+        time: Sample times (N,) [s].
+        rotations: side -> sole frame orientations in world (N, 3, 3).
+        positions: side -> sole frame positions in world (N, 3) [m].
+        com: Centre of mass (N, 3) [m].
+        support: Per sample the ccw convex hull of both sole rectangles on the ground (k, 2).
+        gravity: Generalized gravity torques (N, nv) [N m] (empty if not needed).
+        joints: Joint angles (N, N_J) [rad].
+        velocities: Joint velocities (N, N_J) [rad/s].
+    """
+
+    robot: Robot
+    time: np.ndarray
+    rotations: dict
+    positions: dict
+    com: np.ndarray
+    support: list
+    gravity: np.ndarray
+    joints: np.ndarray
+    velocities: np.ndarray
+
+
 class ConstraintTerm:
-    """Base class. ``kind`` names the penalty weight and the report entry."""
+    """Base class of the terms (see the module docstring for what a term owns)."""
 
-    kind: str = field(init=False, default="")
+    kind: ClassVar[str] = ""
+    penalty_weight: ClassVar[float | None] = None  # default lambda; None: not penalised
+    tolerance_fields: ClassVar[tuple[str, ...]] = ()
 
-    def frame(self, ctx: FrameContext) -> tuple[ca.SX, np.ndarray, np.ndarray] | None:
+    @classmethod
+    def from_tolerances(cls, robot: Robot | None, tol: Tolerances) -> ConstraintTerm:
+        """The term with its tolerances (robot None: robot-dependent data left empty)."""
+        return cls()
+
+    @property
+    def active(self) -> bool:
+        """Whether the term is part of the problem (the ZMP term can be switched off)."""
+        return True
+
+    def frame(self, ctx: FrameContext) -> Residual | None:
         """Residuals, lower and upper bounds for one sample (or None)."""
         return None
 
-    def spline(self, ctx: SplineContext) -> tuple[ca.MX, np.ndarray, np.ndarray] | None:
+    def spline(self, ctx: SplineContext) -> Residual | None:
         """Residuals and bounds on the coefficients (or None)."""
         return None
 
-    def window(self, ctx: WindowContext) -> tuple[ca.SX, np.ndarray, np.ndarray] | None:
+    def window(self, ctx: WindowContext) -> Residual | None:
         """Residuals and bounds from three consecutive samples (or None)."""
         return None
 
-    def feet(self, feet: ca.MX) -> tuple[ca.MX, np.ndarray, np.ndarray] | None:
+    def feet(self, feet: ca.MX) -> Residual | None:
         """Residuals and bounds on the fixed foot poses ``[x_l, y_l, yaw_l, x_r, y_r, yaw_r]``."""
         return None
+
+    def coefficient_bounds(self, n_basis: int) -> tuple[np.ndarray, np.ndarray] | None:
+        """Variable bounds ``(lo, hi)`` (N_B, N_J) on the spline coefficients (or None)."""
+        return None
+
+    def torque_joints(self) -> list[str]:
+        """Joints whose static gravity torque the frame hook reads from ``ctx.torques``."""
+        return []
 
     def labels(self) -> list[str]:
         """One label per frame residual row (for failure reports)."""
         return []
+
+    def measure(self, s: Samples) -> dict[str, np.ndarray]:
+        """Residual columns (N,) of a trajectory, in plain units (``residuals.csv``)."""
+        return {}
+
+    def violation(self, res: Mapping[str, np.ndarray]) -> dict[str, float | None]:
+        """Entries of the report's ``max_violation`` from the residual columns."""
+        return {}
+
+    def within(self, mv: Mapping[str, float], slack: float = 1.05) -> dict[str, bool]:
+        """Entries of the report's ``within_tolerance`` (``slack``: relative margin)."""
+        return {}
+
+    def tolerance_lines(self) -> dict[str, float]:
+        """Tolerance per residual column (for plots and recordings)."""
+        return {}
+
+
+def worst_abs(res: Mapping[str, np.ndarray], columns: list[str]) -> float:
+    """Largest absolute value over some residual columns."""
+    return float(np.max([np.abs(res[c]).max() for c in columns]))
+
+
+def yaw_of(r: np.ndarray) -> np.ndarray:
+    """Yaw [rad] of rotation matrices (..., 3, 3)."""
+    return np.arctan2(r[..., 1, 0], r[..., 0, 0])
 
 
 @dataclass
 class FootOnGround(ConstraintTerm):
     """Each sole centre at ground height: ``|e_z^T p_foot| <= tol`` [m]."""
 
+    kind: ClassVar[str] = "foot_height"
+    penalty_weight: ClassVar[float | None] = 1e5  # [1/m^2]: 1 mm costs 0.1
+    tolerance_fields: ClassVar[tuple[str, ...]] = ("foot_height_m",)
+
     tol_m: float = 1e-3
 
-    def __post_init__(self) -> None:
-        self.kind = "foot_height"
+    @classmethod
+    def from_tolerances(cls, robot: Robot | None, tol: Tolerances) -> FootOnGround:
+        return cls(tol_m=tol.foot_height_m)
 
     def frame(self, ctx):
         g = ca.vertcat(*[ctx.soles[s][1][2] for s in SIDES])
-        return g, -self.tol_m * np.ones(2), self.tol_m * np.ones(2)
+        return Residual(g, -self.tol_m * np.ones(2), self.tol_m * np.ones(2))
 
     def labels(self):
         return [f"foot_height_{s}" for s in SIDES]
+
+    def measure(self, s):
+        """``foot_height_<side>_m``: sole centre height [m]."""
+        return {f"foot_height_{side}_m": s.positions[side][:, 2].copy() for side in SIDES}
+
+    def violation(self, res):
+        return {"foot_height_m": worst_abs(res, [f"foot_height_{s}_m" for s in SIDES])}
+
+    def within(self, mv, slack=1.05):
+        return {"foot_height_m": mv["foot_height_m"] <= slack * self.tol_m}
+
+    def tolerance_lines(self):
+        return {f"foot_height_{s}_m": self.tol_m for s in SIDES}
 
 
 @dataclass
 class FootFlat(ConstraintTerm):
     """Each sole flat: horizontal part of the sole z axis, ``|R e_z - e_z| ~ sin(tilt) <= tol``."""
 
+    kind: ClassVar[str] = "foot_tilt"
+    penalty_weight: ClassVar[float | None] = 1e8  # residual is sin^2(tilt)
+    tolerance_fields: ClassVar[tuple[str, ...]] = ("foot_tilt_deg",)
+
     tol_rad: float = np.deg2rad(0.5)
 
-    def __post_init__(self) -> None:
-        self.kind = "foot_tilt"
+    @classmethod
+    def from_tolerances(cls, robot: Robot | None, tol: Tolerances) -> FootFlat:
+        return cls(tol_rad=np.deg2rad(tol.foot_tilt_deg))
 
     def frame(self, ctx):
         g = ca.vertcat(*[ctx.soles[s][0][0, 2] ** 2 + ctx.soles[s][0][1, 2] ** 2 for s in SIDES])
-        return g, -INF * np.ones(2), np.sin(self.tol_rad) ** 2 * np.ones(2)
+        return Residual(g, -INF * np.ones(2), np.sin(self.tol_rad) ** 2 * np.ones(2))
 
     def labels(self):
         return [f"foot_tilt_{s}" for s in SIDES]
+
+    def measure(self, s):
+        """``foot_tilt_<side>_rad``: angle between the sole z axis and the vertical [rad]."""
+        return {
+            f"foot_tilt_{side}_rad": np.arccos(np.clip(s.rotations[side][:, 2, 2], -1, 1))
+            for side in SIDES
+        }
+
+    def violation(self, res):
+        return {"foot_tilt_rad": worst_abs(res, [f"foot_tilt_{s}_rad" for s in SIDES])}
+
+    def within(self, mv, slack=1.05):
+        return {"foot_tilt_rad": mv["foot_tilt_rad"] <= slack * self.tol_rad}
+
+    def tolerance_lines(self):
+        return {f"foot_tilt_{s}_rad": float(self.tol_rad) for s in SIDES}
 
 
 @dataclass
@@ -130,11 +302,16 @@ class FootFixed(ConstraintTerm):
     0.5 leaves room for Ipopt's own constraint tolerance.
     """
 
+    kind: ClassVar[str] = "foot_slip"
+    penalty_weight: ClassVar[float | None] = 1e12  # residual is a squared distance [m^2]
+    tolerance_fields: ClassVar[tuple[str, ...]] = ("foot_slip_m", "foot_yaw_deg")
+
     tol_m: float = 1e-3
     tol_yaw_rad: float = np.deg2rad(0.5)
 
-    def __post_init__(self) -> None:
-        self.kind = "foot_slip"
+    @classmethod
+    def from_tolerances(cls, robot: Robot | None, tol: Tolerances) -> FootFixed:
+        return cls(tol_m=tol.foot_slip_m, tol_yaw_rad=np.deg2rad(tol.foot_yaw_deg))
 
     def frame(self, ctx):
         rows = []
@@ -145,10 +322,36 @@ class FootFixed(ConstraintTerm):
             rows.append(r[1, 0] * ca.cos(yaw) - r[0, 0] * ca.sin(yaw))
         lim = np.array([(0.49 * self.tol_m) ** 2, np.sin(self.tol_yaw_rad / 2)] * 2)
         lb = np.array([-INF, -lim[1]] * 2)
-        return ca.vertcat(*rows), lb, lim
+        return Residual(ca.vertcat(*rows), lb, lim)
 
     def labels(self):
         return [f"foot_{k}_{s}" for s in SIDES for k in ("slip", "yaw")]
+
+    def measure(self, s):
+        """``foot_slip_<side>_m`` (horizontal distance of the sole centre from its first
+        sample [m]) and ``foot_yaw_<side>_rad`` (yaw change from the first sample [rad])."""
+        out = {}
+        for side in SIDES:
+            p, yaw = s.positions[side], yaw_of(s.rotations[side])
+            out[f"foot_slip_{side}_m"] = np.linalg.norm(p[:, :2] - p[:1, :2], axis=1)
+            out[f"foot_yaw_{side}_rad"] = np.angle(np.exp(1j * (yaw - yaw[:1])))
+        return out
+
+    def violation(self, res):
+        return {
+            "foot_slip_m": worst_abs(res, [f"foot_slip_{s}_m" for s in SIDES]),
+            "foot_yaw_rad": worst_abs(res, [f"foot_yaw_{s}_rad" for s in SIDES]),
+        }
+
+    def within(self, mv, slack=1.05):
+        return {"foot_slip_m": mv["foot_slip_m"] <= slack * self.tol_m}
+
+    def tolerance_lines(self):
+        out = {}
+        for s in SIDES:
+            out[f"foot_slip_{s}_m"] = self.tol_m
+            out[f"foot_yaw_{s}_rad"] = float(self.tol_yaw_rad)
+        return out
 
 
 def support_quad(feet: dict, corners: dict) -> list:
@@ -180,23 +383,9 @@ def edge_distances(p, poly: list):
     return ca.vertcat(*rows)
 
 
-@dataclass
-class WindowContext:
-    """Symbolic quantities of three consecutive samples (for accelerations).
-
-    Attributes:
-        com_prev, com, com_next: CoM at t - dt, t, t + dt [m].
-        feet: side -> (x, y, yaw) fixed foot poses.
-        corners: side -> sole rectangle corners.
-        dt: Sample time [s].
-    """
-
-    com_prev: ca.SX
-    com: ca.SX
-    com_next: ca.SX
-    feet: dict
-    corners: dict
-    dt: float
+def support_margins(points: np.ndarray, support: list) -> np.ndarray:
+    """Signed distance [m] of each 2-D point (N, 2) to its sample's support hull (ccw)."""
+    return np.array([polygon_margin(p, h) for p, h in zip(points, support, strict=True)])
 
 
 @dataclass
@@ -207,23 +396,60 @@ class ZmpInSupport(ConstraintTerm):
     central differences of consecutive samples (angular momentum about the CoM neglected: a
     cart-table model). Static balance (:class:`ComInSupport`) ignores that a squat's
     descent decelerates the CoM by ~0.5 m/s^2 and shifts the CoP by several cm; the robot
-    then tips over the front edge. Residual = signed distance to each edge [m].
+    then tips over the front edge. Residual = signed distance to each edge [m]. A negative
+    ``margin_m`` switches the term off (:attr:`active`); it is measured all the same.
     """
+
+    kind: ClassVar[str] = "zmp_support"
+    penalty_weight: ClassVar[float | None] = 1e5  # [1/m^2]
+    tolerance_fields: ClassVar[tuple[str, ...]] = ("zmp_margin_m",)
 
     margin_m: float = 0.01
     gravity: float = 9.81
 
-    def __post_init__(self) -> None:
-        self.kind = "zmp_support"
+    @classmethod
+    def from_tolerances(cls, robot: Robot | None, tol: Tolerances) -> ZmpInSupport:
+        return cls(margin_m=tol.zmp_margin_m)
+
+    @property
+    def active(self) -> bool:
+        return self.margin_m >= 0
 
     def window(self, ctx: WindowContext):
         acc = (ctx.com_next - 2 * ctx.com + ctx.com_prev) / ctx.dt**2
         zmp = ctx.com[0:2] - ctx.com[2] * acc[0:2] / (acc[2] + self.gravity)
         poly = support_quad(ctx.feet, ctx.corners)
-        return edge_distances(zmp, poly), self.margin_m * np.ones(4), INF * np.ones(4)
+        return Residual(edge_distances(zmp, poly), self.margin_m * np.ones(4), INF * np.ones(4))
 
     def labels(self):
         return [f"zmp_margin_{e}" for e in ("right", "front", "left", "back")]
+
+    def measure(self, s):
+        """``zmp_margin_m``: cart-table ZMP from central differences of the CoM, signed
+        distance to the support hull [m]; NaN at the end samples."""
+        n = len(s.time)
+        margin = np.full(n, np.nan)
+        if n >= 3:
+            com, dt = s.com, np.diff(s.time)
+            acc = np.zeros_like(com)
+            acc[1:-1] = (com[2:] - 2 * com[1:-1] + com[:-2]) / (dt[1:, None] * dt[:-1, None])
+            zmp = com[:, :2] - com[:, 2:3] * acc[:, :2] / (acc[:, 2:3] + self.gravity)
+            margin[1:-1] = support_margins(zmp[1:-1], s.support[1:-1])
+        return {"zmp_margin_m": margin}
+
+    def violation(self, res):
+        m = np.asarray(res["zmp_margin_m"], float)
+        ok = np.isfinite(m).any()
+        return {
+            "zmp_outside_support_m": float(max(0.0, -np.nanmin(m))) if ok else 0.0,
+            "zmp_min_margin_m": float(np.nanmin(m)) if ok else None,
+        }
+
+    def within(self, mv, slack=1.05):
+        return {"zmp_outside_support_m": not self.active or mv["zmp_outside_support_m"] <= EXACT}
+
+    def tolerance_lines(self):
+        return {"zmp_margin_m": max(self.margin_m, 0.0)}
 
 
 @dataclass
@@ -236,17 +462,39 @@ class ComInSupport(ConstraintTerm):
     inside.
     """
 
+    kind: ClassVar[str] = "com_support"
+    penalty_weight: ClassVar[float | None] = 1e5  # [1/m^2]
+    tolerance_fields: ClassVar[tuple[str, ...]] = ("com_margin_m",)
+
     margin_m: float = 0.02
 
-    def __post_init__(self) -> None:
-        self.kind = "com_support"
+    @classmethod
+    def from_tolerances(cls, robot: Robot | None, tol: Tolerances) -> ComInSupport:
+        return cls(margin_m=tol.com_margin_m)
 
     def frame(self, ctx):
         poly = support_quad(ctx.feet, ctx.corners)
-        return edge_distances(ctx.com[0:2], poly), self.margin_m * np.ones(4), INF * np.ones(4)
+        return Residual(
+            edge_distances(ctx.com[0:2], poly), self.margin_m * np.ones(4), INF * np.ones(4)
+        )
 
     def labels(self):
         return [f"com_margin_{e}" for e in ("right", "front", "left", "back")]
+
+    def measure(self, s):
+        """``com_margin_m``: signed distance of the CoM ground projection to the convex hull
+        of both sole rectangles [m], positive inside."""
+        return {"com_margin_m": support_margins(s.com[:, :2], s.support)}
+
+    def violation(self, res):
+        m = float(np.min(res["com_margin_m"]))
+        return {"com_outside_support_m": float(max(0.0, -m)), "com_min_margin_m": m}
+
+    def within(self, mv, slack=1.05):
+        return {"com_outside_support_m": mv["com_outside_support_m"] <= EXACT}
+
+    def tolerance_lines(self):
+        return {"com_margin_m": self.margin_m}
 
 
 @dataclass
@@ -259,22 +507,52 @@ class StaticTorqueLimits(ConstraintTerm):
     makes a kinematically feasible motion fall in simulation.
     """
 
-    joints: list = None
-    limits: np.ndarray = None
+    kind: ClassVar[str] = "static_torque"
+    penalty_weight: ClassVar[float | None] = 1e-1  # [1/(N m)^2]
+    tolerance_fields: ClassVar[tuple[str, ...]] = ("static_torque_ratio",)
+
+    joints: list[str] = field(default_factory=list)
+    limits: np.ndarray | list[float] = field(default_factory=list)
     ratio: float = 0.8
 
-    def __post_init__(self) -> None:
-        self.kind = "static_torque"
+    @classmethod
+    def from_tolerances(cls, robot: Robot | None, tol: Tolerances) -> StaticTorqueLimits:
+        free = contact_free_joints(robot) if robot is not None else []
+        lim = [robot.effort_max[robot.joint_index(j)] for j in free] if robot is not None else []
+        return cls(joints=free, limits=lim, ratio=tol.static_torque_ratio)
+
+    def torque_joints(self):
+        return list(self.joints or [])
 
     def frame(self, ctx):
         if not self.joints:
             return None
         g = ca.vertcat(*[ctx.torques[j] for j in self.joints])
         lim = self.ratio * np.asarray(self.limits, float)
-        return g, -lim, lim
+        return Residual(g, -lim, lim)
 
     def labels(self):
         return [f"static_torque_{j}" for j in (self.joints or [])]
+
+    def measure(self, s):
+        """``static_torque_ratio``: largest gravity torque / effort limit of the
+        contact-free joints [-] (0 without such joints)."""
+        robot, model = s.robot, s.robot.model
+        free = [model.joints[model.getJointId(j)].idx_v for j in contact_free_joints(robot)]
+        if not free:
+            return {"static_torque_ratio": np.zeros(len(s.time))}
+        lim = robot.effort_max[[v - 6 for v in free]]
+        return {"static_torque_ratio": np.max(np.abs(s.gravity[:, free]) / lim, axis=1)}
+
+    def violation(self, res):
+        return {"static_torque_ratio": float(np.max(res["static_torque_ratio"]))}
+
+    def within(self, mv, slack=1.05):
+        # 1 % rather than ``slack``: the ratio is exact kinematics, not a sampled contact.
+        return {"static_torque_ratio": mv["static_torque_ratio"] <= 1.01 * self.ratio}
+
+    def tolerance_lines(self):
+        return {"static_torque_ratio": self.ratio}
 
 
 def contact_free_joints(robot: Robot) -> list[str]:
@@ -297,15 +575,21 @@ class FootStance(ConstraintTerm):
     sole from the right one along that heading is at most ``max_offset_m``, the lateral
     distance at least ``min_width_m``, and ``|yaw_l - yaw_r| <= 2 max_toe_out_rad``. The
     human recordings here stand with parallel feet; joint maps with approximate hip angles can
-    otherwise stagger the robot's feet and leave a thin support polygon.
+    otherwise stagger the robot's feet and leave a thin support polygon. Not measured: the
+    foot poses are decision variables, the measures see slip and yaw per foot instead.
     """
+
+    kind: ClassVar[str] = "foot_stance"
+    penalty_weight: ClassVar[float | None] = 1e4  # [1/m^2]
+    tolerance_fields: ClassVar[tuple[str, ...]] = ("stance_offset_m", "toe_out_deg")
 
     max_offset_m: float = 0.02
     min_width_m: float = 0.1
     max_toe_out_rad: float = np.deg2rad(20.0)
 
-    def __post_init__(self) -> None:
-        self.kind = "foot_stance"
+    @classmethod
+    def from_tolerances(cls, robot: Robot | None, tol: Tolerances) -> FootStance:
+        return cls(max_offset_m=tol.stance_offset_m, max_toe_out_rad=np.deg2rad(tol.toe_out_deg))
 
     def feet(self, feet):
         xl, yl, pl, xr, yr, pr = (feet[i] for i in range(6))
@@ -316,25 +600,50 @@ class FootStance(ConstraintTerm):
         g = ca.vertcat(fore, side, pl - pr)
         lb = np.array([-self.max_offset_m, self.min_width_m, -2 * self.max_toe_out_rad])
         ub = np.array([self.max_offset_m, np.inf, 2 * self.max_toe_out_rad])
-        return g, lb, ub
+        return Residual(g, lb, ub)
 
 
 @dataclass
 class JointLimits(ConstraintTerm):
     """Joint position limits on the spline coefficients (so they hold at all times) [rad].
 
-    Handled as variable bounds (Ipopt) or box bounds (L-BFGS-B); :meth:`bounds` gives them.
+    Handled as variable bounds (Ipopt) or box bounds (L-BFGS-B):
+    :meth:`coefficient_bounds` gives them (the convex-hull property of the B-spline basis
+    makes coefficient bounds bound every sample).
     """
 
-    q_min: np.ndarray = None
-    q_max: np.ndarray = None
+    kind: ClassVar[str] = "joint_limit"
 
-    def __post_init__(self) -> None:
-        self.kind = "joint_limit"
+    q_min: np.ndarray | None = None
+    q_max: np.ndarray | None = None
+
+    @classmethod
+    def from_tolerances(cls, robot: Robot | None, tol: Tolerances) -> JointLimits:
+        return cls(q_min=robot.q_min, q_max=robot.q_max) if robot is not None else cls()
 
     def bounds(self, n_basis: int) -> tuple[np.ndarray, np.ndarray]:
         """Coefficient bounds (N_B, N_J)."""
+        if self.q_min is None or self.q_max is None:
+            raise ConfigError("joint limits: built without a robot, no q_min/q_max")
         return np.tile(self.q_min, (n_basis, 1)), np.tile(self.q_max, (n_basis, 1))
+
+    def coefficient_bounds(self, n_basis: int) -> tuple[np.ndarray, np.ndarray] | None:
+        return self.bounds(n_basis)
+
+    def measure(self, s):
+        """``joint_limit_margin_rad``: smallest distance to a position limit [rad],
+        negative outside."""
+        q, r = s.joints, s.robot
+        return {"joint_limit_margin_rad": np.min(np.minimum(q - r.q_min, r.q_max - q), axis=1)}
+
+    def violation(self, res):
+        return {"joint_limit_rad": float(max(0.0, -np.min(res["joint_limit_margin_rad"])))}
+
+    def within(self, mv, slack=1.05):
+        return {"joint_limit_rad": mv["joint_limit_rad"] <= EXACT}
+
+    def tolerance_lines(self):
+        return {"joint_limit_margin_rad": 0.0}
 
 
 @dataclass
@@ -348,16 +657,24 @@ class JointVelocityLimits(ConstraintTerm):
     ``on="samples"``: ``|B'_t C| <= v_max`` at every sample.
     """
 
-    v_max: np.ndarray = None
+    kind: ClassVar[str] = "joint_velocity"
+    penalty_weight: ClassVar[float | None] = 1e2  # [s^2/rad^2]
+    tolerance_fields: ClassVar[tuple[str, ...]] = ("velocity_scale",)
+
+    v_max: np.ndarray | None = None
     scale: float = 1.0
     on: str = "coefficients"
 
     def __post_init__(self) -> None:
-        self.kind = "joint_velocity"
         if self.on not in ("coefficients", "samples"):
             raise ConfigError(
                 unknown_name("joint velocity mode", self.on, ["coefficients", "samples"])
             )
+
+    @classmethod
+    def from_tolerances(cls, robot: Robot | None, tol: Tolerances) -> JointVelocityLimits:
+        v_max = robot.v_max if robot is not None else None
+        return cls(v_max=v_max, scale=tol.velocity_scale)
 
     def spline(self, ctx):
         c = ctx.coefficients
@@ -367,38 +684,69 @@ class JointVelocityLimits(ConstraintTerm):
         else:
             g = ca.vec((c[1:, :] - c[:-1, :]) / ctx.spacing)
             n = c.shape[0] - 1
-        ub = np.repeat(self.v_max * self.scale, n)
-        return g, -ub, ub
+        ub = np.repeat(np.asarray(self.v_max) * self.scale, n)
+        return Residual(g, -ub, ub)
+
+    def measure(self, s):
+        """``joint_velocity_margin_rad_s``: smallest distance to a velocity limit [rad/s]
+        (the robot's limit, not the scaled one)."""
+        return {"joint_velocity_margin_rad_s": np.min(s.robot.v_max - np.abs(s.velocities), axis=1)}
+
+    def violation(self, res):
+        m = np.min(res["joint_velocity_margin_rad_s"])
+        return {"joint_velocity_rad_s": float(max(0.0, -m))}
+
+    def within(self, mv, slack=1.05):
+        return {"joint_velocity_rad_s": mv["joint_velocity_rad_s"] <= EXACT}
+
+    def tolerance_lines(self):
+        return {"joint_velocity_margin_rad_s": 0.0}
 
 
-def default_terms(robot: Robot, tol: dict) -> list[ConstraintTerm]:
-    """The standard set: limits, flat feet on the ground, not moving, CoM in support.
+# The registered terms, in the order of the NLP's rows. Changing the order changes the row
+# layout (and Ipopt's path in the last digits), not the problem.
+TERM_TYPES: tuple[type[ConstraintTerm], ...] = (
+    JointLimits,
+    JointVelocityLimits,
+    FootOnGround,
+    FootFlat,
+    FootFixed,
+    ComInSupport,
+    ZmpInSupport,
+    FootStance,
+    StaticTorqueLimits,
+)
+
+
+def term_types() -> dict[str, type[ConstraintTerm]]:
+    """The registered term classes by ``kind``."""
+    return {t.kind: t for t in TERM_TYPES}
+
+
+def default_penalty_weights() -> dict[str, float]:
+    """Default penalty weight (lambda) per kind of the penalised terms."""
+    return {t.kind: t.penalty_weight for t in TERM_TYPES if t.penalty_weight is not None}
+
+
+def build_terms(robot: Robot | None, tol: Tolerances | Mapping | None = None) -> list:
+    """Every registered term from the tolerances, active or not (for the measures).
+
+    Args:
+        robot: The robot (None: robot-dependent data empty; enough for
+            :meth:`~ConstraintTerm.within` and :meth:`~ConstraintTerm.tolerance_lines`).
+        tol: Tolerances (a plain mapping is validated; None: the defaults).
+    """
+    tol = Tolerances.coerce(tol)
+    return [t.from_tolerances(robot, tol) for t in TERM_TYPES]
+
+
+def default_terms(robot: Robot, tol: Tolerances | Mapping | None = None) -> list:
+    """The terms of the problem: limits, flat feet on the ground, not moving, CoM in support,
+    stance, static torques, and the ZMP term when ``zmp_margin_m >= 0``.
 
     Args:
         robot: The robot.
-        tol: Tolerances: ``foot_height_m``, ``foot_tilt_deg``, ``foot_slip_m``,
-            ``foot_yaw_deg``, ``com_margin_m``, ``velocity_scale``, ``static_torque_ratio``.
+        tol: Tolerances (:class:`~casretarget.config.settings.Tolerances`; a plain mapping is
+            validated, missing keys take the defaults).
     """
-    free = contact_free_joints(robot)
-    return [
-        JointLimits(q_min=robot.q_min, q_max=robot.q_max),
-        JointVelocityLimits(v_max=robot.v_max, scale=tol.get("velocity_scale", 1.0)),
-        FootOnGround(tol_m=tol["foot_height_m"]),
-        FootFlat(tol_rad=np.deg2rad(tol["foot_tilt_deg"])),
-        FootFixed(tol_m=tol["foot_slip_m"], tol_yaw_rad=np.deg2rad(tol["foot_yaw_deg"])),
-        ComInSupport(margin_m=tol["com_margin_m"]),
-        *(
-            [ZmpInSupport(margin_m=tol["zmp_margin_m"])]
-            if tol.get("zmp_margin_m") is not None and tol["zmp_margin_m"] >= 0
-            else []
-        ),
-        FootStance(
-            max_offset_m=tol.get("stance_offset_m", 0.02),
-            max_toe_out_rad=np.deg2rad(tol.get("toe_out_deg", 20.0)),
-        ),
-        StaticTorqueLimits(
-            joints=free,
-            limits=[robot.effort_max[robot.joint_index(j)] for j in free],
-            ratio=tol.get("static_torque_ratio", 0.8),
-        ),
-    ]
+    return [t for t in build_terms(robot, tol) if t.active]

@@ -48,7 +48,6 @@ from casretarget.robots.symbolic import SymbolicKinematics, rpy_to_rot
 from casretarget.smoothing.constraints import (
     ConstraintTerm,
     FrameContext,
-    JointLimits,
     SplineContext,
     WindowContext,
 )
@@ -447,8 +446,9 @@ def build_nlp(
     lbw = -np.inf * np.ones(w.numel())
     ubw = np.inf * np.ones(w.numel())
     for term in terms:
-        if isinstance(term, JointLimits):
-            lo, hi = term.bounds(nb)
+        box = term.coefficient_bounds(nb)
+        if box is not None:
+            lo, hi = box
             lbw[: nb * nj], ubw[: nb * nj] = lo.T.ravel(), hi.T.ravel()
     c0, base0, feet0 = initial_guess(robot, spline, t, q_meas, w_track, roughness)
     # Gauge: nothing in the problem depends on where the robot stands, so translating or

@@ -24,19 +24,12 @@ import pandas as pd
 from scipy.optimize import minimize
 
 from casretarget.base.errors import SolverError, unknown_name
+from casretarget.smoothing.constraints import default_penalty_weights
 from casretarget.smoothing.nlp import RetargetingNLP
 
-DEFAULT_LAMBDA = {
-    # Per constraint kind, in the residual's own units (see casretarget.smoothing.constraints):
-    "foot_height": 1e5,  # [1/m^2]: 1 mm costs 0.1
-    "foot_tilt": 1e8,  # residual is sin^2(tilt)
-    "foot_slip": 1e12,  # residual is a squared distance [m^2]
-    "com_support": 1e5,  # [1/m^2]
-    "zmp_support": 1e5,  # [1/m^2]
-    "joint_velocity": 1e2,  # [s^2/rad^2]
-    "static_torque": 1e-1,  # [1/(N m)^2]
-    "foot_stance": 1e4,  # [1/m^2]
-}
+# Per constraint kind, in the residual's own units: each term's ``penalty_weight``
+# (casretarget.smoothing.constraints).
+DEFAULT_LAMBDA = default_penalty_weights()
 
 
 @dataclass

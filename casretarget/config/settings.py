@@ -1,0 +1,154 @@
+"""Typed sections of a problem file: tolerances, regularisation, simulation.
+
+Each section is a frozen dataclass whose fields carry their default (written once, here) and
+their valid range (in the field's metadata: ``gt``/``ge`` of
+:func:`casretarget.base.fields.number`).
+:func:`numbers_from_dict` validates a parsed YAML mapping against such a dataclass with the
+messages of :mod:`casretarget.base.fields` (``<file>: tolerances.foot_slip_m: must be > 0, got
+-0.001``, unknown keys listing the valid ones).
+
+Adding a tolerance = one field here (read by the constraint term that declares it in its
+``tolerance_fields``, :mod:`casretarget.smoothing.constraints`).
+"""
+
+from __future__ import annotations
+
+import dataclasses
+from collections.abc import Mapping
+from dataclasses import dataclass, field
+from typing import Any, TypeVar
+
+from casretarget.base import fields as cf
+from casretarget.base.fields import Where
+
+T = TypeVar("T")
+
+
+def number_field(default: float, *, gt: float | None = None, ge: float | None = None) -> Any:
+    """A dataclass field holding a number with a default and a valid range."""
+    return field(default=default, metadata={"gt": gt, "ge": ge})
+
+
+class Section:
+    """Mixin of the typed sections: dict views for reports and dict-style readers."""
+
+    def as_dict(self) -> dict[str, Any]:
+        """The section as a plain dict (field order), e.g. for ``report.json``."""
+        return dataclasses.asdict(self)  # type: ignore[call-overload]
+
+    def __getitem__(self, key: str) -> Any:
+        """``section["foot_slip_m"]`` as ``section.foot_slip_m`` (callers written for dicts)."""
+        if key not in self.keys():
+            raise KeyError(key)
+        return getattr(self, key)
+
+    @classmethod
+    def keys(cls) -> list[str]:
+        """Field names (the valid keys of the YAML section)."""
+        return [f.name for f in dataclasses.fields(cls)]  # type: ignore[arg-type]
+
+
+def numbers_from_dict(
+    cls: type[T], raw: Mapping | None, where: Where, null_is_default: bool = True
+) -> T:
+    """Validate a mapping of numbers against the dataclass ``cls`` (see :func:`number_field`).
+
+    Args:
+        cls: A dataclass whose fields are all :func:`number_field`.
+        raw: The parsed YAML section (``None`` = absent: all defaults).
+        where: Location of the section (``<file>: tolerances``).
+        null_is_default: Whether an empty YAML value (``key:``) means the default (else it is
+            a wrong type: ``must be a number, got None``).
+
+    Raises:
+        ConfigError: Not a mapping, unknown key (lists the valid keys), not a number, out of
+            range.
+    """
+    d = cf.mapping(raw, where)
+    fs = dataclasses.fields(cls)  # type: ignore[arg-type]
+    cf.check_keys(d, [f.name for f in fs], where)
+    values = {}
+    for f in fs:
+        if f.name in d:
+            kw: dict[str, Any] = {"default": f.default} if null_is_default else {}
+            values[f.name] = cf.number(
+                d, f.name, where, gt=f.metadata["gt"], ge=f.metadata["ge"], **kw
+            )
+    return cls(**values)
+
+
+@dataclass(frozen=True)
+class Tolerances(Section):
+    """Contact and balance tolerances of the constraint terms.
+
+    Attributes:
+        foot_height_m: Sole centre height above the ground, both ways [m].
+        foot_tilt_deg: Sole tilt from horizontal [deg].
+        foot_slip_m: Horizontal sole motion over the trial [m].
+        foot_yaw_deg: Sole yaw change over the trial [deg].
+        com_margin_m: CoM ground projection at least this far inside the support [m] (signed).
+        zmp_margin_m: ZMP at least this far inside the support [m]; < 0 switches the ZMP term
+            off (it makes Ipopt ~5x slower on the real squats).
+        velocity_scale: Share of the joint velocity limits allowed [-].
+        static_torque_ratio: Share of the effort limit the contact-free joints' gravity torque
+            may use [-].
+        stance_offset_m: Largest fore-aft offset between the feet [m].
+        toe_out_deg: Largest toe-out of each foot from the stance heading [deg].
+    """
+
+    foot_height_m: float = number_field(1e-3, gt=0)
+    foot_tilt_deg: float = number_field(0.5, gt=0)
+    foot_slip_m: float = number_field(1e-3, gt=0)
+    foot_yaw_deg: float = number_field(0.5, gt=0)
+    com_margin_m: float = number_field(0.02)
+    zmp_margin_m: float = number_field(-1.0)
+    velocity_scale: float = number_field(1.0, gt=0)
+    static_torque_ratio: float = number_field(0.8, gt=0)
+    stance_offset_m: float = number_field(0.02, gt=0)
+    toe_out_deg: float = number_field(20.0, gt=0)
+
+    @classmethod
+    def from_dict(cls, raw: Mapping | None, where: Where | None = None) -> Tolerances:
+        """Validated tolerances from the ``tolerances`` section (absent keys: defaults)."""
+        return numbers_from_dict(cls, raw, where or Where("<problem>", "tolerances"), False)
+
+    @classmethod
+    def coerce(cls, tol: Tolerances | Mapping | None) -> Tolerances:
+        """``tol`` as :class:`Tolerances` (a plain mapping is validated; None: defaults)."""
+        return tol if isinstance(tol, Tolerances) else cls.from_dict(dict(tol or {}))
+
+
+@dataclass(frozen=True)
+class Regularisation(Section):
+    """Weights of the smoothing terms of the objective (all >= 0).
+
+    Attributes:
+        roughness: Weight of the time-averaged squared joint acceleration.
+        base_smoothing: Weight of the floating base's second differences.
+        com_acceleration: Weight of the CoM's squared acceleration.
+    """
+
+    roughness: float = number_field(5.5e-4, ge=0)
+    base_smoothing: float = number_field(1.0, ge=0)
+    com_acceleration: float = number_field(0.1, ge=0)
+
+    @classmethod
+    def from_dict(cls, raw: Mapping | None, where: Where | None = None) -> Regularisation:
+        """Validated weights from the ``regularisation`` section (absent or empty: default)."""
+        return numbers_from_dict(cls, raw, where or Where("<problem>", "regularisation"))
+
+
+@dataclass(frozen=True)
+class Simulation(Section):
+    """The MuJoCo check.
+
+    Attributes:
+        hold_s: Time the last pose is held after the motion [s].
+    """
+
+    hold_s: float = number_field(1.0, ge=0)
+
+    @classmethod
+    def from_dict(cls, raw: Mapping | None, where: Where | None = None) -> Simulation:
+        """Validated options from the ``simulation`` section."""
+        return numbers_from_dict(cls, raw, where or Where("<problem>", "simulation"))
