@@ -203,9 +203,9 @@ def smooth(
         mapped.joints,
         mapped.weights,
         terms,
-        roughness=problem.regularisation["roughness"],
-        base_smoothing=problem.regularisation["base_smoothing"],
-        com_acceleration=problem.regularisation["com_acceleration"],
+        roughness=problem.regularisation.roughness,
+        base_smoothing=problem.regularisation.base_smoothing,
+        com_acceleration=problem.regularisation.com_acceleration,
     )
     opts = dict(problem.solver_options.get(name, {}))
     if name == "unconstrained" and problem.unconstrained_base == "pelvis":
@@ -306,7 +306,7 @@ def report_dict(r: SmoothingResult) -> dict:
         },
         "tracking_rmse_rad": r.tracking_rmse_rad,
         "max_violation": r.max_violation,
-        "tolerances": p.tolerances,
+        "tolerances": p.tolerances.as_dict(),
         "within_tolerance": within_tolerance(r.max_violation, p.tolerances),
         "measured_limit_violations": r.mapped.limit_violations(r.robot),
         "joints": r.robot.joint_names,
@@ -430,5 +430,5 @@ def run(
     if simulate:
         from casretarget.check.simulate import simulate as simulate_fn
 
-        r.simulation = simulate_fn(r.robot, r.trajectory, hold_s=problem.simulation["hold_s"])
+        r.simulation = simulate_fn(r.robot, r.trajectory, hold_s=problem.simulation.hold_s)
     return write_outputs(r, out, record=record, figures=record)

@@ -84,7 +84,7 @@ def _write_motion(d: Path, problem, mapped: MappedMotion) -> float:
         },
         "tracking_rmse_rad": rmse,
         "max_violation": {},
-        "tolerances": problem.tolerances,
+        "tolerances": problem.tolerances.as_dict(),
     }
     (d / "report.json").write_text(json.dumps(report))
     return rmse

@@ -46,7 +46,7 @@ def write(tmp_path, raw, name="p.yaml"):
 
 def test_good_problem_loads_and_numbers_may_be_yaml_strings(tmp_path):
     p = load_problem(write(tmp_path, changed("tolerances", {"foot_height_m": "1e-3"})))
-    assert p.tolerances["foot_height_m"] == 1e-3  # PyYAML reads 1e-3 as a string
+    assert p.tolerances.foot_height_m == 1e-3  # PyYAML reads 1e-3 as a string
     assert p.n_basis == 6 and p.input.synthetic["duration_s"] == 1.0
 
 
@@ -94,11 +94,20 @@ def test_good_problem_loads_and_numbers_may_be_yaml_strings(tmp_path):
         (
             "solver.name",
             "snopt",
-            ["solver.name: unknown solver 'snopt'", "valid: ipopt, penalty, unconstrained"],
+            [
+                "solver.name: unknown solver 'snopt'",
+                "valid: ipopt, penalty, penalty-gn, unconstrained",
+            ],
         ),
         ("solver.options", "fast", ["solver.options: must be a mapping"]),
         ("solver.options", {"max_iter": "many"}, ["solver.options.max_iter: must be an integer"]),
         ("solver.method", "x", ["unknown field 'solver.method'", "valid: name, options"]),
+        (
+            "solver",
+            {"name": "penalty", "options": {"maxiter": 3}},
+            ["unknown field 'solver.options.maxiter'", "max_iter"],
+        ),
+        ("solver.options", {"tol": -1}, ["solver.options.tol: must be > 0"]),
         ("penalty.lambda", {"foot_height": -1}, ["penalty.lambda.foot_height: must be > 0"]),
         ("penalty.maxiter", 3, ["unknown field 'penalty.maxiter'", "max_iter"]),
         ("regularisation.roughness", -1, ["regularisation.roughness: must be >= 0"]),
@@ -207,3 +216,25 @@ def test_cli_bad_sweep_values(tmp_path, capsys):
     assert main(["sweep", str(p), "--n-basis", "10,99", "--out", str(tmp_path / "s")]) == 2
     assert "n_basis: 99 basis functions for 51 samples" in capsys.readouterr().err
     assert not (tmp_path / "s").exists()
+
+
+def test_typed_sections_hold_given_values_and_single_defaults(tmp_path):
+    from casretarget.config.problem import PENALTY_KEYS, SOLVER_NAMES, TOLERANCE_DEFAULTS
+    from casretarget.config.settings import Regularisation, Simulation, Tolerances
+    from casretarget.config.solver_options import SOLVER_OPTIONS, PenaltyOptions
+
+    p = load_problem(write(tmp_path, changed("regularisation", {"roughness": "1e-6"})))
+    assert isinstance(p.tolerances, Tolerances) and isinstance(p.simulation, Simulation)
+    assert p.regularisation.roughness == 1e-6
+    assert p.regularisation.base_smoothing == Regularisation().base_smoothing
+    assert p.tolerances.zmp_margin_m == Tolerances().zmp_margin_m  # not given: default
+    assert TOLERANCE_DEFAULTS == Tolerances().as_dict()
+    assert SOLVER_NAMES == tuple(SOLVER_OPTIONS)
+    assert set(PENALTY_KEYS) == set(PenaltyOptions.keys())
+    # the penalty section reaches both penalty solvers, solver.options the named one
+    raw = changed("penalty", {"max_iter": 7, "lambda": {"foot_height": 10}})
+    p = load_problem(write(tmp_path, raw))
+    assert p.solver_options["penalty"] == p.solver_options["penalty-gn"]
+    assert p.solver_options["penalty"]["lambda"] == {"foot_height": 10.0}
+    opts = PenaltyOptions.from_dict(p.solver_options["penalty"])
+    assert opts.max_iter == 7 and opts.memory == PenaltyOptions().memory

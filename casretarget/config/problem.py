@@ -29,6 +29,7 @@ against the prepared motion's samples; called before the NLP is built).
 
 from __future__ import annotations
 
+import dataclasses
 from dataclasses import dataclass, field
 from pathlib import Path
 
@@ -36,23 +37,17 @@ from casretarget.base import fields as cf
 from casretarget.base.errors import ConfigError, unknown_name
 from casretarget.base.fields import Where
 from casretarget.base.yaml_io import read_yaml
+from casretarget.config.settings import Regularisation, Simulation, Tolerances
+from casretarget.config.solver_options import SOLVER_OPTIONS, section_keys
 
-TOLERANCE_DEFAULTS = {
-    "foot_height_m": 1e-3,
-    "foot_tilt_deg": 0.5,
-    "foot_slip_m": 1e-3,
-    "foot_yaw_deg": 0.5,
-    "com_margin_m": 0.02,
-    "zmp_margin_m": -1.0,  # < 0: ZMP term off (it makes Ipopt ~5x slower on real squats)
-    "velocity_scale": 1.0,
-    "static_torque_ratio": 0.8,
-    "stance_offset_m": 0.02,
-    "toe_out_deg": 20.0,
-}
-SIGNED_TOLERANCES = ("com_margin_m", "zmp_margin_m")  # any finite value; all others > 0
-REGULARISATION_DEFAULTS = {"roughness": 5.5e-4, "base_smoothing": 1.0, "com_acceleration": 0.1}
-SOLVER_NAMES = ("ipopt", "penalty", "unconstrained")
-PENALTY_KEYS = ("lambda", "max_iter", "memory", "ftol", "gtol")
+# Derived views of the typed sections (each default is written once, in the dataclass).
+TOLERANCE_DEFAULTS = Tolerances().as_dict()
+SIGNED_TOLERANCES = tuple(
+    f.name for f in dataclasses.fields(Tolerances) if f.metadata["gt"] is None
+)  # any finite value; all others > 0
+REGULARISATION_DEFAULTS = Regularisation().as_dict()
+SOLVER_NAMES = tuple(SOLVER_OPTIONS)
+PENALTY_KEYS = section_keys("penalty")
 UNCONSTRAINED_BASES = ("pelvis", "held")
 SYNTHETIC_KINDS = ("squat",)
 SYNTHETIC_KEYS = ("kind", "duration_s", "depth_deg", "n_reps", "rate_hz")
@@ -113,12 +108,13 @@ class Problem:
         input: :class:`InputSpec`.
         dt: Sample time [s].
         n_basis: Number of B-spline basis functions N_B.
-        tolerances: Contact/balance tolerances (see :data:`TOLERANCE_DEFAULTS`).
-        solver: Solver name (ipopt | penalty | unconstrained).
-        solver_options: Options per solver name.
+        tolerances: Contact/balance tolerances (:class:`~casretarget.config.settings.Tolerances`).
+        solver: Solver name (one of :data:`SOLVER_NAMES`).
+        solver_options: Options given per solver name (validated by that solver's options
+            class in :mod:`casretarget.config.solver_options`; defaults filled in at solve).
         tracking_weights: Per-joint tracking weight multipliers.
-        regularisation: ``roughness`` and ``base_smoothing`` weights.
-        simulation: Simulation options (``hold_s``...).
+        regularisation: Objective weights (:class:`~casretarget.config.settings.Regularisation`).
+        simulation: The MuJoCo check (:class:`~casretarget.config.settings.Simulation`).
         unconstrained_base: ``pelvis`` or ``held``.
         path: The file it came from.
         raw: The parsed YAML.
@@ -130,12 +126,12 @@ class Problem:
     dt: float = 0.01
     n_basis: int = 30
     description: str = ""
-    tolerances: dict = field(default_factory=lambda: dict(TOLERANCE_DEFAULTS))
+    tolerances: Tolerances = field(default_factory=Tolerances)
     solver: str = "ipopt"
-    solver_options: dict = field(default_factory=dict)
-    tracking_weights: dict = field(default_factory=dict)
-    regularisation: dict = field(default_factory=lambda: dict(REGULARISATION_DEFAULTS))
-    simulation: dict = field(default_factory=lambda: {"hold_s": 1.0})
+    solver_options: dict[str, dict] = field(default_factory=dict)
+    tracking_weights: dict[str, float] = field(default_factory=dict)
+    regularisation: Regularisation = field(default_factory=Regularisation)
+    simulation: Simulation = field(default_factory=Simulation)
     unconstrained_base: str = "pelvis"
     path: Path | None = None
     raw: dict = field(default_factory=dict)
@@ -230,17 +226,12 @@ def _input_spec(raw: dict, where: Where) -> InputSpec:
     )
 
 
-def _tolerances(raw: dict, where: Where) -> dict:
-    w = where.at("tolerances")
-    tol_in = cf.mapping(raw.get("tolerances"), w)
-    cf.check_keys(tol_in, TOLERANCE_DEFAULTS, w)
-    tol = dict(TOLERANCE_DEFAULTS)
-    for k in tol_in:
-        tol[k] = cf.number(tol_in, k, w, gt=None if k in SIGNED_TOLERANCES else 0)
-    return tol
+def _solver(raw: dict, where: Where) -> tuple[str, dict[str, dict]]:
+    """The solver name and the options given per solver name.
 
-
-def _solver(raw: dict, where: Where) -> tuple[str, dict]:
+    ``solver.options`` go to the named solver; a top-level section (``penalty:``) to every
+    solver whose options class reads it, so that ``--solver penalty`` finds them.
+    """
     w = where.at("solver")
     solver = raw.get("solver")
     if isinstance(solver, str):
@@ -248,40 +239,16 @@ def _solver(raw: dict, where: Where) -> tuple[str, dict]:
     solver = cf.mapping(solver, w)
     cf.check_keys(solver, ("name", "options"), w)
     name = cf.choice(solver, "name", SOLVER_NAMES, w, "ipopt", "solver")
-    options = cf.mapping(solver.get("options"), w.at("options"))
-    wp = where.at("penalty")
-    penalty = cf.mapping(raw.get("penalty"), wp)
-    cf.check_keys(penalty, PENALTY_KEYS, wp)
-    if "lambda" in penalty:
-        wl = wp.at("lambda")
-        lam = cf.mapping(penalty["lambda"], wl)
-        penalty = {**penalty, "lambda": {str(k): cf.number(lam, k, wl, gt=0) for k in lam}}
-    options = _numeric_options(options, w.at("options"))
-    penalty = _numeric_options(penalty, wp)
-    solver_options = {"ipopt": dict(options) if name == "ipopt" else {}, "penalty": dict(penalty)}
-    if name != "ipopt":
-        solver_options[name] = {**solver_options.get(name, {}), **options}
-    return name, solver_options
-
-
-def _numeric_options(opts: dict, where: Where) -> dict:
-    """Solver options with the common numeric ones checked and converted."""
-    out = dict(opts)
-    for k in ("max_iter", "memory", "print_level"):
-        if k in out:
-            out[k] = cf.integer(out, k, where, ge=0)
-    for k in ("tol", "ftol", "gtol", "acceptable_tol", "constr_viol_tol"):
-        if k in out:
-            out[k] = cf.number(out, k, where, gt=0)
-    return out
-
-
-def _weights_section(raw: dict, key: str, valid: dict, where: Where) -> dict:
-    """A mapping of non-negative numbers with known keys and defaults (regularisation ...)."""
-    w = where.at(key)
-    d = cf.mapping(raw.get(key), w)
-    cf.check_keys(d, valid, w)
-    return {k: cf.number(d, k, w, default=default, ge=0) for k, default in valid.items()}
+    out: dict[str, dict] = {n: {} for n in SOLVER_OPTIONS}
+    sections: dict[str, dict] = {}
+    for n, cls in SOLVER_OPTIONS.items():
+        if cls.section is not None:
+            if cls.section not in sections:
+                sections[cls.section] = cls.validate(raw.get(cls.section), where.at(cls.section))
+            out[n] = dict(sections[cls.section])
+    options = SOLVER_OPTIONS[name].validate(solver.get("options"), w.at("options"))
+    out[name] = {**out[name], **options}
+    return name, out
 
 
 def _tracking_weights(raw: dict, where: Where) -> dict:
@@ -322,9 +289,7 @@ def problem_from_dict(raw, path: Path | None = None) -> Problem:
     wu = where.at("unconstrained")
     unconstrained = cf.mapping(raw.get("unconstrained"), wu)
     cf.check_keys(unconstrained, ("base",), wu)
-    ws = where.at("simulation")
-    simulation = cf.mapping(raw.get("simulation"), ws)
-    cf.check_keys(simulation, ("hold_s",), ws)
+    Simulation.from_dict(raw.get("simulation"), where.at("simulation"))  # early, as before
     cf.mapping(raw.get("fpca"), where.at("fpca"))
     return Problem(
         name=_name(raw, where),
@@ -333,12 +298,14 @@ def problem_from_dict(raw, path: Path | None = None) -> Problem:
         dt=cf.number(raw, "dt", where, default=0.01, ge=MIN_DT, le=MAX_DT),
         n_basis=cf.integer(raw, "n_basis", where, default=30, ge=MIN_BASIS),
         description=cf.string(raw, "description", where, default="", nonempty=False),
-        tolerances=_tolerances(raw, where),
+        tolerances=Tolerances.from_dict(raw.get("tolerances"), where.at("tolerances")),
         solver=name,
         solver_options=solver_options,
         tracking_weights=_tracking_weights(raw, where),
-        regularisation=_weights_section(raw, "regularisation", REGULARISATION_DEFAULTS, where),
-        simulation={"hold_s": cf.number(simulation, "hold_s", ws, default=1.0, ge=0)},
+        regularisation=Regularisation.from_dict(
+            raw.get("regularisation"), where.at("regularisation")
+        ),
+        simulation=Simulation.from_dict(raw.get("simulation"), where.at("simulation")),
         unconstrained_base=cf.choice(
             unconstrained, "base", UNCONSTRAINED_BASES, wu, "pelvis", "unconstrained base"
         ),

@@ -280,7 +280,7 @@ def adopt(
         ("n_basis", report.get("n_basis"), problem.n_basis),
         ("n_frames", report.get("n_frames"), len(t)),
         ("basis", report.get("basis"), expect_basis),
-        ("tolerances", report.get("tolerances"), problem.tolerances),
+        ("tolerances", report.get("tolerances"), problem.tolerances.as_dict()),
         ("solver", sol.get("name"), problem.solver),
         (
             "solver options",

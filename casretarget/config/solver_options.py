@@ -1,0 +1,188 @@
+"""Per-solver options: one frozen dataclass per solver name, each default written once.
+
+:data:`SOLVER_OPTIONS` maps every solver name to its options class; it is the list of valid
+solver names of a problem file and of the CLI (``solver.name``, ``--solver``), and the valid
+keys of the ``penalty:`` section come from the classes that read it (``section``). The solver
+classes themselves (:mod:`casretarget.smoothing.solvers`) sit a stage above the configuration;
+each names its options class here, and that module checks at import that both registries hold
+the same names.
+
+Option values are validated with :mod:`casretarget.base.fields` (``solver.options.max_iter:
+must be an integer >= 0, got 'many'``). Ipopt takes any further ``key: value`` and passes it
+on as ``ipopt.<key>`` (``passthrough``).
+"""
+
+from __future__ import annotations
+
+import dataclasses
+from collections.abc import Mapping
+from dataclasses import dataclass, field
+from typing import Any, ClassVar
+
+from casretarget.base import fields as cf
+from casretarget.base.fields import Where
+
+
+def option(default: Any, kind: str) -> Any:
+    """A dataclass field of an options class: ``kind`` in integer | number | string | weights."""
+    if isinstance(default, dict):
+        return field(default_factory=lambda: dict(default), metadata={"kind": kind})
+    return field(default=default, metadata={"kind": kind})
+
+
+def _value(d: dict, key: str, kind: str, where: Where) -> Any:
+    if kind == "integer":
+        return cf.integer(d, key, where, ge=0)
+    if kind == "number":
+        return cf.number(d, key, where, gt=0)
+    if kind == "string":
+        return cf.string(d, key, where)
+    w = where.at(key)  # weights: a mapping of positive numbers
+    m = cf.mapping(d[key], w)
+    return {str(k): cf.number(m, k, w, gt=0) for k in m}
+
+
+@dataclass(frozen=True)
+class SolverOptions:
+    """Base of the options classes.
+
+    Attributes:
+        extra: Further options handed to the backend unchanged (``passthrough`` classes only).
+    """
+
+    name: ClassVar[str] = ""
+    passthrough: ClassVar[bool] = False  # unknown keys go to ``extra`` instead of an error
+    section: ClassVar[str | None] = None  # top-level problem section it also reads
+    # The numeric keys every solver's options convert when present (as before the classes).
+    common: ClassVar[dict[str, str]] = {
+        "max_iter": "integer",
+        "memory": "integer",
+        "print_level": "integer",
+        "tol": "number",
+        "ftol": "number",
+        "gtol": "number",
+        "acceptable_tol": "number",
+        "constr_viol_tol": "number",
+    }
+
+    aliases: ClassVar[dict[str, str]] = {}  # file key -> attribute (``lambda`` -> ``lambda_``)
+
+    extra: dict = field(default_factory=dict)
+
+    @classmethod
+    def _attributes(cls) -> dict[str, dataclasses.Field]:
+        """File key -> field of the named options."""
+        back = {v: k for k, v in cls.aliases.items()}
+        return {back.get(f.name, f.name): f for f in dataclasses.fields(cls) if f.name != "extra"}
+
+    @classmethod
+    def keys(cls) -> list[str]:
+        """The named option keys as written in files (``extra`` excluded)."""
+        return list(cls._attributes())
+
+    @classmethod
+    def validate(cls, raw: Mapping | None, where: Where) -> dict[str, Any]:
+        """The options given in ``raw``, checked and converted (only the keys given).
+
+        Raises:
+            ConfigError: Not a mapping, unknown key (non-passthrough; lists the valid keys),
+                a value of the wrong type or range.
+        """
+        d = cf.mapping(raw, where)
+        if not cls.passthrough:
+            cf.check_keys(d, cls.keys(), where)
+        kinds = {**cls.common, **{k: f.metadata["kind"] for k, f in cls._attributes().items()}}
+        return {k: _value(d, k, kinds[k], where) if k in kinds else v for k, v in d.items()}
+
+    @classmethod
+    def from_dict(cls, raw: Mapping | None, where: Where | None = None) -> SolverOptions:
+        """Options from a mapping (validated; absent keys take the defaults)."""
+        d = cls.validate(raw, where or Where(f"<{cls.name} options>"))
+        attrs = {k: f.name for k, f in cls._attributes().items()}
+        return cls(
+            **{attrs[k]: v for k, v in d.items() if k in attrs},
+            extra={k: v for k, v in d.items() if k not in attrs},
+        )
+
+    def to_dict(self) -> dict[str, Any]:
+        """The options as one flat dict: named fields (defaults filled in), then ``extra``."""
+        named = {k: getattr(self, f.name) for k, f in self._attributes().items()}
+        return {**named, **self.extra}
+
+
+@dataclass(frozen=True)
+class IpoptOptions(SolverOptions):
+    """Ipopt (exact Hessian). Further keys are passed as ``ipopt.<key>``.
+
+    Attributes:
+        linear_solver: mumps | spral | ma27 | ma57 | ma77 | ma86 | ma97 (spral ships in the
+            casadi wheel).
+        max_iter: Iteration limit.
+        tol: Ipopt's convergence tolerance.
+        print_level: Ipopt's output level (0: quiet).
+        mu_strategy: Barrier update (adaptive: fewer iterations here than monotone).
+        exact_hessian: blocks (the per-sample sparse Hessian/Jacobian of
+            :mod:`casretarget.smoothing.derivatives`) | casadi (CasADi's own).
+    """
+
+    name: ClassVar[str] = "ipopt"
+    passthrough: ClassVar[bool] = True
+
+    linear_solver: str = option("mumps", "string")
+    max_iter: int = option(500, "integer")
+    tol: float = option(1e-6, "number")
+    print_level: int = option(0, "integer")
+    mu_strategy: str = option("adaptive", "string")
+    exact_hessian: str = option("blocks", "string")
+
+
+@dataclass(frozen=True)
+class PenaltyOptions(SolverOptions):
+    """The penalty method with L-BFGS-B (also read from the problem's ``penalty:`` section).
+
+    Attributes:
+        max_iter: Iteration limit.
+        memory: L-BFGS pairs kept.
+        ftol: Relative objective decrease to stop at.
+        gtol: Projected gradient to stop at.
+        lambda_: ``lambda`` in files: weight per constraint kind (> 0); kinds not given take
+            the term's ``penalty_weight``.
+    """
+
+    name: ClassVar[str] = "penalty"
+    section: ClassVar[str | None] = "penalty"
+    aliases: ClassVar[dict[str, str]] = {"lambda": "lambda_"}
+
+    max_iter: int = option(3000, "integer")
+    memory: int = option(20, "integer")
+    ftol: float = option(1e-15, "number")
+    gtol: float = option(1e-9, "number")
+    lambda_: dict = option({}, "weights")
+
+
+@dataclass(frozen=True)
+class PenaltyGNOptions(PenaltyOptions):
+    """The penalty problem with Gauss-Newton steps (same keys as ``penalty``)."""
+
+    name: ClassVar[str] = "penalty-gn"
+
+
+@dataclass(frozen=True)
+class UnconstrainedOptions(SolverOptions):
+    """The least-squares spline fit alone: no options (the base follows ``unconstrained.base``)."""
+
+    name: ClassVar[str] = "unconstrained"
+
+
+SOLVER_OPTIONS: dict[str, type[SolverOptions]] = {
+    c.name: c for c in (IpoptOptions, PenaltyOptions, PenaltyGNOptions, UnconstrainedOptions)
+}
+
+
+def section_keys(section: str) -> tuple[str, ...]:
+    """Valid keys of a top-level options section (``penalty``), from the classes reading it."""
+    keys: dict[str, None] = {}
+    for c in SOLVER_OPTIONS.values():
+        if c.section == section:
+            keys.update(dict.fromkeys(c.keys()))
+    return tuple(keys)
