@@ -9,6 +9,7 @@ import warnings
 from pathlib import Path
 
 from casretarget.base.errors import CasretargetError, CasretargetWarning, ConfigError
+from casretarget.config.solver_options import SOLVER_OPTIONS
 
 RESULTS = Path("results")
 DEBUG_HELP = "show the Python traceback of errors instead of a one-line message"
@@ -31,8 +32,10 @@ def cmd_run(args) -> int:
     out = _out_dir(args, problem.name)
     rep = run(problem, out, solver=args.solver, simulate=not args.no_sim, record=not args.no_record)
     _summary(rep, out)
+    from casretarget.smoothing.solvers import SOLVERS
+
     ok = rep["solver"]["success"] and all(rep["within_tolerance"].values())
-    if rep["solver"]["name"] == "unconstrained":
+    if not SOLVERS[rep["solver"]["name"]].constrained:  # a baseline: violations expected
         ok = True
     return EXIT_OK if ok else EXIT_FAILED
 
@@ -160,8 +163,8 @@ def build_parser() -> argparse.ArgumentParser:
     r.add_argument("problem", help="problem YAML, e.g. problems/demo_squat.yaml")
     r.add_argument(
         "--solver",
-        choices=["ipopt", "penalty", "unconstrained"],
-        help="override the problem's solver",
+        choices=list(SOLVER_OPTIONS),
+        help="override the problem's solver (" + ", ".join(SOLVER_OPTIONS) + ")",
     )
     r.add_argument("--out", help="output folder (default results/<problem name>)")
     r.add_argument("--no-sim", action="store_true", help="skip the MuJoCo check")
@@ -202,13 +205,13 @@ def build_parser() -> argparse.ArgumentParser:
     w = sub.add_parser(parents=[common], name="sweep", help="final cost vs N_B for one problem")
     w.add_argument("problem")
     w.add_argument("--n-basis", default="10,15,20,25,30,40,50")
-    w.add_argument("--solver", default="ipopt", choices=["ipopt", "penalty"])
+    w.add_argument("--solver", default="ipopt", choices=list(SOLVER_OPTIONS))
     w.add_argument("--out", help="output folder (default results/<problem name>_sweep)")
     w.set_defaults(func=cmd_sweep)
     return p
 
 
-def _one_line(text: str) -> str:
+def _one_line(text: object) -> str:
     return " | ".join(line.strip() for line in str(text).splitlines() if line.strip())
 
 

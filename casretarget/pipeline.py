@@ -44,7 +44,7 @@ from casretarget.robots.model import Robot, load_robot
 from casretarget.robots.timescale import SlowdownChoice, automatic_slowdown
 from casretarget.smoothing.constraints import build_terms, default_terms
 from casretarget.smoothing.nlp import base_to_pose, build_nlp, violations
-from casretarget.smoothing.solvers import SolveResult, solve
+from casretarget.smoothing.solvers import SolveResult, make_solver
 
 if TYPE_CHECKING:
     from casretarget.check.simulate import SimulationResult
@@ -207,14 +207,21 @@ def smooth(
         base_smoothing=problem.regularisation.base_smoothing,
         com_acceleration=problem.regularisation.com_acceleration,
     )
-    opts = dict(problem.solver_options.get(name, {}))
-    if name == "unconstrained" and problem.unconstrained_base == "pelvis":
-        opts["base"] = pelvis_base(robot, mapped)
-    result = solve(nlp, name, opts)
-    coef, base, _ = nlp.unpack(result.w)
-    pos, quat = base_to_pose(base)
+    method = make_solver(name, problem.solver_options.get(name, {}))
+    if method.uses_reference_base and problem.unconstrained_base == "pelvis":
+        method.reference_base = pelvis_base(robot, mapped)
+    result = method.solve(nlp)
+    sol = result.decoded(nlp).solution
+    assert sol is not None  # decoded() fills it in
+    pos, quat = base_to_pose(sol.base)
     traj = Trajectory(
-        t.copy(), pos, quat, spline.evaluate(coef, t), list(robot.joint_names), spline, coef
+        t.copy(),
+        pos,
+        quat,
+        spline.evaluate(sol.coefficients, t),
+        list(robot.joint_names),
+        spline,
+        sol.coefficients,
     )
     res = residual_series(robot, traj)
     mv = max_violation(robot, traj, res)
@@ -222,10 +229,10 @@ def smooth(
     err = np.where(w > 0, traj.joints - np.nan_to_num(mapped.joints), 0.0)
     rmse = float(np.sqrt((err**2 * (w > 0)).sum() / max((w > 0).sum(), 1)))
     failure = []
-    if name != "unconstrained":
+    if method.constrained and not result.success:
         g = np.array(nlp.reduced(nlp.reduce(result.w))[2]).ravel()
         lifted_g = np.concatenate([g, np.zeros(len(nlp.lbg) - len(g))])
-        failure = violations(nlp, lifted_g) if not result.success else []
+        failure = violations(nlp, lifted_g)
     return SmoothingResult(
         problem,
         robot,

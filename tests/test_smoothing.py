@@ -181,7 +181,7 @@ def test_cli_writes_contract_files(tmp_path):
 @pytest.mark.parametrize(
     "change, message",
     [
-        ({"solver": {"name": "snopt"}}, "valid: ipopt, penalty, unconstrained"),
+        ({"solver": {"name": "snopt"}}, "valid: ipopt, penalty, penalty-gn, unconstrained"),
         ({"robot": "atlas"}, "valid: g1, talos"),
         ({"n_basis": 2}, "n_basis"),
         ({"tolerances": {"foot_heigth_m": 1}}, "foot_height_m"),
@@ -376,3 +376,46 @@ def test_left_sole_anchor_removes_the_gauge():
     n = nlp.w.numel()
     np.testing.assert_allclose(h.diagonal()[n - 6 : n], [2 * FOOT_ANCHOR] * 3 + [0.0] * 3)
     assert np.all(np.isinf(nlp.lbw[n - 6 :])) and np.all(np.isinf(nlp.ubw[n - 6 :]))
+
+
+def test_solver_registry_is_the_one_list_of_names_and_options():
+    from casretarget.cli import build_parser
+    from casretarget.config.problem import PENALTY_KEYS, SOLVER_NAMES
+    from casretarget.config.solver_options import SOLVER_OPTIONS
+    from casretarget.smoothing.solvers import SOLVERS
+
+    assert tuple(SOLVERS) == SOLVER_NAMES == tuple(SOLVER_OPTIONS)
+    for name, cls in SOLVERS.items():
+        assert cls.name == name and cls.Options is SOLVER_OPTIONS[name]
+        assert isinstance(cls().options, SOLVER_OPTIONS[name])  # defaults build
+    assert set(PENALTY_KEYS) == set(SOLVERS["penalty"].Options.keys())
+    run = next(
+        a
+        for a in build_parser()._subparsers._group_actions[0].choices["run"]._actions
+        if "--solver" in a.option_strings
+    )
+    assert list(run.choices) == list(SOLVERS)
+
+
+def test_solution_is_the_decoded_lifted_vector(ipopt_result):
+    from casretarget.smoothing.nlp import base_to_pose
+
+    r = ipopt_result
+    sol = r.solve.solution
+    assert sol.coefficients.shape == (SMALL["n_basis"], r.robot.n_joints)
+    assert np.array_equal(sol.coefficients, r.trajectory.coefficients)
+    pos, _ = base_to_pose(sol.base)
+    assert np.array_equal(pos, r.trajectory.base_pos)
+    assert sol.feet.shape == (2, 3)
+
+
+def test_unavailable_solver_and_bad_options_are_one_line_errors():
+    from casretarget.base.errors import SolverError
+    from casretarget.smoothing.solvers import make_solver
+
+    with pytest.raises(SolverError, match="'penalty-gn' is not available"):
+        make_solver("penalty-gn").solve(None)
+    with pytest.raises(SolverError, match="unknown solver 'snopt'"):
+        make_solver("snopt")
+    with pytest.raises(ConfigError, match="unknown field 'maxiter'"):
+        make_solver("penalty", {"maxiter": 3})

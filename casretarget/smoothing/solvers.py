@@ -1,127 +1,205 @@
-"""Solvers for a built :class:`~casretarget.smoothing.nlp.RetargetingNLP`, plugged in by name.
+"""Solvers for a built :class:`~casretarget.smoothing.nlp.RetargetingNLP`: a registry by name.
 
-``solve(nlp, "ipopt" | "penalty" | "unconstrained", options)``:
+Each solver is a class with a ``name``, its ``Options`` dataclass
+(:mod:`casretarget.config.solver_options`, which also lists the valid names for problem files
+and the CLI) and ``solve(nlp) -> SolveResult`` holding the decoded
+:class:`~casretarget.smoothing.result.Solution` (and the lifted ``w``):
 
-* ``ipopt``: CasADi ``nlpsol`` with exact Hessian, linear solver selectable
+* ``ipopt`` (:class:`Ipopt`): CasADi ``nlpsol`` with exact Hessian, linear solver selectable
   (``linear_solver: mumps`` default; ``spral`` also ships in the casadi wheel), warm-started
   from the unconstrained least-squares fit.
-* ``penalty``: the reference paper's method. ``cost + sum_k lambda_k sum(max(g - ub, 0)^2 +
-  max(lb - g, 0)^2)`` over the same constraint terms (equalities as ``g^2``), minimised by
-  scipy's L-BFGS-B with CasADi reverse-mode gradients on the reduced variables
-  ``[C, base, feet]`` (q_t = B_t C substituted); joint limits are the box bounds.
-* ``unconstrained``: the least-squares spline fit alone; the base follows the measured pelvis
-  (scaled to the robot) or is held at the standing pose.
+* ``penalty`` (:class:`Penalty`): the reference paper's method. ``cost + sum_k lambda_k
+  sum(max(g - ub, 0)^2 + max(lb - g, 0)^2)`` over the same constraint terms (equalities as
+  ``g^2``), minimised by scipy's L-BFGS-B with CasADi reverse-mode gradients on the reduced
+  variables ``[C, base, feet]`` (q_t = B_t C substituted); joint limits are the box bounds.
+  Default weights: each term's ``penalty_weight``.
+* ``penalty-gn`` (:class:`PenaltyGN`): the penalty problem with Gauss-Newton steps
+  (``casretarget.smoothing.penalty.solve_penalty_gn`` when that module is present).
+* ``unconstrained`` (:class:`Unconstrained`): the least-squares spline fit alone; the base
+  follows :attr:`Solver.reference_base` (the measured pelvis scaled to the robot) or is held
+  at the standing pose.
+
+Adding a solver = an options class registered in ``SOLVER_OPTIONS`` and a :class:`Solver`
+subclass in :data:`SOLVERS` (the two registries are checked to hold the same names).
 """
 
 from __future__ import annotations
 
 import time
-from dataclasses import dataclass, field
+from collections.abc import Mapping
+from typing import ClassVar
 
 import casadi as ca
 import numpy as np
 import pandas as pd
 from scipy.optimize import minimize
+from scipy.spatial.transform import Rotation
 
 from casretarget.base.errors import SolverError, unknown_name
+from casretarget.config.solver_options import (
+    SOLVER_OPTIONS,
+    IpoptOptions,
+    PenaltyGNOptions,
+    PenaltyOptions,
+    SolverOptions,
+    UnconstrainedOptions,
+)
 from casretarget.smoothing.constraints import default_penalty_weights
 from casretarget.smoothing.nlp import RetargetingNLP
+from casretarget.smoothing.result import Solution, SolveResult
+
+__all__ = [
+    "DEFAULT_LAMBDA",
+    "SOLVERS",
+    "Ipopt",
+    "Penalty",
+    "PenaltyGN",
+    "Solution",
+    "SolveResult",
+    "Solver",
+    "Unconstrained",
+    "make_solver",
+    "solve",
+    "solve_ipopt",
+    "solve_penalty",
+    "solve_unconstrained",
+]
 
 # Per constraint kind, in the residual's own units: each term's ``penalty_weight``
 # (casretarget.smoothing.constraints).
 DEFAULT_LAMBDA = default_penalty_weights()
 
 
-@dataclass
-class SolveResult:
-    """Outcome of one solve.
+class Solver:
+    """Base of the solver classes: ``Solver(options).solve(nlp) -> SolveResult``.
 
     Attributes:
-        name: Solver name.
-        w: Solution in the lifted layout of the NLP.
-        status: Solver's own status string.
-        success: Whether the solver reports success.
-        iterations: Iteration count.
-        solve_time_s: Wall time of the solve [s].
-        history: Per-iteration ``iter``, ``objective``, ``inf_pr``.
-        options: Options used.
-        setup_time_s: Solver set-up before iterating (Ipopt: ``nlpsol`` construction;
-            penalty: the penalty function and its gradient) [s].
+        options: This solver's options (an ``Options`` instance; a mapping is validated).
+        reference_base: (N_T, 6) base trajectory [x y z roll pitch yaw] for solvers that do
+            not optimise the base (``unconstrained``); None: the standing pose.
     """
 
-    name: str
-    w: np.ndarray
-    status: str
-    success: bool
-    iterations: int
-    solve_time_s: float
-    history: pd.DataFrame = field(default_factory=pd.DataFrame)
-    options: dict = field(default_factory=dict)
-    setup_time_s: float = 0.0
+    name: ClassVar[str] = ""
+    Options: ClassVar[type[SolverOptions]] = SolverOptions
+    constrained: ClassVar[bool] = True  # meets the constraint rows (failure report, exit code)
+    uses_reference_base: ClassVar[bool] = False  # follows reference_base instead of optimising
+
+    def __init__(self, options: SolverOptions | Mapping | None = None) -> None:
+        if isinstance(options, self.Options):
+            self.options: SolverOptions = options
+        elif isinstance(options, SolverOptions):
+            raise SolverError(f"solver {self.name!r} given options of solver {options.name!r}")
+        else:
+            self.options = self.Options.from_dict(dict(options or {}))
+        self.reference_base: np.ndarray | None = None
+
+    def solve(self, nlp: RetargetingNLP) -> SolveResult:
+        """Solve a built problem."""
+        raise NotImplementedError
 
 
-def solve_ipopt(nlp: RetargetingNLP, options: dict | None = None) -> SolveResult:
-    """Solve with Ipopt (exact Hessian).
+class Ipopt(Solver):
+    """Ipopt with the exact Hessian (:class:`~casretarget.config.solver_options.IpoptOptions`)."""
 
-    Args:
-        nlp: The built problem.
-        options: ``linear_solver`` (mumps|spral|ma27..), ``max_iter``, ``tol``,
-            ``print_level``, ``mu_strategy``, and any ``ipopt.*`` key passed through.
-    """
-    opts = {
-        "linear_solver": "mumps",
-        "max_iter": 500,
-        "tol": 1e-6,
-        "print_level": 0,
-        "mu_strategy": "adaptive",
-        **(options or {}),
-    }
-    hessian = opts.pop("exact_hessian", "blocks")
-    if hessian not in ("blocks", "casadi"):
-        raise SolverError(unknown_name("exact_hessian", hessian, ["blocks", "casadi"]))
-    valid_ls = ("mumps", "spral", "ma27", "ma57", "ma77", "ma86", "ma97")
-    if opts["linear_solver"] not in valid_ls:
-        raise SolverError(unknown_name("linear solver", opts["linear_solver"], valid_ls))
-    ipopt = {f"ipopt.{k}": v for k, v in opts.items()}
-    ipopt.update({"print_time": False, "ipopt.sb": "yes"})
-    if nlp.jac_g is not None and hessian == "blocks":
-        ipopt["jac_g"] = nlp.jac_g
-    exact = opts.get("hessian_approximation", "exact") == "exact"
-    if nlp.hess_lag is not None and hessian == "blocks" and exact:
-        ipopt["hess_lag"] = nlp.hess_lag
-    if opts["linear_solver"] == "spral":
-        ipopt.setdefault("ipopt.spral_use_gpu", "no")
-    t_setup = time.perf_counter()
-    try:
-        solver = ca.nlpsol("retarget", "ipopt", {"x": nlp.w, "f": nlp.f, "g": nlp.g}, ipopt)
-    except RuntimeError as e:
+    name = IpoptOptions.name
+    Options = IpoptOptions
+
+    def solve(self, nlp: RetargetingNLP) -> SolveResult:
+        """Solve with Ipopt (exact Hessian).
+
+        Options (``self.options``): ``linear_solver`` (mumps|spral|ma27..), ``max_iter``,
+        ``tol``, ``print_level``, ``mu_strategy``, ``exact_hessian``, and any ``ipopt.*`` key
+        passed through.
+        """
+        opts = self.options.to_dict()
+        hessian = opts.pop("exact_hessian", "blocks")
+        if hessian not in ("blocks", "casadi"):
+            raise SolverError(unknown_name("exact_hessian", hessian, ["blocks", "casadi"]))
+        valid_ls = ("mumps", "spral", "ma27", "ma57", "ma77", "ma86", "ma97")
+        if opts["linear_solver"] not in valid_ls:
+            raise SolverError(unknown_name("linear solver", opts["linear_solver"], valid_ls))
+        ipopt = {f"ipopt.{k}": v for k, v in opts.items()}
+        ipopt.update({"print_time": False, "ipopt.sb": "yes"})
+        if nlp.jac_g is not None and hessian == "blocks":
+            ipopt["jac_g"] = nlp.jac_g
+        exact = opts.get("hessian_approximation", "exact") == "exact"
+        if nlp.hess_lag is not None and hessian == "blocks" and exact:
+            ipopt["hess_lag"] = nlp.hess_lag
+        if opts["linear_solver"] == "spral":
+            ipopt.setdefault("ipopt.spral_use_gpu", "no")
+        t_setup = time.perf_counter()
+        try:
+            solver = ca.nlpsol("retarget", "ipopt", {"x": nlp.w, "f": nlp.f, "g": nlp.g}, ipopt)
+        except RuntimeError as e:
+            raise SolverError(
+                f"Ipopt could not be set up with options {opts}: {str(e).splitlines()[-1]}"
+            ) from None
+        t0 = time.perf_counter()
+        setup = t0 - t_setup
+        sol = solver(x0=nlp.w0, lbx=nlp.lbw, ubx=nlp.ubw, lbg=nlp.lbg, ubg=nlp.ubg)
+        dt = time.perf_counter() - t0
+        st = solver.stats()
+        it = st.get("iterations", {})
+        hist = pd.DataFrame(
+            {
+                "iter": np.arange(len(it.get("obj", []))),
+                "objective": it.get("obj", []),
+                "inf_pr": it.get("inf_pr", []),
+            }
+        )
+        return SolveResult(
+            "ipopt",
+            np.array(sol["x"]).ravel(),
+            st["return_status"],
+            bool(st["success"]),
+            int(st.get("iter_count", len(hist) - 1)),
+            dt,
+            hist,
+            opts,
+            setup,
+        ).decoded(nlp)
+
+
+class Penalty(Solver):
+    """The penalty method with L-BFGS-B (:func:`solve_penalty`)."""
+
+    name = PenaltyOptions.name
+    Options = PenaltyOptions
+
+    def solve(self, nlp: RetargetingNLP) -> SolveResult:
+        return solve_penalty(nlp, self.options.to_dict()).decoded(nlp)
+
+
+class PenaltyGN(Penalty):
+    """The penalty problem with Gauss-Newton steps (``solve_penalty_gn`` of the
+    ``casretarget.smoothing.penalty`` module, not on this branch yet)."""
+
+    name = PenaltyGNOptions.name
+    Options = PenaltyGNOptions
+
+    def solve(self, nlp: RetargetingNLP) -> SolveResult:
         raise SolverError(
-            f"Ipopt could not be set up with options {opts}: {str(e).splitlines()[-1]}"
-        ) from None
-    t0 = time.perf_counter()
-    setup = t0 - t_setup
-    sol = solver(x0=nlp.w0, lbx=nlp.lbw, ubx=nlp.ubw, lbg=nlp.lbg, ubg=nlp.ubg)
-    dt = time.perf_counter() - t0
-    st = solver.stats()
-    it = st.get("iterations", {})
-    hist = pd.DataFrame(
-        {
-            "iter": np.arange(len(it.get("obj", []))),
-            "objective": it.get("obj", []),
-            "inf_pr": it.get("inf_pr", []),
-        }
-    )
-    return SolveResult(
-        "ipopt",
-        np.array(sol["x"]).ravel(),
-        st["return_status"],
-        bool(st["success"]),
-        int(st.get("iter_count", len(hist) - 1)),
-        dt,
-        hist,
-        opts,
-        setup,
-    )
+            f"solver {self.name!r} is not available in this version "
+            f"(available: {', '.join(n for n in SOLVERS if n != self.name)})"
+        )
+
+
+class Unconstrained(Solver):
+    """The least-squares spline fit alone (:func:`solve_unconstrained`)."""
+
+    name = UnconstrainedOptions.name
+    Options = UnconstrainedOptions
+    constrained = False
+    uses_reference_base = True
+
+    def solve(self, nlp: RetargetingNLP) -> SolveResult:
+        opts = {**self.options.to_dict(), "base": self.reference_base}
+        return solve_unconstrained(nlp, opts).decoded(nlp)
+
+
+def solve_ipopt(nlp: RetargetingNLP, options: Mapping | None = None) -> SolveResult:
+    """Solve with Ipopt (:meth:`Ipopt.solve`; ``options`` as in ``IpoptOptions``)."""
+    return Ipopt(options).solve(nlp)
 
 
 def solve_penalty(nlp: RetargetingNLP, options: dict | None = None) -> SolveResult:
@@ -133,7 +211,7 @@ def solve_penalty(nlp: RetargetingNLP, options: dict | None = None) -> SolveResu
             ``max_iter`` (default 3000), ``memory`` (L-BFGS pairs, default 20), ``ftol``,
             ``gtol``.
     """
-    opts = {"max_iter": 3000, "memory": 20, "ftol": 1e-15, "gtol": 1e-9, **(options or {})}
+    opts = PenaltyOptions.from_dict(dict(options or {})).to_dict()
     lam_cfg = {**DEFAULT_LAMBDA, **(opts.get("lambda") or {})}
     kinds = {b.kind for b in nlp.blocks if b.kind != "spline_lift"}
     bad = set(lam_cfg) - kinds - set(DEFAULT_LAMBDA)
@@ -156,15 +234,16 @@ def solve_penalty(nlp: RetargetingNLP, options: dict | None = None) -> SolveResu
     nb_nj = nlp.n_coef
     bounds = [(lo, hi) for lo, hi in zip(nlp.lbw[:nb_nj], nlp.ubw[:nb_nj], strict=True)]
     bounds += [(None, None)] * (nlp.reduced.size1_in(0) - nb_nj)
-    hist = []
+    hist: list[tuple[int, float, float]] = []
+    last: dict[str, tuple[float, float]] = {}
 
     def fun(x):
         v, gr, fo, ip = fg(x)
-        fun.last = (float(fo), float(ip))
+        last["f, inf_pr"] = (float(fo), float(ip))
         return float(v), np.array(gr).ravel()
 
     def callback(x):
-        hist.append((len(hist), *fun.last))
+        hist.append((len(hist), *last["f, inf_pr"]))
 
     x0 = np.clip(
         nlp.reduce(nlp.w0),
@@ -216,8 +295,6 @@ def solve_unconstrained(nlp: RetargetingNLP, options: dict | None = None) -> Sol
     base = opts.pop("base", None)
     if base is None:
         st = nlp.robot.standing
-        from scipy.spatial.transform import Rotation
-
         base = np.tile(
             np.r_[st[:3], Rotation.from_quat(st[3:7]).as_euler("xyz")], (nlp.n_frames, 1)
         )
@@ -240,11 +317,31 @@ def solve_unconstrained(nlp: RetargetingNLP, options: dict | None = None) -> Sol
     )
 
 
-SOLVERS = {"ipopt": solve_ipopt, "penalty": solve_penalty, "unconstrained": solve_unconstrained}
+SOLVERS: dict[str, type[Solver]] = {c.name: c for c in (Ipopt, Penalty, PenaltyGN, Unconstrained)}
+if set(SOLVERS) != set(SOLVER_OPTIONS):  # a solver registered in one registry only
+    raise ImportError(f"solver registries differ: {sorted(SOLVERS)} vs {sorted(SOLVER_OPTIONS)}")
 
 
-def solve(nlp: RetargetingNLP, name: str = "ipopt", options: dict | None = None) -> SolveResult:
-    """Solve a built problem with the solver of that name (see :data:`SOLVERS`)."""
+def make_solver(name: str, options: SolverOptions | Mapping | None = None) -> Solver:
+    """The solver of that name with its options (a mapping is validated).
+
+    Raises:
+        SolverError: Unknown name (lists the valid ones).
+        ConfigError: Unknown or malformed option.
+    """
     if name not in SOLVERS:
         raise SolverError(unknown_name("solver", name, SOLVERS))
-    return SOLVERS[name](nlp, options)
+    return SOLVERS[name](options)
+
+
+def solve(nlp: RetargetingNLP, name: str = "ipopt", options: Mapping | None = None) -> SolveResult:
+    """Solve a built problem with the solver of that name (see :data:`SOLVERS`).
+
+    ``options["base"]`` (``unconstrained``): its reference base trajectory, as before the
+    solver classes.
+    """
+    opts = dict(options or {})
+    base = opts.pop("base", None)
+    solver = make_solver(name, opts)
+    solver.reference_base = base
+    return solver.solve(nlp)
