@@ -101,7 +101,6 @@ def auto_slowdown(problem: Problem, robot: Robot, jmap: JointMap, motion: Motion
     """
     _, mapped = _map(problem, robot, jmap, motion)
     tol = problem.tolerances
-    zmp = tol.get("zmp_margin_m", -1.0)
     return automatic_slowdown(
         robot,
         mapped.time,
@@ -109,9 +108,9 @@ def auto_slowdown(problem: Problem, robot: Robot, jmap: JointMap, motion: Motion
         mapped.weights,
         problem.n_basis,
         base=pelvis_base(robot, mapped),
-        torque_ratio=tol.get("static_torque_ratio", 0.9),
-        com_margin_m=tol.get("com_margin_m", 0.02),
-        zmp_margin_m=zmp if zmp >= 0 else 0.005,
+        torque_ratio=tol.static_torque_ratio,
+        com_margin_m=tol.com_margin_m,
+        zmp_margin_m=tol.zmp_margin_m if tol.zmp_margin_m >= 0 else 0.005,
     )
 
 
