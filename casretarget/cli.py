@@ -54,7 +54,7 @@ def _summary(rep: dict, out: Path) -> None:
     )
     print(
         f"  tracking RMSE {rep['tracking_rmse_rad']:.4f} rad; max violation: "
-        + ", ".join(f"{k} {v:.3g}" for k, v in mv.items())
+        + ", ".join(f"{k} {v:.3g}" if isinstance(v, float) else f"{k} {v}" for k, v in mv.items())
     )
     bad = [k for k, v in rep["within_tolerance"].items() if not v]
     if bad:

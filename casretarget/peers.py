@@ -302,13 +302,15 @@ def evaluate(robot: Robot, problem, mapped, traj: Trajectory, simulate: bool = T
 
     Keys: ``n_frames``, ``tracking_rmse_rad``, ``joint_velocity_rms_rad_s``,
     ``joint_acceleration_rms_rad_s2``, every :func:`~casretarget.check.evaluation.max_violation`
-    entry prefixed ``max_`` (``max_foot_tilt_rad``, ``max_com_min_margin_m``, ...),
+    entry prefixed ``max_`` (``max_foot_tilt_rad``, ``max_com_min_margin_m``, ...) and the
+    signed minima / counts named as such (``min_com_margin_m``, ``zmp_undefined_samples``;
+    :func:`~casretarget.check.evaluation.violation_columns`),
     ``within_tolerance`` (all of :func:`casretarget.pipeline.within_tolerance`),
     ``outside_tolerance`` (names of the failing entries, ``;``-separated), and with
     ``simulate`` the MuJoCo metrics prefixed ``sim_`` (``sim_fell``, ``sim_max_foot_slip_m``,
     ``sim_min_cop_margin_m``, ...).
     """
-    from casretarget.check.evaluation import max_violation, residual_series
+    from casretarget.check.evaluation import max_violation, residual_series, violation_columns
     from casretarget.pipeline import within_tolerance
 
     res = residual_series(robot, traj)
@@ -320,13 +322,13 @@ def evaluate(robot: Robot, problem, mapped, traj: Trajectory, simulate: bool = T
         "tracking_rmse_rad": tracking_rmse(traj, mapped),
         "joint_velocity_rms_rad_s": vel,
         "joint_acceleration_rms_rad_s2": acc,
-        **{f"max_{k}": v for k, v in mv.items()},
+        **violation_columns(mv),
         "within_tolerance": all(wt.values()),
         "outside_tolerance": ";".join(k for k, ok in wt.items() if not ok),
     }
     if simulate:
         from casretarget.check.simulate import simulate as simulate_fn
 
-        sim = simulate_fn(robot, traj, hold_s=problem.simulation["hold_s"])
+        sim = simulate_fn(robot, traj, hold_s=problem.simulation.hold_s)
         row.update({f"sim_{k}": v for k, v in sim.metrics.items()})
     return row

@@ -238,3 +238,18 @@ def test_typed_sections_hold_given_values_and_single_defaults(tmp_path):
     assert p.solver_options["penalty"]["lambda"] == {"foot_height": 10.0}
     opts = PenaltyOptions.from_dict(p.solver_options["penalty"])
     assert opts.max_iter == 7 and opts.memory == PenaltyOptions().memory
+
+
+def test_solver_options_round_trip_defaults_and_passthrough():
+    from casretarget.config.solver_options import SOLVER_OPTIONS, IpoptOptions
+
+    for cls in SOLVER_OPTIONS.values():
+        d = cls().to_dict()
+        assert cls.from_dict(d) == cls()  # defaults survive a trip through a dict
+        assert list(d) == cls.keys()
+    o = IpoptOptions.from_dict({"max_iter": 7, "print_timing_statistics": "yes"})
+    assert o.max_iter == 7 and o.tol == IpoptOptions().tol
+    assert o.extra == {"print_timing_statistics": "yes"}  # handed to Ipopt as ipopt.<key>
+    assert o.to_dict()["print_timing_statistics"] == "yes"
+    with pytest.raises(ConfigError, match="max_iter: must be an integer >= 0"):
+        IpoptOptions.from_dict({"max_iter": -1})

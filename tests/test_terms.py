@@ -226,3 +226,29 @@ def test_frame_hook_agrees_with_measure(kind, terms, robot):
     m = term.measure(s)
     expect = np.array([m[c][0] for c in m])
     assert np.allclose(g, np.sin(expect) ** 2 if kind == "foot_tilt" else expect)
+
+
+def test_zmp_undefined_without_support_force_is_nan_and_counted(terms, robot):
+    """A CoM falling faster than gravity at one sample: no vertical support force, no ZMP.
+
+    The cart-table formula divides by g + c_z''; the measure reports NaN there and counts it,
+    it never turns it into metres (it gave 268 m on jittery results).
+    """
+    from casretarget.check.evaluation import violation_columns
+
+    zmp = terms["zmp_support"]
+    s = synthetic_samples(robot, n=7)
+    dt = s.time[1] - s.time[0]
+    s.com = s.com.copy()
+    s.com[3, 2] += 9.81 * dt**2  # c_z'' = -2 g at sample 3, +g at 2 and 4
+    m = zmp.measure(s)["zmp_margin_m"]
+    assert np.isnan(m[3]) and np.isfinite(m[[1, 2, 4, 5]]).all()
+    mv = zmp.violation({"zmp_margin_m": m})
+    assert mv["zmp_undefined_samples"] == 1
+    assert np.isfinite(mv["zmp_outside_support_m"])  # from the defined samples only
+    assert zmp.within(mv) == {"zmp_outside_support_m": False}  # active term: not within
+    off = dataclasses.replace(zmp, margin_m=-1.0)
+    assert off.within(mv) == {"zmp_outside_support_m": True}
+    cols = violation_columns({"com_min_margin_m": 0.05, **mv})
+    assert cols["min_com_margin_m"] == cols["max_com_min_margin_m"] == 0.05  # old name kept
+    assert cols["zmp_undefined_samples"] == 1 and "max_zmp_undefined_samples" not in cols

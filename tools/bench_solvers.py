@@ -38,6 +38,7 @@ from pathlib import Path
 import numpy as np
 import pandas as pd
 
+from casretarget.check.evaluation import violation_columns
 from casretarget.check.simulate import simulate
 from casretarget.config.problem import load_problem
 from casretarget.pipeline import prepare_input, smooth
@@ -93,7 +94,7 @@ def run_case(problem, variant: str, robot, mapped, motion, repeat: int, max_repe
         "status": r.solve.status,
         "success": bool(r.solve.success),
         "tracking_rmse_rad": r.tracking_rmse_rad,
-        **{f"max_{k}": v for k, v in r.max_violation.items()},
+        **violation_columns(r.max_violation),
         "repeats": len(runs),
     }
     if sim:

@@ -41,7 +41,15 @@ VIOLATION_ORDER = (
     "static_torque_ratio",
     "zmp_outside_support_m",
     "zmp_min_margin_m",
+    "zmp_undefined_samples",
 )
+# max_violation entries that are not largest violations: a flat table that prefixes every
+# entry with ``max_`` (peers.csv, solvers.csv) also gets them under these names.
+NAMED_COLUMNS = {
+    "com_min_margin_m": "min_com_margin_m",
+    "zmp_min_margin_m": "min_zmp_margin_m",
+    "zmp_undefined_samples": "zmp_undefined_samples",
+}
 
 
 def ordered(d: dict, order: tuple[str, ...]) -> dict:
@@ -111,11 +119,23 @@ def max_violation(robot: Robot, traj: Trajectory, res: pd.DataFrame | None = Non
         ``foot_tilt_rad``, ``foot_height_m``, ``foot_slip_m`` (largest over both feet and all
         samples), ``com_outside_support_m`` (largest distance of the CoM projection outside
         the support polygon, 0 if always inside), plus ``foot_yaw_rad``,
-        ``com_min_margin_m``, ``static_torque_ratio``, ``zmp_outside_support_m`` and
-        ``zmp_min_margin_m`` (see each term's ``violation``).
+        ``com_min_margin_m`` (signed minimum), ``static_torque_ratio``,
+        ``zmp_outside_support_m``, ``zmp_min_margin_m`` (over the samples where the ZMP is
+        defined; None if none is) and ``zmp_undefined_samples`` (samples whose vertical
+        support force is too small for a ZMP; see each term's ``violation``).
     """
     res = residual_series(robot, traj) if res is None else res
     out: dict = {}
     for term in build_terms(robot):
         out.update(term.violation(res))
     return ordered(out, VIOLATION_ORDER)
+
+
+def violation_columns(mv: dict) -> dict:
+    """``max_violation`` as flat table columns: every entry as ``max_<key>`` (the columns of
+    earlier tables; ``max_zmp_undefined_samples`` excepted, it is new) plus the signed minima
+    and counts under names that say what they are (:data:`NAMED_COLUMNS`:
+    ``min_com_margin_m``, ``min_zmp_margin_m``, ``zmp_undefined_samples``)."""
+    out = {f"max_{k}": v for k, v in mv.items() if k != "zmp_undefined_samples"}
+    out.update({name: mv[k] for k, name in NAMED_COLUMNS.items() if k in mv})
+    return out

@@ -406,6 +406,10 @@ class ZmpInSupport(ConstraintTerm):
 
     margin_m: float = 0.01
     gravity: float = 9.81
+    # The measured ZMP is undefined where the vertical support force m (g + c_z'') is below
+    # this share of the weight: it divides by g + c_z'', and at ~0 (jittery results) gave
+    # 268 m. Smooth squats stay at >= 0.98 (demo 0.983, G1 OpenCap 0.984, measured).
+    min_support_ratio: float = 0.1
 
     @classmethod
     def from_tolerances(cls, robot: Robot | None, tol: Tolerances) -> ZmpInSupport:
@@ -426,27 +430,35 @@ class ZmpInSupport(ConstraintTerm):
 
     def measure(self, s):
         """``zmp_margin_m``: cart-table ZMP from central differences of the CoM, signed
-        distance to the support hull [m]; NaN at the end samples."""
+        distance to the support hull [m]; NaN at the end samples and where the ZMP is
+        undefined (vertical support force below ``min_support_ratio`` of the weight)."""
         n = len(s.time)
         margin = np.full(n, np.nan)
         if n >= 3:
             com, dt = s.com, np.diff(s.time)
-            acc = np.zeros_like(com)
-            acc[1:-1] = (com[2:] - 2 * com[1:-1] + com[:-2]) / (dt[1:, None] * dt[:-1, None])
-            zmp = com[:, :2] - com[:, 2:3] * acc[:, :2] / (acc[:, 2:3] + self.gravity)
-            margin[1:-1] = support_margins(zmp[1:-1], s.support[1:-1])
+            acc = (com[2:] - 2 * com[1:-1] + com[:-2]) / (dt[1:, None] * dt[:-1, None])
+            support = acc[:, 2] + self.gravity
+            ok = support > self.min_support_ratio * self.gravity
+            zmp = com[1:-1, :2] - com[1:-1, 2:3] * acc[:, :2] / np.where(ok, support, 1.0)[:, None]
+            inner = support_margins(zmp, s.support[1:-1])
+            margin[1:-1] = np.where(ok, inner, np.nan)
         return {"zmp_margin_m": margin}
 
     def violation(self, res):
+        """``zmp_outside_support_m``, ``zmp_min_margin_m`` over the samples where the ZMP is
+        defined, and ``zmp_undefined_samples`` (inner samples without enough support force)."""
         m = np.asarray(res["zmp_margin_m"], float)
         ok = np.isfinite(m).any()
         return {
             "zmp_outside_support_m": float(max(0.0, -np.nanmin(m))) if ok else 0.0,
             "zmp_min_margin_m": float(np.nanmin(m)) if ok else None,
+            "zmp_undefined_samples": int(np.isnan(m[1:-1]).sum()),
         }
 
     def within(self, mv, slack=1.05):
-        return {"zmp_outside_support_m": not self.active or mv["zmp_outside_support_m"] <= EXACT}
+        undefined = mv.get("zmp_undefined_samples", 0)
+        inside = mv["zmp_outside_support_m"] <= EXACT and not undefined
+        return {"zmp_outside_support_m": not self.active or inside}
 
     def tolerance_lines(self):
         return {"zmp_margin_m": max(self.margin_m, 0.0)}
