@@ -10,7 +10,11 @@ import yaml
 from casretarget.base.errors import ConfigError
 from casretarget.cli import main
 from casretarget.config.problem import check_n_basis, load_problem, problem_from_dict
-from casretarget.robots.joint_map import JointMap
+from casretarget.robots.joint_map import JointMap, builtin_joint_maps
+from casretarget.robots.model import builtin_robots
+
+ROBOTS = ", ".join(sorted(builtin_robots()))  # the valid choices the messages list
+JOINT_MAPS = ", ".join(sorted(builtin_joint_maps()))
 
 GOOD = {
     "name": "p",
@@ -67,11 +71,11 @@ def test_good_problem_loads_and_numbers_may_be_yaml_strings(tmp_path):
         ("input.synthetic.kind", "walk", ["input.synthetic.kind", "unknown synthetic kind 'walk'"]),
         ("input.synthetic.speed", 1, ["unknown field 'input.synthetic.speed'", "duration_s"]),
         ("input.synthetic.n_reps", 1.5, ["input.synthetic.n_reps: must be an integer"]),
-        ("input.joint_map", "g2", ["input.joint_map", "valid: g1_opensim, talos_opensim"]),
+        ("input.joint_map", "g2", ["input.joint_map", f"valid: {JOINT_MAPS}"]),
         ("input.joint_map", ..., ["missing field 'input.joint_map'"]),
         ("input.file", "a.mot", ["needs exactly one of 'file' or 'synthetic'"]),
         ("input", [1], ["input: must be a mapping"]),
-        ("robot", "atlas", ["robot: unknown robot 'atlas' (valid: g1, talos)"]),
+        ("robot", "atlas", [f"robot: unknown robot 'atlas' (valid: {ROBOTS})"]),
         ("robot", 7, ["robot: must be a non-empty string, got 7"]),
         ("robot", "nowhere.yaml", ["robot: robot config nowhere.yaml does not exist"]),
         ("name", ..., ["missing field 'name'"]),
@@ -188,7 +192,7 @@ def test_n_basis_checked_against_the_prepared_samples():
     [
         ("n_basis", 60, "n_basis: 60 basis functions for 51 samples"),
         ("input.slowdown", 0, "input.slowdown: must be > 0"),
-        ("robot", "atlas", "valid: g1, talos"),
+        ("robot", "atlas", f"valid: {ROBOTS}"),
     ],
 )
 def test_cli_exit_2_one_line_no_traceback(tmp_path, capsys, field, value, needle):

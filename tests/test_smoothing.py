@@ -10,7 +10,7 @@ from casretarget.base.errors import ConfigError
 from casretarget.cli import main
 from casretarget.config.problem import problem_from_dict
 from casretarget.pipeline import smooth, within_tolerance
-from casretarget.robots.model import load_robot
+from casretarget.robots.model import builtin_robots, load_robot
 from casretarget.smoothing.constraints import default_terms
 from casretarget.smoothing.nlp import frame_function
 
@@ -182,7 +182,7 @@ def test_cli_writes_contract_files(tmp_path):
     "change, message",
     [
         ({"solver": {"name": "snopt"}}, "valid: ipopt, penalty, penalty-gn, unconstrained"),
-        ({"robot": "atlas"}, "valid: g1, talos"),
+        ({"robot": "atlas"}, f"valid: {', '.join(sorted(builtin_robots()))}"),
         ({"n_basis": 2}, "n_basis"),
         ({"tolerances": {"foot_heigth_m": 1}}, "foot_height_m"),
         ({"tracking": {"weights": {"left_knee": 2.0}}}, "left_knee_joint"),
