@@ -289,7 +289,7 @@ def problem_from_dict(raw, path: Path | None = None) -> Problem:
     wu = where.at("unconstrained")
     unconstrained = cf.mapping(raw.get("unconstrained"), wu)
     cf.check_keys(unconstrained, ("base",), wu)
-    Simulation.from_dict(raw.get("simulation"), where.at("simulation"))  # early, as before
+    simulation = Simulation.from_dict(raw.get("simulation"), where.at("simulation"))
     cf.mapping(raw.get("fpca"), where.at("fpca"))
     return Problem(
         name=_name(raw, where),
@@ -305,7 +305,7 @@ def problem_from_dict(raw, path: Path | None = None) -> Problem:
         regularisation=Regularisation.from_dict(
             raw.get("regularisation"), where.at("regularisation")
         ),
-        simulation=Simulation.from_dict(raw.get("simulation"), where.at("simulation")),
+        simulation=simulation,
         unconstrained_base=cf.choice(
             unconstrained, "base", UNCONSTRAINED_BASES, wu, "pelvis", "unconstrained base"
         ),
