@@ -210,7 +210,9 @@ def _sole_from_collisions(urdf: Path, link: str, side: str) -> Sole:
     el = next((e for e in root.iter("link") if e.get("name") == link), None)
     if el is None:
         raise RobotError(
-            unknown_name("foot link", link, [e.get("name") for e in root.iter("link")], str(urdf))
+            unknown_name(
+                "foot link", link, [str(e.get("name")) for e in root.iter("link")], str(urdf)
+            )
         )
     spheres, boxes = [], []
     for col in el.iter("collision"):
@@ -222,10 +224,16 @@ def _sole_from_collisions(urdf: Path, link: str, side: str) -> Sole:
         if any(abs(float(v)) > 1e-9 for v in rpy.split()):
             continue
         g = col.find("geometry")
-        if g.find("sphere") is not None:
-            spheres.append((xyz, float(g.find("sphere").get("radius"))))
-        elif g.find("box") is not None:
-            boxes.append((xyz, np.array([float(v) for v in g.find("box").get("size").split()])))
+        sphere = g.find("sphere") if g is not None else None
+        box = g.find("box") if g is not None else None
+        dim = None if sphere is None else sphere.get("radius")
+        dim = dim if box is None or sphere is not None else box.get("size")
+        if (sphere is not None or box is not None) and dim is None:
+            raise RobotError(f"{urdf}: link {link!r}: collision sphere/box without radius/size")
+        if sphere is not None:
+            spheres.append((xyz, float(str(dim))))
+        elif box is not None:
+            boxes.append((xyz, np.array([float(v) for v in str(dim).split()])))
     if len(spheres) >= 3:
         c = np.array([s[0] for s in spheres])
         r = max(s[1] for s in spheres)
@@ -280,26 +288,12 @@ def _gains(cfg: dict, joint_names: list[str]) -> np.ndarray:
     return out
 
 
-@functools.lru_cache(maxsize=8)
-def load_robot(name_or_path: str) -> Robot:
-    """Load a robot by built-in name (``g1``, ``talos``) or robot-config path.
-
-    Args:
-        name_or_path: Built-in name or path to a robot ``.yaml``.
+def _add_sole_frames(model, cfg: dict, urdf: Path) -> dict[str, Sole]:
+    """Add a ``<side>_sole`` frame per foot to ``model`` (from the config or the collisions).
 
     Returns:
-        The :class:`Robot`, standing on the ground (soles at z = 0, flat).
-
-    Raises:
-        ConfigError: Unknown name or malformed config (lists valid choices).
-        RobotError: URDF, foot link or mesh cannot be resolved.
+        Side -> :class:`Sole`.
     """
-    cfg, base = _read_config(name_or_path)
-    src = _resolve_uri(cfg["urdf"], base)
-    if not src.is_file():
-        raise RobotError(f"robot {cfg['name']}: URDF {src} does not exist")
-    urdf = _absolute_urdf(src)
-    model = pin.buildModelFromUrdf(str(urdf), pin.JointModelFreeFlyer())
     soles: dict[str, Sole] = {}
     for side in SIDES:
         link = cfg["feet"][side]
@@ -333,6 +327,39 @@ def load_robot(name_or_path: str) -> Robot:
             )
         )
         soles[side] = sole
+    return soles
+
+
+def _put_on_ground(model, q: np.ndarray) -> None:
+    """Base at the origin, upright, raised so that the lowest sole is at z = 0 (in place)."""
+    q[:7] = [0, 0, 0, 0, 0, 0, 1]
+    data = model.createData()
+    pin.framesForwardKinematics(model, data, q)
+    z = min(data.oMf[model.getFrameId(f"{s}_sole")].translation[2] for s in SIDES)
+    q[2] = -z
+
+
+@functools.lru_cache(maxsize=8)
+def load_robot(name_or_path: str) -> Robot:
+    """Load a robot by built-in name (``g1``, ``talos``) or robot-config path.
+
+    Args:
+        name_or_path: Built-in name or path to a robot ``.yaml``.
+
+    Returns:
+        The :class:`Robot`, standing on the ground (soles at z = 0, flat).
+
+    Raises:
+        ConfigError: Unknown name or malformed config (lists valid choices).
+        RobotError: URDF, foot link or mesh cannot be resolved.
+    """
+    cfg, base = _read_config(name_or_path)
+    src = _resolve_uri(cfg["urdf"], base)
+    if not src.is_file():
+        raise RobotError(f"robot {cfg['name']}: URDF {src} does not exist")
+    urdf = _absolute_urdf(src)
+    model = pin.buildModelFromUrdf(str(urdf), pin.JointModelFreeFlyer())
+    soles = _add_sole_frames(model, cfg, urdf)
     joint_names = [model.names[j] for j in range(2, model.njoints)]
     if any(model.joints[j].nq != 1 for j in range(2, model.njoints)):
         raise RobotError(f"robot {cfg['name']}: only 1-DoF joints below the free-flyer supported")
@@ -342,11 +369,7 @@ def load_robot(name_or_path: str) -> Robot:
     effort = model.effortLimit[6:].copy()
     q = _standing(cfg, base, model)
     q[7:] = np.clip(q[7:], q_min, q_max)
-    q[:7] = [0, 0, 0, 0, 0, 0, 1]
-    data = model.createData()
-    pin.framesForwardKinematics(model, data, q)
-    z = min(data.oMf[model.getFrameId(f"{s}_sole")].translation[2] for s in SIDES)
-    q[2] = -z
+    _put_on_ground(model, q)
     torso = cfg.get("torso", model.frames[2].name)
     if not model.existFrame(torso):
         raise RobotError(unknown_name("torso frame", torso, [f.name for f in model.frames]))
