@@ -169,6 +169,28 @@ def per_frame_ik(
     except ImportError as e:
         raise ImportError(MINK_MISSING) from e
     opt = options or IKOptions()
+    time_s, targets, weights = _ik_inputs(robot, time_s, targets, weights, opt)
+    mr = robot.mujoco()  # compiled once per process, shared with the simulation check
+    t0 = time.perf_counter()
+    q_start = robot.standing.copy()
+    q_start[7:] = np.where(np.isfinite(targets[0]), targets[0], q_start[7:])
+    cfg = mink.Configuration(mr.model, mr.pin_to_mj_qpos(robot.standing))
+    tasks, posture = _ik_tasks(mink, robot, mr.model, cfg, opt)
+    limits, limits_v = _ik_limits(mink, robot, mr.model, opt)
+    cfg.update(mr.pin_to_mj_qpos(q_start))
+    t1 = time.perf_counter()
+    out = _track_frames(
+        mink, mr, cfg, tasks, posture, (limits, limits_v), time_s, targets, weights, opt
+    )
+    t2 = time.perf_counter()
+    q_pin = np.array([mr.mj_to_pin_q(q) for q in out])
+    quat = q_pin[:, 3:7] / np.linalg.norm(q_pin[:, 3:7], axis=1, keepdims=True)
+    traj = Trajectory(time_s.copy(), q_pin[:, :3], quat, q_pin[:, 7:], list(robot.joint_names))
+    return IKResult(traj, t1 - t0, t2 - t1, opt)
+
+
+def _ik_inputs(robot: Robot, time_s, targets, weights, opt: IKOptions):
+    """Inputs as float arrays with checked shapes: ``(time_s, targets, weights)``."""
     time_s = np.asarray(time_s, float)
     targets = np.asarray(targets, float)
     n, nj = len(time_s), robot.n_joints
@@ -179,13 +201,15 @@ def per_frame_ik(
         raise ConfigError(f"per_frame_ik: weights must be {targets.shape}, got {weights.shape}")
     if opt.iterations < 1 or opt.init_iterations < 1:
         raise ConfigError("per_frame_ik: iterations and init_iterations must be >= 1")
+    return time_s, targets, weights
 
-    mr = robot.mujoco()  # compiled once per process, shared with the simulation check
-    model = mr.model
-    t0 = time.perf_counter()
-    q_start = robot.standing.copy()
-    q_start[7:] = np.where(np.isfinite(targets[0]), targets[0], q_start[7:])
-    cfg = mink.Configuration(model, mr.pin_to_mj_qpos(robot.standing))
+
+def _ik_tasks(mink, robot: Robot, model, cfg, opt: IKOptions) -> tuple[list, object]:
+    """Feet held where they stand, a joint posture task, optionally the CoM over the feet.
+
+    Returns:
+        ``(tasks, the posture task)`` (its target and cost change every frame).
+    """
     tasks = []
     for s in SIDES:
         link = robot.soles[s].link
@@ -200,22 +224,30 @@ def per_frame_ik(
         com = mink.ComTask(cost=np.array([opt.com_cost, opt.com_cost, 0.0]))
         com.set_target(support_centre(robot))
         tasks.append(com)
+    return tasks, posture
+
+
+def _ik_limits(mink, robot: Robot, model, opt: IKOptions) -> tuple[list, list]:
+    """``(limits of the first frame, limits of the others)``: joint limits, plus the joint
+    velocity limits after the first frame if ``opt.velocity_limits``."""
     limits = [mink.ConfigurationLimit(model)]
-    if opt.velocity_limits:
-        pairs = zip(robot.joint_names, robot.v_max, strict=True)
-        vmax = {jn: float(v) for jn, v in pairs if np.isfinite(v)}
-        limits_v = limits + [mink.VelocityLimit(model, vmax)]
-    else:
-        limits_v = limits
-    cfg.update(mr.pin_to_mj_qpos(q_start))
-    dof = mr.dof_adr
-    qadr = mr.qpos_adr
+    if not opt.velocity_limits:
+        return limits, limits
+    pairs = zip(robot.joint_names, robot.v_max, strict=True)
+    vmax = {jn: float(v) for jn, v in pairs if np.isfinite(v)}
+    return limits, limits + [mink.VelocityLimit(model, vmax)]
+
+
+def _track_frames(mink, mr, cfg, tasks, posture, limits, time_s, targets, weights, opt):
+    """Solve every frame from the previous one; MuJoCo ``qpos`` per frame (N, nq)."""
+    model = mr.model
+    n = len(time_s)
+    dof, qadr = mr.dof_adr, mr.qpos_adr
     cost = np.zeros(model.nv)
     base_w = np.sqrt(np.clip(weights, 0.0, None)) * opt.posture_cost
     have = np.isfinite(targets)
     out = np.zeros((n, model.nq))
     dt_frames = np.diff(time_s, prepend=time_s[0] - (time_s[1] - time_s[0] if n > 1 else 0.01))
-    t1 = time.perf_counter()
     for k in range(n):
         target = cfg.q.copy()
         target[qadr] = np.where(have[k], targets[k], target[qadr])
@@ -223,17 +255,13 @@ def per_frame_ik(
         cost[dof] = np.where(have[k], base_w[k], 0.0)
         posture.set_cost(cost)
         iters = opt.init_iterations if k == 0 else opt.iterations
-        lim = limits if k == 0 else limits_v
+        lim = limits[0] if k == 0 else limits[1]
         h = float(dt_frames[k]) / iters
         for _ in range(iters):
             v = mink.solve_ik(cfg, tasks, h, opt.solver, damping=opt.damping, limits=lim)
             cfg.integrate_inplace(v, h)
         out[k] = cfg.q
-    t2 = time.perf_counter()
-    q_pin = np.array([mr.mj_to_pin_q(q) for q in out])
-    quat = q_pin[:, 3:7] / np.linalg.norm(q_pin[:, 3:7], axis=1, keepdims=True)
-    traj = Trajectory(time_s.copy(), q_pin[:, :3], quat, q_pin[:, 7:], list(robot.joint_names))
-    return IKResult(traj, t1 - t0, t2 - t1, opt)
+    return out
 
 
 def nominal_weights(mapped) -> np.ndarray:
