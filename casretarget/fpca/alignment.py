@@ -60,29 +60,8 @@ def align_on_landmark(
         ``duration_s`` and ``dt_s``.
     """
     times, values = _check_motions(times_list, values_list)
-    lm = np.asarray(landmarks, dtype=float).ravel()
-    if lm.size != len(times):
-        raise ConfigError(f"{lm.size} landmarks for {len(times)} motions")
-    dt = float(dt)
-    if not (np.isfinite(dt) and dt > 0):
-        raise ConfigError(f"dt must be a positive number of seconds, got {dt!r}")
-    for i, (t, L) in enumerate(zip(times, lm, strict=True)):
-        if not (np.isfinite(L) and t[0] <= L <= t[-1]):
-            raise ConfigError(
-                f"motion {i}: landmark {L} s outside its time range [{t[0]}, {t[-1]}] s"
-            )
-    pre = np.array([L - t[0] for t, L in zip(times, lm, strict=True)])
-    post = np.array([t[-1] - L for t, L in zip(times, lm, strict=True)])
-    before = float(np.median(pre)) if before_s is None else float(before_s)
-    after = float(np.median(post)) if after_s is None else float(after_s)
-    if not (np.isfinite(before) and before >= 0 and np.isfinite(after) and after >= 0):
-        raise ConfigError(f"before_s and after_s must be >= 0, got {before!r}, {after!r}")
-    n_before = int(round(before / dt))
-    n_after = int(round(after / dt))
-    if n_before + n_after < 1:
-        raise ConfigError(
-            f"common window [-{before}, {after}] s around the landmark is shorter than dt={dt}"
-        )
+    lm, dt = _check_landmarks(times, landmarks, dt)
+    n_before, n_after = _landmark_window(times, lm, dt, before_s, after_s)
     before, after = n_before * dt, n_after * dt
     rel = np.arange(-n_before, n_after + 1) * dt  # time relative to the landmark
     t_common = rel + before
@@ -107,6 +86,47 @@ def align_on_landmark(
         "defaults": "before/after = median over motions of time before/after the landmark",
     }
     return t_common, aligned, info
+
+
+def _check_landmarks(
+    times: list[np.ndarray], landmarks: Sequence[float], dt: float
+) -> tuple[np.ndarray, float]:
+    """One finite landmark inside each motion's time range, and a positive ``dt``."""
+    lm = np.asarray(landmarks, dtype=float).ravel()
+    if lm.size != len(times):
+        raise ConfigError(f"{lm.size} landmarks for {len(times)} motions")
+    dt = float(dt)
+    if not (np.isfinite(dt) and dt > 0):
+        raise ConfigError(f"dt must be a positive number of seconds, got {dt!r}")
+    for i, (t, L) in enumerate(zip(times, lm, strict=True)):
+        if not (np.isfinite(L) and t[0] <= L <= t[-1]):
+            raise ConfigError(
+                f"motion {i}: landmark {L} s outside its time range [{t[0]}, {t[-1]}] s"
+            )
+    return lm, dt
+
+
+def _landmark_window(
+    times: list[np.ndarray],
+    lm: np.ndarray,
+    dt: float,
+    before_s: float | None,
+    after_s: float | None,
+) -> tuple[int, int]:
+    """Samples of the common window before and after the landmark (defaults: medians)."""
+    pre = np.array([L - t[0] for t, L in zip(times, lm, strict=True)])
+    post = np.array([t[-1] - L for t, L in zip(times, lm, strict=True)])
+    before = float(np.median(pre)) if before_s is None else float(before_s)
+    after = float(np.median(post)) if after_s is None else float(after_s)
+    if not (np.isfinite(before) and before >= 0 and np.isfinite(after) and after >= 0):
+        raise ConfigError(f"before_s and after_s must be >= 0, got {before!r}, {after!r}")
+    n_before = int(round(before / dt))
+    n_after = int(round(after / dt))
+    if n_before + n_after < 1:
+        raise ConfigError(
+            f"common window [-{before}, {after}] s around the landmark is shorter than dt={dt}"
+        )
+    return n_before, n_after
 
 
 def linear_time_normalise(

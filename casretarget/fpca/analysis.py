@@ -169,25 +169,7 @@ class MultivariateFPCA:
         self._gram = basis.gram()
         self._chol = np.linalg.cholesky(self._gram)  # G = L L^T, L lower triangular
         self.mean_ = c.mean(axis=0)
-        self.group_means_ = {}
-        if self.centring == "group":
-            if groups is None:
-                raise ConfigError("centring='group' needs groups=[one label per motion] in fit()")
-            g = list(groups)
-            if len(g) != n:
-                raise ConfigError(f"{len(g)} group labels for {n} motions")
-            for lab in dict.fromkeys(g):
-                self.group_means_[lab] = c[[x == lab for x in g]].mean(axis=0)
-            d = c - np.stack([self.group_means_[x] for x in g])
-            dof = n - len(self.group_means_)
-            if dof < 1:
-                raise ConfigError(
-                    f"centring='group' with {len(self.group_means_)} groups of {n} motions leaves "
-                    "no within-group variance (every group has one motion)"
-                )
-        else:
-            d = c - self.mean_
-            dof = n - 1
+        d, dof = self._centre(c, groups)
         self.dof_ = dof
         self.joint_weights_ = self._weights(d, nj)
         y = self._whiten(d)  # (N, P)
@@ -215,6 +197,31 @@ class MultivariateFPCA:
         self.singular_values_ = s[:k]
         self.scores_ = u[:, :k] * s[None, :k]
         return self
+
+    def _centre(self, c: np.ndarray, groups: Sequence[Hashable] | None) -> tuple[np.ndarray, int]:
+        """Deviations from the grand mean or the group means, and their degrees of freedom.
+
+        Sets ``group_means_`` (empty for grand centring).
+        """
+        n = len(c)
+        self.group_means_ = {}
+        if self.centring != "group":
+            return c - self.mean_, n - 1
+        if groups is None:
+            raise ConfigError("centring='group' needs groups=[one label per motion] in fit()")
+        g = list(groups)
+        if len(g) != n:
+            raise ConfigError(f"{len(g)} group labels for {n} motions")
+        for lab in dict.fromkeys(g):
+            self.group_means_[lab] = c[[x == lab for x in g]].mean(axis=0)
+        d = c - np.stack([self.group_means_[x] for x in g])
+        dof = n - len(self.group_means_)
+        if dof < 1:
+            raise ConfigError(
+                f"centring='group' with {len(self.group_means_)} groups of {n} motions leaves "
+                "no within-group variance (every group has one motion)"
+            )
+        return d, dof
 
     def fit_transform(self, coefficients: np.ndarray, basis: UniformCubicBSpline) -> np.ndarray:
         """:meth:`fit` and return the training scores (N, K)."""

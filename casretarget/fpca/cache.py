@@ -266,12 +266,45 @@ def adopt(
         traj = pd.read_csv(source / "trajectory.csv")
     except (OSError, ValueError, KeyError, json.JSONDecodeError) as exc:
         return None, f"{source}: unreadable ({exc})"
+    checks = _adopt_checks(report, problem, robot, mapped, input_path)
+    for name, got, want in checks:
+        if got != want:
+            return None, f"{source}: {name} is {got!r}, the problem has {want!r}"
+    rmse, why = _check_adopted_trajectory(source, report, traj, robot, mapped)
+    if why:
+        return None, why
+    if source.resolve() != destination.resolve():
+        destination.mkdir(parents=True, exist_ok=True)
+        for f in source.iterdir():
+            if f.is_file():
+                shutil.copy2(f, destination / f.name)
+    extra = {
+        "adopted": {
+            "from": str(source),
+            "checked": [n for n, _, _ in checks] + ["sample times", "tracking RMSE"],
+            "tracking_rmse_recomputed_rad": rmse,
+            "not_checkable": ["regularisation weights", "smoothing code version"],
+        }
+    }
+    stamp(destination, record, extra)
+    report = json.loads((destination / "report.json").read_text())
+    return CachedMotion(destination, report, basis, c, "adopted"), "adopted"
+
+
+def _adopt_checks(
+    report: dict,
+    problem: Problem,
+    robot: Robot,
+    mapped: MappedMotion,
+    input_path: Path | str | None,
+) -> list[tuple[str, object, object]]:
+    """``(what, recorded, wanted)`` for every setting an adopted folder must share."""
     inp = report.get("input", {})
     t = mapped.time
     expect_basis = UniformCubicBSpline(float(t[0]), float(t[-1]), problem.n_basis).to_dict()
     sol = report.get("solver", {})
     want_opts = problem.solver_options.get(problem.solver, {})
-    checks = [
+    checks: list[tuple[str, object, object]] = [
         ("robot", report.get("robot"), robot.name),
         ("repetition", inp.get("repetition"), problem.input.repetition),
         ("slowdown", inp.get("slowdown"), problem.input.slowdown),
@@ -290,9 +323,18 @@ def adopt(
     ]
     if input_path is not None:
         checks.append(("input file", str(inp.get("source")), str(input_path)))
-    for name, got, want in checks:
-        if got != want:
-            return None, f"{source}: {name} is {got!r}, the problem has {want!r}"
+    return checks
+
+
+def _check_adopted_trajectory(
+    source: Path, report: dict, traj: pd.DataFrame, robot: Robot, mapped: MappedMotion
+) -> tuple[float | None, str]:
+    """Sample times, joints and the recomputed tracking RMSE of an adopted trajectory.
+
+    Returns:
+        ``(recomputed RMSE [rad] or None, "" or the failed check)``.
+    """
+    t = mapped.time
     if "time" not in traj or len(traj) != len(t) or np.max(np.abs(traj["time"] - t)) > 1e-9:
         return None, f"{source}: sample times differ from the aligned input"
     missing = [j for j in robot.joint_names if j not in traj.columns]
@@ -301,23 +343,8 @@ def adopt(
     rmse = tracking_rmse(traj[list(robot.joint_names)].to_numpy(float), mapped)
     rec_rmse = report.get("tracking_rmse_rad")
     if rec_rmse is None or abs(rmse - rec_rmse) > ADOPT_RMSE_TOL:
-        return None, (
+        return rmse, (
             f"{source}: tracking RMSE against the current input {rmse:.9f} rad differs from "
             f"the recorded {rec_rmse} rad (different input)"
         )
-    if source.resolve() != destination.resolve():
-        destination.mkdir(parents=True, exist_ok=True)
-        for f in source.iterdir():
-            if f.is_file():
-                shutil.copy2(f, destination / f.name)
-    extra = {
-        "adopted": {
-            "from": str(source),
-            "checked": [n for n, _, _ in checks] + ["sample times", "tracking RMSE"],
-            "tracking_rmse_recomputed_rad": rmse,
-            "not_checkable": ["regularisation weights", "smoothing code version"],
-        }
-    }
-    stamp(destination, record, extra)
-    report = json.loads((destination / "report.json").read_text())
-    return CachedMotion(destination, report, basis, c, "adopted"), "adopted"
+    return rmse, ""
