@@ -55,7 +55,30 @@ DEFAULT_U = (0.3, 0.5, 0.7)
 
 @dataclass
 class FpcaConfig:
-    """A validated FPCA problem file."""
+    """A validated FPCA problem file (fields as in the schema of :mod:`casretarget.fpca.pipeline`).
+
+    Attributes:
+        name: Problem name (results folder name).
+        description: Free text.
+        robot: Built-in robot name or robot ``.yaml``.
+        joint_map: Built-in joint map or joint-map ``.yaml``.
+        slowdown: Time scaling of every input (2 = half speed).
+        alignment: ``method`` (landmark / linear) and the options given
+            (``before_s``, ``after_s`` [s], ``n_samples``).
+        classes: Class name -> entries (``file`` / ``synthetic``, ``repetitions``, ``subject``).
+        pair: The two classes blended by the synthesis.
+        u: Blend factors in [0, 1] (1 = the first class of ``pair``).
+        variance: Explained-variance ratio the synthesis components reach.
+        n_components: Synthesis components (overrides ``variance``), None = from ``variance``.
+        max_motions_per_file: Cap on repetitions per recording, None = all.
+        split_signal: Coordinate whose peaks split a recording into repetitions.
+        shared: Settings passed to every per-motion run problem (dt, n_basis, solver ...).
+        path: The problem file.
+        centring: ``grand`` or ``subject``.
+        standardise: Weight every joint by 1 / sd^2.
+        standardise_floor: Floor of the sd, times the median joint sd.
+        joint_weights: Joint name -> weight > 0, None = all 1.
+    """
 
     name: str
     description: str
