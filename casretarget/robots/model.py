@@ -55,7 +55,30 @@ def builtin_robots() -> list[str]:
     return sorted(p.stem for p in ROBOTS_DIR.glob("*.yaml"))
 
 
+def python_package_roots(path: Path) -> list[tuple[str, Path]]:
+    """(package, folder of the package) for each installed top-level package holding ``path``."""
+    import importlib.util
+
+    path = path.resolve()
+    out = []
+    for anc in path.parents:
+        if (anc / "__init__.py").is_file() and not (anc.parent / "__init__.py").is_file():
+            spec = importlib.util.find_spec(anc.name)
+            if spec is not None and spec.submodule_search_locations:
+                out.append((anc.name, anc))
+    return out
+
+
 def _resolve_uri(uri: str, base: Path) -> Path:
+    if uri.startswith("python://"):
+        # python://<package>/rest: a file inside an installed Python package (a wheel)
+        import importlib.util
+
+        pkg, _, rest = uri.removeprefix("python://").partition("/")
+        spec = importlib.util.find_spec(pkg)
+        if spec is None or not spec.submodule_search_locations:
+            raise RobotError(f"cannot resolve {uri!r}: Python package {pkg!r} is not installed")
+        return Path(list(spec.submodule_search_locations)[0]) / rest
     if uri.startswith("example-robot-data://"):
         return example_robot_data_dir() / uri.removeprefix("example-robot-data://")
     if uri.startswith("package://example-robot-data/robots/"):
@@ -211,7 +234,7 @@ def _sole_from_collisions(urdf: Path, link: str, side: str) -> Sole:
     if el is None:
         raise RobotError(
             unknown_name(
-                "foot link", link, [str(e.get("name")) for e in root.iter("link")], str(urdf)
+                "foot link", link, [e.get("name", "") for e in root.iter("link")], str(urdf)
             )
         )
     spheres, boxes = [], []
@@ -224,16 +247,12 @@ def _sole_from_collisions(urdf: Path, link: str, side: str) -> Sole:
         if any(abs(float(v)) > 1e-9 for v in rpy.split()):
             continue
         g = col.find("geometry")
-        sphere = g.find("sphere") if g is not None else None
-        box = g.find("box") if g is not None else None
-        dim = None if sphere is None else sphere.get("radius")
-        dim = dim if box is None or sphere is not None else box.get("size")
-        if (sphere is not None or box is not None) and dim is None:
-            raise RobotError(f"{urdf}: link {link!r}: collision sphere/box without radius/size")
+        sphere = None if g is None else g.find("sphere")
+        box = None if g is None else g.find("box")
         if sphere is not None:
-            spheres.append((xyz, float(str(dim))))
+            spheres.append((xyz, float(sphere.get("radius", "nan"))))
         elif box is not None:
-            boxes.append((xyz, np.array([float(v) for v in str(dim).split()])))
+            boxes.append((xyz, np.array([float(v) for v in box.get("size", "").split()])))
     if len(spheres) >= 3:
         c = np.array([s[0] for s in spheres])
         r = max(s[1] for s in spheres)
