@@ -307,26 +307,12 @@ def _gains(cfg: dict, joint_names: list[str]) -> np.ndarray:
     return out
 
 
-@functools.lru_cache(maxsize=8)
-def load_robot(name_or_path: str) -> Robot:
-    """Load a robot by built-in name (``g1``, ``talos``) or robot-config path.
-
-    Args:
-        name_or_path: Built-in name or path to a robot ``.yaml``.
+def _add_sole_frames(model, cfg: dict, urdf: Path) -> dict[str, Sole]:
+    """Add a ``<side>_sole`` frame per foot to ``model`` (from the config or the collisions).
 
     Returns:
-        The :class:`Robot`, standing on the ground (soles at z = 0, flat).
-
-    Raises:
-        ConfigError: Unknown name or malformed config (lists valid choices).
-        RobotError: URDF, foot link or mesh cannot be resolved.
+        Side -> :class:`Sole`.
     """
-    cfg, base = _read_config(name_or_path)
-    src = _resolve_uri(cfg["urdf"], base)
-    if not src.is_file():
-        raise RobotError(f"robot {cfg['name']}: URDF {src} does not exist")
-    urdf = _absolute_urdf(src)
-    model = pin.buildModelFromUrdf(str(urdf), pin.JointModelFreeFlyer())
     soles: dict[str, Sole] = {}
     for side in SIDES:
         link = cfg["feet"][side]
@@ -360,6 +346,39 @@ def load_robot(name_or_path: str) -> Robot:
             )
         )
         soles[side] = sole
+    return soles
+
+
+def _put_on_ground(model, q: np.ndarray) -> None:
+    """Base at the origin, upright, raised so that the lowest sole is at z = 0 (in place)."""
+    q[:7] = [0, 0, 0, 0, 0, 0, 1]
+    data = model.createData()
+    pin.framesForwardKinematics(model, data, q)
+    z = min(data.oMf[model.getFrameId(f"{s}_sole")].translation[2] for s in SIDES)
+    q[2] = -z
+
+
+@functools.lru_cache(maxsize=8)
+def load_robot(name_or_path: str) -> Robot:
+    """Load a robot by built-in name (``g1``, ``talos``) or robot-config path.
+
+    Args:
+        name_or_path: Built-in name or path to a robot ``.yaml``.
+
+    Returns:
+        The :class:`Robot`, standing on the ground (soles at z = 0, flat).
+
+    Raises:
+        ConfigError: Unknown name or malformed config (lists valid choices).
+        RobotError: URDF, foot link or mesh cannot be resolved.
+    """
+    cfg, base = _read_config(name_or_path)
+    src = _resolve_uri(cfg["urdf"], base)
+    if not src.is_file():
+        raise RobotError(f"robot {cfg['name']}: URDF {src} does not exist")
+    urdf = _absolute_urdf(src)
+    model = pin.buildModelFromUrdf(str(urdf), pin.JointModelFreeFlyer())
+    soles = _add_sole_frames(model, cfg, urdf)
     joint_names = [model.names[j] for j in range(2, model.njoints)]
     if any(model.joints[j].nq != 1 for j in range(2, model.njoints)):
         raise RobotError(f"robot {cfg['name']}: only 1-DoF joints below the free-flyer supported")
@@ -369,11 +388,7 @@ def load_robot(name_or_path: str) -> Robot:
     effort = model.effortLimit[6:].copy()
     q = _standing(cfg, base, model)
     q[7:] = np.clip(q[7:], q_min, q_max)
-    q[:7] = [0, 0, 0, 0, 0, 0, 1]
-    data = model.createData()
-    pin.framesForwardKinematics(model, data, q)
-    z = min(data.oMf[model.getFrameId(f"{s}_sole")].translation[2] for s in SIDES)
-    q[2] = -z
+    _put_on_ground(model, q)
     torso = cfg.get("torso", model.frames[2].name)
     if not model.existFrame(torso):
         raise RobotError(unknown_name("torso frame", torso, [f.name for f in model.frames]))
