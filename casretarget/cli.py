@@ -1,4 +1,4 @@
-"""Command line: ``casretarget run|simulate|fpca|sweep ...`` (``casretarget --help``)."""
+"""Command line: ``casretarget run|simulate|fpca|sweep|batch|export ...`` (see ``--help``)."""
 
 from __future__ import annotations
 
@@ -148,6 +148,99 @@ def cmd_sweep(args) -> int:
     return EXIT_OK if bool(df["success"].all()) else EXIT_FAILED
 
 
+def cmd_batch(args) -> int:
+    from casretarget.batch import collect_problem_files, plan_tasks, print_summary, run_batch
+    from casretarget.output.export import check_format
+
+    if args.export:
+        check_format(args.export, "--export")
+    out = Path(args.out) if args.out else RESULTS
+    files = collect_problem_files(args.problems, args.glob or [])
+    tasks = plan_tasks(
+        files,
+        out,
+        simulate=not args.no_sim,
+        record=not args.no_record,
+        export=args.export,
+        fps=args.fps,
+    )
+    res = run_batch(
+        tasks,
+        out,
+        jobs=args.jobs,
+        engine=args.engine,
+        address=args.address,
+        force=args.force,
+        progress=not args.no_progress,
+    )
+    print_summary(res)
+    return EXIT_OK if not res.failed else EXIT_FAILED
+
+
+def cmd_export(args) -> int:
+    from casretarget.output.export import export_result
+
+    path = export_result(args.result_dir, args.format, fps=args.fps, out=args.out)
+    print(f"wrote {path} ({args.format}, {args.fps:g} frames/s)")
+    return EXIT_OK
+
+
+# casretarget.output.export.FORMATS / DEFAULT_FPS, repeated so that building the parser does not
+# import Pinocchio (tests/test_batch.py checks they agree)
+EXPORT_FORMATS = ("beyondmimic-csv", "gmr-pkl", "npz")
+EXPORT_FPS = 50.0
+
+
+def _add_batch_parsers(sub, common) -> None:
+    b = sub.add_parser(
+        parents=[common],
+        name="batch",
+        help="retarget many problems in parallel (process pool or Ray), resumable",
+    )
+    b.add_argument("problems", nargs="*", metavar="PROBLEM.yaml", help="problem files")
+    b.add_argument(
+        "--glob",
+        action="append",
+        metavar="PATTERN",
+        help="add the problem files matching PATTERN (quote it; ** recurses; repeatable)",
+    )
+    b.add_argument(
+        "--jobs", type=int, help="parallel solves (default: the CPU count; 1 = in this process)"
+    )
+    b.add_argument("--engine", choices=["local", "ray"], default="local")
+    b.add_argument(
+        "--address",
+        help="Ray cluster to use: auto (the one `ray start` made on this machine) or "
+        "HOST:PORT; default a local Ray instance (--engine ray only)",
+    )
+    b.add_argument(
+        "--out",
+        help="output folder: <out>/<problem name>/ per problem + summary.* (default results)",
+    )
+    b.add_argument("--no-sim", action="store_true", help="skip the MuJoCo check")
+    b.add_argument("--no-record", action="store_true", help="skip recording.rrd and figures")
+    b.add_argument("--force", action="store_true", help="recompute results that are up to date")
+    b.add_argument(
+        "--export", metavar="FORMAT", help=f"also export every result ({', '.join(EXPORT_FORMATS)})"
+    )
+    b.add_argument("--fps", type=float, default=EXPORT_FPS, help="export frame rate [1/s]")
+    b.add_argument("--no-progress", action="store_true", help="no progress bar / per-problem lines")
+    b.set_defaults(func=cmd_batch)
+    e = sub.add_parser(
+        parents=[common],
+        name="export",
+        help="write a result folder as beyondmimic-csv, gmr-pkl or npz",
+    )
+    e.add_argument("result_dir")
+    e.add_argument("--format", required=True, choices=list(EXPORT_FORMATS))
+    e.add_argument("--fps", type=float, default=EXPORT_FPS, help="frame rate [1/s] (default 50)")
+    e.add_argument(
+        "--out",
+        help="output file (default RESULT_DIR/motion.csv|motion.pkl|motion.npz by format)",
+    )
+    e.set_defaults(func=cmd_export)
+
+
 def build_parser() -> argparse.ArgumentParser:
     p = argparse.ArgumentParser(prog="casretarget", description=__doc__.splitlines()[0])
     p.add_argument("--debug", action="store_true", help=DEBUG_HELP)
@@ -205,6 +298,7 @@ def build_parser() -> argparse.ArgumentParser:
     w.add_argument("--solver", default="ipopt", choices=["ipopt", "penalty"])
     w.add_argument("--out", help="output folder (default results/<problem name>_sweep)")
     w.set_defaults(func=cmd_sweep)
+    _add_batch_parsers(sub, common)
     return p
 
 

@@ -27,6 +27,7 @@ STAGES = [
     "pipeline",
     "sweep",
     "peers",
+    "batch",
     "fpca",
     "cli",
 ]
