@@ -68,7 +68,7 @@ SUMMARY_COLUMNS = [
 ]
 RAY_MISSING = (
     "--engine ray needs Ray, which is not installed: pip install 'casretarget[cluster]' "
-    "(or pip install 'ray[default]>=2.9')"
+    "(or pip install 'ray>=2.9')"
 )
 
 
@@ -277,11 +277,16 @@ def row_ok(row: dict) -> bool:
     The solver succeeded and every ``within_tolerance`` holds (the ``unconstrained``
     baseline counts as succeeded whenever it ran).
     """
-    if row.get("error"):
+    if _error_text(row):
         return False
     if row.get("solver") == "unconstrained":
         return True
     return bool(row.get("success")) and bool(row.get("within_tolerance"))
+
+
+def _error_text(row: dict) -> str:
+    e = row.get("error")
+    return e if isinstance(e, str) else ""
 
 
 def _one_line(text: str) -> str:
@@ -579,7 +584,7 @@ def _num(x) -> float:
 
 def row_line(row: dict) -> str:
     """One readable line for a row (mm, deg, s; rounded)."""
-    if row.get("error"):
+    if _error_text(row):
         return f"{row['name']}: ERROR {row['error']}"
     state = "ok" if row_ok(row) else "FAILED"
     parts = [f"{row['name']}: {state}" + (" (cached)" if row["cached"] else "")]
@@ -641,7 +646,7 @@ def summary_markdown(result: BatchResult) -> str:
             f"{_fmt(r['tracking_rmse_rad'], 180 / math.pi, 2)} | "
             f"{_fmt(r['min_cop_margin_m'], 1e3, 0)} | {_fmt(r['max_foot_slip_m'], 1e3, 1)} | "
             f"{fell} | {_fmt(per, 1e3, 0)} | {'yes' if r['cached'] else ''} | "
-            f"{str(r['error'] or '').replace('|', '/')} |"
+            f"{_error_text(r).replace('|', '/')} |"
         )
     return "\n".join(lines) + "\n"
 
@@ -681,13 +686,12 @@ def plot_summary(path: Path, rows: list[dict]) -> None:
         ("min CoP margin in MuJoCo [mm]", 1e3 * _col(df, "min_cop_margin_m")),
         ("build + solve time per frame [ms]", per_frame / np.where(frames > 0, frames, np.nan)),
     ]
-    fig, axes = plt.subplots(1, 3, figsize=(13, 3.6))
+    fig, axes = plt.subplots(1, 3, figsize=(13, 3.8), layout="constrained")
     for ax, (label, v) in zip(axes, panels, strict=True):
         _panel(ax, label, v, ok)
     fig.suptitle(
         f"{len(rows)} problems: {int(ok.sum())} succeeded, {int((~ok).sum())} failed (red x)"
     )
-    fig.tight_layout()
     fig.savefig(path, dpi=110)
     plt.close(fig)
 
@@ -700,7 +704,7 @@ def _panel(ax, label: str, v: np.ndarray, ok: np.ndarray) -> None:
     good = v[ok & np.isfinite(v)]
     bad_idx = np.flatnonzero(~ok)
     ax.set_xlabel(label)
-    ax.set_yticks([])
+    ax.set_ylabel("problems")
     if not np.isfinite(v).any():
         ax.text(0.5, 0.5, "no values (e.g. --no-sim)", ha="center", va="center",
                 transform=ax.transAxes, color="grey")  # fmt: skip
@@ -710,10 +714,10 @@ def _panel(ax, label: str, v: np.ndarray, ok: np.ndarray) -> None:
     if len(bad_idx):
         fin = np.isfinite(v[bad_idx])
         xs = v[bad_idx][fin]
-        ax.plot(xs, np.zeros_like(xs), "x", color="red", ms=9, mew=2, clip_on=False)
+        if len(xs):
+            ax.plot(xs, np.zeros_like(xs), "x", color="red", ms=9, mew=2, clip_on=False)
         if (~fin).any():
-            ax.text(0.98, 0.95, f"{int((~fin).sum())} failed without a value", ha="right",
-                    va="top", transform=ax.transAxes, color="red", fontsize=8)  # fmt: skip
+            ax.set_title(f"{int((~fin).sum())} failed without a value", color="red", fontsize=9)
     ax.set_ylim(bottom=-0.05 * max(ax.get_ylim()[1], 1.0))
 
 
