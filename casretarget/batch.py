@@ -164,11 +164,11 @@ def collect_problem_files(problems: Iterable[str], patterns: Iterable[str] = ())
             raise ConfigError(f"--glob {pat!r} matches no file")
         out += [Path(h) for h in hits if Path(h).is_file()]
     seen: set[Path] = set()
-    unique = []
-    for p in out:
-        if p.resolve() not in seen:
-            seen.add(p.resolve())
-            unique.append(p)
+    unique: list[Path] = []
+    for f in out:
+        if f.resolve() not in seen:
+            seen.add(f.resolve())
+            unique.append(f)
     if not unique:
         raise ConfigError("batch: no problem files (give PROBLEM.yaml... or --glob PATTERN)")
     return unique
@@ -258,7 +258,7 @@ def summary_row(name: str, rep: dict, cached: bool, wall_time_s: float) -> dict:
 
 def error_row(task: Task, error: str, wall_time_s: float) -> dict:
     """The row of a problem that raised instead of producing a result."""
-    row = {c: None for c in SUMMARY_COLUMNS}
+    row: dict = {c: None for c in SUMMARY_COLUMNS}
     row.update(
         name=task.name,
         success=False,
@@ -289,7 +289,7 @@ def _error_text(row: dict) -> str:
     return e if isinstance(e, str) else ""
 
 
-def _one_line(text: str) -> str:
+def _one_line(text: object) -> str:
     return " | ".join(line.strip() for line in str(text).splitlines() if line.strip())
 
 

@@ -302,7 +302,7 @@ def build_parser() -> argparse.ArgumentParser:
     return p
 
 
-def _one_line(text: str) -> str:
+def _one_line(text: object) -> str:
     return " | ".join(line.strip() for line in str(text).splitlines() if line.strip())
 
 

@@ -73,7 +73,9 @@ def test_batch_jobs2_equals_run_then_cache_change_and_force(tmp_path, capsys):
     rmse = df.set_index("name").loc["b", "tracking_rmse_rad"]
     import json
 
-    assert rmse == pytest.approx(json.loads((out / "b/report.json").read_text())["tracking_rmse_rad"])
+    assert rmse == pytest.approx(
+        json.loads((out / "b/report.json").read_text())["tracking_rmse_rad"]
+    )
     assert (out / "summary.md").read_text().count("\n| ") == 4  # header + 3 rows
     assert (out / "summary.png").stat().st_size > 10_000
 
@@ -175,7 +177,7 @@ def test_interrupt_keeps_finished_folders_and_reports_them(tmp_path, monkeypatch
 
 
 def test_end_of_run_summary_in_deg_mm_percent():
-    row = {c: None for c in batch.SUMMARY_COLUMNS}
+    row: dict = {c: None for c in batch.SUMMARY_COLUMNS}
     row.update(
         name="p",
         success=True,
@@ -207,7 +209,9 @@ def test_end_of_run_summary_in_deg_mm_percent():
 @pytest.fixture(scope="module")
 def local_ray():
     """A local Ray instance with 2 CPUs for this module (skips without Ray)."""
-    ray = pytest.importorskip("ray", reason="Ray not installed (pip install 'casretarget[cluster]')")
+    ray = pytest.importorskip(
+        "ray", reason="Ray not installed (pip install 'casretarget[cluster]')"
+    )
     ray.init(num_cpus=2, include_dashboard=False, log_to_driver=False)
     yield ray
     ray.shutdown()

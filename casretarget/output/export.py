@@ -281,7 +281,7 @@ def _pkl_bytes(m: ExportedMotion) -> bytes:
 
 def _npz_bytes(m: ExportedMotion) -> bytes:
     buf = io.BytesIO()
-    np.savez(buf, **npz_arrays(m))
+    np.savez(buf, **npz_arrays(m))  # type: ignore[arg-type]  # numpy's stub types allow_pickle
     return buf.getvalue()
 
 
