@@ -323,16 +323,12 @@ def run_task(task: Task) -> dict:
         return error_row(task, f"{type(e).__name__}: {_one_line(e)}", time.perf_counter() - t0)
 
 
-def _interrupt(signum, frame):  # pragma: no cover - runs in worker processes
-    raise KeyboardInterrupt
-
-
 def _init_worker() -> None:  # pragma: no cover - runs in worker processes
-    """Worker set-up: one thread per solve; Ctrl-C is the parent's to handle, SIGTERM (sent by
-    the parent on Ctrl-C) unwinds the solve so its temporary result folder is removed."""
+    """Worker set-up: one thread per solve; Ctrl-C is the parent's to handle (it kills the
+    workers: a worker told to stop would let CasADi's Ipopt finish the solve as a failed
+    one and write it, so none is told)."""
     os.environ["OMP_NUM_THREADS"] = "1"
     signal.signal(signal.SIGINT, signal.SIG_IGN)
-    signal.signal(signal.SIGTERM, _interrupt)
 
 
 def _run_serial(tasks: list[Task], on_row: Callable[[dict], None]) -> None:
@@ -361,18 +357,15 @@ def _run_local(tasks: list[Task], jobs: int, on_row: Callable[[dict], None]) -> 
 
 
 def _stop_pool(ex) -> None:
-    """Cancel queued tasks, ask running workers to unwind (SIGTERM), kill them after 10 s."""
+    """Cancel queued tasks and kill the running workers (SIGKILL: nothing more is written;
+    :func:`_remove_partial` then tidies their temporary folders)."""
     procs = list(getattr(ex, "_processes", {}).values())
     ex.shutdown(wait=False, cancel_futures=True)
     for p in procs:
         with contextlib.suppress(Exception):
-            p.terminate()
-    deadline = time.monotonic() + 10.0
-    for p in procs:
-        p.join(max(0.0, deadline - time.monotonic()))
-        if p.is_alive():
             p.kill()
-            p.join(1.0)
+    for p in procs:
+        p.join(5.0)
 
 
 def _ray_module():
@@ -410,7 +403,7 @@ def _run_ray(
     except BaseException:
         for ref in pending:
             with contextlib.suppress(Exception):
-                ray.cancel(ref)  # KeyboardInterrupt inside the task: its tmp folder is removed
+                ray.cancel(ref, force=True)  # kills the worker, as _stop_pool does
         raise
     finally:
         if started:
@@ -418,11 +411,16 @@ def _run_ray(
 
 
 def _remove_partial(tasks: Iterable[Task]) -> None:
-    """Remove temporary siblings of unfinished results (workers killed mid-write)."""
+    """Tidy up after killed workers: remove temporary siblings of unfinished results, and
+    put a previous result back if a worker was killed between the two renames of
+    :func:`casretarget.base.atomic.replace_dir` (it is then the only ``.<name>.*.old``)."""
     for t in tasks:
         d = Path(t.out_dir)
         for tmp in d.parent.glob(f".{d.name}.*.tmp"):
             shutil.rmtree(tmp, ignore_errors=True)
+        old = sorted(d.parent.glob(f".{d.name}.*.old"))
+        if not d.exists() and len(old) == 1:
+            os.rename(old[0], d)
 
 
 @dataclass

@@ -25,6 +25,7 @@ from casretarget.base.atomic import check_replaceable, jsonable, replace_dir
 from casretarget.base.bspline import UniformCubicBSpline
 from casretarget.base.data_paths import resolve_input_path
 from casretarget.base.errors import ConfigError, unknown_name
+from casretarget.base.interrupts import reraise_interrupt
 from casretarget.base.motion import Motion
 from casretarget.base.trajectory import Trajectory
 from casretarget.check.evaluation import max_violation, residual_series
@@ -180,7 +181,8 @@ def smooth(
     opts = dict(problem.solver_options.get(name, {}))
     if name == "unconstrained" and problem.unconstrained_base == "pelvis":
         opts["base"] = pelvis_base(robot, mapped)
-    result = solve(nlp, name, opts)
+    with reraise_interrupt():  # CasADi's Ipopt swallows Ctrl-C: never write a stopped solve
+        result = solve(nlp, name, opts)
     coef, base, _ = nlp.unpack(result.w)
     pos, quat = base_to_pose(base)
     traj = Trajectory(

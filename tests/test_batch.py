@@ -233,3 +233,24 @@ def test_ray_engine_equals_local(tmp_path, local_ray):
         atol=1e-9,
     )
     assert os.environ.get("OMP_NUM_THREADS") == "1"
+
+
+def test_swallowed_ctrl_c_is_raised_again_after_the_block():
+    import signal
+
+    from casretarget.base.interrupts import reraise_interrupt
+
+    swallowed = False
+    with pytest.raises(KeyboardInterrupt):
+        with reraise_interrupt():
+            try:  # what CasADi's Ipopt does with Ctrl-C: stop, return, forget it
+                os.kill(os.getpid(), signal.SIGINT)
+                import time
+
+                time.sleep(1.0)
+            except KeyboardInterrupt:
+                swallowed = True
+    assert swallowed
+    assert signal.getsignal(signal.SIGINT) is signal.default_int_handler
+    with reraise_interrupt():  # no Ctrl-C: nothing raised
+        pass
