@@ -207,7 +207,13 @@ def _add_batch_parsers(sub, common) -> None:
     b.add_argument(
         "--jobs", type=int, help="parallel solves (default: the CPU count; 1 = in this process)"
     )
-    b.add_argument("--engine", choices=["local", "ray"], default="local")
+    b.add_argument(
+        "--engine",
+        choices=["local", "ray"],
+        default="local",
+        help="local: a process pool on this machine (default); ray: one Ray task per problem "
+        "(pip install 'casretarget[cluster]')",
+    )
     b.add_argument(
         "--address",
         help="Ray cluster to use: auto (the one `ray start` made on this machine) or "
