@@ -254,3 +254,16 @@ def test_swallowed_ctrl_c_is_raised_again_after_the_block():
     assert signal.getsignal(signal.SIGINT) is signal.default_int_handler
     with reraise_interrupt():  # no Ctrl-C: nothing raised
         pass
+
+
+def test_tidy_up_after_killed_workers(tmp_path):
+    """A worker killed inside replace_dir leaves a .tmp (removed) or, between its two renames,
+    only the previous result as .old (put back)."""
+    out = tmp_path / "out"
+    (out / ".a.x1.tmp").mkdir(parents=True)
+    (out / ".b.x2.old").mkdir()
+    (out / ".b.x2.old" / "report.json").write_text("{}")
+    files = [write_problem(tmp_path, "a"), write_problem(tmp_path, "b")]
+    batch._remove_partial(batch.plan_tasks(files, out, False, False))
+    assert sorted(p.name for p in out.iterdir()) == ["b"]
+    assert (out / "b" / "report.json").is_file()
