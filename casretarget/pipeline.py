@@ -25,6 +25,7 @@ from casretarget.base.atomic import check_replaceable, jsonable, replace_dir
 from casretarget.base.bspline import UniformCubicBSpline
 from casretarget.base.data_paths import resolve_input_path
 from casretarget.base.errors import ConfigError, unknown_name
+from casretarget.base.interrupts import reraise_interrupt
 from casretarget.base.motion import Motion
 from casretarget.base.trajectory import Trajectory
 from casretarget.check.evaluation import COLUMN_ORDER, max_violation, ordered, residual_series
@@ -209,7 +210,8 @@ def smooth(
     method = make_solver(name, problem.solver_options.get(name, {}))
     if method.uses_reference_base and problem.unconstrained_base == "pelvis":
         method.reference_base = pelvis_base(robot, mapped)
-    result = method.solve(nlp)
+    with reraise_interrupt():  # CasADi's Ipopt swallows Ctrl-C: never write a stopped solve
+        result = method.solve(nlp)
     sol = result.decoded(nlp).solution
     assert sol is not None  # decoded() fills it in
     pos, quat = base_to_pose(sol.base)
