@@ -308,7 +308,42 @@ def build_parser() -> argparse.ArgumentParser:
     w.add_argument("--out", help="output folder (default results/<problem name>_sweep)")
     w.set_defaults(func=cmd_sweep)
     _add_batch_parsers(sub, common)
+    _add_robot_parsers(sub, common)
     return p
+
+
+def cmd_robot_init(args) -> int:
+    import warnings as _w
+
+    from casretarget.robots.onboarding import guess_robot, write_robot_yaml
+
+    with _w.catch_warnings():
+        _w.simplefilter("ignore")  # Pinocchio's note on package dirs
+        ob = guess_robot(args.urdf, name=args.name)
+    out = Path(args.out) if args.out else Path(f"{ob.name}.yaml")
+    if out.exists() and not args.force:
+        raise ConfigError(f"{out} exists: pass --force to replace it, or choose --out")
+    for note in ob.notes:
+        print(f"  guess: {note}")
+    write_robot_yaml(ob, out)
+    print(f"wrote {out}: review the lines marked '# guess', then use robot: {out}")
+    return EXIT_OK
+
+
+def _add_robot_parsers(sub, common) -> None:
+    r = sub.add_parser(parents=[common], name="robot", help="robot onboarding")
+    rsub = r.add_subparsers(dest="robot_command", required=True)
+    i = rsub.add_parser(
+        parents=[common],
+        name="init",
+        help="write a robot YAML for a humanoid URDF (feet, soles, standing posture, gains, "
+        "keypoint links), every guess marked for review",
+    )
+    i.add_argument("urdf", help="the robot's URDF file")
+    i.add_argument("--out", help="robot YAML to write (default ./<robot name>.yaml)")
+    i.add_argument("--name", help="robot name (default: the URDF's)")
+    i.add_argument("--force", action="store_true", help="replace an existing --out file")
+    i.set_defaults(func=cmd_robot_init)
 
 
 def _one_line(text: object) -> str:

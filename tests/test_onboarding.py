@@ -116,3 +116,14 @@ def test_impossible_guess_is_a_clear_error(tmp_path):
         _guess("icub")
     with pytest.raises(RobotError, match="does not exist"):
         guess_robot(Path(tmp_path / "missing.urdf"))
+
+
+def test_cli_robot_init_writes_a_loadable_file_and_refuses_to_overwrite(tmp_path, capsys):
+    from casretarget.cli import main
+
+    out = tmp_path / "g1_init.yaml"
+    assert main(["robot", "init", str(URDFS["talos"]), "--out", str(out), "--name", "t"]) == 0
+    assert "guess: left leg" in capsys.readouterr().out
+    assert load_robot(str(out)).name == "t"
+    assert main(["robot", "init", str(URDFS["talos"]), "--out", str(out)]) == 2
+    assert "--force" in capsys.readouterr().err
