@@ -129,8 +129,8 @@ def test_trc_malformed(tmp_path, mutate, line, needle):
 
 
 def test_unknown_extension_lists_valid(tmp_path):
-    with pytest.raises(DataError, match=r"\.c3d.*\.mot.*\.sto.*\.trc"):
-        read_motion(write(tmp_path, "a.bvh", ""))
+    with pytest.raises(DataError, match=r"\.bvh.*\.c3d.*\.mot.*\.sto.*\.trc"):
+        read_motion(write(tmp_path, "a.fbx", ""))
     with pytest.raises(DataError, match="does not exist"):
         read_motion(tmp_path / "missing.mot")
 

@@ -317,7 +317,7 @@ def _up_axis(m: dict[str, np.ndarray], where: str) -> np.ndarray:
     return up
 
 
-def _robot_aligned(kp: dict[str, np.ndarray], where: str) -> np.ndarray:
+def robot_aligned_rotation(kp: dict[str, np.ndarray], where: str) -> np.ndarray:
     """Rotation lab -> robot-aligned frame (z = lab vertical, x = initial facing)."""
     z = _up_axis(kp, where)
     fwd = kp["pelvis_front"] - kp["pelvis_back"]
@@ -407,7 +407,7 @@ def keypoints_from_markers(motion: Motion, marker_set: str | MarkerSet = "auto")
         )
     kp["pelvis"] = (kp["hip_l"] + kp["hip_r"]) / 2
     used["pelvis"] = "mid hip centres"
-    to_robot = _robot_aligned(kp, where)
+    to_robot = robot_aligned_rotation(kp, where)
     pts = np.stack([kp[k] for k in KEYPOINTS], axis=1) @ to_robot.T
     return keypoint_motion(
         motion.time,

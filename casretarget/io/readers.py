@@ -442,14 +442,27 @@ def read_c3d(path: str | Path) -> Motion:
     )
 
 
-READERS = {".mot": read_mot, ".sto": read_mot, ".trc": read_trc, ".c3d": read_c3d}
+def read_bvh(path: str | Path) -> Motion:
+    """Read a ``.bvh`` skeleton as markers at its joints (see :mod:`casretarget.io.bvh`)."""
+    from casretarget.io.bvh import read_bvh as read
+
+    return read(path)
+
+
+READERS = {
+    ".mot": read_mot,
+    ".sto": read_mot,
+    ".trc": read_trc,
+    ".c3d": read_c3d,
+    ".bvh": read_bvh,
+}
 
 
 def read_motion(path: str | Path) -> Motion:
     """Read any supported motion file, choosing the reader by extension.
 
     Args:
-        path: A ``.mot``, ``.sto``, ``.trc`` or ``.c3d`` file.
+        path: A ``.mot``, ``.sto``, ``.trc``, ``.c3d`` or ``.bvh`` file.
 
     Returns:
         The :class:`Motion`.
