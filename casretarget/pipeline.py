@@ -13,9 +13,11 @@ from __future__ import annotations
 
 import json
 import math
+import sys
 import time
 from dataclasses import dataclass, field
 from pathlib import Path
+from typing import cast
 
 import numpy as np
 import pandas as pd
@@ -29,6 +31,8 @@ from casretarget.base.motion import Motion
 from casretarget.base.trajectory import Trajectory
 from casretarget.check.evaluation import max_violation, residual_series
 from casretarget.config.problem import Problem, check_n_basis, check_references
+from casretarget.io.bvh import keypoints_from_bvh
+from casretarget.io.keypoints import keypoints_from_markers
 from casretarget.io.motion_ops import (
     crop,
     opensim_to_robot_frame,
@@ -39,6 +43,7 @@ from casretarget.io.motion_ops import (
 from casretarget.io.readers import read_motion
 from casretarget.io.synthetic import synthetic_squat
 from casretarget.robots.joint_map import JointMap, MappedMotion
+from casretarget.robots.keypoint_ik import keypoints_to_joints
 from casretarget.robots.model import Robot, load_robot
 from casretarget.smoothing.constraints import default_terms
 from casretarget.smoothing.nlp import base_to_pose, build_nlp, violations
@@ -66,6 +71,24 @@ def load_motion(problem: Problem) -> Motion:
     return read_motion(resolve_input_path(spec.file, problem.path))
 
 
+def load_keypoint_motion(problem: Problem) -> Motion:
+    """The problem's keypoint motion (``input.keypoints``): from a ``.bvh`` skeleton or from
+    the markers of a ``.trc``/``.c3d`` file (see :mod:`casretarget.io.keypoints`); prints
+    which marker set ``auto`` chose."""
+    path = resolve_input_path(problem.input.file or "", problem.path)
+    if path.suffix.lower() == ".bvh":
+        motion = keypoints_from_bvh(path)
+    else:
+        motion = keypoints_from_markers(read_motion(path), problem.input.keypoints or "auto")
+    if problem.input.keypoints == "auto":
+        print(
+            f"casretarget: keypoints from {path.name}: marker set "
+            f"{motion.meta['keypoints']['set']} (auto)",
+            file=sys.stderr,
+        )
+    return motion
+
+
 def prepare_input(problem: Problem, robot: Robot) -> tuple[MappedMotion, Motion]:
     """Motion -> measured robot joint angles at the problem's sample time.
 
@@ -75,9 +98,13 @@ def prepare_input(problem: Problem, robot: Robot) -> tuple[MappedMotion, Motion]
     """
     spec = problem.input
     check_references(problem, robot)
-    jmap = JointMap.load(spec.joint_map)
-    motion = load_motion(problem)
-    jmap.validate(robot, motion)
+    jmap = None
+    if spec.keypoints is not None:
+        motion = load_keypoint_motion(problem)
+    else:
+        jmap = JointMap.load(spec.joint_map)
+        motion = load_motion(problem)
+        jmap.validate(robot, motion)
     if spec.repetition is not None:
         reps = split_repetitions(motion, signal=spec.split_signal)
         if spec.repetition > len(reps):
@@ -93,7 +120,10 @@ def prepare_input(problem: Problem, robot: Robot) -> tuple[MappedMotion, Motion]
     motion = resample(motion, problem.dt)
     if motion.meta.get("frame", "opensim") == "opensim":
         motion = opensim_to_robot_frame(motion)
-    mapped = jmap.apply(motion, robot)
+    if jmap is None:
+        mapped, _ = keypoints_to_joints(motion, robot)
+    else:
+        mapped = jmap.apply(motion, robot)
     for jn, w in problem.tracking_weights.items():
         mapped.weights[:, robot.joint_index(jn)] *= float(w)
     return mapped, motion
@@ -260,7 +290,7 @@ def report_dict(r: SmoothingResult) -> dict:
             "source": src,
             "synthetic": synthetic,
             "note": r.mapped.meta.get("description", "") if synthetic else "",
-            "joint_map": p.input.joint_map,
+            "joint_map": p.input.joint_map or None,
             "repetition": p.input.repetition,
             "slowdown": p.input.slowdown,
             "crop_s": p.input.crop_s,
@@ -290,6 +320,16 @@ def report_dict(r: SmoothingResult) -> dict:
         "measured_limit_violations": r.mapped.limit_violations(r.robot),
         "joints": r.robot.joint_names,
     }
+    kmeta = r.mapped.meta.get("keypoints")
+    if p.input.keypoints is not None and kmeta:
+        cast(dict, rep["input"])["keypoints"] = {
+            "requested": p.input.keypoints,
+            "set": kmeta.get("set"),
+            "scale": kmeta.get("scale"),
+            "fit_rmse_m": kmeta.get("fit_rmse_m", {}),
+            "n_masked_frames": kmeta.get("n_masked_frames", 0),
+            "rules": kmeta.get("rules", {}),
+        }
     if not r.solve.success:
         rep["failure"] = failure_dict(r)
     if r.simulation is not None:

@@ -169,7 +169,8 @@ def test_real_walk_bones_rigid_and_units(walk):
 def test_real_walk_keypoints_feet_reach_floor(walk):
     """Walking: each foot stops (stance) at every step, >= 6 times, and at each stance its
     lowest point (heel or toe) lies within 2 cm of one common floor plane; legs keep their
-    length; the head stays 1.2-1.6 m above the floor; the walk starts along +x (the subject's initial facing)."""
+    length; the head stays 1.2-1.6 m above the floor; the walk starts along +x (the
+    subject's initial facing)."""
     k = keypoints_from_bvh(walk)
     p = dict(zip(KEYPOINTS, k.markers.transpose(1, 0, 2), strict=True))
     dt = k.time[1] - k.time[0]

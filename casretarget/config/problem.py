@@ -75,7 +75,17 @@ TOP_KEYS = {
     "unconstrained",
     "fpca",
 }
-INPUT_KEYS = {"file", "synthetic", "joint_map", "repetition", "crop_s", "slowdown", "split_signal"}
+INPUT_KEYS = {
+    "file",
+    "synthetic",
+    "joint_map",
+    "keypoints",
+    "repetition",
+    "crop_s",
+    "slowdown",
+    "split_signal",
+}
+KEYPOINT_FILE_TYPES = (".trc", ".c3d", ".bvh")  # files input.keypoints reads
 
 
 @dataclass
@@ -90,6 +100,8 @@ class InputSpec:
         crop_s: Optional (t0, t1) crop [s] (after repetition split, before slow-down).
         slowdown: Time scaling factor (2 = half speed) [-].
         split_signal: Coordinate used to split repetitions.
+        keypoints: Marker set for keypoint input (``auto``, a built-in set, a set
+            ``.yaml``; ``auto`` for ``.bvh``), or None for the joint-map path.
     """
 
     file: str | None = None
@@ -99,6 +111,7 @@ class InputSpec:
     crop_s: tuple[float, float] | None = None
     slowdown: float = 1.0
     split_signal: str = "knee_angle_r"
+    keypoints: str | None = None
 
 
 @dataclass
@@ -192,13 +205,41 @@ def _synthetic(value, where: Where) -> dict:
     return {k: v for k, v in out.items() if k in syn and v is not None}
 
 
+def _keypoints_field(inp: dict, w: Where) -> str | None:
+    """``input.keypoints``: ``auto``, a built-in marker set or a set ``.yaml`` (or None)."""
+    from casretarget.io.keypoints import MARKER_SETS
+
+    if "keypoints" not in inp:
+        return None
+    kp = cf.string(inp, "keypoints", w)
+    wk = w.at("keypoints")
+    if "joint_map" in inp:
+        raise wk.error("give either input.keypoints or input.joint_map, not both")
+    if "file" not in inp or Path(str(inp["file"])).suffix.lower() not in KEYPOINT_FILE_TYPES:
+        raise wk.error(
+            f"needs input.file with markers or a skeleton ({', '.join(KEYPOINT_FILE_TYPES)}), "
+            f"got {inp.get('file', 'no file')!r}"
+        )
+    if Path(kp).suffix in (".yaml", ".yml"):
+        if not Path(kp).is_file():
+            raise wk.error(f"marker set {kp} does not exist")
+    elif kp not in ("auto", *MARKER_SETS):
+        raise ConfigError(
+            unknown_name("marker set", kp, ["auto", *MARKER_SETS], str(wk))
+            + " or a path to a marker-set .yaml"
+        )
+    return kp
+
+
 def _input_spec(raw: dict, where: Where) -> InputSpec:
     w = where.at("input")
     inp = cf.mapping(raw["input"], w, optional=False)
     cf.check_keys(inp, INPUT_KEYS, w)
     if ("file" in inp) == ("synthetic" in inp):
         raise w.error("needs exactly one of 'file' or 'synthetic'")
-    cf.require(inp, ["joint_map"], w)
+    keypoints = _keypoints_field(inp, w)
+    if keypoints is None:
+        cf.require(inp, ["joint_map"], w)
     crop = inp.get("crop_s")
     if crop is not None:
         wc = w.at("crop_s")
@@ -210,7 +251,8 @@ def _input_spec(raw: dict, where: Where) -> InputSpec:
     return InputSpec(
         file=cf.string(inp, "file", w) if "file" in inp else None,
         synthetic=_synthetic(inp["synthetic"], w.at("synthetic")) if "synthetic" in inp else None,
-        joint_map=_joint_map_name(inp, w),
+        joint_map="" if keypoints is not None else _joint_map_name(inp, w),
+        keypoints=keypoints,
         repetition=cf.integer(inp, "repetition", w, default=None, ge=1),
         crop_s=crop,
         slowdown=cf.number(inp, "slowdown", w, default=1.0, gt=0),
@@ -363,7 +405,12 @@ def check_references(problem: Problem, robot=None) -> None:
         except DataError as e:
             raise where.at("input.file").error(str(e)) from None
     robot = robot or load_robot(problem.robot)
-    JointMap.load(problem.input.joint_map).validate(robot)
+    if problem.input.keypoints is not None:
+        from casretarget.robots.keypoint_ik import keypoint_targets
+
+        keypoint_targets(robot)
+    else:
+        JointMap.load(problem.input.joint_map).validate(robot)
     ww = str(where.at("tracking.weights"))
     for jn in problem.tracking_weights:
         if jn not in robot.joint_names:

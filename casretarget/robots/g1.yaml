@@ -30,3 +30,26 @@ gains:
   - {match: shoulder, kp: 100.0, kd: 3.0}
   - {match: elbow, kp: 80.0, kd: 2.0}
   - {match: wrist, kp: 30.0, kd: 1.0}
+# Keypoint input (input.keypoints): robot frame per human keypoint, optional offset in that
+# frame [m], weights of the squared position error (weight), of the unit direction of the
+# segment ending at the keypoint (direction_weight) and of the pelvis rotation
+# (orientation_weight); see casretarget/robots/keypoint_ik.py.
+keypoints:
+  pelvis: {frame: pelvis, weight: 0.0, direction_weight: 0.0, orientation_weight: 0.3}
+  neck: {frame: torso_link, offset: [0.0, 0.0, 0.24], weight: 0.3, direction_weight: 0.5}
+  hip_l: {frame: left_hip_roll_link}
+  hip_r: {frame: right_hip_roll_link}
+  knee_l: {frame: left_knee_link}
+  knee_r: {frame: right_knee_link}
+  ankle_l: {frame: left_ankle_pitch_link}
+  ankle_r: {frame: right_ankle_pitch_link}
+  heel_l: {frame: left_sole, offset: [-0.085, 0.0, 0.0], weight: 0.3}
+  heel_r: {frame: right_sole, offset: [-0.085, 0.0, 0.0], weight: 0.3}
+  toe_l: {frame: left_sole, offset: [0.085, 0.0, 0.0], weight: 0.3, direction_weight: 0.5}
+  toe_r: {frame: right_sole, offset: [0.085, 0.0, 0.0], weight: 0.3, direction_weight: 0.5}
+  shoulder_l: {frame: left_shoulder_roll_link, weight: 0.1}
+  shoulder_r: {frame: right_shoulder_roll_link, weight: 0.1}
+  elbow_l: {frame: left_elbow_link, weight: 0.1, direction_weight: 0.3}
+  elbow_r: {frame: right_elbow_link, weight: 0.1, direction_weight: 0.3}
+  wrist_l: {frame: left_wrist_roll_link, weight: 0.1, direction_weight: 0.3}
+  wrist_r: {frame: right_wrist_roll_link, weight: 0.1, direction_weight: 0.3}

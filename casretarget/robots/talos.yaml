@@ -14,3 +14,26 @@ gains:
   - {match: torso, kp: 2000.0, kd: 150.0}
   - {match: arm, kp: 300.0, kd: 6.0}
   - {match: head, kp: 100.0, kd: 2.0}
+# Keypoint input (input.keypoints): robot frame per human keypoint, optional offset in that
+# frame [m], weights of the squared position error (weight), of the unit direction of the
+# segment ending at the keypoint (direction_weight) and of the pelvis rotation
+# (orientation_weight); see casretarget/robots/keypoint_ik.py.
+keypoints:
+  pelvis: {frame: base_link, weight: 0.0, direction_weight: 0.0, orientation_weight: 0.3}
+  neck: {frame: torso_2_link, offset: [0.0, 0.0, 0.25], weight: 0.3, direction_weight: 0.5}
+  hip_l: {frame: leg_left_1_link}
+  hip_r: {frame: leg_right_1_link}
+  knee_l: {frame: leg_left_4_link}
+  knee_r: {frame: leg_right_4_link}
+  ankle_l: {frame: leg_left_5_link}
+  ankle_r: {frame: leg_right_5_link}
+  heel_l: {frame: left_sole, offset: [-0.09, 0.0, 0.0], weight: 0.3}
+  heel_r: {frame: right_sole, offset: [-0.09, 0.0, 0.0], weight: 0.3}
+  toe_l: {frame: left_sole, offset: [0.1, 0.0, 0.0], weight: 0.3, direction_weight: 0.5}
+  toe_r: {frame: right_sole, offset: [0.1, 0.0, 0.0], weight: 0.3, direction_weight: 0.5}
+  shoulder_l: {frame: arm_left_2_link, weight: 0.1}
+  shoulder_r: {frame: arm_right_2_link, weight: 0.1}
+  elbow_l: {frame: arm_left_4_link, weight: 0.1, direction_weight: 0.3}
+  elbow_r: {frame: arm_right_4_link, weight: 0.1, direction_weight: 0.3}
+  wrist_l: {frame: arm_left_6_link, weight: 0.1, direction_weight: 0.3}
+  wrist_r: {frame: arm_right_6_link, weight: 0.1, direction_weight: 0.3}
