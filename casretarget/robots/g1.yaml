@@ -35,10 +35,13 @@ gains:
 # segment ending at the keypoint (direction_weight) and of the pelvis rotation
 # (orientation_weight); see casretarget/robots/keypoint_ik.py.
 keypoints:
-  pelvis: {frame: pelvis, weight: 0.0, direction_weight: 0.0, orientation_weight: 0.3}
+  # pelvis = mid hip centres (the trunk direction runs from it to the neck); hips on the
+  # hip pitch axes (G1's three hip axes do not meet: the pitch axis carries the squat).
+  pelvis: {frame: pelvis, offset: [0.0, 0.0, -0.103], weight: 0.0, direction_weight: 0.0,
+           orientation_weight: 0.3}
   neck: {frame: torso_link, offset: [0.0, 0.0, 0.24], weight: 0.3, direction_weight: 0.5}
-  hip_l: {frame: left_hip_roll_link}
-  hip_r: {frame: right_hip_roll_link}
+  hip_l: {frame: left_hip_pitch_link, offset: [0.0, 0.052, 0.0]}
+  hip_r: {frame: right_hip_pitch_link, offset: [0.0, -0.052, 0.0]}
   knee_l: {frame: left_knee_link}
   knee_r: {frame: right_knee_link}
   ankle_l: {frame: left_ankle_pitch_link}

@@ -59,7 +59,10 @@ KEYPOINT_KEYS = ("frame", "offset", "weight", "direction_weight", "orientation_w
 #: 1 cm position error (1e-4 m^2) so that only joints no keypoint moves stay there.
 POSTURE_WEIGHT = 1e-5
 DAMPING = 1e-6  # Levenberg-Marquardt damping [-]
-MIN_KEYPOINTS = 6  # fewer measured keypoints in a frame: the frame is masked
+#: A frame is solved only when all of these are measured, else masked (NaN, weight 0):
+#: without them the IK is under-determined (measured on squat.c3d, whose ASIS and ankle
+#: markers vanish at the bottom of each squat: the legs ran to their limits).
+REQUIRED_KEYPOINTS = ("hip_l", "hip_r", "knee_l", "knee_r", "ankle_l", "ankle_r")
 
 
 @dataclass
@@ -202,7 +205,8 @@ def _pelvis_rotations(p: dict[str, np.ndarray], knee: np.ndarray) -> np.ndarray:
     ok = np.all(np.isfinite(r), axis=(1, 2))
     if not ok.any():
         return r
-    k = np.flatnonzero(ok)[np.nanargmin(np.where(ok, knee, np.inf)[ok])]
+    kk = np.where(ok & np.isfinite(knee), knee, np.inf)
+    k = int(np.argmin(kk)) if np.isfinite(kk).any() else int(np.flatnonzero(ok)[0])
     yaw = np.arctan2(r[k, 1, 0], r[k, 0, 0])
     level = pin.utils.rpyToMatrix(0.0, 0.0, float(yaw))
     return np.einsum("ij,njk->nik", level @ r[k].T, r)
@@ -292,9 +296,7 @@ def fit_keypoints(motion: Motion, robot, iterations: int = 8) -> KeypointFit:
     names = list(targets)
     scaled = {k: s * (p[k] - o_h) + o_r for k in names}
     knee = (
-        np.nanmean(
-            np.stack([motion.coordinate(c) for c in ("knee_angle_r", "knee_angle_l")]), axis=0
-        )
+        np.mean(np.stack([motion.coordinate(c) for c in ("knee_angle_r", "knee_angle_l")]), axis=0)
         if motion.has_coordinate("knee_angle_r")
         else np.zeros(motion.n_frames)
     )
@@ -315,7 +317,7 @@ def fit_keypoints(motion: Motion, robot, iterations: int = 8) -> KeypointFit:
     for i in range(n):
         tgt = {k: scaled[k][i] for k in names}
         ok = {k: bool(np.all(np.isfinite(v))) for k, v in tgt.items()}
-        if sum(ok.values()) < MIN_KEYPOINTS:
+        if not all(ok.get(k, False) for k in REQUIRED_KEYPOINTS):
             continue
         dirs = {}
         for a, b in SEGMENTS:

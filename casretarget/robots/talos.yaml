@@ -19,7 +19,10 @@ gains:
 # segment ending at the keypoint (direction_weight) and of the pelvis rotation
 # (orientation_weight); see casretarget/robots/keypoint_ik.py.
 keypoints:
-  pelvis: {frame: base_link, weight: 0.0, direction_weight: 0.0, orientation_weight: 0.3}
+  # pelvis = mid hip centres (the trunk direction runs from it to the neck); TALOS's three
+  # hip axes meet at the origin of leg_*_1_link.
+  pelvis: {frame: base_link, offset: [-0.02, 0.0, -0.271], weight: 0.0, direction_weight: 0.0,
+           orientation_weight: 0.3}
   neck: {frame: torso_2_link, offset: [0.0, 0.0, 0.25], weight: 0.3, direction_weight: 0.5}
   hip_l: {frame: leg_left_1_link}
   hip_r: {frame: leg_right_1_link}
