@@ -5,9 +5,11 @@ The subpackages are the pipeline's stages, each importing only from the ones bef
 
 1. :mod:`casretarget.base`: errors, field validation, YAML, atomic writes, data paths, the
    B-spline basis, the trajectory table, the motion container, polygon geometry;
-2. :mod:`casretarget.io`: mocap readers, motion operations (resampling, slow-down,
-   repetitions), synthetic input;
-3. :mod:`casretarget.robots`: robot model, joint maps, symbolic kinematics, MuJoCo model;
+2. :mod:`casretarget.io`: mocap readers (incl. :mod:`casretarget.io.bvh`), motion
+   operations (resampling, slow-down, repetitions), synthetic input, human keypoints from
+   markers (:mod:`casretarget.io.keypoints`);
+3. :mod:`casretarget.robots`: robot model, joint maps, keypoint IK
+   (:mod:`casretarget.robots.keypoint_ik`), symbolic kinematics, MuJoCo model;
 4. :mod:`casretarget.config`: the problem file schema;
 5. :mod:`casretarget.smoothing`: constraint terms, the NLP builder, derivative assembly,
    solvers;
@@ -45,6 +47,9 @@ _API = {
     "Trajectory": "casretarget.base.trajectory",
     "Motion": "casretarget.base.motion",
     "read_motion": "casretarget.io.readers",
+    "keypoints_from_markers": "casretarget.io.keypoints",
+    "keypoints_from_bvh": "casretarget.io.bvh",
+    "keypoints_to_joints": "casretarget.robots.keypoint_ik",
     "Robot": "casretarget.robots.model",
     "load_robot": "casretarget.robots.model",
     "JointMap": "casretarget.robots.joint_map",
@@ -75,6 +80,9 @@ __all__ = [
     "Trajectory",
     "Motion",
     "read_motion",
+    "keypoints_from_markers",
+    "keypoints_from_bvh",
+    "keypoints_to_joints",
     "Robot",
     "load_robot",
     "JointMap",
@@ -110,9 +118,12 @@ if TYPE_CHECKING:  # pragma: no cover - for type checkers and IDEs only
     from casretarget.config.problem import Problem, load_problem
     from casretarget.fpca.analysis import MultivariateFPCA, synthesize
     from casretarget.fpca.pipeline import run_fpca
+    from casretarget.io.bvh import keypoints_from_bvh
+    from casretarget.io.keypoints import keypoints_from_markers
     from casretarget.io.readers import read_motion
     from casretarget.pipeline import SmoothingResult, run, smooth
     from casretarget.robots.joint_map import JointMap
+    from casretarget.robots.keypoint_ik import keypoints_to_joints
     from casretarget.robots.model import Robot, load_robot
     from casretarget.smoothing.nlp import build_nlp
     from casretarget.smoothing.solvers import SolveResult, solve

@@ -206,3 +206,139 @@ def test_missing_leg_joint_is_named(tmp_path):
         DataError, match=r"no joint for keypoint hip_l \(tried LeftUpLeg, LeftThigh"
     ):
         keypoints_from_bvh(p)
+
+
+SQUAT_HIERARCHY = """HIERARCHY
+ROOT Hips
+{
+  OFFSET 0 0 0
+  CHANNELS 6 Xposition Yposition Zposition Zrotation Xrotation Yrotation
+  JOINT Spine
+  {
+    OFFSET 0 10 0
+    CHANNELS 3 Zrotation Xrotation Yrotation
+    JOINT Neck
+    {
+      OFFSET 0 40 -4
+      CHANNELS 3 Zrotation Xrotation Yrotation
+      End Site
+      {
+        OFFSET 0 20 0
+      }
+    }
+    JOINT LeftArm
+    {
+      OFFSET 18 36 0
+      CHANNELS 3 Zrotation Xrotation Yrotation
+      JOINT LeftForeArm
+      {
+        OFFSET 0 -28 0
+        CHANNELS 3 Zrotation Xrotation Yrotation
+        JOINT LeftHand
+        {
+          OFFSET 0 -25 0
+          CHANNELS 3 Zrotation Xrotation Yrotation
+        }
+      }
+    }
+    JOINT RightArm
+    {
+      OFFSET -18 36 0
+      CHANNELS 3 Zrotation Xrotation Yrotation
+      JOINT RightForeArm
+      {
+        OFFSET 0 -28 0
+        CHANNELS 3 Zrotation Xrotation Yrotation
+        JOINT RightHand
+        {
+          OFFSET 0 -25 0
+          CHANNELS 3 Zrotation Xrotation Yrotation
+        }
+      }
+    }
+  }
+%LEGS%}
+"""
+LEG = """  JOINT {Side}UpLeg
+  {
+    OFFSET {x} -5 0
+    CHANNELS 3 Zrotation Xrotation Yrotation
+    JOINT {Side}Leg
+    {
+      OFFSET 0 -42 0
+      CHANNELS 3 Zrotation Xrotation Yrotation
+      JOINT {Side}Foot
+      {
+        OFFSET 0 -40 0
+        CHANNELS 3 Zrotation Xrotation Yrotation
+        JOINT {Side}ToeBase
+        {
+          OFFSET 0 -6 13
+          CHANNELS 3 Zrotation Xrotation Yrotation
+          End Site
+          {
+            OFFSET 0 0 5
+          }
+        }
+      }
+    }
+  }
+"""
+
+
+def write_squat_bvh(path, n_reps: int = 2, rate: float = 50.0, depth: float = 1.3):
+    """A BVH squat in cm, Y up, facing +Z (X = left): knee flexion ``depth sin^2``, hips
+    flexed by half of it, feet flat and fixed. Returns (time [s], knee flexion [rad])."""
+    legs = "".join(
+        LEG.replace("{Side}", s).replace("{x}", x) for s, x in (("Left", "9"), ("Right", "-9"))
+    )
+    text = SQUAT_HIERARCHY.replace("%LEGS%", legs)
+    t = np.arange(int(n_reps * 2.0 * rate) + 1) / rate
+    knee = depth * np.sin(np.pi * t / 2.0) ** 2
+    hip = knee / 2
+    # ankle at 8 cm above the floor, straight below the hip joint's x
+    up = 42 * np.cos(hip) + 40 * np.cos(hip - knee)
+    fwd = 42 * np.sin(hip) + 40 * np.sin(hip - knee)
+    rows = []
+    for k in range(t.size):
+        h, kn = np.rad2deg(hip[k]), np.rad2deg(knee[k])
+        root = [0.0, 8.0 + up[k] + 5.0, -fwd[k], 0, 0, 0]
+        # rotation about X (left) by -a moves a down-pointing segment forward (+Z)
+        leg = [0, -h, 0, 0, kn, 0, 0, h - kn, 0, 0, 0, 0]
+        arms = [0, -30, 0, 0, -20, 0, 0, 0, 0] * 2
+        rows.append(root + [0, 0, 0] + [0, 0, 0] + arms + leg + leg)
+    body = "\n".join(" ".join(f"{v:.6f}" for v in r) for r in rows)
+    path.write_text(f"{text}MOTION\nFrames: {t.size}\nFrame Time: {1 / rate:.6f}\n{body}\n")
+    return t, knee
+
+
+def test_bvh_squat_through_the_pipeline_input(tmp_path):
+    """A BVH squat written here goes through input.keypoints (repetition split on the
+    keypoint knee flexion) and the G1 keypoint IK: knee flexion from the BVH's FK equals
+    the written angle, the robot's knees follow it within 0.15 rad."""
+    from casretarget.config.problem import problem_from_dict
+    from casretarget.pipeline import prepare_input
+    from casretarget.robots.model import load_robot
+
+    path = tmp_path / "squat.bvh"
+    t, knee = write_squat_bvh(path)
+    k = keypoints_from_bvh(path)
+    assert k.meta["units"] == "cm"
+    np.testing.assert_allclose(k.coordinate("knee_angle_l"), knee, atol=1e-6)  # 6 decimals
+    heel = k.markers[:, KEYPOINTS.index("heel_l")]
+    np.testing.assert_allclose(heel - heel[0], 0.0, atol=1e-6)  # feet fixed
+    raw = {
+        "name": "bvh",
+        "robot": "g1",
+        "input": {"file": str(path), "keypoints": "auto", "repetition": 2},
+        "dt": 0.04,
+        "n_basis": 8,
+    }
+    problem = problem_from_dict(raw)
+    robot = load_robot("g1")
+    mapped, motion = prepare_input(problem, robot)
+    assert motion.meta["repetition"] == 1 and 1.5 < motion.duration < 2.5
+    for side, c in (("left", "knee_angle_l"), ("right", "knee_angle_r")):
+        err = mapped.joint(f"{side}_knee_joint") - motion.coordinate(c)
+        assert np.max(np.abs(err)) < 0.15
+    assert np.max(motion.coordinate("knee_angle_r")) == pytest.approx(1.3, abs=0.02)
