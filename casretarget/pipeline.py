@@ -15,7 +15,7 @@ import json
 import math
 import sys
 import time
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 from pathlib import Path
 from typing import cast
 
@@ -94,7 +94,8 @@ def prepare_input(problem: Problem, robot: Robot) -> tuple[MappedMotion, Motion]
 
     Returns:
         ``(mapped, motion)``: joint targets at ``dt`` and the prepared human motion (robot
-        frame, same times) for markers.
+        frame, same times) for markers; for ``input.keypoints`` its markers are the scaled
+        keypoint targets of the IK, in the robot's world frame [m].
     """
     spec = problem.input
     check_references(problem, robot)
@@ -121,7 +122,9 @@ def prepare_input(problem: Problem, robot: Robot) -> tuple[MappedMotion, Motion]
     if motion.meta.get("frame", "opensim") == "opensim":
         motion = opensim_to_robot_frame(motion)
     if jmap is None:
-        mapped, _ = keypoints_to_joints(motion, robot)
+        mapped, fit = keypoints_to_joints(motion, robot)
+        # the recording draws the keypoints the robot followed: scaled, in its world
+        motion = replace(motion, marker_names=list(fit.names), markers=fit.targets.copy())
     else:
         mapped = jmap.apply(motion, robot)
     for jn, w in problem.tracking_weights.items():
