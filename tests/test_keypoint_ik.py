@@ -64,7 +64,8 @@ def _posture_sweep(robot, n: int = 25) -> np.ndarray:
 
 def test_recovers_the_robots_own_postures(g1):
     """Keypoints made by the robot's FK are fitted to 1 mm, with scale 1 and the joints
-    that moved recovered to 0.01 rad (an independent check of Jacobians and solver)."""
+    that moved recovered (an independent check of Jacobians and solver): legs and waist to
+    0.015 rad, arms (direction weight 0.3 only, against the 1e-3 posture pull) to 0.05."""
     qs = _posture_sweep(g1)
     m = keypoint_motion(np.arange(len(qs)) * 0.02, _robot_keypoints(g1, qs), "robot")
     fit = fit_keypoints(m, g1)
@@ -73,7 +74,8 @@ def test_recovers_the_robots_own_postures(g1):
     assert max(fit.fit_rmse_m.values()) < 1e-3
     for jn in PITCH_JOINTS:
         j = 7 + g1.joint_index(jn)
-        np.testing.assert_allclose(fit.q[:, j], qs[:, j], atol=1e-2, err_msg=jn)
+        tol = 0.05 if ("shoulder" in jn or "elbow" in jn) else 0.015
+        np.testing.assert_allclose(fit.q[:, j], qs[:, j], atol=tol, err_msg=jn)
     np.testing.assert_allclose(fit.q[:, :3], qs[:, :3], atol=2e-3)  # base position
 
 
@@ -197,7 +199,7 @@ def test_problem_schema_accepts_keypoints():
     assert p.input.keypoints == "cmu" and p.input.joint_map == ""
 
 
-def test_pipeline_keypoint_problem_short(mocap_dir, tmp_path):
+def test_pipeline_keypoint_problem_short(mocap_dir, tmp_path, capsys):
     """A cropped marker problem runs through prepare_input and a quick unconstrained
     smoothing; the report carries input.keypoints {set, scale, fit_rmse_m}."""
     from casretarget.pipeline import prepare_input, report_dict, smooth
@@ -217,7 +219,10 @@ def test_pipeline_keypoint_problem_short(mocap_dir, tmp_path):
     problem = problem_from_dict(raw)
     robot = load_robot("g1")
     mapped, motion = prepare_input(problem, robot)
+    assert "marker set opencap (auto)" in capsys.readouterr().err
     assert mapped.n_frames == 26 and motion.meta["frame"] == "robot"
+    # the prepared motion's markers are the IK targets: scaled, around the robot
+    assert np.nanmax(motion.markers[:, :, 2]) < 1.3  # G1-sized (the human is 1.7 m)
     r = smooth(problem, solver="unconstrained", mapped=mapped, robot=robot, motion=motion)
     rep = report_dict(r)
     kp = rep["input"]["keypoints"]

@@ -26,7 +26,11 @@ Joint-centre rules:
 * knee, ankle, elbow, wrist: midpoint of the lateral and medial markers when both exist,
   else the lateral marker moved medially by ``medial_m`` along the pelvis lateral axis
   (knee 0.05 m, ankle 0.035 m: about half a knee/ankle width plus a marker radius);
-* heel, toe, neck (C7), shoulder: a marker (or the mean of two).
+* neck: the thorax top, midway between C7 and the jugular notch (``CLAV``, or OpenCap's
+  two ``Sternum`` markers; a marker listed twice counts twice in the mean), else C7 alone
+  (C7 lies ~7 cm behind the cervical joint centre: on TALOS, whose trunk pitch stops at
+  -0.26 rad, C7 as the neck pinned the trunk at that limit and left its yaw undetermined);
+* heel, toe, shoulder: a marker (or the mean of two).
 """
 
 from __future__ import annotations
@@ -63,7 +67,11 @@ MM = 1e-3
 _OPENCAP = {
     "pelvis": {"asis": ["L.ASIS", "r.ASIS"], "psis": ["L.PSIS", "r.PSIS"]},
     "keypoints": {
-        "neck": [{"markers": ["C7"]}],
+        "neck": [
+            {"markers": ["C7", "C7", "R_Sternum", "L_Sternum"]},
+            {"markers": ["C7", "Sternum"]},
+            {"markers": ["C7"]},
+        ],
         "hip_{s}": [{"markers": ["{S}_HJC"]}],
         "knee_{s}": [{"markers": ["{s}_knee", "{s}_mknee"]}, {"markers": ["{s}_knee"]}],
         "ankle_{s}": [{"markers": ["{s}_ankle", "{s}_mankle"]}, {"markers": ["{s}_ankle"]}],
@@ -78,7 +86,7 @@ _OPENCAP = {
 _PLUG_IN_GAIT = {
     "pelvis": {"asis": ["LASI", "RASI"], "psis": ["LPSI", "RPSI"]},
     "keypoints": {
-        "neck": [{"markers": ["C7"]}],
+        "neck": [{"markers": ["C7", "CLAV"]}, {"markers": ["C7"]}],
         "knee_{s}": [{"markers": ["{S}KNE"]}],
         "ankle_{s}": [{"markers": ["{S}ANK"]}],
         "heel_{s}": [{"markers": ["{S}HEE"]}],
@@ -91,7 +99,7 @@ _PLUG_IN_GAIT = {
 _CMU = {
     "pelvis": {"asis": ["LFWT", "RFWT"], "psis": ["LBWT", "RBWT"]},
     "keypoints": {
-        "neck": [{"markers": ["C7"]}],
+        "neck": [{"markers": ["C7", "CLAV"]}, {"markers": ["C7"]}],
         "knee_{s}": [{"markers": ["{S}KNE", "{S}KNI"]}, {"markers": ["{S}KNE"]}],
         "ankle_{s}": [{"markers": ["{S}ANK"]}],
         "heel_{s}": [{"markers": ["{S}HEL"]}],

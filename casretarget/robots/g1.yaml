@@ -39,7 +39,7 @@ keypoints:
   # hip pitch axes (G1's three hip axes do not meet: the pitch axis carries the squat).
   pelvis: {frame: pelvis, offset: [0.0, 0.0, -0.103], weight: 0.0, direction_weight: 0.0,
            orientation_weight: 0.3}
-  neck: {frame: torso_link, offset: [0.0, 0.0, 0.24], weight: 0.3, direction_weight: 0.5}
+  neck: {frame: torso_link, offset: [0.0, 0.0, 0.24], weight: 0.0, direction_weight: 0.5}
   hip_l: {frame: left_hip_pitch_link, offset: [0.0, 0.052, 0.0]}
   hip_r: {frame: right_hip_pitch_link, offset: [0.0, -0.052, 0.0]}
   knee_l: {frame: left_knee_link}
@@ -50,9 +50,9 @@ keypoints:
   heel_r: {frame: right_sole, offset: [-0.085, 0.0, 0.0], weight: 0.3}
   toe_l: {frame: left_sole, offset: [0.085, 0.0, 0.0], weight: 0.3, direction_weight: 0.5}
   toe_r: {frame: right_sole, offset: [0.085, 0.0, 0.0], weight: 0.3, direction_weight: 0.5}
-  shoulder_l: {frame: left_shoulder_roll_link, weight: 0.1}
-  shoulder_r: {frame: right_shoulder_roll_link, weight: 0.1}
-  elbow_l: {frame: left_elbow_link, weight: 0.1, direction_weight: 0.3}
-  elbow_r: {frame: right_elbow_link, weight: 0.1, direction_weight: 0.3}
-  wrist_l: {frame: left_wrist_roll_link, weight: 0.1, direction_weight: 0.3}
-  wrist_r: {frame: right_wrist_roll_link, weight: 0.1, direction_weight: 0.3}
+  shoulder_l: {frame: left_shoulder_roll_link, weight: 0.0}
+  shoulder_r: {frame: right_shoulder_roll_link, weight: 0.0}
+  elbow_l: {frame: left_elbow_link, weight: 0.0, direction_weight: 0.3}
+  elbow_r: {frame: right_elbow_link, weight: 0.0, direction_weight: 0.3}
+  wrist_l: {frame: left_wrist_roll_link, weight: 0.0, direction_weight: 0.3}
+  wrist_r: {frame: right_wrist_roll_link, weight: 0.0, direction_weight: 0.3}

@@ -21,7 +21,11 @@ Segment directions do not depend on the scale, so proportions that differ betwee
 human and the robot (G1: shank/thigh 0.96, TALOS 0.84) cost position error, not joint
 angle. The pelvis orientation target is the measured pelvis rotation relative to its
 rotation in the most upright frame (least knee flexion), where the pelvis is taken as
-level: marker pelvis frames lean ~10 deg forward at rest (PSIS above ASIS).
+level: marker pelvis frames lean ~10-18 deg forward at rest (PSIS above ASIS). The trunk
+direction is likewise taken relative to that frame (:func:`trunk_calibration`). Upper-body
+positions are not tracked (weight 0 in the shipped robots): trunk and arm proportions
+differ too much (TALOS trunk 0.59 m vs the scaled human's 0.46 m; a position target there
+tilted the trunk to its limits), their directions are.
 
 Each frame is solved by damped Gauss-Newton on the free-flyer configuration (Pinocchio
 frame Jacobians, joints clipped to their limits after each step, a weak pull to the
@@ -55,9 +59,11 @@ SEGMENTS = tuple(
     )
 ) + (("pelvis", "neck"),)
 KEYPOINT_KEYS = ("frame", "offset", "weight", "direction_weight", "orientation_weight")
-#: Weight of the pull of every joint to its standing value [1/rad^2]: small against a
-#: 1 cm position error (1e-4 m^2) so that only joints no keypoint moves stay there.
-POSTURE_WEIGHT = 1e-5
+#: Weight of the pull of every joint to its standing value [1/rad^2]: small against the
+#: keypoint terms, but it keeps redundant joints still (measured on TALOS, expert1 squat:
+#: 1e-5 let the trunk yaw wander over +-1.3 rad to reach trunk directions beyond the trunk
+#: pitch limit; 1e-3 keeps it within 0.25 rad, peak knee flexion changed < 0.005 rad).
+POSTURE_WEIGHT = 1e-3
 DAMPING = 1e-6  # Levenberg-Marquardt damping [-]
 #: A frame is solved only when all of these are measured, else masked (NaN, weight 0):
 #: without them the IK is under-determined (measured on squat.c3d, whose ASIS and ankle
@@ -194,6 +200,27 @@ class _IkModel:
         return {k: self.data.oMf[i].translation.copy() for k, i in self.ids.items()}
 
 
+def upright_frame(ok: np.ndarray, knee: np.ndarray) -> int:
+    """The frame with the least knee flexion among ``ok`` frames (the first ok one if no
+    knee flexion is known): the human's reference standing posture."""
+    kk = np.where(ok & np.isfinite(knee), knee, np.inf)
+    return int(np.argmin(kk)) if np.isfinite(kk).any() else int(np.flatnonzero(ok)[0])
+
+
+def trunk_calibration(p: dict[str, np.ndarray], k: int, robot_points: dict) -> np.ndarray:
+    """Rotation (3, 3) taking the human trunk direction (pelvis -> neck) of the upright
+    frame ``k`` to the robot's at its standing posture (identity if either is unknown).
+
+    Only changes of trunk lean are copied, not the human's own standing lean (measured:
+    expert1 stands with the trunk 9 deg forward and starts repetition 1 leaning 3.4 deg
+    back; TALOS copying that pinned its trunk pitch at the -0.26 rad limit)."""
+    h = p["neck"][k] - p["pelvis"][k]
+    r = robot_points["neck"] - robot_points["pelvis"]
+    if not (np.all(np.isfinite(h)) and np.linalg.norm(h) > 1e-6):
+        return np.eye(3)
+    return pin.Quaternion.FromTwoVectors(h / np.linalg.norm(h), r / np.linalg.norm(r)).matrix()
+
+
 def _pelvis_rotations(p: dict[str, np.ndarray], knee: np.ndarray) -> np.ndarray:
     """Pelvis rotation targets (N, 3, 3) relative to the most upright frame (see module)."""
     y = p["hip_l"] - p["hip_r"]
@@ -205,8 +232,7 @@ def _pelvis_rotations(p: dict[str, np.ndarray], knee: np.ndarray) -> np.ndarray:
     ok = np.all(np.isfinite(r), axis=(1, 2))
     if not ok.any():
         return r
-    kk = np.where(ok & np.isfinite(knee), knee, np.inf)
-    k = int(np.argmin(kk)) if np.isfinite(kk).any() else int(np.flatnonzero(ok)[0])
+    k = upright_frame(ok, knee)
     yaw = np.arctan2(r[k, 1, 0], r[k, 0, 0])
     level = pin.utils.rpyToMatrix(0.0, 0.0, float(yaw))
     return np.einsum("ij,njk->nik", level @ r[k].T, r)
@@ -300,6 +326,8 @@ def fit_keypoints(motion: Motion, robot, iterations: int = 8) -> KeypointFit:
         if motion.has_coordinate("knee_angle_r")
         else np.zeros(motion.n_frames)
     )
+    k_up = upright_frame(np.all(np.isfinite(p["pelvis"]), axis=1), knee)
+    cal = {"neck": trunk_calibration(p, k_up, rp)} if "neck" in p and "neck" in rp else {}
     rot = (
         _pelvis_rotations(p, knee) if all(k in p for k in ("pelvis_front", "pelvis_back")) else None
     )
@@ -325,7 +353,7 @@ def fit_keypoints(motion: Motion, robot, iterations: int = 8) -> KeypointFit:
                 d = p[b][i] - p[a][i]
                 nd = np.linalg.norm(d)
                 if np.isfinite(nd) and nd > 1e-6:
-                    dirs[b] = d / nd
+                    dirs[b] = cal[b] @ (d / nd) if b in cal else d / nd
         rt = rot[i] if rot is not None and np.all(np.isfinite(rot[i])) else None
         args = (tgt, dirs, rt, targets, ok, pelvis_frame if rt is not None else None)
         q = _solve_frame(ik, q, q_stand, lo, hi, args, iterations if started else 5 * iterations)

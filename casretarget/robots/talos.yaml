@@ -23,7 +23,7 @@ keypoints:
   # hip axes meet at the origin of leg_*_1_link.
   pelvis: {frame: base_link, offset: [-0.02, 0.0, -0.271], weight: 0.0, direction_weight: 0.0,
            orientation_weight: 0.3}
-  neck: {frame: torso_2_link, offset: [0.0, 0.0, 0.25], weight: 0.3, direction_weight: 0.5}
+  neck: {frame: torso_2_link, offset: [0.0, 0.0, 0.25], weight: 0.0, direction_weight: 0.5}
   hip_l: {frame: leg_left_1_link}
   hip_r: {frame: leg_right_1_link}
   knee_l: {frame: leg_left_4_link}
@@ -34,9 +34,9 @@ keypoints:
   heel_r: {frame: right_sole, offset: [-0.09, 0.0, 0.0], weight: 0.3}
   toe_l: {frame: left_sole, offset: [0.1, 0.0, 0.0], weight: 0.3, direction_weight: 0.5}
   toe_r: {frame: right_sole, offset: [0.1, 0.0, 0.0], weight: 0.3, direction_weight: 0.5}
-  shoulder_l: {frame: arm_left_2_link, weight: 0.1}
-  shoulder_r: {frame: arm_right_2_link, weight: 0.1}
-  elbow_l: {frame: arm_left_4_link, weight: 0.1, direction_weight: 0.3}
-  elbow_r: {frame: arm_right_4_link, weight: 0.1, direction_weight: 0.3}
-  wrist_l: {frame: arm_left_6_link, weight: 0.1, direction_weight: 0.3}
-  wrist_r: {frame: arm_right_6_link, weight: 0.1, direction_weight: 0.3}
+  shoulder_l: {frame: arm_left_2_link, weight: 0.0}
+  shoulder_r: {frame: arm_right_2_link, weight: 0.0}
+  elbow_l: {frame: arm_left_4_link, weight: 0.0, direction_weight: 0.3}
+  elbow_r: {frame: arm_right_4_link, weight: 0.0, direction_weight: 0.3}
+  wrist_l: {frame: arm_left_6_link, weight: 0.0, direction_weight: 0.3}
+  wrist_r: {frame: arm_right_6_link, weight: 0.0, direction_weight: 0.3}
