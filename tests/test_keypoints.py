@@ -4,6 +4,8 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
+from hypothesis import HealthCheck, given, settings
+from hypothesis import strategies as st
 from scipy.spatial.transform import Rotation
 
 from casretarget.base.errors import ConfigError, DataError
@@ -190,3 +192,77 @@ def test_real_knee_flexion_matches_mot(mocap_dir):
 def test_builtin_sets_recognised_from_their_own_required_markers():
     for name in ("opencap", "plug_in_gait", "cmu"):
         assert recognise_marker_set(builtin_marker_set(name).required()).name == name
+
+
+_scalars = st.one_of(
+    st.none(),
+    st.booleans(),
+    st.integers(),
+    st.floats(),
+    st.text(max_size=6),
+    st.sampled_from(["LASI", "{S}KNE", "{s}_knee", "knee_l", "knee_{s}", "markers", "asis"]),
+)
+_values = st.recursive(
+    _scalars,
+    lambda inner: st.one_of(
+        st.lists(inner, max_size=3),
+        st.dictionaries(
+            st.sampled_from(
+                [
+                    "pelvis",
+                    "keypoints",
+                    "asis",
+                    "psis",
+                    "markers",
+                    "medial_m",
+                    "knee_{s}",
+                    "neck",
+                    "hip_l",
+                    "x",
+                ]
+            ),
+            inner,
+            max_size=4,
+        ),
+    ),
+    max_leaves=10,
+)
+
+
+@settings(max_examples=200, deadline=None, suppress_health_check=[HealthCheck.too_slow])
+@given(cfg=_values)
+def test_marker_set_files_raise_only_config_errors(cfg):
+    """Any YAML content gives a marker set or a one-line ConfigError."""
+    try:
+        marker_set_from_dict(cfg, "fuzz")
+    except ConfigError as e:
+        assert "\n" not in str(e)
+
+
+@settings(max_examples=60, deadline=None, suppress_health_check=[HealthCheck.too_slow])
+@given(
+    labels=st.lists(
+        st.sampled_from(sorted(PIG) + ["X", "Sub:LKNE", "Sub:LASI"]), min_size=1, unique=True
+    ),
+    nan_rows=st.lists(st.integers(0, 4), max_size=4),
+)
+def test_any_marker_subset_gives_keypoints_or_one_line_error(labels, nan_rows):
+    """Subsets of the Plug-in-Gait markers (some prefixed, some frames missing): keypoints
+    with NaN where markers miss, or a one-line DataError naming the missing markers."""
+    pts = np.array([PIG.get(k.split(":")[-1], [0.0, 0.0, 0.5]) for k in labels], float)
+    m = Motion(
+        time=np.arange(5) * 0.01,
+        marker_names=labels,
+        markers=np.repeat(pts[None], 5, axis=0),
+        source="test",
+    )
+    for r in nan_rows:
+        if labels:
+            m.markers[r, r % len(labels)] = np.nan
+    try:
+        k = keypoints_from_markers(m, "auto")
+    except DataError as e:
+        assert "\n" not in str(e)
+        return
+    assert k.markers.shape == (5, len(KEYPOINTS), 3)
+    assert not np.isinf(k.markers).any()

@@ -363,6 +363,18 @@ def keypoints_from_markers(motion: Motion, marker_set: str | MarkerSet = "auto")
     """
     where = motion.source or "motion"
     labels = {strip_prefix(m): i for i, m in enumerate(motion.marker_names)}
+    if len(labels) != len(motion.marker_names):
+        dup = sorted(
+            {
+                m
+                for m in motion.marker_names
+                if sum(strip_prefix(o) == strip_prefix(m) for o in motion.marker_names) > 1
+            }
+        )
+        raise DataError(
+            f"{where}: markers {', '.join(dup)} have the same label without their subject "
+            "prefix (two subjects in one file?)"
+        )
     if isinstance(marker_set, MarkerSet):
         ms = marker_set
     elif marker_set == "auto":
