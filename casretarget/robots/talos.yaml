@@ -34,9 +34,11 @@ keypoints:
   heel_r: {frame: right_sole, offset: [-0.09, 0.0, 0.0], weight: 0.3}
   toe_l: {frame: left_sole, offset: [0.1, 0.0, 0.0], weight: 0.3, direction_weight: 0.5}
   toe_r: {frame: right_sole, offset: [0.1, 0.0, 0.0], weight: 0.3, direction_weight: 0.5}
-  shoulder_l: {frame: arm_left_2_link, weight: 0.0}
-  shoulder_r: {frame: arm_right_2_link, weight: 0.0}
-  elbow_l: {frame: arm_left_4_link, weight: 0.0, direction_weight: 0.3}
-  elbow_r: {frame: arm_right_4_link, weight: 0.0, direction_weight: 0.3}
-  wrist_l: {frame: arm_left_6_link, weight: 0.0, direction_weight: 0.3}
-  wrist_r: {frame: arm_right_6_link, weight: 0.0, direction_weight: 0.3}
+  # Arms held (weight 0): following the human's arm directions swung TALOS's heavy arms by
+  # up to 1.7 rad at the shoulder during the expert1 squat and it fell in MuJoCo at 3.5 s.
+  shoulder_l: {frame: arm_left_2_link, weight: 0.0, direction_weight: 0.0}
+  shoulder_r: {frame: arm_right_2_link, weight: 0.0, direction_weight: 0.0}
+  elbow_l: {frame: arm_left_4_link, weight: 0.0, direction_weight: 0.0}
+  elbow_r: {frame: arm_right_4_link, weight: 0.0, direction_weight: 0.0}
+  wrist_l: {frame: arm_left_6_link, weight: 0.0, direction_weight: 0.0}
+  wrist_r: {frame: arm_right_6_link, weight: 0.0, direction_weight: 0.0}

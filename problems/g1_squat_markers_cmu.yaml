@@ -1,0 +1,18 @@
+# The first quick squat of DART's squat.c3d (Vicon, CMU-style labels with a subject prefix)
+# on G1, at a third of the speed (at half speed G1 tips over in MuJoCo in the hold).
+# Markers only (no OpenSim joint angles, no joint map): markers -> keypoints (marker set
+# recognised automatically) -> scaled per-frame keypoint IK (robot YAML `keypoints`) ->
+# constrained smoothing. See tools/bench_keypoints.py / results/bench/keypoints.md.
+name: g1_squat_markers_cmu
+description: DART squat.c3d markers (Vicon/CMU set, gaps), repetition 1, on G1 through keypoint IK (real data)
+robot: g1
+input:
+  file: mocap:dart_squat_c3d/squat.c3d
+  keypoints: auto
+  repetition: 1
+  slowdown: 3.0
+dt: 0.01
+n_basis: 30
+tolerances: {foot_height_m: 0.001, foot_tilt_deg: 0.5, foot_slip_m: 0.001, foot_yaw_deg: 0.5,
+             com_margin_m: 0.04}
+solver: {name: ipopt, options: {linear_solver: mumps}}
