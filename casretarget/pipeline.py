@@ -12,25 +12,26 @@ untouched.
 from __future__ import annotations
 
 import json
-import math
 import sys
 import time
+from collections.abc import Mapping
 from dataclasses import dataclass, field, replace
 from pathlib import Path
-from typing import cast
+from typing import TYPE_CHECKING, cast
 
 import numpy as np
 import pandas as pd
-from scipy.spatial.transform import Rotation
 
 from casretarget.base.atomic import check_replaceable, jsonable, replace_dir
 from casretarget.base.bspline import UniformCubicBSpline
 from casretarget.base.data_paths import resolve_input_path
 from casretarget.base.errors import ConfigError, unknown_name
+from casretarget.base.interrupts import reraise_interrupt
 from casretarget.base.motion import Motion
 from casretarget.base.trajectory import Trajectory
-from casretarget.check.evaluation import max_violation, residual_series
+from casretarget.check.evaluation import COLUMN_ORDER, max_violation, ordered, residual_series
 from casretarget.config.problem import Problem, check_n_basis, check_references
+from casretarget.config.settings import Tolerances
 from casretarget.io.bvh import keypoints_from_bvh
 from casretarget.io.keypoints import keypoints_from_markers
 from casretarget.io.motion_ops import (
@@ -42,12 +43,28 @@ from casretarget.io.motion_ops import (
 )
 from casretarget.io.readers import read_motion
 from casretarget.io.synthetic import synthetic_squat
-from casretarget.robots.joint_map import JointMap, MappedMotion
+from casretarget.robots.joint_map import JointMap, MappedMotion, pelvis_base
 from casretarget.robots.keypoint_ik import keypoints_to_joints
 from casretarget.robots.model import Robot, load_robot
-from casretarget.smoothing.constraints import default_terms
+from casretarget.robots.timescale import SlowdownChoice, automatic_slowdown
+from casretarget.smoothing.constraints import build_terms, default_terms
 from casretarget.smoothing.nlp import base_to_pose, build_nlp, violations
-from casretarget.smoothing.solvers import SolveResult, solve
+from casretarget.smoothing.solvers import SolveResult, make_solver
+
+if TYPE_CHECKING:
+    from casretarget.check.simulate import SimulationResult
+
+# Key order of within_tolerance as written before the terms judged themselves.
+WITHIN_ORDER = (
+    "joint_limit_rad",
+    "joint_velocity_rad_s",
+    "foot_tilt_rad",
+    "foot_height_m",
+    "foot_slip_m",
+    "com_outside_support_m",
+    "static_torque_ratio",
+    "zmp_outside_support_m",
+)
 
 
 def load_motion(problem: Problem) -> Motion:
@@ -68,6 +85,8 @@ def load_motion(problem: Problem) -> Motion:
             if k not in valid:
                 raise ConfigError(unknown_name("field", k, valid, "input.synthetic"))
         return synthetic_squat(**{valid[k]: v for k, v in syn.items()})
+    if spec.file is None:  # problem_from_dict requires exactly one of file/synthetic
+        raise ConfigError(f"{problem.path}: input: needs exactly one of 'file' or 'synthetic'")
     return read_motion(resolve_input_path(spec.file, problem.path))
 
 
@@ -87,6 +106,42 @@ def load_keypoint_motion(problem: Problem) -> Motion:
             file=sys.stderr,
         )
     return motion
+
+
+def _map(problem: Problem, robot: Robot, jmap: JointMap | None, motion: Motion):
+    """Resample to ``dt``, bring to the robot frame, map onto the robot's joints (by the
+    joint map, or for ``jmap=None`` by keypoint IK, whose scaled targets become the
+    motion's markers: the recording draws what the robot followed)."""
+    motion = resample(motion, problem.dt)
+    if motion.meta.get("frame", "opensim") == "opensim":
+        motion = opensim_to_robot_frame(motion)
+    if jmap is None:
+        mapped, fit = keypoints_to_joints(motion, robot)
+        return replace(motion, marker_names=list(fit.names), markers=fit.targets.copy()), mapped
+    return motion, jmap.apply(motion, robot)
+
+
+def auto_slowdown(
+    problem: Problem, robot: Robot, jmap: JointMap | None, motion: Motion
+) -> SlowdownChoice:
+    """``input.slowdown: auto``: the factor for the motion as prepared so far (unit speed).
+
+    The balance criterion uses the problem's ``com_margin_m`` and ``zmp_margin_m`` (when the
+    ZMP term is on, else 5 mm), the torque criterion its ``static_torque_ratio``.
+    """
+    _, mapped = _map(problem, robot, jmap, motion)
+    tol = problem.tolerances
+    return automatic_slowdown(
+        robot,
+        mapped.time,
+        mapped.joints,
+        mapped.weights,
+        problem.n_basis,
+        base=pelvis_base(robot, mapped),
+        torque_ratio=tol.static_torque_ratio,
+        com_margin_m=tol.com_margin_m,
+        zmp_margin_m=tol.zmp_margin_m if tol.zmp_margin_m >= 0 else 0.005,
+    )
 
 
 def prepare_input(problem: Problem, robot: Robot) -> tuple[MappedMotion, Motion]:
@@ -116,41 +171,17 @@ def prepare_input(problem: Problem, robot: Robot) -> tuple[MappedMotion, Motion]
         motion = reps[spec.repetition - 1]
     if spec.crop_s is not None:
         motion = crop(motion, *spec.crop_s, rebase=True)
-    if spec.slowdown != 1.0:
-        motion = time_scale(motion, spec.slowdown)
-    motion = resample(motion, problem.dt)
-    if motion.meta.get("frame", "opensim") == "opensim":
-        motion = opensim_to_robot_frame(motion)
-    if jmap is None:
-        mapped, fit = keypoints_to_joints(motion, robot)
-        # the recording draws the keypoints the robot followed: scaled, in its world
-        motion = replace(motion, marker_names=list(fit.names), markers=fit.targets.copy())
-    else:
-        mapped = jmap.apply(motion, robot)
+    choice = auto_slowdown(problem, robot, jmap, motion) if spec.slowdown == "auto" else None
+    factor = float(choice.factor if choice is not None else spec.slowdown)
+    if factor != 1.0:
+        motion = time_scale(motion, factor)
+    motion, mapped = _map(problem, robot, jmap, motion)
+    mapped.meta["slowdown_used"] = factor
+    if choice is not None:
+        mapped.meta["slowdown_auto"] = choice.to_dict()
     for jn, w in problem.tracking_weights.items():
         mapped.weights[:, robot.joint_index(jn)] *= float(w)
     return mapped, motion
-
-
-def pelvis_base(robot: Robot, mapped: MappedMotion) -> np.ndarray | None:
-    """Base trajectory [x y z roll pitch yaw] following the measured pelvis, scaled to the robot.
-
-    Displacements from the first sample are scaled by robot/human pelvis height; rotations
-    are applied relative to the first sample on top of the standing orientation.
-    """
-    if mapped.pelvis is None or not np.all(np.isfinite(mapped.pelvis[0])):
-        return None
-    st = robot.standing
-    pel = pd.DataFrame(mapped.pelvis).interpolate(limit_direction="both").to_numpy()
-    scale = st[2] / max(pel[0, 2], 1e-3)
-    pos = st[:3] + (pel - pel[0]) * scale
-    r_st = Rotation.from_quat(st[3:7])
-    if mapped.pelvis_quat is not None and np.all(np.isfinite(mapped.pelvis_quat)):
-        rq = Rotation.from_quat(mapped.pelvis_quat)
-        rot = rq * rq[0].inv() * r_st
-    else:
-        rot = Rotation.from_quat(np.tile(st[3:7], (len(pel), 1)))
-    return np.hstack([pos, rot.as_euler("xyz")])
 
 
 @dataclass
@@ -160,7 +191,7 @@ class SmoothingResult:
     problem: Problem
     robot: Robot
     mapped: MappedMotion
-    motion: Motion
+    motion: Motion | None
     spline: UniformCubicBSpline
     trajectory: Trajectory
     solve: SolveResult
@@ -169,7 +200,7 @@ class SmoothingResult:
     max_violation: dict
     tracking_rmse_rad: float
     failure: list = field(default_factory=list)
-    simulation: object | None = None
+    simulation: SimulationResult | None = None
     n_vars: int = 0
     n_constraints: int = 0
 
@@ -206,18 +237,26 @@ def smooth(
         mapped.joints,
         mapped.weights,
         terms,
-        roughness=problem.regularisation["roughness"],
-        base_smoothing=problem.regularisation["base_smoothing"],
-        com_acceleration=problem.regularisation["com_acceleration"],
+        roughness=problem.regularisation.roughness,
+        base_smoothing=problem.regularisation.base_smoothing,
+        com_acceleration=problem.regularisation.com_acceleration,
     )
-    opts = dict(problem.solver_options.get(name, {}))
-    if name == "unconstrained" and problem.unconstrained_base == "pelvis":
-        opts["base"] = pelvis_base(robot, mapped)
-    result = solve(nlp, name, opts)
-    coef, base, _ = nlp.unpack(result.w)
-    pos, quat = base_to_pose(base)
+    method = make_solver(name, problem.solver_options.get(name, {}))
+    if method.uses_reference_base and problem.unconstrained_base == "pelvis":
+        method.reference_base = pelvis_base(robot, mapped)
+    with reraise_interrupt():  # CasADi's Ipopt swallows Ctrl-C: never write a stopped solve
+        result = method.solve(nlp)
+    sol = result.decoded(nlp).solution
+    assert sol is not None  # decoded() fills it in
+    pos, quat = base_to_pose(sol.base)
     traj = Trajectory(
-        t.copy(), pos, quat, spline.evaluate(coef, t), list(robot.joint_names), spline, coef
+        t.copy(),
+        pos,
+        quat,
+        spline.evaluate(sol.coefficients, t),
+        list(robot.joint_names),
+        spline,
+        sol.coefficients,
     )
     res = residual_series(robot, traj)
     mv = max_violation(robot, traj, res)
@@ -225,10 +264,10 @@ def smooth(
     err = np.where(w > 0, traj.joints - np.nan_to_num(mapped.joints), 0.0)
     rmse = float(np.sqrt((err**2 * (w > 0)).sum() / max((w > 0).sum(), 1)))
     failure = []
-    if name != "unconstrained":
+    if method.constrained and not result.success:
         g = np.array(nlp.reduced(nlp.reduce(result.w))[2]).ravel()
         lifted_g = np.concatenate([g, np.zeros(len(nlp.lbg) - len(g))])
-        failure = violations(nlp, lifted_g) if not result.success else []
+        failure = violations(nlp, lifted_g)
     return SmoothingResult(
         problem,
         robot,
@@ -247,37 +286,22 @@ def smooth(
     )
 
 
-def tolerance_lines(tol: dict) -> dict:
-    """Tolerance per residual column (for plots and recordings)."""
-    out = {}
-    for s in ("left", "right"):
-        out[f"foot_tilt_{s}_rad"] = math.radians(tol["foot_tilt_deg"])
-        out[f"foot_height_{s}_m"] = tol["foot_height_m"]
-        out[f"foot_slip_{s}_m"] = tol["foot_slip_m"]
-        out[f"foot_yaw_{s}_rad"] = math.radians(tol["foot_yaw_deg"])
-    out["com_margin_m"] = tol["com_margin_m"]
-    out["zmp_margin_m"] = max(tol["zmp_margin_m"], 0.0)
-    out["joint_limit_margin_rad"] = 0.0
-    out["joint_velocity_margin_rad_s"] = 0.0
-    out["static_torque_ratio"] = tol["static_torque_ratio"]
-    return out
+def tolerance_lines(tol: Tolerances | Mapping) -> dict:
+    """Tolerance per residual column (for plots and recordings), from every term."""
+    out: dict = {}
+    for term in build_terms(None, tol):
+        out.update(term.tolerance_lines())
+    return ordered(out, COLUMN_ORDER)
 
 
-def within_tolerance(mv: dict, tol: dict, slack: float = 1.05) -> dict:
-    """Which ``max_violation`` entries are within the problem's tolerances."""
-    from casretarget.config.problem import TOLERANCE_DEFAULTS
-
-    tol = {**TOLERANCE_DEFAULTS, **tol}
-    return {
-        "joint_limit_rad": mv["joint_limit_rad"] <= 1e-6,
-        "joint_velocity_rad_s": mv["joint_velocity_rad_s"] <= 1e-6,
-        "foot_tilt_rad": mv["foot_tilt_rad"] <= slack * math.radians(tol["foot_tilt_deg"]),
-        "foot_height_m": mv["foot_height_m"] <= slack * tol["foot_height_m"],
-        "foot_slip_m": mv["foot_slip_m"] <= slack * tol["foot_slip_m"],
-        "com_outside_support_m": mv["com_outside_support_m"] <= 1e-6,
-        "static_torque_ratio": mv["static_torque_ratio"] <= 1.01 * tol["static_torque_ratio"],
-        "zmp_outside_support_m": tol["zmp_margin_m"] < 0 or mv["zmp_outside_support_m"] <= 1e-6,
-    }
+def within_tolerance(mv: dict, tol: Tolerances | Mapping, slack: float = 1.05) -> dict:
+    """Which ``max_violation`` entries are within the problem's tolerances (every term's
+    :meth:`~casretarget.smoothing.constraints.ConstraintTerm.within`; ``slack``: relative
+    margin on the sampled contact tolerances)."""
+    out: dict = {}
+    for term in build_terms(None, tol):
+        out.update(term.within(mv, slack))
+    return ordered(out, WITHIN_ORDER)
 
 
 def report_dict(r: SmoothingResult) -> dict:
@@ -296,6 +320,12 @@ def report_dict(r: SmoothingResult) -> dict:
             "joint_map": p.input.joint_map or None,
             "repetition": p.input.repetition,
             "slowdown": p.input.slowdown,
+            "slowdown_used": r.mapped.meta.get("slowdown_used", p.input.slowdown),
+            **(
+                {"slowdown_auto": r.mapped.meta["slowdown_auto"]}
+                if "slowdown_auto" in r.mapped.meta
+                else {}
+            ),
             "crop_s": p.input.crop_s,
             "warnings": list(r.mapped.meta.get("warnings", [])),
         },
@@ -318,7 +348,7 @@ def report_dict(r: SmoothingResult) -> dict:
         },
         "tracking_rmse_rad": r.tracking_rmse_rad,
         "max_violation": r.max_violation,
-        "tolerances": p.tolerances,
+        "tolerances": p.tolerances.as_dict(),
         "within_tolerance": within_tolerance(r.max_violation, p.tolerances),
         "measured_limit_violations": r.mapped.limit_violations(r.robot),
         "joints": r.robot.joint_names,
@@ -452,5 +482,5 @@ def run(
     if simulate:
         from casretarget.check.simulate import simulate as simulate_fn
 
-        r.simulation = simulate_fn(r.robot, r.trajectory, hold_s=problem.simulation["hold_s"])
+        r.simulation = simulate_fn(r.robot, r.trajectory, hold_s=problem.simulation.hold_s)
     return write_outputs(r, out, record=record, figures=record)

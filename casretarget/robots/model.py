@@ -55,7 +55,30 @@ def builtin_robots() -> list[str]:
     return sorted(p.stem for p in ROBOTS_DIR.glob("*.yaml"))
 
 
+def python_package_roots(path: Path) -> list[tuple[str, Path]]:
+    """(package, folder of the package) for each installed top-level package holding ``path``."""
+    import importlib.util
+
+    path = path.resolve()
+    out = []
+    for anc in path.parents:
+        if (anc / "__init__.py").is_file() and not (anc.parent / "__init__.py").is_file():
+            spec = importlib.util.find_spec(anc.name)
+            if spec is not None and spec.submodule_search_locations:
+                out.append((anc.name, anc))
+    return out
+
+
 def _resolve_uri(uri: str, base: Path) -> Path:
+    if uri.startswith("python://"):
+        # python://<package>/rest: a file inside an installed Python package (a wheel)
+        import importlib.util
+
+        pkg, _, rest = uri.removeprefix("python://").partition("/")
+        spec = importlib.util.find_spec(pkg)
+        if spec is None or not spec.submodule_search_locations:
+            raise RobotError(f"cannot resolve {uri!r}: Python package {pkg!r} is not installed")
+        return Path(list(spec.submodule_search_locations)[0]) / rest
     if uri.startswith("example-robot-data://"):
         return example_robot_data_dir() / uri.removeprefix("example-robot-data://")
     if uri.startswith("package://example-robot-data/robots/"):
@@ -210,7 +233,9 @@ def _sole_from_collisions(urdf: Path, link: str, side: str) -> Sole:
     el = next((e for e in root.iter("link") if e.get("name") == link), None)
     if el is None:
         raise RobotError(
-            unknown_name("foot link", link, [e.get("name") for e in root.iter("link")], str(urdf))
+            unknown_name(
+                "foot link", link, [e.get("name", "") for e in root.iter("link")], str(urdf)
+            )
         )
     spheres, boxes = [], []
     for col in el.iter("collision"):
@@ -222,10 +247,12 @@ def _sole_from_collisions(urdf: Path, link: str, side: str) -> Sole:
         if any(abs(float(v)) > 1e-9 for v in rpy.split()):
             continue
         g = col.find("geometry")
-        if g.find("sphere") is not None:
-            spheres.append((xyz, float(g.find("sphere").get("radius"))))
-        elif g.find("box") is not None:
-            boxes.append((xyz, np.array([float(v) for v in g.find("box").get("size").split()])))
+        sphere = None if g is None else g.find("sphere")
+        box = None if g is None else g.find("box")
+        if sphere is not None:
+            spheres.append((xyz, float(sphere.get("radius", "nan"))))
+        elif box is not None:
+            boxes.append((xyz, np.array([float(v) for v in box.get("size", "").split()])))
     if len(spheres) >= 3:
         c = np.array([s[0] for s in spheres])
         r = max(s[1] for s in spheres)
@@ -280,26 +307,12 @@ def _gains(cfg: dict, joint_names: list[str]) -> np.ndarray:
     return out
 
 
-@functools.lru_cache(maxsize=8)
-def load_robot(name_or_path: str) -> Robot:
-    """Load a robot by built-in name (``g1``, ``talos``) or robot-config path.
-
-    Args:
-        name_or_path: Built-in name or path to a robot ``.yaml``.
+def _add_sole_frames(model, cfg: dict, urdf: Path) -> dict[str, Sole]:
+    """Add a ``<side>_sole`` frame per foot to ``model`` (from the config or the collisions).
 
     Returns:
-        The :class:`Robot`, standing on the ground (soles at z = 0, flat).
-
-    Raises:
-        ConfigError: Unknown name or malformed config (lists valid choices).
-        RobotError: URDF, foot link or mesh cannot be resolved.
+        Side -> :class:`Sole`.
     """
-    cfg, base = _read_config(name_or_path)
-    src = _resolve_uri(cfg["urdf"], base)
-    if not src.is_file():
-        raise RobotError(f"robot {cfg['name']}: URDF {src} does not exist")
-    urdf = _absolute_urdf(src)
-    model = pin.buildModelFromUrdf(str(urdf), pin.JointModelFreeFlyer())
     soles: dict[str, Sole] = {}
     for side in SIDES:
         link = cfg["feet"][side]
@@ -333,6 +346,39 @@ def load_robot(name_or_path: str) -> Robot:
             )
         )
         soles[side] = sole
+    return soles
+
+
+def _put_on_ground(model, q: np.ndarray) -> None:
+    """Base at the origin, upright, raised so that the lowest sole is at z = 0 (in place)."""
+    q[:7] = [0, 0, 0, 0, 0, 0, 1]
+    data = model.createData()
+    pin.framesForwardKinematics(model, data, q)
+    z = min(data.oMf[model.getFrameId(f"{s}_sole")].translation[2] for s in SIDES)
+    q[2] = -z
+
+
+@functools.lru_cache(maxsize=8)
+def load_robot(name_or_path: str) -> Robot:
+    """Load a robot by built-in name (``g1``, ``talos``) or robot-config path.
+
+    Args:
+        name_or_path: Built-in name or path to a robot ``.yaml``.
+
+    Returns:
+        The :class:`Robot`, standing on the ground (soles at z = 0, flat).
+
+    Raises:
+        ConfigError: Unknown name or malformed config (lists valid choices).
+        RobotError: URDF, foot link or mesh cannot be resolved.
+    """
+    cfg, base = _read_config(name_or_path)
+    src = _resolve_uri(cfg["urdf"], base)
+    if not src.is_file():
+        raise RobotError(f"robot {cfg['name']}: URDF {src} does not exist")
+    urdf = _absolute_urdf(src)
+    model = pin.buildModelFromUrdf(str(urdf), pin.JointModelFreeFlyer())
+    soles = _add_sole_frames(model, cfg, urdf)
     joint_names = [model.names[j] for j in range(2, model.njoints)]
     if any(model.joints[j].nq != 1 for j in range(2, model.njoints)):
         raise RobotError(f"robot {cfg['name']}: only 1-DoF joints below the free-flyer supported")
@@ -342,11 +388,7 @@ def load_robot(name_or_path: str) -> Robot:
     effort = model.effortLimit[6:].copy()
     q = _standing(cfg, base, model)
     q[7:] = np.clip(q[7:], q_min, q_max)
-    q[:7] = [0, 0, 0, 0, 0, 0, 1]
-    data = model.createData()
-    pin.framesForwardKinematics(model, data, q)
-    z = min(data.oMf[model.getFrameId(f"{s}_sole")].translation[2] for s in SIDES)
-    q[2] = -z
+    _put_on_ground(model, q)
     torso = cfg.get("torso", model.frames[2].name)
     if not model.existFrame(torso):
         raise RobotError(unknown_name("torso frame", torso, [f.name for f in model.frames]))

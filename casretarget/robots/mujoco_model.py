@@ -63,6 +63,10 @@ _COMPILER = {
     "strippath": "false",
     "inertiafromgeom": "false",
 }
+# Massless jointed links (Romeo's fingers) do not compile in MuJoCo: only then are these
+# bounds set (G1 has massless fixed links that the bounds would make 4e-6 kg heavier than in
+# Pinocchio).
+_MASS_BOUNDS = {"boundmass": "1e-6", "boundinertia": "1e-10"}
 
 
 @dataclass
@@ -172,33 +176,71 @@ def joint_armature(robot) -> np.ndarray:
     return out
 
 
-def _urdf_with_compiler(text: str) -> str:
+#: Mesh files MuJoCo reads; URDF visuals/collisions with others (COLLADA .dae: JVRC-1, Romeo,
+#: iCub) are dropped from the MuJoCo model (the feet then get boxes from their soles).
+MUJOCO_MESH_SUFFIXES = (".stl", ".obj", ".msh")
+SOLE_BOX_HALF_HEIGHT = 0.005  # [m]
+
+
+def _drop_unreadable_meshes(root: ET.Element) -> None:
+    for link in root.iter("link"):
+        for tag in ("visual", "collision"):
+            for el in list(link.findall(tag)):
+                mesh = el.find("geometry/mesh")
+                name = "" if mesh is None else mesh.get("filename", "")
+                if mesh is not None and not name.lower().endswith(MUJOCO_MESH_SUFFIXES):
+                    link.remove(el)
+
+
+def _urdf_with_compiler(text: str, bound_mass: bool = False) -> str:
     root = ET.fromstring(text)
     for el in root.findall("mujoco"):
         root.remove(el)
+    _drop_unreadable_meshes(root)
     mj = ET.Element("mujoco")
-    ET.SubElement(mj, "compiler", _COMPILER)
+    ET.SubElement(mj, "compiler", {**_COMPILER, **(_MASS_BOUNDS if bound_mass else {})})
     root.insert(0, mj)
     return ET.tostring(root, encoding="unicode")
 
 
-def _build(robot, urdf_text: str) -> MujocoRobot:
+def _build(robot, urdf_text: str, bound_mass: bool = False) -> MujocoRobot:
+    """Compile the MuJoCo model: URDF + free base, feet-only contacts, floor, servos."""
+    spec = _spec_from_urdf(robot, urdf_text, bound_mass)
+    foot_geom_names = _feet_only_collisions(robot, spec)
+    _add_floor(spec)
+    _add_servos(robot, spec)
     try:
-        spec = mujoco.MjSpec.from_string(_urdf_with_compiler(urdf_text))
+        model = spec.compile()
+    except Exception as e:
+        if "mass and inertia of moving bodies" in str(e) and not bound_mass:
+            return _build(robot, urdf_text, bound_mass=True)
+        raise RobotError(f"robot {robot.name}: MuJoCo cannot compile {robot.urdf_path}: {e}") from e
+    return _mujoco_robot(robot, model, foot_geom_names)
+
+
+def _spec_from_urdf(robot, urdf_text: str, bound_mass: bool = False) -> mujoco.MjSpec:
+    """The URDF as an editable MuJoCo spec with its options and a free root joint."""
+    try:
+        spec = mujoco.MjSpec.from_string(_urdf_with_compiler(urdf_text, bound_mass))
     except Exception as e:  # mujoco raises ValueError with the parser message
         raise RobotError(f"robot {robot.name}: MuJoCo cannot read {robot.urdf_path}: {e}") from e
     spec.modelname = robot.name
     spec.option.timestep = DEFAULT_TIMESTEP
     spec.option.integrator = mujoco.mjtIntegrator.mjINT_IMPLICITFAST
-
     root = spec.worldbody.first_body()
     if root is None:
         raise RobotError(f"robot {robot.name}: URDF has no link")
     root.add_freejoint(name="root_joint")
+    return spec
 
-    # Feet-only collisions.
-    foot_links = {side: robot.soles[side].link for side in ("left", "right")}
-    foot_of_link = {link: side for side, link in foot_links.items()}
+
+def _feet_only_collisions(robot, spec: mujoco.MjSpec) -> dict[str, list[str]]:
+    """Keep the sole links' collision geoms (primitives if any), disable all others.
+
+    Returns:
+        Side -> names of its collision geoms.
+    """
+    foot_of_link = {robot.soles[side].link: side for side in ("left", "right")}
     foot_geom_names: dict[str, list[str]] = {"left": [], "right": []}
     for body in spec.bodies:
         if body.name == "world":
@@ -212,9 +254,8 @@ def _build(robot, urdf_text: str) -> MujocoRobot:
             prims = {i for i, g in enumerate(coll) if g.type != mujoco.mjtGeom.mjGEOM_MESH}
             chosen = prims or set(range(len(coll)))
             if not chosen:
-                raise RobotError(
-                    f"robot {robot.name}: foot link {body.name!r} has no collision geometry"
-                )
+                coll.append(_sole_box(robot, body, side))
+                chosen = {len(coll) - 1}
         for i, g in enumerate(coll):
             if i in chosen:
                 g.contype, g.conaffinity = 1, 0
@@ -222,10 +263,41 @@ def _build(robot, urdf_text: str) -> MujocoRobot:
                 g.friction = [FRICTION, 0.005, 0.0001]
                 g.solref = list(CONTACT_SOLREF)
                 g.name = g.name or f"{side}_foot_{i}"
-                foot_geom_names[side].append(g.name)
+                foot_geom_names[str(side)].append(g.name)
             else:
                 g.contype, g.conaffinity = 0, 0
                 g.group = FOOT_GROUP_HIDDEN
+    return foot_geom_names
+
+
+def _sole_box(robot, body, side: str):
+    """A thin box whose bottom face is the sole rectangle (for feet without primitives)."""
+    sole = robot.soles[side]
+    centre = sole.placement.translation + sole.placement.rotation @ [0, 0, SOLE_BOX_HALF_HEIGHT]
+    return body.add_geom(
+        name=f"{side}_sole_box",
+        type=mujoco.mjtGeom.mjGEOM_BOX,
+        size=[sole.length / 2, sole.width / 2, SOLE_BOX_HALF_HEIGHT],
+        pos=list(map(float, centre)),
+        quat=list(map(float, pin_quat_wxyz(sole.placement.rotation))),
+        rgba=[0.9, 0.5, 0.1, 0.6],
+        contype=1,
+        conaffinity=0,
+        mass=0,
+    )
+
+
+def pin_quat_wxyz(rotation: np.ndarray) -> np.ndarray:
+    """Quaternion ``[w x y z]`` of a rotation matrix."""
+    w = np.sqrt(max(1.0 + np.trace(rotation), 1e-12)) / 2
+    x = (rotation[2, 1] - rotation[1, 2]) / (4 * w)
+    y = (rotation[0, 2] - rotation[2, 0]) / (4 * w)
+    z = (rotation[1, 0] - rotation[0, 1]) / (4 * w)
+    return np.array([w, x, y, z])
+
+
+def _add_floor(spec: mujoco.MjSpec) -> None:
+    """The floor plane z = 0 (collides with the feet only)."""
     spec.worldbody.add_geom(
         name="floor",
         type=mujoco.mjtGeom.mjGEOM_PLANE,
@@ -238,10 +310,10 @@ def _build(robot, urdf_text: str) -> MujocoRobot:
         rgba=[0.8, 0.8, 0.8, 1],
     )
 
-    # Position servos, robot.joint_names order.
-    kp = np.asarray(robot.gains, float)[:, 0]
-    kd = np.asarray(robot.gains, float)[:, 1]
-    effort = np.asarray(robot.effort_max, float)
+
+def _add_servos(robot, spec: mujoco.MjSpec) -> None:
+    """One position servo per joint (``robot.joint_names`` order), armature, effort limits."""
+    kp, kd, effort = _servo_gains(robot)
     armature = joint_armature(robot)
     joint_names_mj = {j.name for j in spec.joints}
     for i, jn in enumerate(robot.joint_names):
@@ -257,10 +329,15 @@ def _build(robot, urdf_text: str) -> MujocoRobot:
         else:
             act.forcelimited = mujoco.mjtLimited.mjLIMITED_FALSE
 
-    try:
-        model = spec.compile()
-    except Exception as e:
-        raise RobotError(f"robot {robot.name}: MuJoCo cannot compile {robot.urdf_path}: {e}") from e
+
+def _servo_gains(robot) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """``(kp [N m/rad], kd [N m s/rad], effort limit [N m])`` per joint."""
+    gains = np.asarray(robot.gains, float)
+    return gains[:, 0], gains[:, 1], np.asarray(robot.effort_max, float)
+
+
+def _mujoco_robot(robot, model: mujoco.MjModel, foot_geom_names: dict) -> MujocoRobot:
+    """The compiled model with the index maps the simulation needs."""
 
     def body_id(name: str) -> int:
         bid = mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_BODY, name)
@@ -268,25 +345,22 @@ def _build(robot, urdf_text: str) -> MujocoRobot:
             raise RobotError(f"robot {robot.name}: link {name!r} is not a MuJoCo body")
         return bid
 
-    jids = [mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_JOINT, jn) for jn in robot.joint_names]
+    def ids(kind, names) -> list[int]:
+        return [mujoco.mj_name2id(model, kind, n) for n in names]
+
+    kp, kd, effort = _servo_gains(robot)
+    jids = ids(mujoco.mjtObj.mjOBJ_JOINT, robot.joint_names)
     root_jid = mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_JOINT, "root_joint")
     return MujocoRobot(
         model=model,
         joint_names=list(robot.joint_names),
         qpos_adr=np.array([model.jnt_qposadr[j] for j in jids], dtype=int),
         dof_adr=np.array([model.jnt_dofadr[j] for j in jids], dtype=int),
-        actuator_ids=np.array(
-            [
-                mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_ACTUATOR, jn)
-                for jn in robot.joint_names
-            ],
-            dtype=int,
-        ),
+        actuator_ids=np.array(ids(mujoco.mjtObj.mjOBJ_ACTUATOR, robot.joint_names), dtype=int),
         foot_geom_ids={
-            side: [mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_GEOM, n) for n in names]
-            for side, names in foot_geom_names.items()
+            side: ids(mujoco.mjtObj.mjOBJ_GEOM, names) for side, names in foot_geom_names.items()
         },
-        foot_body_ids={side: body_id(link) for side, link in foot_links.items()},
+        foot_body_ids={side: body_id(robot.soles[side].link) for side in ("left", "right")},
         torso_body_id=body_id(_frame_body(robot, robot.torso_frame)),
         root_body_id=int(model.jnt_bodyid[root_jid]),
         root_qpos_adr=int(model.jnt_qposadr[root_jid]),
