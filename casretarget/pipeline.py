@@ -12,11 +12,12 @@ untouched.
 from __future__ import annotations
 
 import json
+import sys
 import time
 from collections.abc import Mapping
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 from pathlib import Path
-from typing import TYPE_CHECKING
+from typing import TYPE_CHECKING, cast
 
 import numpy as np
 import pandas as pd
@@ -31,6 +32,8 @@ from casretarget.base.trajectory import Trajectory
 from casretarget.check.evaluation import COLUMN_ORDER, max_violation, ordered, residual_series
 from casretarget.config.problem import Problem, check_n_basis, check_references
 from casretarget.config.settings import Tolerances
+from casretarget.io.bvh import keypoints_from_bvh
+from casretarget.io.keypoints import keypoints_from_markers
 from casretarget.io.motion_ops import (
     crop,
     opensim_to_robot_frame,
@@ -41,6 +44,7 @@ from casretarget.io.motion_ops import (
 from casretarget.io.readers import read_motion
 from casretarget.io.synthetic import synthetic_squat
 from casretarget.robots.joint_map import JointMap, MappedMotion, pelvis_base
+from casretarget.robots.keypoint_ik import keypoints_to_joints
 from casretarget.robots.model import Robot, load_robot
 from casretarget.robots.timescale import SlowdownChoice, automatic_slowdown
 from casretarget.smoothing.constraints import build_terms, default_terms
@@ -86,15 +90,40 @@ def load_motion(problem: Problem) -> Motion:
     return read_motion(resolve_input_path(spec.file, problem.path))
 
 
-def _map(problem: Problem, robot: Robot, jmap: JointMap, motion: Motion):
-    """Resample to ``dt``, bring to the robot frame, map onto the robot's joints."""
+def load_keypoint_motion(problem: Problem) -> Motion:
+    """The problem's keypoint motion (``input.keypoints``): from a ``.bvh`` skeleton or from
+    the markers of a ``.trc``/``.c3d`` file (see :mod:`casretarget.io.keypoints`); prints
+    which marker set ``auto`` chose."""
+    path = resolve_input_path(problem.input.file or "", problem.path)
+    if path.suffix.lower() == ".bvh":
+        motion = keypoints_from_bvh(path)
+    else:
+        motion = keypoints_from_markers(read_motion(path), problem.input.keypoints or "auto")
+    if problem.input.keypoints == "auto":
+        print(
+            f"casretarget: keypoints from {path.name}: marker set "
+            f"{motion.meta['keypoints']['set']} (auto)",
+            file=sys.stderr,
+        )
+    return motion
+
+
+def _map(problem: Problem, robot: Robot, jmap: JointMap | None, motion: Motion):
+    """Resample to ``dt``, bring to the robot frame, map onto the robot's joints (by the
+    joint map, or for ``jmap=None`` by keypoint IK, whose scaled targets become the
+    motion's markers: the recording draws what the robot followed)."""
     motion = resample(motion, problem.dt)
     if motion.meta.get("frame", "opensim") == "opensim":
         motion = opensim_to_robot_frame(motion)
+    if jmap is None:
+        mapped, fit = keypoints_to_joints(motion, robot)
+        return replace(motion, marker_names=list(fit.names), markers=fit.targets.copy()), mapped
     return motion, jmap.apply(motion, robot)
 
 
-def auto_slowdown(problem: Problem, robot: Robot, jmap: JointMap, motion: Motion) -> SlowdownChoice:
+def auto_slowdown(
+    problem: Problem, robot: Robot, jmap: JointMap | None, motion: Motion
+) -> SlowdownChoice:
     """``input.slowdown: auto``: the factor for the motion as prepared so far (unit speed).
 
     The balance criterion uses the problem's ``com_margin_m`` and ``zmp_margin_m`` (when the
@@ -120,13 +149,18 @@ def prepare_input(problem: Problem, robot: Robot) -> tuple[MappedMotion, Motion]
 
     Returns:
         ``(mapped, motion)``: joint targets at ``dt`` and the prepared human motion (robot
-        frame, same times) for markers.
+        frame, same times) for markers; for ``input.keypoints`` its markers are the scaled
+        keypoint targets of the IK, in the robot's world frame [m].
     """
     spec = problem.input
     check_references(problem, robot)
-    jmap = JointMap.load(spec.joint_map)
-    motion = load_motion(problem)
-    jmap.validate(robot, motion)
+    jmap = None
+    if spec.keypoints is not None:
+        motion = load_keypoint_motion(problem)
+    else:
+        jmap = JointMap.load(spec.joint_map)
+        motion = load_motion(problem)
+        jmap.validate(robot, motion)
     if spec.repetition is not None:
         reps = split_repetitions(motion, signal=spec.split_signal)
         if spec.repetition > len(reps):
@@ -283,7 +317,7 @@ def report_dict(r: SmoothingResult) -> dict:
             "source": src,
             "synthetic": synthetic,
             "note": r.mapped.meta.get("description", "") if synthetic else "",
-            "joint_map": p.input.joint_map,
+            "joint_map": p.input.joint_map or None,
             "repetition": p.input.repetition,
             "slowdown": p.input.slowdown,
             "slowdown_used": r.mapped.meta.get("slowdown_used", p.input.slowdown),
@@ -319,6 +353,16 @@ def report_dict(r: SmoothingResult) -> dict:
         "measured_limit_violations": r.mapped.limit_violations(r.robot),
         "joints": r.robot.joint_names,
     }
+    kmeta = r.mapped.meta.get("keypoints")
+    if p.input.keypoints is not None and kmeta:
+        cast(dict, rep["input"])["keypoints"] = {
+            "requested": p.input.keypoints,
+            "set": kmeta.get("set"),
+            "scale": kmeta.get("scale"),
+            "fit_rmse_m": kmeta.get("fit_rmse_m", {}),
+            "n_masked_frames": kmeta.get("n_masked_frames", 0),
+            "rules": kmeta.get("rules", {}),
+        }
     if not r.solve.success:
         rep["failure"] = failure_dict(r)
     if r.simulation is not None:
