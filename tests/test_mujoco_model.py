@@ -116,12 +116,13 @@ def test_standing_soles_on_floor(pair):
 
 @pytest.mark.parametrize("robot_name", ["g1", "talos"])
 def test_foot_and_floor_contacts_are_stiff(robot_name):
-    """Foot and floor geoms use the 5 ms contact time constant (MuJoCo's 20 ms default let the
-    soles creep 5 mm on the G1 squat)."""
-    from casretarget.robots.mujoco_model import CONTACT_SOLREF
-
+    """Foot and floor geoms use a 5 ms contact time constant, critically damped (MuJoCo's 20 ms
+    default let the soles creep 5 mm on the G1 squat; 8 ms: 1.8 mm, 5 ms: 0.9 mm), and it is
+    at least 2 timesteps (MuJoCo's stability rule). The expected value is written here, not
+    imported from the module under test, so a changed constant fails this test."""
     mr = load_robot(robot_name).mujoco()
     m = mr.model
     floor = mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_GEOM, "floor")
     for g in [floor, *(g for s in SIDES for g in mr.foot_geom_ids[s])]:
-        np.testing.assert_allclose(m.geom_solref[g], CONTACT_SOLREF)
+        np.testing.assert_allclose(m.geom_solref[g], [0.005, 1.0])
+        assert m.geom_solref[g, 0] >= 2 * m.opt.timestep

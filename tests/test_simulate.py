@@ -19,6 +19,25 @@ from casretarget.check.simulate import (
 from casretarget.robots.model import SIDES, load_robot
 
 ROBOTS = ["g1", "talos"]
+# Bounds of the standing check [m, m, m, rad]: measured values (MuJoCo 3.3, 2 ms step, 5 ms
+# foot contacts) times about 3-4, so that a regression shows. Measured (slip, lift, drift,
+# tracking): G1 9.4e-7, 4.8e-9, 1.5e-4, 1.2e-5; TALOS 2.3e-5, 1.6e-6, 1.8e-3, 2.2e-4. With
+# MuJoCo's default 20 ms contacts they grow to G1 1.5e-5, 0, 8.7e-4, 6.7e-5 and TALOS 1.7e-4,
+# 5.8e-6, 2.1e-3, 2.1e-4: the slip bounds fail on both robots, drift and tracking on G1.
+STANDING_BOUNDS = {
+    "g1": {
+        "max_foot_slip_m": 4e-6,
+        "max_foot_lift_m": 1e-6,
+        "base_drift_m": 4e-4,
+        "tracking_rmse_rad": 3e-5,
+    },
+    "talos": {
+        "max_foot_slip_m": 8e-5,
+        "max_foot_lift_m": 1e-5,
+        "base_drift_m": 4e-3,
+        "tracking_rmse_rad": 5e-4,
+    },
+}
 ANKLE_PITCH = {"g1": "{}_ankle_pitch_joint", "talos": "leg_{}_5_joint"}
 
 
@@ -55,12 +74,12 @@ def test_standing_does_not_fall(standing):
     json.dumps(m)  # public contract: JSON-serialisable
     assert m["fell"] is False and m["fell_reason"] is None and m["fell_time_s"] is None
     assert m["duration_s"] == pytest.approx(2.5)
-    assert m["max_foot_slip_m"] < 0.005
-    assert m["max_foot_lift_m"] < 0.005
-    assert m["min_cop_margin_m"] >= 0.0
-    assert m["base_drift_m"] < 0.1
-    assert m["tracking_rmse_rad"] < 0.05
-    assert 0 < m["max_torque_ratio"] < 1.0
+    for key, bound in STANDING_BOUNDS[robot.name].items():
+        assert 0 <= m[key] < bound, (key, m[key])
+    # Standing CoP sits well inside the soles (measured G1 74 mm, TALOS 99 mm from the edge).
+    assert m["min_cop_margin_m"] > 0.05
+    # Gravity torques of standing: measured 21 % (G1) and 25 % (TALOS) of the effort limits.
+    assert 0.1 < m["max_torque_ratio"] < 0.4
     assert m["real_time_factor"] > 1.0
     assert res.in_contact[res.counted].all()
     # Normal forces carry the weight once settled.
@@ -93,8 +112,10 @@ def test_start_touches_ground_without_drop():
     q[2] += 0.2  # trajectory base too high: simulate puts the feet on the ground
     res = simulate(robot, constant_trajectory(robot, q, 0.5), hold_s=0.0)
     assert res.metrics["fell"] is False
-    assert res.base_pos[0, 2] == pytest.approx(robot.standing[2], abs=0.01)
-    assert res.metrics["max_foot_slip_m"] < 0.005
+    # Measured: base 0.03 mm below the standing height, slip 9.4e-7 m (20 ms contacts:
+    # 0.07 mm and 1.5e-5 m).
+    assert res.base_pos[0, 2] == pytest.approx(robot.standing[2], abs=1e-3)
+    assert res.metrics["max_foot_slip_m"] < STANDING_BOUNDS["g1"]["max_foot_slip_m"]
 
 
 @pytest.mark.parametrize("name", ROBOTS)
