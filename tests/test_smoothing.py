@@ -4,13 +4,14 @@ import json
 
 import casadi as ca
 import numpy as np
+import pinocchio as pin
 import pytest
 
 from casretarget.base.errors import ConfigError
 from casretarget.cli import main
 from casretarget.config.problem import problem_from_dict
 from casretarget.pipeline import smooth, within_tolerance
-from casretarget.robots.model import load_robot
+from casretarget.robots.model import SIDES, load_robot
 from casretarget.smoothing.constraints import default_terms
 from casretarget.smoothing.nlp import frame_function
 
@@ -62,12 +63,59 @@ def test_unconstrained_baseline_violates_contacts():
     assert r.max_violation["foot_height_m"] > 0.01
 
 
-def test_penalty_runs_and_reports_violations_honestly():
-    raw = {**SMALL, "penalty": {"max_iter": 300}}
-    r = smooth(problem_from_dict(raw), solver="penalty")
-    assert r.solve.name == "penalty" and r.solve.iterations > 0
-    assert np.isfinite(list(r.max_violation.values())).all()
-    assert len(r.solve.history) > 0
+@pytest.fixture(scope="module")
+def penalty_result():
+    problem = problem_from_dict({**SMALL, "penalty": {"max_iter": 300}})
+    return problem, smooth(problem, solver="penalty")
+
+
+def _max_sole_height(robot, traj) -> float:
+    """Largest |height| of a sole centre over the samples [m], straight from Pinocchio."""
+    data = robot.model.createData()
+    worst = 0.0
+    for q in traj.configurations():
+        q = q.copy()
+        q[3:7] /= np.linalg.norm(q[3:7])
+        pin.framesForwardKinematics(robot.model, data, q)
+        for s in SIDES:
+            z = data.oMf[robot.model.getFrameId(robot.soles[s].frame)].translation[2]
+            worst = max(worst, abs(z))
+    return worst
+
+
+def test_penalty_keeps_bounds_and_reports_violations_honestly(penalty_result):
+    """What today's penalty solver guarantees (issue #15 rewrites it): the joint box holds
+    exactly (L-BFGS-B bounds), the reported violations are the trajectory's, the penalised
+    constraint violation falls (measured max violation 0.039 -> 0.018 in 300 iterations), and
+    success is never claimed outside the tolerances."""
+    problem, r = penalty_result
+    assert r.solve.name == "penalty" and 0 < r.solve.iterations <= 300
+    mv = r.max_violation
+    assert mv["joint_limit_rad"] == 0 and mv["joint_velocity_rad_s"] == 0
+    assert np.isfinite(list(mv.values())).all()
+    assert mv["foot_height_m"] == pytest.approx(
+        _max_sole_height(load_robot("g1"), r.trajectory), rel=1e-9
+    )
+    inf_pr = r.solve.history["inf_pr"].to_numpy()
+    assert len(inf_pr) == r.solve.iterations and np.isfinite(inf_pr).all()
+    assert inf_pr[-1] < 0.6 * inf_pr[0]
+    ok = within_tolerance(mv, problem.tolerances)
+    assert ok["foot_height_m"] == (
+        mv["foot_height_m"] <= 1.05 * SMALL["tolerances"]["foot_height_m"]
+    )
+    if r.solve.success:
+        assert all(ok.values()), ok
+
+
+@pytest.mark.xfail(
+    reason="issue #15: after 300 L-BFGS iterations the penalty result is 19x outside the "
+    "foot-height tolerance (0.019 m vs 0.001 m) and 3x outside the slip tolerance",
+    strict=False,
+)
+def test_penalty_meets_the_contact_tolerances(penalty_result):
+    problem, r = penalty_result
+    ok = within_tolerance(r.max_violation, problem.tolerances)
+    assert ok["foot_height_m"] and ok["foot_slip_m"] and ok["foot_tilt_rad"], r.max_violation
 
 
 @pytest.mark.parametrize("robot_name", ["g1", "talos"])
