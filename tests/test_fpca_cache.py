@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import hashlib
 import json
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -184,11 +185,55 @@ def test_adopt_in_place(tmp_path):
     assert sc.lookup(d, record, robot)[1] == "hit"
 
 
-def test_code_digest_is_stable():
-    assert sc.code_digest() == sc.code_digest()
-    assert len(sc.code_digest()) == 64
+def _package_copy(tmp_path, monkeypatch) -> Path:
+    """The digest's inputs copied to a scratch package folder that ``sc`` then reads."""
+    root = tmp_path / "pkg"
+    for rel in [
+        *sc.CODE_FILES,
+        *(
+            p.relative_to(sc.PACKAGE_DIR).as_posix()
+            for p in (sc.PACKAGE_DIR / "robots").glob("**/*.yaml")
+        ),
+    ]:
+        (root / rel).parent.mkdir(parents=True, exist_ok=True)
+        (root / rel).write_bytes((sc.PACKAGE_DIR / rel).read_bytes())
+    (root / "cli.py").write_text("# not a smoothing file\n")
+    monkeypatch.setattr(sc, "PACKAGE_DIR", root)
+    return root
 
 
-@pytest.mark.parametrize("name", sc.CODE_FILES)
-def test_code_files_exist(name):
-    assert (sc.PACKAGE_DIR / name).is_file()
+def test_code_digest_is_the_sha256_of_the_listed_files(tmp_path, monkeypatch):
+    """Independent SHA-256 over (relative path, bytes) of the smoothing files then the robot
+    YAMLs (sorted): equal to the module's digest, 64 hex digits."""
+    real = sc.code_digest()
+    root = _package_copy(tmp_path, monkeypatch)
+    h = hashlib.sha256()
+    for rel in [
+        *sc.CODE_FILES,
+        *sorted(p.relative_to(root).as_posix() for p in (root / "robots").glob("**/*.yaml")),
+    ]:
+        h.update(rel.encode())
+        h.update((root / rel).read_bytes())
+    assert sc.code_digest() == h.hexdigest() == real
+    assert len(real) == 64 and int(real, 16) >= 0
+
+
+@pytest.mark.parametrize(
+    "name", [*sc.CODE_FILES, "robots/g1.yaml", "robots/joint_maps/g1_opensim.yaml"]
+)
+def test_code_digest_changes_with_every_smoothing_file(tmp_path, monkeypatch, name):
+    """Each listed file exists and one appended byte changes the digest (a file that was
+    renamed or is no longer hashed would leave it unchanged)."""
+    root = _package_copy(tmp_path, monkeypatch)
+    before = sc.code_digest()
+    assert (root / name).is_file(), f"{name} is listed but does not exist"
+    with open(root / name, "ab") as f:
+        f.write(b" ")
+    assert sc.code_digest() != before
+
+
+def test_code_digest_ignores_files_that_do_not_smooth(tmp_path, monkeypatch):
+    root = _package_copy(tmp_path, monkeypatch)
+    before = sc.code_digest()
+    (root / "cli.py").write_text("# edited\n")
+    assert sc.code_digest() == before
