@@ -24,6 +24,8 @@ from casretarget.pipeline import prepare_input  # noqa: E402
 from casretarget.robots.model import load_robot  # noqa: E402
 
 ROOT = Path(__file__).resolve().parents[1]
+# MuJoCo slip of the IK squat: measured 0.66 mm (5 ms contacts); bound with a 3x margin [m].
+SIM_SLIP_BOUND_M = 0.002
 SMALL = {
     "name": "small_squat",
     "robot": "g1",
@@ -119,28 +121,58 @@ def test_two_step_restores_contacts(small):
     assert mv_ik["foot_slip_m"] < mv_sm["foot_slip_m"]
 
 
+def _central_rms(traj: Trajectory) -> tuple[float, float]:
+    """Velocity and acceleration RMS [rad/s, rad/s^2] by hand: central differences inside,
+    one-sided at the ends (uniform samples)."""
+    q, dt = traj.joints, traj.time[1] - traj.time[0]
+
+    def diff(x):
+        d = np.empty_like(x)
+        d[1:-1] = (x[2:] - x[:-2]) / (2 * dt)
+        d[0], d[-1] = (x[1] - x[0]) / dt, (x[-1] - x[-2]) / dt
+        return d
+
+    v = diff(q)
+    a = diff(v)
+    return float(np.sqrt(np.mean(v**2))), float(np.sqrt(np.mean(a**2)))
+
+
 def test_evaluate_and_smoothness(small):
+    """The row's values, recomputed here: tracking RMSE over the mapped samples, finite
+    difference smoothness, the max-violation block, the tolerance verdict, a standing-safe
+    MuJoCo check."""
+    from casretarget.pipeline import within_tolerance
+
     problem, robot, mapped, _ = small
     traj = peers.mapped_ik(robot, mapped).trajectory
     row = peers.evaluate(robot, problem, mapped, traj, simulate=True)
-    for key in (
-        "tracking_rmse_rad",
-        "joint_velocity_rms_rad_s",
-        "joint_acceleration_rms_rad_s2",
-        "max_foot_tilt_rad",
-        "max_com_min_margin_m",
-        "within_tolerance",
-        "sim_fell",
-        "sim_max_foot_slip_m",
-        "sim_min_cop_margin_m",
-    ):
-        assert key in row
-    assert row["sim_fell"] is False
+    assert row["n_frames"] == mapped.n_frames == traj.n_frames
+    used = (mapped.weights > 0) & np.isfinite(mapped.joints)
+    err = (traj.joints - mapped.joints)[used]
+    assert row["tracking_rmse_rad"] == pytest.approx(np.sqrt(np.mean(err**2)), rel=1e-12)
+    vel, acc = _central_rms(traj)
+    assert row["joint_velocity_rms_rad_s"] == pytest.approx(vel, rel=1e-9)
+    assert row["joint_acceleration_rms_rad_s2"] == pytest.approx(acc, rel=1e-9)
+    mv = max_violation(robot, traj)
+    for k, v in mv.items():
+        assert row[f"max_{k}"] == pytest.approx(v, rel=1e-12, abs=1e-15), k
+    wt = within_tolerance(mv, problem.tolerances)
+    assert row["within_tolerance"] is all(wt.values())
+    assert row["outside_tolerance"].split(";") == ([k for k, ok in wt.items() if not ok] or [""])
+    # IK keeps the soles on the floor, so MuJoCo neither falls nor slips (see SIM_SLIP_BOUND_M).
+    assert row["sim_fell"] is False and row["sim_fell_reason"] is None
+    assert 0 <= row["sim_max_foot_slip_m"] < SIM_SLIP_BOUND_M
+    assert row["sim_min_cop_margin_m"] > 0
     # constant-velocity ramp: velocity RMS = slope, acceleration ~ 0
     t = np.linspace(0, 1, 11)
     ramp = Trajectory(t, np.zeros((11, 3)), np.tile([0, 0, 0, 1.0], (11, 1)), 2 * t[:, None], ["j"])
     v, a = peers.smoothness(ramp)
     assert v == pytest.approx(2.0) and a == pytest.approx(0.0, abs=1e-9)
+    # a parabola q = t^2: velocity 2t (exact for central differences), acceleration 2 inside
+    quad = Trajectory(
+        t, np.zeros((11, 3)), np.tile([0, 0, 0, 1.0], (11, 1)), (t**2)[:, None], ["j"]
+    )
+    assert peers.smoothness(quad) == pytest.approx(_central_rms(quad), rel=1e-12)
 
 
 def test_bench_quick_writes_csv_png_and_reuses(small, tmp_path):
