@@ -96,7 +96,30 @@ def test_frame_velocity_matches_pinocchio(setup):
 
 
 def test_pinocchio_casadi_if_available(setup):
-    pytest.importorskip("pinocchio.casadi", reason="pinocchio.casadi is not in the pin wheels")
+    """Where Pinocchio is built with CasADi (conda's pinocchio; the PyPI ``pin`` wheels are
+    not, so this skips there), its symbolic CoM and frame placements equal the SX tracer's
+    to 1e-12 at random configurations."""
+    cpin = pytest.importorskip(
+        "pinocchio.casadi", reason="pinocchio.casadi is not in the pin wheels"
+    )
+    robot, kin, frames, fn = setup
+    cmodel = cpin.Model(robot.model)
+    cdata = cmodel.createData()
+    qs = ca.SX.sym("q", robot.model.nq)
+    cpin.framesForwardKinematics(cmodel, cdata, qs)
+    com = cpin.centerOfMass(cmodel, cdata, qs)
+    ref = ca.Function("ref", [qs], [com, *(cdata.oMf[i].translation for i in range(len(frames)))])
+    rng = np.random.default_rng(3)
+    for _ in range(10):
+        q = _random_q(robot.model, rng)
+        out, expect = fn(q), ref(q)
+        np.testing.assert_allclose(
+            np.array(out[-1]).ravel(), np.array(expect[0]).ravel(), atol=1e-12
+        )
+        for i in range(len(frames)):
+            np.testing.assert_allclose(
+                np.array(out[2 * i]).ravel(), np.array(expect[1 + i]).ravel(), atol=1e-12
+            )
 
 
 def test_static_gravity_torques_match_pinocchio(setup):
