@@ -128,6 +128,70 @@ def test_cli_interrupted_while_writing(tmp_path, monkeypatch, capsys, exc, code)
     assert leftovers(tmp_path) == []
 
 
+def test_swap_keeps_the_previous_result_until_the_new_one_is_in_place(
+    tmp_path, monkeypatch, unconstrained_result
+):
+    """At the moment the new folder is renamed to the result's name the previous result still
+    exists (moved aside, complete), and if that rename fails it is put back: a swap that
+    deleted the old folder first would lose the result on a crash there."""
+    out = tmp_path / "res"
+    write_outputs(unconstrained_result, out, record=False, figures=False)
+    before = snapshot(out)
+    real_rename = os.rename
+    seen = []
+
+    def checked_rename(src, dst):
+        if Path(dst) == out and Path(src).name.endswith(".tmp"):
+            aside = [d for d in tmp_path.iterdir() if d.name.startswith(".res.") and d.is_dir()]
+            aside = [d for d in aside if not d.name.endswith(".tmp")]
+            seen.append([snapshot(d) for d in aside])
+            raise Boom("power cut")
+        real_rename(src, dst)
+
+    monkeypatch.setattr(atomic.os, "rename", checked_rename)
+    with pytest.raises(Boom):
+        write_outputs(unconstrained_result, out, record=False, figures=False)
+    assert seen == [[before]]  # the old result, whole, beside the target
+    assert snapshot(out) == before and leftovers(tmp_path) == []
+
+
+def test_replace_dir_result_is_exactly_the_new_content(tmp_path):
+    out = tmp_path / "r"
+    with atomic.replace_dir(out) as tmp:
+        (tmp / "report.json").write_text("1")
+        (tmp / "a.csv").write_text("a")
+    assert snapshot(out) == {"a.csv": b"a", "report.json": b"1"}
+    with atomic.replace_dir(out) as tmp:
+        (tmp / "report.json").write_text("2")
+    assert snapshot(out) == {"report.json": b"2"} and leftovers(tmp_path) == []
+    with pytest.raises(Boom), atomic.replace_dir(out) as tmp:
+        (tmp / "report.json").write_text("3")
+        raise Boom("late")
+    assert snapshot(out) == {"report.json": b"2"} and leftovers(tmp_path) == []
+    (out / "report.json").unlink()
+    with atomic.replace_dir(out) as tmp:  # an empty folder may be replaced
+        (tmp / "report.json").write_text("4")
+    assert snapshot(out) == {"report.json": b"4"}
+
+
+def test_atomic_write_text_never_leaves_a_torn_file(tmp_path, monkeypatch):
+    path = tmp_path / "report.json"
+    atomic.atomic_write_text(path, "old")
+    real = Path.write_text
+
+    def torn(self, data, *args, **kwargs):
+        real(self, data[: len(data) // 2])
+        raise KeyboardInterrupt
+
+    monkeypatch.setattr(Path, "write_text", torn)
+    with pytest.raises(KeyboardInterrupt):
+        atomic.atomic_write_text(path, "brand new content")
+    monkeypatch.undo()
+    assert path.read_text() == "old" and sorted(f.name for f in tmp_path.iterdir()) == [path.name]
+    atomic.atomic_write_text(path, "new")
+    assert path.read_text() == "new"
+
+
 def test_replacing_drops_stale_files_and_refuses_foreign_folders(tmp_path, unconstrained_result):
     out = tmp_path / "res"
     write_outputs(unconstrained_result, out, record=False, figures=False)
@@ -185,6 +249,19 @@ def test_simulate_command_writes_atomically(tmp_path, monkeypatch, unconstrained
     assert snapshot(copy) == before and leftovers(tmp_path) == []
     assert main(["simulate", str(res)]) == 0  # in place: only report.json is replaced
     assert json.loads((res / "report.json").read_text())["simulation"]["duration_s"] == 1.0
+    # In place and interrupted while report.json is written: the old report stays whole (a
+    # plain write_text would leave half a JSON file).
+    before = snapshot(res)
+    real = Path.write_text
+
+    def torn(self, data, *args, **kwargs):
+        real(self, data[: len(data) // 2])
+        raise KeyboardInterrupt
+
+    monkeypatch.setattr(Path, "write_text", torn)
+    assert main(["simulate", str(res)]) == 130
+    monkeypatch.setattr(Path, "write_text", real)
+    assert snapshot(res) == before and leftovers(res) == [] and leftovers(tmp_path) == []
 
 
 def test_sweep_interrupted_writes_nothing(tmp_path, monkeypatch):
