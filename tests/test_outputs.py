@@ -281,19 +281,39 @@ def test_sweep_interrupted_writes_nothing(tmp_path, monkeypatch):
 # --- same input, same output
 
 
+TIMING_KEYS = ("_time_s", "real_time_factor")
+
+
+def without_timings(x):
+    """``report.json`` content without wall-clock entries (keys ending ``_time_s`` ...)."""
+    if isinstance(x, dict):
+        return {k: without_timings(v) for k, v in x.items() if not k.endswith(TIMING_KEYS)}
+    if isinstance(x, list):
+        return [without_timings(v) for v in x]
+    return x
+
+
 def test_two_runs_give_byte_identical_trajectories(tmp_path):
-    raw = {**TINY, "solver": {"name": "ipopt", "options": {"max_iter": 5}}}
+    """Three runs of a solve to convergence (44 Ipopt iterations), one in another process with
+    another hash seed: exit 0 each, byte-identical tables, equal reports except timings."""
+    raw = {**TINY, "solver": {"name": "ipopt", "options": {"max_iter": 200}}}
     p = problem_file(tmp_path, raw)
     a, b, c = tmp_path / "a", tmp_path / "b", tmp_path / "c"
-    main(["run", str(p), "--out", str(a), *RUN])
-    main(["run", str(p), "--out", str(b), *RUN])
+    assert main(["run", str(p), "--out", str(a), *RUN]) == 0
+    assert main(["run", str(p), "--out", str(b), *RUN]) == 0
     env = {**os.environ, "PYTHONHASHSEED": "12345"}  # another process, other set/dict orders
     root = str(Path(__file__).resolve().parent.parent)  # this checkout, not an installed copy
     env["PYTHONPATH"] = os.pathsep.join([root, os.environ.get("PYTHONPATH", "")])
     cmd = [sys.executable, "-m", "casretarget.cli", "run", str(p), "--out", str(c), *RUN]
     proc = subprocess.run(cmd, env=env, capture_output=True, text=True, timeout=600)
-    assert proc.returncode in (0, 1), proc.stderr
+    assert proc.returncode == 0, proc.stderr
+    rep = json.loads((a / "report.json").read_text())
+    assert rep["solver"]["success"] is True and rep["solver"]["iterations"] > 20
     for name in ("trajectory.csv", "coefficients.csv", "residuals.csv"):
         ref = (a / name).read_bytes()
         assert (b / name).read_bytes() == ref, name
         assert (c / name).read_bytes() == ref, name
+    for d in (b, c):
+        other = json.loads((d / "report.json").read_text())
+        assert without_timings(other) == without_timings(rep)
+    assert "solve_time_s" in rep["solver"] and "solve_time_s" not in without_timings(rep)["solver"]
