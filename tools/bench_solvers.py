@@ -6,11 +6,18 @@ Writes to ``--out`` (default ``results/bench/``):
 * ``solvers.csv`` / ``solvers.md``: one row per problem and solver: problem, solver, n_frames,
   n_basis, n_vars, n_constraints, build_s (NLP build + solver set-up), solve_s, iterations,
   tracking_rmse_rad, every ``max_violation`` entry (recomputed with numeric Pinocchio),
-  sim_fell / sim_slip_m / sim_cop_margin_m (MuJoCo check), success, repeats;
+  sim_fell / sim_slip_m / sim_cop_margin_m (MuJoCo check), success, repeats, wall_s (measured
+  around the whole ``smooth`` call), max_iter (the iteration cap used) and options (the
+  solver's effective options, JSON). The unconstrained baseline has no iterative solve (its
+  least-squares fit is part of the NLP build, in build_s): its solve_s and iterations are
+  empty, not 0 / 1;
 * ``scaling.csv`` + ``scaling.png``: time vs frames (the full G1 trial cropped to 100 .. 1300
   frames, N_B = 30 per 391 frames as the reference) and vs N_B (391 frames, N_B 10 .. 60);
 * ``profile.txt``: where Ipopt's time goes on the paper-size problem (391 frames, N_B = 30):
   Ipopt's own timing statistics (KKT factorisation vs function evaluations).
+
+Every output file gets a provenance sidecar ``<file>.meta.json`` (commit, exact command, date,
+cores: ``tools/provenance.py``).
 
 Timings are the median of ``--repeat`` runs (default 3); a configuration whose first run takes
 longer than ``--max-repeat-s`` (default 60 s) is run once (``repeats`` column says so).
@@ -28,6 +35,7 @@ import argparse
 import contextlib
 import dataclasses
 import io
+import json
 import os
 import statistics
 import sys
@@ -38,10 +46,14 @@ from pathlib import Path
 import numpy as np
 import pandas as pd
 
+from casretarget.base.atomic import jsonable
 from casretarget.check.simulate import simulate
 from casretarget.config.problem import load_problem
 from casretarget.pipeline import prepare_input, smooth
 from casretarget.robots.model import load_robot
+
+sys.path.insert(0, str(Path(__file__).resolve().parent))  # tools/provenance.py
+import provenance  # noqa: E402
 
 DEFAULT_PROBLEMS = [
     "problems/demo_squat.yaml",
@@ -72,14 +84,17 @@ def run_case(problem, variant: str, robot, mapped, motion, repeat: int, max_repe
     """Solve one problem with one solver variant; median timings over the repeats."""
     name, opts = VARIANTS[variant]
     prob = dataclasses.replace(problem, solver_options={**problem.solver_options, name: opts})
-    runs = []
+    runs, walls = [], []
     for k in range(repeat):
         t0 = time.perf_counter()
         r = smooth(prob, name, mapped=mapped, robot=robot, motion=motion)
         runs.append(r)
-        if k == 0 and time.perf_counter() - t0 > max_repeat_s:
+        walls.append(time.perf_counter() - t0)
+        if k == 0 and walls[-1] > max_repeat_s:
             break
     r = runs[-1]
+    iterative = name != "unconstrained"  # its fit is in the build: no solve time to report
+    options = {k: v for k, v in r.solve.options.items() if k != "base"}
     row = {
         "problem": problem.name,
         "solver": variant,
@@ -88,13 +103,16 @@ def run_case(problem, variant: str, robot, mapped, motion, repeat: int, max_repe
         "n_vars": r.n_vars,
         "n_constraints": r.n_constraints,
         "build_s": statistics.median(x.build_time_s + x.solve.setup_time_s for x in runs),
-        "solve_s": statistics.median(x.solve.solve_time_s for x in runs),
-        "iterations": r.solve.iterations,
+        "solve_s": statistics.median(x.solve.solve_time_s for x in runs) if iterative else np.nan,
+        "iterations": r.solve.iterations if iterative else np.nan,
         "status": r.solve.status,
         "success": bool(r.solve.success),
         "tracking_rmse_rad": r.tracking_rmse_rad,
         **{f"max_{k}": v for k, v in r.max_violation.items()},
         "repeats": len(runs),
+        "wall_s": statistics.median(walls),
+        "max_iter": options.get("max_iter", np.nan),
+        "options": json.dumps(jsonable(options), sort_keys=True),
     }
     if sim:
         m = simulate(robot, r.trajectory).metrics
@@ -116,7 +134,7 @@ def markdown(df: pd.DataFrame) -> str:
         ("n_constraints", "{}"),
         ("build_s", "{:.2f}"),
         ("solve_s", "{:.2f}"),
-        ("iterations", "{}"),
+        ("iterations", "{:.0f}"),
         ("status", "{}"),
         ("tracking_rmse_rad", "{:.4f}"),
     ]
@@ -231,7 +249,7 @@ def profile(full_problem, robot, mapped, motion, path: Path) -> None:
     print(head, flush=True)
 
 
-def main() -> None:
+def main(argv: list[str] | None = None) -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--problems", nargs="*", default=DEFAULT_PROBLEMS)
     ap.add_argument("--solvers", default=",".join(VARIANTS), help=f"of {', '.join(VARIANTS)}")
@@ -248,7 +266,11 @@ def main() -> None:
     ap.add_argument("--no-sim", action="store_true")
     ap.add_argument("--quick", action="store_true", help="demo problem, 100/200 frames, N_B 10/20")
     ap.add_argument("--out", default="results/bench")
-    a = ap.parse_args()
+    a = ap.parse_args(argv)
+
+    def stamp(path: Path) -> None:
+        provenance.stamp(path, __file__, argv, penalty_max_iter=a.penalty_max_iter)
+
     if a.quick:
         a.problems, a.frames, a.n_basis, a.repeat = [DEFAULT_PROBLEMS[0]], "100,200", "10,20", 1
     solvers = a.solvers.split(",")
@@ -274,7 +296,7 @@ def main() -> None:
                 rows.append(row)
                 print(
                     f"{prob.name:22s} {v:14s} build {row['build_s']:6.2f} s solve "
-                    f"{row['solve_s']:7.2f} s it {row['iterations']:5d} {row['status']}",
+                    f"{row['solve_s']:7.2f} s it {row['iterations']:5.0f} {row['status']}",
                     flush=True,
                 )
                 df = pd.DataFrame(rows)
@@ -287,12 +309,15 @@ def main() -> None:
                     df = pd.concat([keep[mask], df], ignore_index=True)
                 df.to_csv(out / "solvers.csv", index=False)
                 (out / "solvers.md").write_text(markdown(df))
+                stamp(out / "solvers.csv")
+                stamp(out / "solvers.md")
         print(markdown(df))
     if not a.skip_scaling:
         full = load_problem("problems/g1_squats1_full.yaml")
         robot = robots.setdefault(full.robot, load_robot(full.robot))
         mapped, motion = prepare_input(full, robot)
         profile(full, robot, mapped, motion, out / "profile.txt")
+        stamp(out / "profile.txt")
         df = scaling(
             full,
             robot,
@@ -307,6 +332,8 @@ def main() -> None:
         )
         df.to_csv(out / "scaling.csv", index=False)
         plot_scaling(df, out / "scaling.png")
+        stamp(out / "scaling.csv")
+        stamp(out / "scaling.png")
         print(f"wrote {out / 'scaling.csv'} and {out / 'scaling.png'}")
 
 
