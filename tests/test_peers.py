@@ -214,6 +214,14 @@ def test_bench_quick_writes_csv_png_and_reuses(small, tmp_path):
     assert rows[2]["source"].startswith("reused") and float(rows[2]["wall_s"]) == 4.0
     assert float(rows[2]["frames_per_s"]) == pytest.approx(mapped.n_frames / 4.0)
     assert (out / "peers.png").stat().st_size > 1000
+    # provenance: the stamp names the command and the reused folder (not fresh numbers)
+    for name in ("peers.csv", "peers.png"):
+        meta = json.loads((out / f"{name}.meta.json").read_text())
+        assert meta["command"].startswith("python tools/bench_peers.py ")
+        assert "--reuse" in meta["command"] and meta["reuse"] == str(tmp_path / "runs")
+        assert meta["reused"] == [rows[2]["source"]] and len(meta["commit"]) in (7, 40)
+        assert bench.provenance.check(out / name) is None
+    assert rows[2]["options"] == rows[2]["max_iter"] == ""  # the reused report had none
     assert (out / "small_squat" / "ik1" / "trajectory.csv").is_file()
     (out / "peers.png").unlink()
     assert bench.main(["--out", str(out), "--plot-only"]) == 0  # redraw from the CSV

@@ -95,5 +95,5 @@ def test_demo_runs_through_the_whole_pipeline(tmp_path):
     assert sim["max_foot_slip_m"] < SIM_BOUNDS["max_foot_slip_m"]
     assert sim["base_drift_m"] < SIM_BOUNDS["base_drift_m"]
     assert sim["tracking_rmse_rad"] < SIM_BOUNDS["tracking_rmse_rad"]
-    for f in ("coefficients.csv", "residuals.csv", "joints.png", "residuals.png"):
+    for f in ("coefficients.csv", "residuals.csv"):  # figures: with recording only
         assert (out / f).stat().st_size > 0, f

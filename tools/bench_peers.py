@@ -55,6 +55,9 @@ from casretarget.peers import IKOptions, evaluate, mapped_ik, two_step
 from casretarget.pipeline import prepare_input, smooth
 from casretarget.robots.model import load_robot
 
+sys.path.insert(0, str(Path(__file__).resolve().parent))  # tools/provenance.py
+import provenance  # noqa: E402
+
 PROBLEMS = ["problems/demo_squat.yaml", "problems/g1_squat_opencap.yaml"]
 METHODS = ["ik1", "ik5", "unconstrained", "twostep1", "twostep5", "ipopt", "penalty"]
 LABELS = {
@@ -131,16 +134,28 @@ def run_method(method, problem, robot, mapped, motion, reuse):
         if found is not None:
             d, rep = found
             s = rep["solver"]
+            opts = s.get("options") or {}
             info.update(
                 build_s=s["build_time_s"],
                 solve_s=s["solve_time_s"],
                 status=s.get("status", ""),
                 source=f"reused {d}",
+                max_iter=opts.get("max_iter", ""),
+                options=json.dumps(jsonable(opts), sort_keys=True) if opts else "",
             )
             print(f"  {method}: reusing {d}", file=sys.stderr)
             return Trajectory.load(d), info
     r = smooth(problem, method, mapped=mapped, robot=robot, motion=motion)
-    info.update(build_s=r.build_time_s, solve_s=r.solve.solve_time_s, status=r.solve.status)
+    opts = {k: v for k, v in r.solve.options.items() if k != "base"}
+    # The unconstrained fit happens in the NLP build (build_s): no solve time to report.
+    solve_s = math.nan if method == "unconstrained" else r.solve.solve_time_s
+    info.update(
+        build_s=r.build_time_s,
+        solve_s=solve_s,
+        status=r.solve.status,
+        max_iter=opts.get("max_iter", ""),
+        options=json.dumps(jsonable(opts), sort_keys=True),
+    )
     return r.trajectory, info
 
 
@@ -189,7 +204,7 @@ def bench_problem(path: str, methods, args) -> list[dict]:
         t0 = time.perf_counter()
         print(f"{problem.name}: {method} ...", file=sys.stderr, flush=True)
         traj, info = run_method(method, problem, robot, mapped, motion, args.reuse)
-        wall = info["build_s"] + info["solve_s"]
+        wall = info["build_s"] + np.nan_to_num(info["solve_s"])
         row = {
             "problem": problem.name,
             "method": method,
@@ -305,6 +320,7 @@ def main(argv: list[str] | None = None) -> int:
     if args.plot_only:
         with (out / "peers.csv").open() as f:
             plot(list(csv.DictReader(f)), out / "peers.png")
+        provenance.stamp(out / "peers.png", __file__, argv, redrawn_from="peers.csv")
         print(f"wrote {out / 'peers.png'}", file=sys.stderr)
         return 0
     methods = [m for m in args.methods.split(",") if m]
@@ -315,8 +331,12 @@ def main(argv: list[str] | None = None) -> int:
     for p in args.problems:
         rows += bench_problem(p, methods, args)
     write_csv(rows, out / "peers.csv")
+    reused = sorted({r["source"] for r in rows if str(r.get("source", "")).startswith("reused")})
+    extra = {"reuse": str(args.reuse) if args.reuse else None, "reused": reused}
+    provenance.stamp(out / "peers.csv", __file__, argv, **extra)
     if any(r.get("method") for r in rows):
         plot(rows, out / "peers.png")
+        provenance.stamp(out / "peers.png", __file__, argv, **extra)
     print(f"wrote {out / 'peers.csv'} and {out / 'peers.png'}", file=sys.stderr)
     return 0
 
