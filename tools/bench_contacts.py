@@ -13,10 +13,14 @@ from __future__ import annotations
 import argparse
 import copy
 import json
+import sys
 from pathlib import Path
 
 from casretarget.check.simulate import SimulationOptions, simulate_result_dir
 from casretarget.robots.model import load_robot
+
+sys.path.insert(0, str(Path(__file__).resolve().parent))  # tools/provenance.py
+import provenance  # noqa: E402
 
 # name -> (solref time constant [s], friction, noslip iterations, elliptic cone + impratio 10)
 VARIANTS = {
@@ -36,6 +40,7 @@ def main() -> None:
     ap.add_argument("result_dir")
     ap.add_argument("--robot", help="default: the robot named in report.json")
     a = ap.parse_args()
+    print(provenance.header(__file__), flush=True)  # commit, command, date, cores
     d = Path(a.result_dir)
     name = a.robot or json.loads((d / "report.json").read_text())["robot"]
     robot = load_robot(name)

@@ -8,7 +8,9 @@ numeric Pinocchio on random configurations.
 from __future__ import annotations
 
 import argparse
+import sys
 import time
+from pathlib import Path
 
 import casadi as ca
 import numpy as np
@@ -16,6 +18,9 @@ import pinocchio as pin
 
 from casretarget.robots.model import SIDES, load_robot
 from casretarget.robots.symbolic import SymbolicKinematics
+
+sys.path.insert(0, str(Path(__file__).resolve().parent))  # tools/provenance.py
+import provenance  # noqa: E402
 
 
 def bench(name: str, frames: int, repeat: int) -> None:
@@ -73,6 +78,7 @@ def main() -> None:
     ap.add_argument("--frames", type=int, default=400)
     ap.add_argument("--repeat", type=int, default=50)
     a = ap.parse_args()
+    print(provenance.header(__file__), flush=True)  # commit, command, date, cores
     for name in ("g1", "talos"):
         bench(name, a.frames, a.repeat)
 

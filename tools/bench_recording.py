@@ -10,6 +10,7 @@ retargeting run of 10-30 s, i.e. it should stay well under ~2 s.
 from __future__ import annotations
 
 import argparse
+import sys
 import tempfile
 import time
 from pathlib import Path
@@ -20,6 +21,9 @@ import pandas as pd
 from casretarget.base.trajectory import Trajectory
 from casretarget.output.recording import record_run
 from casretarget.robots.model import load_robot
+
+sys.path.insert(0, str(Path(__file__).resolve().parent))  # tools/provenance.py
+import provenance  # noqa: E402
 
 
 def synthetic_inputs(robot_name: str, n: int, dt: float = 1 / 120) -> dict:
@@ -80,6 +84,7 @@ def main() -> None:
     ap.add_argument("--repeat", type=int, default=3)
     ap.add_argument("--out", type=Path, default=None, help="keep the recordings in DIR")
     args = ap.parse_args()
+    print(provenance.header(__file__), flush=True)  # commit, command, date, cores
     t0 = time.perf_counter()
     inputs = synthetic_inputs(args.robot, args.frames)
     print(f"load robot + inputs: {time.perf_counter() - t0:.2f} s")

@@ -11,7 +11,9 @@ forward kinematics so that the mid-point of the soles stays where it is at stand
 from __future__ import annotations
 
 import argparse
+import sys
 import time
+from pathlib import Path
 
 import numpy as np
 import pinocchio as pin
@@ -19,6 +21,9 @@ import pinocchio as pin
 from casretarget.base.trajectory import Trajectory
 from casretarget.check.simulate import simulate
 from casretarget.robots.model import SIDES, Robot, load_robot
+
+sys.path.insert(0, str(Path(__file__).resolve().parent))  # tools/provenance.py
+import provenance  # noqa: E402
 
 # (hip pitch, knee, ankle pitch) joint names per robot and side.
 SQUAT_JOINTS = {
@@ -62,6 +67,7 @@ def main() -> None:
     ap.add_argument("--amplitude", type=float, default=0.3, help="hip/ankle amplitude [rad]")
     ap.add_argument("--repeat", type=int, default=3)
     args = ap.parse_args()
+    print(provenance.header(__file__), flush=True)  # commit, command, date, cores
     for name in args.robots:
         robot = load_robot(name)
         t = time.perf_counter()
