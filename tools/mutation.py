@@ -1,0 +1,224 @@
+"""Mutation testing of core modules with mutmut: how many small code changes do the tests catch?
+
+For each module, a scratch copy of the repository (tracked files, no results) gets a
+``[mutmut]`` section that mutates only that module and runs only its test files; mutmut then
+applies each mutant (an operator, constant or condition changed, a call argument dropped, ...)
+and runs the tests that reach the mutated function. A mutant is *killed* when a test fails,
+*survived* when all pass (a hole in the tests, or an equivalent mutant), *timeout* when the
+tests hang. Writes ``results/bench/mutation.csv`` (module, mutants, killed, survived, timeout,
+other, survived_pct, equivalent, unjustified) and ``results/bench/mutation.md`` (the table,
+then each survivor with its diff and, if listed in :data:`EQUIVALENT`, why it cannot be
+caught), each with a provenance sidecar (``tools/provenance.py``).
+
+Too slow for CI (minutes per module, all tests of the module per mutant); run by hand, niced,
+on a quiet machine::
+
+    nice -n 19 python tools/mutation.py                       # the default modules
+    nice -n 19 python tools/mutation.py base/bspline.py       # one module
+    python tools/mutation.py --list                           # modules and their tests
+
+Target (issue #19): at most 10 % surviving mutants per module, each survivor killed by a new
+test or listed in :data:`EQUIVALENT` with the reason.
+"""
+
+from __future__ import annotations
+
+import argparse
+import csv
+import os
+import re
+import shutil
+import subprocess
+import sys
+import tempfile
+import time
+from pathlib import Path
+
+sys.path.insert(0, str(Path(__file__).resolve().parent))  # tools/provenance.py
+import provenance  # noqa: E402
+
+ROOT = Path(__file__).resolve().parents[1]
+MUTMUT = Path(sys.executable).with_name("mutmut")
+#: module (relative to casretarget/) -> the test files that check it (fast ones only).
+MODULE_TESTS = {
+    "base/bspline.py": ["tests/test_bspline.py"],
+    "base/atomic.py": ["tests/test_atomic.py"],
+    "base/geometry.py": ["tests/test_geometry.py"],
+}
+DEFAULT_MODULES = list(MODULE_TESTS)
+#: mutmut mutant name -> why no test can tell it from the original (listed in mutation.md).
+EQUIVALENT: dict[str, str] = {}
+STATUSES = ("killed", "survived", "timeout")
+
+
+def scratch_copy(dest: Path) -> None:
+    """The tracked files of the repository (without results/) copied to ``dest``."""
+    files = subprocess.run(
+        ["git", "-C", str(ROOT), "ls-files"], capture_output=True, text=True, check=True
+    ).stdout.splitlines()
+    for rel in files:
+        if rel.startswith("results/") or not (ROOT / rel).is_file():
+            continue
+        (dest / rel).parent.mkdir(parents=True, exist_ok=True)
+        shutil.copy2(ROOT / rel, dest / rel)
+
+
+def configure(dest: Path, module: str, tests: list[str]) -> None:
+    """Append the ``[mutmut]`` section: mutate ``casretarget/<module>``, run ``tests``."""
+    lines = [
+        "",
+        "[mutmut]",
+        "source_paths = casretarget",
+        f"only_mutate = casretarget/{module}",
+        "pytest_add_cli_args_test_selection =",
+        *(f"    {t}" for t in tests),
+        "",
+    ]
+    with open(dest / "setup.cfg", "a") as f:
+        f.write("\n".join(lines))
+
+
+def run_module(module: str, tests: list[str], children: int, keep: Path | None) -> dict:
+    """Run mutmut on one module in a scratch copy; its counts and survivors' diffs."""
+    tmp = Path(tempfile.mkdtemp(prefix="casretarget-mutation-"))
+    try:
+        scratch_copy(tmp)
+        for t in tests:  # the working tree's tests, committed or not
+            shutil.copy2(ROOT / t, tmp / t)
+        configure(tmp, module, tests)
+        env = {k: v for k, v in os.environ.items() if k != "PYTHONPATH"}
+        t0 = time.perf_counter()
+        run = subprocess.run(
+            [str(MUTMUT), "run", "--max-children", str(children)],
+            cwd=tmp,
+            env=env,
+            capture_output=True,
+            text=True,
+        )
+        wall = time.perf_counter() - t0
+        if run.returncode != 0:
+            tail = (run.stdout + run.stderr)[-2000:]
+            raise RuntimeError(f"mutmut run failed on {module}:\n{tail}")
+        res = subprocess.run(
+            [str(MUTMUT), "results", "--all", "true"],
+            cwd=tmp,
+            env=env,
+            capture_output=True,
+            text=True,
+            check=True,
+        ).stdout
+        status = dict(
+            (m.group(1), m.group(2).strip())
+            for m in re.finditer(r"^\s*(\S+): (.+)$", res, re.MULTILINE)
+        )
+        diffs = {}
+        for name, st in status.items():
+            if st == "survived":
+                diffs[name] = subprocess.run(
+                    [str(MUTMUT), "show", name],
+                    cwd=tmp,
+                    env=env,
+                    capture_output=True,
+                    text=True,
+                ).stdout.strip()
+        if keep is not None:
+            shutil.copytree(tmp / "mutants", keep / module.replace("/", "_"), dirs_exist_ok=True)
+        return {"module": module, "tests": tests, "status": status, "diffs": diffs, "wall_s": wall}
+    finally:
+        shutil.rmtree(tmp, ignore_errors=True)
+
+
+def summary(r: dict) -> dict:
+    """One CSV row of a module's result."""
+    st = list(r["status"].values())
+    surv = [n for n, s in r["status"].items() if s == "survived"]
+    equiv = [n for n in surv if n in EQUIVALENT]
+    n = len(st)
+    return {
+        "module": f"casretarget/{r['module']}",
+        "tests": " ".join(r["tests"]),
+        "mutants": n,
+        "killed": st.count("killed"),
+        "survived": len(surv),
+        "timeout": st.count("timeout"),
+        "other": sum(s not in STATUSES for s in st),
+        "survived_pct": round(100.0 * len(surv) / n, 1) if n else 0.0,
+        "equivalent": len(equiv),
+        "unjustified": len(surv) - len(equiv),
+        "wall_s": round(r["wall_s"], 1),
+    }
+
+
+def write_report(results: list[dict], out: Path, argv: list[str]) -> None:
+    """``mutation.csv`` and ``mutation.md`` (+ provenance sidecars) in ``out``."""
+    rows = [summary(r) for r in results]
+    out.mkdir(parents=True, exist_ok=True)
+    with open(out / "mutation.csv", "w", newline="") as f:
+        w = csv.DictWriter(f, fieldnames=list(rows[0]))
+        w.writeheader()
+        w.writerows(rows)
+    cols = ["module", "mutants", "killed", "survived", "timeout", "other", "survived_pct"]
+    cols += ["equivalent", "unjustified"]
+    md = [
+        "# Mutation testing (mutmut)",
+        "",
+        f"Command: `{provenance.command(__file__, argv)}` (see the module docstring).",
+        "Target: at most 10 % survivors per module, each killed or justified as equivalent.",
+        "",
+        "| " + " | ".join(cols) + " | tests |",
+        "|" + "---|" * (len(cols) + 1),
+    ]
+    md += ["| " + " | ".join(str(r[c]) for c in cols) + f" | {r['tests']} |" for r in rows]
+    for r in results:
+        if not r["diffs"]:
+            continue
+        md += ["", f"## Survivors in casretarget/{r['module']}", ""]
+        for name, diff in r["diffs"].items():
+            why = EQUIVALENT.get(name, "NOT JUSTIFIED: needs a test")
+            md += [f"### `{name}`", "", f"Equivalent: {why}", "", "```diff", diff, "```", ""]
+    (out / "mutation.md").write_text("\n".join(md) + "\n")
+    for name in ("mutation.csv", "mutation.md"):
+        provenance.stamp(out / name, __file__, argv, mutmut=_mutmut_version())
+
+
+def _mutmut_version() -> str:
+    out = subprocess.run([str(MUTMUT), "--version"], capture_output=True, text=True)
+    return out.stdout.strip() or "unknown"
+
+
+def main(argv: list[str] | None = None) -> int:
+    argv = sys.argv[1:] if argv is None else argv
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("modules", nargs="*", default=DEFAULT_MODULES, help="under casretarget/")
+    ap.add_argument("--out", type=Path, default=ROOT / "results" / "bench")
+    ap.add_argument("--children", type=int, default=1, help="parallel mutmut workers")
+    ap.add_argument("--keep", type=Path, help="copy mutmut's mutants/ folders here")
+    ap.add_argument("--list", action="store_true", help="print the modules and their tests")
+    a = ap.parse_args(argv)
+    if a.list:
+        for m, t in MODULE_TESTS.items():
+            print(f"{m}: {' '.join(t)}")
+        return 0
+    bad = [m for m in a.modules if m not in MODULE_TESTS]
+    if bad:
+        ap.error(f"unknown module {bad[0]!r}; valid: {', '.join(MODULE_TESTS)}")
+    if not MUTMUT.is_file():
+        ap.error(f"mutmut not found next to {sys.executable}: pip install mutmut")
+    results = []
+    for m in a.modules:
+        print(f"{m}: mutating ({' '.join(MODULE_TESTS[m])}) ...", flush=True)
+        r = run_module(m, MODULE_TESTS[m], a.children, a.keep)
+        s = summary(r)
+        print(
+            f"  {s['mutants']} mutants: {s['killed']} killed, {s['survived']} survived "
+            f"({s['survived_pct']} %), {s['timeout']} timeout, {s['wall_s']} s",
+            flush=True,
+        )
+        results.append(r)
+    write_report(results, a.out, argv)
+    print(f"wrote {a.out / 'mutation.csv'} and {a.out / 'mutation.md'}")
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
