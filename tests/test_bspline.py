@@ -78,3 +78,89 @@ def test_round_trip_and_bad_definitions():
         UniformCubicBSpline(1, 1, 10)
     with pytest.raises(ValueError, match="outside"):
         SPLINE.basis([5.0])
+
+
+def test_definition_dict_names_the_knots():
+    d = SPLINE.to_dict()
+    h = (4.1 - 0.3) / 27
+    assert d["kind"] == "uniform_cubic_bspline" and d["n_basis"] == 30
+    assert d["t0_s"] == 0.3 and d["t1_s"] == 4.1 and d["spacing_s"] == pytest.approx(h)
+    knots = np.array(d["knots_s"])
+    assert knots.shape == (34,)
+    np.testing.assert_allclose(knots, 0.3 + (np.arange(34) - 3) * h, rtol=0, atol=1e-12)
+    assert knots[3] == pytest.approx(0.3) and knots[-4] == pytest.approx(4.1)
+    assert "3 spacings past each end" in d["ends"] and "no clamping" in d["ends"]
+    np.testing.assert_allclose(SPLINE.centres, 0.3 + (np.arange(30) - 1) * h, atol=1e-12)
+    assert isinstance(UniformCubicBSpline.from_dict({**d, "n_basis": "30"}).n_basis, int)
+
+
+def test_basis_values_at_knots_and_midpoints_are_the_cardinal_spline():
+    """Hand values of the cubic B-spline: at a knot (1/6, 2/3, 1/6), slopes (+-1/2)/h,
+    curvature (1, -2, 1)/h^2; at a mid-point, third derivatives (-1, 3, -3, 1)/h^3."""
+    s = UniformCubicBSpline(0.0, 2.0, 6)  # h = 2/3
+    h = s.h
+    for t, first in ((0.0, 0), (2 * h, 2), (2.0, 3)):
+        row = s.basis([t]).toarray().ravel()
+        np.testing.assert_allclose(row[first : first + 3], [1 / 6, 2 / 3, 1 / 6], atol=1e-15)
+        assert row.sum() == pytest.approx(1.0) and np.count_nonzero(row) == 3
+        d1 = s.basis([t], 1).toarray().ravel()
+        np.testing.assert_allclose(d1[first : first + 3], [-0.5 / h, 0, 0.5 / h], atol=1e-12)
+        d2 = s.basis([t], 2).toarray().ravel()
+        np.testing.assert_allclose(d2[first : first + 3], [1 / h**2, -2 / h**2, 1 / h**2])
+    mid = s.basis([0.5 * h], 3).toarray().ravel()
+    np.testing.assert_allclose(mid[:4], np.array([-1, 3, -3, 1]) / h**3)
+    mid0 = s.basis([0.5 * h]).toarray().ravel()
+    np.testing.assert_allclose(mid0[:4], [1 / 48, 23 / 48, 23 / 48, 1 / 48])
+    with pytest.raises(ValueError, match="derivative order 4 not supported"):
+        s.basis([0.5], 4)
+
+
+def test_times_at_and_just_past_the_ends():
+    s = UniformCubicBSpline(1.0, 3.0, 8)
+    tol = 1e-9 * 2.0
+    inside = s.basis([1.0 - 0.5 * tol, 3.0 + 0.5 * tol]).toarray()  # rounding: clipped
+    np.testing.assert_allclose(inside, s.basis([1.0, 3.0]).toarray())
+    for bad in (1.0 - 3 * tol, 3.0 + 3 * tol):
+        with pytest.raises(ValueError, match=r"times outside the spline interval \[1.0, 3.0\]"):
+            s.basis([bad])
+    big = UniformCubicBSpline(0.0, 1000.0, 8)  # tolerance scales with the interval
+    big.basis([1000.0 + 5e-7])
+    with pytest.raises(ValueError):
+        big.basis([1000.0 + 5e-6])
+    assert s.evaluate(np.arange(8.0), 2.0).shape == (1,)
+
+
+def test_fit_with_weights_and_roughness_solves_the_normal_equations():
+    """Independent solution of min sum w (Bc - y)^2 + lam c'G2c by least squares on the
+    stacked system [sqrt(w) B; sqrt(lam) L] with L'L = G2."""
+    s = UniformCubicBSpline(0.0, 2.0, 9)
+    rng = np.random.default_rng(4)
+    t = np.sort(rng.uniform(0, 2, 80))
+    y = np.column_stack([np.sin(3 * t), t**2]) + rng.normal(0, 0.05, (80, 2))
+    w = rng.uniform(0.2, 3.0, (80, 2))
+    lam = 1e-2
+    b = s.basis(t).toarray()
+    ev, vec = np.linalg.eigh(s.gram(2))
+    root = (vec * np.sqrt(np.clip(ev, 0, None))) @ vec.T
+    c = s.fit(t, y, w, roughness=lam)
+    for j in range(2):
+        a = np.vstack([np.sqrt(w[:, j, None]) * b, np.sqrt(lam) * root])
+        rhs = np.r_[np.sqrt(w[:, j]) * y[:, j], np.zeros(9)]
+        ref = np.linalg.lstsq(a, rhs, rcond=None)[0]
+        np.testing.assert_allclose(c[:, j], ref, rtol=1e-6, atol=1e-8)
+    # one weight per sample broadcasts to every column; a 1-D series gives 1-D coefficients
+    c1 = s.fit(t, y, w[:, 0])
+    np.testing.assert_allclose(c1, s.fit(t, y, np.column_stack([w[:, 0]] * 2)), rtol=1e-12)
+    c0 = s.fit(t, y[:, 0], w[:, 0])
+    assert c0.shape == (9,)
+    np.testing.assert_allclose(c0, c1[:, 0], rtol=1e-12)
+    # roughness smooths: the fitted curve's curvature integral falls as lam grows
+    g2 = s.gram(2)
+    rough = [s.fit(t, y[:, 0], roughness=r) for r in (0.0, 1e-3, 1e-1)]
+    energy = [float(x @ g2 @ x) for x in rough]
+    assert energy[0] > energy[1] > energy[2]
+    # zero weights drop samples exactly like removing them
+    keep = rng.uniform(size=80) > 0.3
+    np.testing.assert_allclose(
+        s.fit(t, y[:, 0], keep.astype(float)), s.fit(t[keep], y[keep, 0]), rtol=1e-8, atol=1e-10
+    )
