@@ -89,7 +89,7 @@ def test_definition_dict_names_the_knots():
     assert knots.shape == (34,)
     np.testing.assert_allclose(knots, 0.3 + (np.arange(34) - 3) * h, rtol=0, atol=1e-12)
     assert knots[3] == pytest.approx(0.3) and knots[-4] == pytest.approx(4.1)
-    assert "3 spacings past each end" in d["ends"] and "no clamping" in d["ends"]
+    assert d["ends"] == "uniform knots extended 3 spacings past each end (no clamping)"
     np.testing.assert_allclose(SPLINE.centres, 0.3 + (np.arange(30) - 1) * h, atol=1e-12)
     assert isinstance(UniformCubicBSpline.from_dict({**d, "n_basis": "30"}).n_basis, int)
 
@@ -111,8 +111,15 @@ def test_basis_values_at_knots_and_midpoints_are_the_cardinal_spline():
     np.testing.assert_allclose(mid[:4], np.array([-1, 3, -3, 1]) / h**3)
     mid0 = s.basis([0.5 * h]).toarray().ravel()
     np.testing.assert_allclose(mid0[:4], [1 / 48, 23 / 48, 23 / 48, 1 / 48])
-    with pytest.raises(ValueError, match="derivative order 4 not supported"):
+    with pytest.raises(ValueError, match=r"derivative order 4 not supported \(valid: 0, 1, 2, 3\)"):
         s.basis([0.5], 4)
+    # third derivatives jump at knots but stay finite there
+    assert np.isfinite(s.basis([0.0, h, 2 * h, 2.0], 3).toarray()).all()
+    # the smallest basis (N_B = 4: one knot interval) is a valid cubic
+    four = UniformCubicBSpline(0.0, 1.0, 4)
+    np.testing.assert_allclose(four.basis([0.0]).toarray(), [[1 / 6, 2 / 3, 1 / 6, 0]])
+    # the matrix has N_B columns even when the samples touch only the first functions
+    assert s.basis([0.0, 0.1]).shape == (2, 6) and four.basis([0.0]).shape == (1, 4)
 
 
 def test_times_at_and_just_past_the_ends():
@@ -120,7 +127,7 @@ def test_times_at_and_just_past_the_ends():
     tol = 1e-9 * 2.0
     inside = s.basis([1.0 - 0.5 * tol, 3.0 + 0.5 * tol]).toarray()  # rounding: clipped
     np.testing.assert_allclose(inside, s.basis([1.0, 3.0]).toarray())
-    for bad in (1.0 - 3 * tol, 3.0 + 3 * tol):
+    for bad in (1.0 - 1.5 * tol, 3.0 + 1.5 * tol):
         with pytest.raises(ValueError, match=r"times outside the spline interval \[1.0, 3.0\]"):
             s.basis([bad])
     big = UniformCubicBSpline(0.0, 1000.0, 8)  # tolerance scales with the interval
@@ -128,6 +135,10 @@ def test_times_at_and_just_past_the_ends():
     with pytest.raises(ValueError):
         big.basis([1000.0 + 5e-6])
     assert s.evaluate(np.arange(8.0), 2.0).shape == (1,)
+    short = UniformCubicBSpline(0.0, 0.5, 5)  # intervals < 1 s keep a 1e-9 s tolerance
+    short.basis([0.5 + 0.5e-9])
+    with pytest.raises(ValueError):
+        short.basis([0.5 + 1.5e-9])
 
 
 def test_fit_with_weights_and_roughness_solves_the_normal_equations():

@@ -47,7 +47,41 @@ MODULE_TESTS = {
 }
 DEFAULT_MODULES = list(MODULE_TESTS)
 #: mutmut mutant name -> why no test can tell it from the original (listed in mutation.md).
-EQUIVALENT: dict[str, str] = {}
+_B = "casretarget.base.bspline.x"
+_S = _B + "ǁUniformCubicBSplineǁ"
+_KNOT3 = (
+    "changes only the third derivative exactly on a knot, where it jumps (no one-sided value "
+    "is 'right'; deriv 0..2 agree there by C2 continuity, and nothing samples deriv 3 on knots)"
+)
+_DTYPE = "dtype=float dropped: the inputs are already float arrays, or become float at once"
+_ZERO = "adds or subtracts 0.0 (the code writes `- 0.0` for readability)"
+EQUIVALENT: dict[str, str] = {
+    _B + "__cardinal__mutmut_6": _KNOT3,
+    _B + "__cardinal__mutmut_12": _KNOT3 + "; at |x| = 2 every derivative order is 0 or a jump",
+    _B + "__cardinal__mutmut_7": "the outer piece is assigned after the inner one and "
+    "overrides it on 1 <= |x| < 2, so widening `inner` changes nothing",
+    _B + "__cardinal__mutmut_16": _DTYPE,
+    _B + "__cardinal__mutmut_18": _DTYPE,
+    _S + "_local__mutmut_4": _DTYPE,
+    _S + "_local__mutmut_6": _DTYPE,
+    _S + "_local__mutmut_19": "< vs <= at exactly t0 - tol: differs on one float only",
+    _S + "_local__mutmut_22": "> vs >= at exactly t1 + tol: differs on one float only",
+    _S + "basis__mutmut_9": "float segment indices: i - 1 is the same number and SciPy casts "
+    "float column indices of the COO triplets to int",
+    _S + "basis__mutmut_20": _ZERO,
+    _S + "basis__mutmut_30": _ZERO,
+    _S + "evaluate__mutmut_7": _DTYPE,
+    _S + "evaluate__mutmut_9": _DTYPE,
+    _S + "fit__mutmut_4": _DTYPE,
+    _S + "fit__mutmut_6": _DTYPE,
+    _S + "fit__mutmut_16": "reshape(n, -2): NumPy treats any negative size as 'infer'",
+    _S + "fit__mutmut_53": "the value put in place of NaN has weight 0, so it never counts",
+    _S + "fit__mutmut_58": "G2 computed also when roughness = 0: multiplied by 0",
+    _S + "fit__mutmut_61": "G2 computed also when roughness = 0: multiplied by 0",
+    _S + "fit__mutmut_63": "with roughness = 0 the placeholder (0 or 1) is multiplied by 0",
+    _S + "fit__mutmut_70": "the 1e-12 ridge only keeps rank-deficient systems solvable; its "
+    "sign moves coefficients by O(1e-12) relative, below every test tolerance and any use",
+}
 STATUSES = ("killed", "survived", "timeout")
 
 
