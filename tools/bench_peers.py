@@ -44,6 +44,7 @@ import math
 import sys
 import time
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 
@@ -113,7 +114,7 @@ def find_reusable(reuse: Path, problem, solver: str, mapped) -> tuple[Path, dict
 
 def run_method(method, problem, robot, mapped, motion, reuse):
     """Run (or reuse) one method. Returns (trajectory, info dict)."""
-    info = {"iterations_per_frame": "", "status": "", "source": "fresh"}
+    info: dict[str, Any] = {"iterations_per_frame": "", "status": "", "source": "fresh"}
     if method in ("ik1", "ik5"):
         it = int(method[-1])
         r = mapped_ik(robot, mapped, IKOptions(iterations=it))
@@ -145,18 +146,18 @@ def run_method(method, problem, robot, mapped, motion, reuse):
             )
             print(f"  {method}: reusing {d}", file=sys.stderr)
             return Trajectory.load(d), info
-    r = smooth(problem, method, mapped=mapped, robot=robot, motion=motion)
-    opts = {k: v for k, v in r.solve.options.items() if k != "base"}
+    sr = smooth(problem, method, mapped=mapped, robot=robot, motion=motion)
+    opts = {k: v for k, v in sr.solve.options.items() if k != "base"}
     # The unconstrained fit happens in the NLP build (build_s): no solve time to report.
-    solve_s = math.nan if method == "unconstrained" else r.solve.solve_time_s
+    solve_s = math.nan if method == "unconstrained" else sr.solve.solve_time_s
     info.update(
-        build_s=r.build_time_s,
+        build_s=sr.build_time_s,
         solve_s=solve_s,
-        status=r.solve.status,
+        status=sr.solve.status,
         max_iter=opts.get("max_iter", ""),
         options=json.dumps(jsonable(opts), sort_keys=True),
     )
-    return r.trajectory, info
+    return sr.trajectory, info
 
 
 def save_method(out: Path, problem, robot, method: str, traj: Trajectory, row: dict) -> None:
@@ -196,7 +197,7 @@ def bench_problem(path: str, methods, args) -> list[dict]:
     if args.quick:
         n_full = mapped.n_frames
         mapped = crop_mapped(mapped, min(args.quick_frames, n_full))
-        motion = None  # human markers only matter for recordings
+        motion = None  # type: ignore[assignment]  # human markers only matter for recordings
         nb = max(8, round(problem.n_basis * mapped.n_frames / n_full))
         problem = dataclasses.replace(problem, n_basis=nb)
     rows = []

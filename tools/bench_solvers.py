@@ -42,6 +42,7 @@ import sys
 import tempfile
 import time
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 import pandas as pd
@@ -280,7 +281,7 @@ def main(argv: list[str] | None = None) -> None:
         sys.exit(f"unknown solver {bad[0]!r}; valid: {', '.join(VARIANTS)}")
     out = Path(a.out)
     out.mkdir(parents=True, exist_ok=True)
-    robots = {}
+    robots: dict[str, Any] = {}
     if not a.skip_table:
         rows = []
         old = out / "solvers.csv"

@@ -92,7 +92,7 @@ def machine() -> dict:
 
 def packages() -> dict:
     """Installed versions of the packages that decide the numbers."""
-    out = {}
+    out: dict[str, str | None] = {}
     for name in PACKAGES:
         try:
             out[name] = importlib.metadata.version(name)
