@@ -228,7 +228,12 @@ def test_swap_failure_puts_the_old_result_back(tmp_path, monkeypatch):
 def test_swap_into_a_missing_target_is_one_rename(tmp_path, monkeypatch):
     calls = []
     real = os.rename
-    monkeypatch.setattr(atomic.os, "rename", lambda s, d: (calls.append((s, d)), real(s, d)))
+
+    def spy(src, dst):
+        calls.append((src, dst))
+        real(src, dst)
+
+    monkeypatch.setattr(atomic.os, "rename", spy)
     with atomic.replace_dir(tmp_path / "res") as tmp:
         (tmp / "report.json").write_text("1")
     assert len(calls) == 1 and Path(calls[0][1]) == tmp_path / "res"

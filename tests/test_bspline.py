@@ -1,5 +1,8 @@
 """B-spline basis: partition of unity, derivatives, polynomial reproduction, Gram matrix."""
 
+# The methods are annotated np.ndarray but take any array-like; these tests pass lists.
+# mypy: disable-error-code="arg-type"
+
 import numpy as np
 import pytest
 

@@ -4,6 +4,8 @@ brute-force edge sampling and matplotlib's point-in-polygon for the signed margi
 Fast; also the test set of ``tools/mutation.py`` for this module.
 """
 
+# The functions are annotated np.ndarray but take any array-like; these tests pass lists.
+# mypy: disable-error-code="arg-type"
 from __future__ import annotations
 
 import numpy as np

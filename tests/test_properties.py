@@ -21,6 +21,7 @@ import copy
 import re
 import warnings
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 import pytest
@@ -159,7 +160,7 @@ def test_read_trc_raises_only_project_errors(scratch, text):
 
 # --- problem files
 
-GOOD = {
+GOOD: dict[str, Any] = {
     "name": "p",
     "robot": "g1",
     "input": {
@@ -370,12 +371,12 @@ def _read(reader, path: Path, text: str):
 def _check_mot_case(path: Path, case) -> str:
     text, flaw, t, names, vals, in_deg = case
     m, err, warned = _read(read_mot, path, text)
-    expect = MOT_FLAWS[flaw]
+    expect = MOT_FLAWS[flaw] or ""
     if flaw not in MOT_WARNINGS and flaw != "none":
         assert err is not None and re.search(expect, err), (flaw, err)
         assert err.startswith(str(path)), err  # names the file
         return flaw
-    assert err is None, (flaw, err)
+    assert err is None and m is not None, (flaw, err)
     if expect:
         assert any(re.search(expect, w) for w in warned), (flaw, warned)
         assert m.meta["warnings"] == warned
@@ -489,12 +490,12 @@ def trc_case(draw, flaw: str | None = None):
 def _check_trc_case(path: Path, case) -> str:
     text, flaw, t, markers, vals, units = case
     m, err, warned = _read(read_trc, path, text)
-    expect = TRC_FLAWS[flaw]
+    expect = TRC_FLAWS[flaw] or ""
     if flaw not in TRC_WARNINGS and flaw != "none":
         assert err is not None and re.search(expect, err), (flaw, err)
         assert err.startswith(str(path)), err
         return flaw
-    assert err is None, (flaw, err)
+    assert err is None and m is not None, (flaw, err)
     if expect:
         assert any(re.search(expect, w) for w in warned), (flaw, warned)
     else:
@@ -525,7 +526,7 @@ def test_trc_strategy_reaches_every_branch(scratch, flaw, data):
 
 
 # problem files: a valid problem (random valid values, inspected after loading) or one flaw
-PROBLEM_FLAWS = {
+PROBLEM_FLAWS: dict[str, tuple[tuple[str, ...], Any, str] | None] = {
     "none": None,
     "unknown_joint_map": (
         ("input", "joint_map"),
@@ -580,7 +581,7 @@ PROBLEM_FLAWS = {
 def problem_case(draw, flaw: str | None = None):
     """``(raw, flaw)``: :data:`GOOD` with random valid values, then at most one flaw."""
     flaw = flaw or draw(st.sampled_from(sorted(PROBLEM_FLAWS)))
-    raw = copy.deepcopy(GOOD)
+    raw: dict[str, Any] = copy.deepcopy(GOOD)
     raw["dt"] = draw(st.sampled_from([0.01, 0.02, 0.025, 0.05]))
     raw["n_basis"] = draw(st.integers(4, 40))
     raw["robot"] = draw(st.sampled_from(["g1", "talos"]))
@@ -591,8 +592,9 @@ def problem_case(draw, flaw: str | None = None):
         t0 = draw(st.floats(0.0, 0.4))
         raw["input"]["crop_s"] = [t0, t0 + draw(st.floats(0.1, 0.5))]
     raw["tolerances"]["foot_height_m"] = draw(st.floats(1e-4, 1e-2))
-    if PROBLEM_FLAWS[flaw]:
-        keys, value, _ = PROBLEM_FLAWS[flaw]
+    spec = PROBLEM_FLAWS[flaw]
+    if spec:
+        keys, value, _ = spec
         d = raw
         for k in keys[:-1]:
             d = d.setdefault(k, {})
@@ -610,7 +612,8 @@ def _check_problem_case(path: Path, case) -> str:
     except CasretargetError as e:
         assert flaw != "none", str(e)
         msg = str(e)
-        assert re.search(PROBLEM_FLAWS[flaw][2], msg), (flaw, msg)
+        spec = PROBLEM_FLAWS[flaw]
+        assert spec is not None and re.search(spec[2], msg), (flaw, msg)
         assert msg.startswith(str(path)) and "\n" not in msg, msg  # one line, names the file
         return flaw
     assert flaw == "none", f"{flaw} was accepted"

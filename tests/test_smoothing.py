@@ -1,6 +1,7 @@
 """The retargeting NLP: residuals after a solve, term derivatives, failures, CLI errors."""
 
 import json
+from typing import Any
 
 import casadi as ca
 import numpy as np
@@ -15,7 +16,7 @@ from casretarget.robots.model import SIDES, load_robot
 from casretarget.smoothing.constraints import default_terms
 from casretarget.smoothing.nlp import frame_function
 
-SMALL = {
+SMALL: dict[str, Any] = {
     "name": "small_squat",
     "robot": "g1",
     "input": {
@@ -101,7 +102,7 @@ def test_penalty_keeps_bounds_and_reports_violations_honestly(penalty_result):
     assert inf_pr[-1] < 0.6 * inf_pr[0]
     ok = within_tolerance(mv, problem.tolerances)
     assert ok["foot_height_m"] == (
-        mv["foot_height_m"] <= 1.05 * SMALL["tolerances"]["foot_height_m"]
+        mv["foot_height_m"] <= 1.05 * problem.tolerances["foot_height_m"]
     )
     if r.solve.success:
         assert all(ok.values()), ok
