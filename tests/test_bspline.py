@@ -178,3 +178,13 @@ def test_fit_with_weights_and_roughness_solves_the_normal_equations():
     np.testing.assert_allclose(
         s.fit(t, y[:, 0], keep.astype(float)), s.fit(t[keep], y[keep, 0]), rtol=1e-8, atol=1e-10
     )
+
+
+def test_default_gram_is_the_l2_inner_product():
+    """Partition of unity: 1' G 1 = int 1 dt = t1 - t0; with one column c = t the inner
+    product is int t^2 dt (cubics are reproduced)."""
+    g = SPLINE.gram()
+    assert g.sum() == pytest.approx(4.1 - 0.3, rel=1e-12)
+    c = SPLINE.fit(np.linspace(0.3, 4.1, 200), np.linspace(0.3, 4.1, 200))
+    assert c @ g @ c == pytest.approx((4.1**3 - 0.3**3) / 3, rel=1e-9)
+    np.testing.assert_allclose(SPLINE.gram(0), g)

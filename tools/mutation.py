@@ -24,7 +24,9 @@ test or listed in :data:`EQUIVALENT` with the reason.
 from __future__ import annotations
 
 import argparse
+import ast
 import csv
+import difflib
 import os
 import re
 import shutil
@@ -79,6 +81,11 @@ EQUIVALENT: dict[str, str] = {
     _S + "fit__mutmut_58": "G2 computed also when roughness = 0: multiplied by 0",
     _S + "fit__mutmut_61": "G2 computed also when roughness = 0: multiplied by 0",
     _S + "fit__mutmut_63": "with roughness = 0 the placeholder (0 or 1) is multiplied by 0",
+    _S + "_local__mutmut_29": "times past t1 by less than the 1e-9 s tolerance evaluated "
+    "unclipped: the values move by O(1e-9 / h) relative, inside every tolerance",
+    _S + "fit__mutmut_31": _DTYPE,
+    _S + "fit__mutmut_33": _DTYPE,
+    _S + "fit__mutmut_35": "reshape(n, -2): NumPy treats any negative size as 'infer'",
     _S + "fit__mutmut_70": "the 1e-12 ridge only keeps rank-deficient systems solvable; its "
     "sign moves coefficients by O(1e-12) relative, below every test tolerance and any use",
 }
@@ -110,6 +117,26 @@ def configure(dest: Path, module: str, tests: list[str]) -> None:
     ]
     with open(dest / "setup.cfg", "a") as f:
         f.write("\n".join(lines))
+
+
+def mutant_diff(mutated_source: str, name: str) -> str:
+    """The lines a mutant changes, from mutmut's mutated module (``mutants/...``), where each
+    mutant is a copy of its function named ``<function>__mutmut_<k>`` next to the original
+    ``<function>__mutmut_orig`` (faster than one ``mutmut show`` process per mutant)."""
+    funcs = {
+        n.name: ast.get_source_segment(mutated_source, n) or ""
+        for n in ast.walk(ast.parse(mutated_source))
+        if isinstance(n, ast.FunctionDef)
+    }
+    short = name.rsplit(".", 1)[-1]
+    orig = funcs.get(short.rsplit("__mutmut_", 1)[0] + "__mutmut_orig")
+    if orig is None or short not in funcs:
+        return f"(source of {short} not found)"
+    base = short.rsplit("__mutmut_", 1)[0] + "__mutmut_orig"
+    a = orig.replace(base, "f", 1).splitlines()  # same name, so the def lines compare
+    b = funcs[short].replace(short, "f", 1).splitlines()
+    lines = difflib.unified_diff(a, b, lineterm="", n=0)
+    return "\n".join(x for x in lines if not x.startswith(("---", "+++", "@@")))
 
 
 def run_module(module: str, tests: list[str], children: int, keep: Path | None) -> dict:
@@ -145,16 +172,8 @@ def run_module(module: str, tests: list[str], children: int, keep: Path | None) 
             (m.group(1), m.group(2).strip())
             for m in re.finditer(r"^\s*(\S+): (.+)$", res, re.MULTILINE)
         )
-        diffs = {}
-        for name, st in status.items():
-            if st == "survived":
-                diffs[name] = subprocess.run(
-                    [str(MUTMUT), "show", name],
-                    cwd=tmp,
-                    env=env,
-                    capture_output=True,
-                    text=True,
-                ).stdout.strip()
+        mutated = (tmp / "mutants" / "casretarget" / module).read_text()
+        diffs = {n: mutant_diff(mutated, n) for n, st in status.items() if st == "survived"}
         if keep is not None:
             shutil.copytree(tmp / "mutants", keep / module.replace("/", "_"), dirs_exist_ok=True)
         return {"module": module, "tests": tests, "status": status, "diffs": diffs, "wall_s": wall}
