@@ -10,7 +10,11 @@ import yaml
 from casretarget.base.errors import ConfigError
 from casretarget.cli import main
 from casretarget.config.problem import check_n_basis, load_problem, problem_from_dict
-from casretarget.robots.joint_map import JointMap
+from casretarget.robots.joint_map import JointMap, builtin_joint_maps
+from casretarget.robots.model import builtin_robots
+
+ROBOTS = ", ".join(sorted(builtin_robots()))  # the valid choices the messages list
+JOINT_MAPS = ", ".join(sorted(builtin_joint_maps()))
 
 GOOD = {
     "name": "p",
@@ -46,7 +50,7 @@ def write(tmp_path, raw, name="p.yaml"):
 
 def test_good_problem_loads_and_numbers_may_be_yaml_strings(tmp_path):
     p = load_problem(write(tmp_path, changed("tolerances", {"foot_height_m": "1e-3"})))
-    assert p.tolerances["foot_height_m"] == 1e-3  # PyYAML reads 1e-3 as a string
+    assert p.tolerances.foot_height_m == 1e-3  # PyYAML reads 1e-3 as a string
     assert p.n_basis == 6 and p.input.synthetic["duration_s"] == 1.0
 
 
@@ -56,7 +60,7 @@ def test_good_problem_loads_and_numbers_may_be_yaml_strings(tmp_path):
         ("inptu", {}, ["unknown field 'inptu'", "valid: description, dt"]),
         ("input.slowdwn", 2, ["unknown field 'input.slowdwn'", "slowdown"]),
         ("input.slowdown", -1, ["input.slowdown: must be > 0, got -1"]),
-        ("input.slowdown", "fast", ["input.slowdown: must be a number, got 'fast'"]),
+        ("input.slowdown", "fast", ["input.slowdown: must be a number > 0 or 'auto', got 'fast'"]),
         ("input.slowdown", True, ["input.slowdown: must be a number, got True"]),
         ("input.repetition", True, ["input.repetition: must be an integer >= 1"]),
         ("input.repetition", 0, ["input.repetition: must be an integer >= 1, got 0"]),
@@ -67,11 +71,11 @@ def test_good_problem_loads_and_numbers_may_be_yaml_strings(tmp_path):
         ("input.synthetic.kind", "walk", ["input.synthetic.kind", "unknown synthetic kind 'walk'"]),
         ("input.synthetic.speed", 1, ["unknown field 'input.synthetic.speed'", "duration_s"]),
         ("input.synthetic.n_reps", 1.5, ["input.synthetic.n_reps: must be an integer"]),
-        ("input.joint_map", "g2", ["input.joint_map", "valid: g1_opensim, talos_opensim"]),
+        ("input.joint_map", "g2", ["input.joint_map", f"valid: {JOINT_MAPS}"]),
         ("input.joint_map", ..., ["missing field 'input.joint_map'"]),
         ("input.file", "a.mot", ["needs exactly one of 'file' or 'synthetic'"]),
         ("input", [1], ["input: must be a mapping"]),
-        ("robot", "atlas", ["robot: unknown robot 'atlas' (valid: g1, talos)"]),
+        ("robot", "atlas", [f"robot: unknown robot 'atlas' (valid: {ROBOTS})"]),
         ("robot", 7, ["robot: must be a non-empty string, got 7"]),
         ("robot", "nowhere.yaml", ["robot: robot config nowhere.yaml does not exist"]),
         ("name", ..., ["missing field 'name'"]),
@@ -94,11 +98,20 @@ def test_good_problem_loads_and_numbers_may_be_yaml_strings(tmp_path):
         (
             "solver.name",
             "snopt",
-            ["solver.name: unknown solver 'snopt'", "valid: ipopt, penalty, unconstrained"],
+            [
+                "solver.name: unknown solver 'snopt'",
+                "valid: ipopt, penalty, penalty-gn, unconstrained",
+            ],
         ),
         ("solver.options", "fast", ["solver.options: must be a mapping"]),
         ("solver.options", {"max_iter": "many"}, ["solver.options.max_iter: must be an integer"]),
         ("solver.method", "x", ["unknown field 'solver.method'", "valid: name, options"]),
+        (
+            "solver",
+            {"name": "penalty", "options": {"maxiter": 3}},
+            ["unknown field 'solver.options.maxiter'", "max_iter"],
+        ),
+        ("solver.options", {"tol": -1}, ["solver.options.tol: must be > 0"]),
         ("penalty.lambda", {"foot_height": -1}, ["penalty.lambda.foot_height: must be > 0"]),
         ("penalty.maxiter", 3, ["unknown field 'penalty.maxiter'", "max_iter"]),
         ("regularisation.roughness", -1, ["regularisation.roughness: must be >= 0"]),
@@ -179,7 +192,7 @@ def test_n_basis_checked_against_the_prepared_samples():
     [
         ("n_basis", 60, "n_basis: 60 basis functions for 51 samples"),
         ("input.slowdown", 0, "input.slowdown: must be > 0"),
-        ("robot", "atlas", "valid: g1, talos"),
+        ("robot", "atlas", f"valid: {ROBOTS}"),
     ],
 )
 def test_cli_exit_2_one_line_no_traceback(tmp_path, capsys, field, value, needle):
@@ -207,3 +220,40 @@ def test_cli_bad_sweep_values(tmp_path, capsys):
     assert main(["sweep", str(p), "--n-basis", "10,99", "--out", str(tmp_path / "s")]) == 2
     assert "n_basis: 99 basis functions for 51 samples" in capsys.readouterr().err
     assert not (tmp_path / "s").exists()
+
+
+def test_typed_sections_hold_given_values_and_single_defaults(tmp_path):
+    from casretarget.config.problem import PENALTY_KEYS, SOLVER_NAMES, TOLERANCE_DEFAULTS
+    from casretarget.config.settings import Regularisation, Simulation, Tolerances
+    from casretarget.config.solver_options import SOLVER_OPTIONS, PenaltyOptions
+
+    p = load_problem(write(tmp_path, changed("regularisation", {"roughness": "1e-6"})))
+    assert isinstance(p.tolerances, Tolerances) and isinstance(p.simulation, Simulation)
+    assert p.regularisation.roughness == 1e-6
+    assert p.regularisation.base_smoothing == Regularisation().base_smoothing
+    assert p.tolerances.zmp_margin_m == Tolerances().zmp_margin_m  # not given: default
+    assert TOLERANCE_DEFAULTS == Tolerances().as_dict()
+    assert SOLVER_NAMES == tuple(SOLVER_OPTIONS)
+    assert set(PENALTY_KEYS) == set(PenaltyOptions.keys())
+    # the penalty section reaches both penalty solvers, solver.options the named one
+    raw = changed("penalty", {"max_iter": 7, "lambda": {"foot_height": 10}})
+    p = load_problem(write(tmp_path, raw))
+    assert p.solver_options["penalty"] == p.solver_options["penalty-gn"]
+    assert p.solver_options["penalty"]["lambda"] == {"foot_height": 10.0}
+    opts = PenaltyOptions.from_dict(p.solver_options["penalty"])
+    assert opts.max_iter == 7 and opts.memory == PenaltyOptions().memory
+
+
+def test_solver_options_round_trip_defaults_and_passthrough():
+    from casretarget.config.solver_options import SOLVER_OPTIONS, IpoptOptions
+
+    for cls in SOLVER_OPTIONS.values():
+        d = cls().to_dict()
+        assert cls.from_dict(d) == cls()  # defaults survive a trip through a dict
+        assert list(d) == cls.keys()
+    o = IpoptOptions.from_dict({"max_iter": 7, "print_timing_statistics": "yes"})
+    assert o.max_iter == 7 and o.tol == IpoptOptions().tol
+    assert o.extra == {"print_timing_statistics": "yes"}  # handed to Ipopt as ipopt.<key>
+    assert o.to_dict()["print_timing_statistics"] == "yes"
+    with pytest.raises(ConfigError, match="max_iter: must be an integer >= 0"):
+        IpoptOptions.from_dict({"max_iter": -1})

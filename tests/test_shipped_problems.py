@@ -51,7 +51,8 @@ def test_shipped_problem_loads_and_its_input_fits_the_basis(name, request):
         request.getfixturevalue("mocap_dir")  # skips without the recordings
     problem = load_problem(path)
     assert problem.name == path.stem  # results/<name>/ is the file's name
-    assert all(v > 0 for k, v in problem.tolerances.items() if k != "zmp_margin_m")
+    tol = problem.tolerances.as_dict()
+    assert all(v > 0 for k, v in tol.items() if k != "zmp_margin_m")
     robot = load_robot(problem.robot)
     mapped, motion = prepare_input(problem, robot)
     check_n_basis(problem, mapped.n_frames)

@@ -241,7 +241,7 @@ def adopt(
     robot: Robot,
     mapped: MappedMotion,
     record: dict,
-    input_path: Path | None = None,
+    input_path: Path | str | None = None,
 ) -> tuple[CachedMotion | None, str]:
     """Check a pre-cache motion folder against the current problem and adopt it.
 
@@ -266,45 +266,13 @@ def adopt(
         traj = pd.read_csv(source / "trajectory.csv")
     except (OSError, ValueError, KeyError, json.JSONDecodeError) as exc:
         return None, f"{source}: unreadable ({exc})"
-    inp = report.get("input", {})
-    t = mapped.time
-    expect_basis = UniformCubicBSpline(float(t[0]), float(t[-1]), problem.n_basis).to_dict()
-    sol = report.get("solver", {})
-    want_opts = problem.solver_options.get(problem.solver, {})
-    checks = [
-        ("robot", report.get("robot"), robot.name),
-        ("repetition", inp.get("repetition"), problem.input.repetition),
-        ("slowdown", inp.get("slowdown"), problem.input.slowdown),
-        ("joint_map", inp.get("joint_map"), problem.input.joint_map),
-        ("dt_s", report.get("dt_s"), problem.dt),
-        ("n_basis", report.get("n_basis"), problem.n_basis),
-        ("n_frames", report.get("n_frames"), len(t)),
-        ("basis", report.get("basis"), expect_basis),
-        ("tolerances", report.get("tolerances"), problem.tolerances),
-        ("solver", sol.get("name"), problem.solver),
-        (
-            "solver options",
-            {k: sol.get("options", {}).get(k) for k in want_opts},
-            dict(want_opts),
-        ),
-    ]
-    if input_path is not None:
-        checks.append(("input file", str(inp.get("source")), str(input_path)))
+    checks = _adopt_checks(report, problem, robot, mapped, input_path)
     for name, got, want in checks:
         if got != want:
             return None, f"{source}: {name} is {got!r}, the problem has {want!r}"
-    if "time" not in traj or len(traj) != len(t) or np.max(np.abs(traj["time"] - t)) > 1e-9:
-        return None, f"{source}: sample times differ from the aligned input"
-    missing = [j for j in robot.joint_names if j not in traj.columns]
-    if missing:
-        return None, f"{source}: trajectory.csv lacks joints {missing}"
-    rmse = tracking_rmse(traj[list(robot.joint_names)].to_numpy(float), mapped)
-    rec_rmse = report.get("tracking_rmse_rad")
-    if rec_rmse is None or abs(rmse - rec_rmse) > ADOPT_RMSE_TOL:
-        return None, (
-            f"{source}: tracking RMSE against the current input {rmse:.9f} rad differs from "
-            f"the recorded {rec_rmse} rad (different input)"
-        )
+    rmse, why = _check_adopted_trajectory(source, report, traj, robot, mapped)
+    if why:
+        return None, why
     if source.resolve() != destination.resolve():
         destination.mkdir(parents=True, exist_ok=True)
         for f in source.iterdir():
@@ -321,3 +289,62 @@ def adopt(
     stamp(destination, record, extra)
     report = json.loads((destination / "report.json").read_text())
     return CachedMotion(destination, report, basis, c, "adopted"), "adopted"
+
+
+def _adopt_checks(
+    report: dict,
+    problem: Problem,
+    robot: Robot,
+    mapped: MappedMotion,
+    input_path: Path | str | None,
+) -> list[tuple[str, object, object]]:
+    """``(what, recorded, wanted)`` for every setting an adopted folder must share."""
+    inp = report.get("input", {})
+    t = mapped.time
+    expect_basis = UniformCubicBSpline(float(t[0]), float(t[-1]), problem.n_basis).to_dict()
+    sol = report.get("solver", {})
+    want_opts = problem.solver_options.get(problem.solver, {})
+    checks: list[tuple[str, object, object]] = [
+        ("robot", report.get("robot"), robot.name),
+        ("repetition", inp.get("repetition"), problem.input.repetition),
+        ("slowdown", inp.get("slowdown"), problem.input.slowdown),
+        ("joint_map", inp.get("joint_map"), problem.input.joint_map),
+        ("dt_s", report.get("dt_s"), problem.dt),
+        ("n_basis", report.get("n_basis"), problem.n_basis),
+        ("n_frames", report.get("n_frames"), len(t)),
+        ("basis", report.get("basis"), expect_basis),
+        ("tolerances", report.get("tolerances"), problem.tolerances.as_dict()),
+        ("solver", sol.get("name"), problem.solver),
+        (
+            "solver options",
+            {k: sol.get("options", {}).get(k) for k in want_opts},
+            dict(want_opts),
+        ),
+    ]
+    if input_path is not None:
+        checks.append(("input file", str(inp.get("source")), str(input_path)))
+    return checks
+
+
+def _check_adopted_trajectory(
+    source: Path, report: dict, traj: pd.DataFrame, robot: Robot, mapped: MappedMotion
+) -> tuple[float | None, str]:
+    """Sample times, joints and the recomputed tracking RMSE of an adopted trajectory.
+
+    Returns:
+        ``(recomputed RMSE [rad] or None, "" or the failed check)``.
+    """
+    t = mapped.time
+    if "time" not in traj or len(traj) != len(t) or np.max(np.abs(traj["time"] - t)) > 1e-9:
+        return None, f"{source}: sample times differ from the aligned input"
+    missing = [j for j in robot.joint_names if j not in traj.columns]
+    if missing:
+        return None, f"{source}: trajectory.csv lacks joints {missing}"
+    rmse = tracking_rmse(traj[list(robot.joint_names)].to_numpy(float), mapped)
+    rec_rmse = report.get("tracking_rmse_rad")
+    if rec_rmse is None or abs(rmse - rec_rmse) > ADOPT_RMSE_TOL:
+        return rmse, (
+            f"{source}: tracking RMSE against the current input {rmse:.9f} rad differs from "
+            f"the recorded {rec_rmse} rad (different input)"
+        )
+    return rmse, ""
