@@ -154,8 +154,9 @@ def test_evaluate_and_smoothness(small):
     assert row["joint_velocity_rms_rad_s"] == pytest.approx(vel, rel=1e-9)
     assert row["joint_acceleration_rms_rad_s2"] == pytest.approx(acc, rel=1e-9)
     mv = max_violation(robot, traj)
-    for k, v in mv.items():
-        assert row[f"max_{k}"] == pytest.approx(v, rel=1e-12, abs=1e-15), k
+    for k, v in mv.items():  # a count keeps its name; every maximum is max_<key>
+        key = k if k == "zmp_undefined_samples" else f"max_{k}"
+        assert row[key] == pytest.approx(v, rel=1e-12, abs=1e-15, nan_ok=True), k
     wt = within_tolerance(mv, problem.tolerances)
     assert row["within_tolerance"] is all(wt.values())
     assert row["outside_tolerance"].split(";") == ([k for k, ok in wt.items() if not ok] or [""])
