@@ -119,24 +119,28 @@ def configure(dest: Path, module: str, tests: list[str]) -> None:
         f.write("\n".join(lines))
 
 
-def mutant_diff(mutated_source: str, name: str) -> str:
-    """The lines a mutant changes, from mutmut's mutated module (``mutants/...``), where each
+def mutant_functions(mutated_source: str) -> dict[str, str]:
+    """Source of every function in mutmut's mutated module (``mutants/...``), by name: each
     mutant is a copy of its function named ``<function>__mutmut_<k>`` next to the original
-    ``<function>__mutmut_orig`` (faster than one ``mutmut show`` process per mutant)."""
-    funcs = {
-        n.name: ast.get_source_segment(mutated_source, n) or ""
-        for n in ast.walk(ast.parse(mutated_source))
-        if isinstance(n, ast.FunctionDef)
-    }
+    ``<function>__mutmut_orig``."""
+    lines = mutated_source.splitlines()
+    out = {}
+    for n in ast.walk(ast.parse(mutated_source)):
+        if isinstance(n, ast.FunctionDef) and n.end_lineno is not None:
+            out[n.name] = "\n".join(lines[n.lineno - 1 : n.end_lineno])
+    return out
+
+
+def mutant_diff(funcs: dict[str, str], name: str) -> str:
+    """The lines a mutant changes (faster than one ``mutmut show`` process per mutant)."""
     short = name.rsplit(".", 1)[-1]
-    orig = funcs.get(short.rsplit("__mutmut_", 1)[0] + "__mutmut_orig")
-    if orig is None or short not in funcs:
-        return f"(source of {short} not found)"
     base = short.rsplit("__mutmut_", 1)[0] + "__mutmut_orig"
-    a = orig.replace(base, "f", 1).splitlines()  # same name, so the def lines compare
+    if base not in funcs or short not in funcs:
+        return f"(source of {short} not found)"
+    a = funcs[base].replace(base, "f", 1).splitlines()  # same name, so the def lines compare
     b = funcs[short].replace(short, "f", 1).splitlines()
-    lines = difflib.unified_diff(a, b, lineterm="", n=0)
-    return "\n".join(x for x in lines if not x.startswith(("---", "+++", "@@")))
+    diff = difflib.unified_diff(a, b, lineterm="", n=0)
+    return "\n".join(x for x in diff if not x.startswith(("---", "+++", "@@")))
 
 
 def run_module(module: str, tests: list[str], children: int, keep: Path | None) -> dict:
@@ -172,8 +176,8 @@ def run_module(module: str, tests: list[str], children: int, keep: Path | None) 
             (m.group(1), m.group(2).strip())
             for m in re.finditer(r"^\s*(\S+): (.+)$", res, re.MULTILINE)
         )
-        mutated = (tmp / "mutants" / "casretarget" / module).read_text()
-        diffs = {n: mutant_diff(mutated, n) for n, st in status.items() if st == "survived"}
+        funcs = mutant_functions((tmp / "mutants" / "casretarget" / module).read_text())
+        diffs = {n: mutant_diff(funcs, n) for n, st in status.items() if st == "survived"}
         if keep is not None:
             shutil.copytree(tmp / "mutants", keep / module.replace("/", "_"), dirs_exist_ok=True)
         return {"module": module, "tests": tests, "status": status, "diffs": diffs, "wall_s": wall}
