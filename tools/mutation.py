@@ -16,6 +16,7 @@ on a quiet machine::
     nice -n 19 python tools/mutation.py                       # the default modules
     nice -n 19 python tools/mutation.py base/bspline.py       # one module
     python tools/mutation.py --list                           # modules and their tests
+    python tools/mutation.py --rewrite     # report again from mutation.json (new EQUIVALENT)
 
 Target (issue #19): at most 10 % surviving mutants per module, each survivor killed by a new
 test or listed in :data:`EQUIVALENT` with the reason.
@@ -27,6 +28,7 @@ import argparse
 import ast
 import csv
 import difflib
+import json
 import os
 import re
 import shutil
@@ -206,10 +208,14 @@ def summary(r: dict) -> dict:
     }
 
 
-def write_report(results: list[dict], out: Path, argv: list[str]) -> None:
-    """``mutation.csv`` and ``mutation.md`` (+ provenance sidecars) in ``out``."""
+def write_report(results: list[dict], out: Path, argv: list[str], run_cmd: str = "") -> None:
+    """``mutation.csv``, ``mutation.md`` and the raw ``mutation.json`` (every mutant's status,
+    survivors' diffs; + provenance sidecars) in ``out``."""
     rows = [summary(r) for r in results]
     out.mkdir(parents=True, exist_ok=True)
+    run_cmd = run_cmd or provenance.command(__file__, argv)
+    raw = {"command": run_cmd, "results": results}
+    (out / "mutation.json").write_text(json.dumps(raw, indent=1, ensure_ascii=False) + "\n")
     with open(out / "mutation.csv", "w", newline="") as f:
         w = csv.DictWriter(f, fieldnames=list(rows[0]))
         w.writeheader()
@@ -219,7 +225,7 @@ def write_report(results: list[dict], out: Path, argv: list[str]) -> None:
     md = [
         "# Mutation testing (mutmut)",
         "",
-        f"Command: `{provenance.command(__file__, argv)}` (see the module docstring).",
+        f"Command: `{run_cmd}` (see the module docstring).",
         "Target: at most 10 % survivors per module, each killed or justified as equivalent.",
         "",
         "| " + " | ".join(cols) + " | tests |",
@@ -234,7 +240,7 @@ def write_report(results: list[dict], out: Path, argv: list[str]) -> None:
             why = EQUIVALENT.get(name, "NOT JUSTIFIED: needs a test")
             md += [f"### `{name}`", "", f"Equivalent: {why}", "", "```diff", diff, "```", ""]
     (out / "mutation.md").write_text("\n".join(md) + "\n")
-    for name in ("mutation.csv", "mutation.md"):
+    for name in ("mutation.csv", "mutation.md", "mutation.json"):
         provenance.stamp(out / name, __file__, argv, mutmut=_mutmut_version())
 
 
@@ -251,10 +257,20 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--children", type=int, default=1, help="parallel mutmut workers")
     ap.add_argument("--keep", type=Path, help="copy mutmut's mutants/ folders here")
     ap.add_argument("--list", action="store_true", help="print the modules and their tests")
+    ap.add_argument(
+        "--rewrite",
+        action="store_true",
+        help="rewrite mutation.md/csv from <out>/mutation.json with the current EQUIVALENT list",
+    )
     a = ap.parse_args(argv)
     if a.list:
         for m, t in MODULE_TESTS.items():
             print(f"{m}: {' '.join(t)}")
+        return 0
+    if a.rewrite:
+        raw = json.loads((a.out / "mutation.json").read_text())
+        write_report(raw["results"], a.out, argv, raw["command"])
+        print(f"rewrote {a.out / 'mutation.csv'} and {a.out / 'mutation.md'}")
         return 0
     bad = [m for m in a.modules if m not in MODULE_TESTS]
     if bad:
