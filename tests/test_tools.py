@@ -117,6 +117,12 @@ def test_mutation_summary_and_report(tmp_path):
     assert "| casretarget/base/x.py | 5 | 2 | 1 | 1 | 1 | 20.0 | 1 | 0 |" in md
     assert "same at the only point" in md and "+ a <= b" in md
     assert (tmp_path / "mutation.csv.meta.json").is_file()
+    raw = json.loads((tmp_path / "mutation.json").read_text())
+    assert raw["command"] == "python tools/mutation.py base/x.py"
+    assert raw["results"][0]["status"] == status
+    assert mut.main(["--rewrite", "--out", str(tmp_path)]) == 0  # without the equivalent now
+    md = (tmp_path / "mutation.md").read_text()
+    assert "NOT JUSTIFIED" in md and "python tools/mutation.py base/x.py" in md
     cfg = tmp_path / "setup.cfg"
     cfg.write_text("[metadata]\nname = x\n")
     mut.configure(tmp_path, "base/x.py", ["tests/a.py", "tests/b.py"])
