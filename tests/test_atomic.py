@@ -272,3 +272,40 @@ def test_jsonable_converts_numpy_and_non_finite():
     assert json.loads(text) == y
     assert atomic.jsonable(np.float64(math.pi)) == math.pi
     assert atomic.jsonable([np.bool_(False)]) == [False]
+
+
+def test_atomic_write_text_error_before_the_temporary_exists_is_the_one_raised(
+    tmp_path, monkeypatch
+):
+    """A write that fails before creating the temporary (full disk, no permission) raises
+    that error, not a FileNotFoundError from the clean-up."""
+
+    def refuses(self, data, *args, **kwargs):
+        raise Boom("no space left on device")
+
+    monkeypatch.setattr(Path, "write_text", refuses)
+    with pytest.raises(Boom, match="no space"):
+        atomic.atomic_write_text(tmp_path / "r.json", "x")
+    assert os.listdir(tmp_path) == []
+
+
+def test_swap_succeeds_when_the_old_copy_cannot_be_deleted(tmp_path, monkeypatch):
+    """Deleting the set-aside previous result is best effort: the new result is in place, so
+    a failure there must not turn a finished run into an error (the .old folder stays)."""
+    out = tmp_path / "res"
+    with atomic.replace_dir(out) as tmp:
+        (tmp / "report.json").write_text("1")
+    real_unlink = os.unlink
+
+    def stuck(path, *args, **kwargs):
+        if kwargs.get("dir_fd") is not None or ".old" in str(path):
+            raise PermissionError("busy")
+        real_unlink(path, *args, **kwargs)
+
+    monkeypatch.setattr(os, "unlink", stuck)
+    with atomic.replace_dir(out) as tmp:
+        (tmp / "report.json").write_text("2")
+    monkeypatch.undo()
+    assert tree(out) == {"report.json": b"2"}
+    (old,) = [d for d in tmp_path.iterdir() if d.name.endswith(".old")]
+    assert tree(old) == {"report.json": b"1"}

@@ -100,3 +100,11 @@ def test_margin_of_degenerate_polygons():
     assert isinstance(polygon_margin([1.0, 0.5], seg), float)
     twice = np.array([[0.0, 0.0], [0.0, 0.0], [1.0, 0.0], [0.0, 1.0]])  # zero-length edge
     assert polygon_margin([0.2, 0.2], twice) == pytest.approx(0.2)
+
+
+def test_margin_of_a_single_vertex_and_a_triangle():
+    assert polygon_margin([4.0, 5.0], np.array([[1.0, 1.0]])) == pytest.approx(-5.0)
+    tri = convex_hull(np.array([[0.0, 0.0], [3.0, 0.0], [0.0, 3.0]]))
+    assert len(tri) == 3
+    assert polygon_margin([0.5, 1.0], tri) == pytest.approx(0.5)  # inside a triangle: > 0
+    assert polygon_margin([2.0, 2.0], tri) == pytest.approx(-np.sqrt(2.0) / 2)

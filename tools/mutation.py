@@ -59,7 +59,28 @@ _KNOT3 = (
 )
 _DTYPE = "dtype=float dropped: the inputs are already float arrays, or become float at once"
 _ZERO = "adds or subtracts 0.0 (the code writes `- 0.0` for readability)"
+_A = "casretarget.base.atomic.x"
+_G = "casretarget.base.geometry.x"
+_SUFFIX = (
+    "length of the random part of a temporary name (8 or 9 hex digits): only uniqueness matters"
+)
 EQUIVALENT: dict[str, str] = {
+    _A + "__umask__mutmut_3": "os.umask(1) instead of os.umask(0) to read the mask: the "
+    "returned old mask is the same and it is restored on the next line",
+    _A + "_atomic_write_text__mutmut_5": _SUFFIX,
+    _A + "__swap__mutmut_8": _SUFFIX,
+    _G + "_convex_hull__mutmut_6": _DTYPE + " (each coordinate goes through float())",
+    _G + "_convex_hull__mutmut_8": _DTYPE + " (each coordinate goes through float())",
+    _G + "_convex_hull__mutmut_9": "two distinct points through the monotone chain give the "
+    "same two points (lower[:-1] + upper[:-1] = [p0, p1])",
+    _G + "_convex_hull__mutmut_16": _DTYPE + " (a list of float tuples, or empty: float64)",
+    _G + "_convex_hull__mutmut_18": _DTYPE + " (a list of float tuples, or empty: float64)",
+    _G + "_convex_hull__mutmut_20": "reshape(-2, 2): NumPy treats any negative size as 'infer'",
+    _G + "_convex_hull__mutmut_73": _DTYPE + " (a list of float tuples)",
+    _G + "_convex_hull__mutmut_75": _DTYPE + " (a list of float tuples)",
+    _G + "_polygon_margin__mutmut_3": _DTYPE + " (p meets float arrays at once)",
+    _G + "_polygon_margin__mutmut_5": _DTYPE + " (p meets float arrays at once)",
+    _G + "_polygon_margin__mutmut_10": 'float("NAN") is the same NaN as float("nan")',
     _B + "__cardinal__mutmut_6": _KNOT3,
     _B + "__cardinal__mutmut_12": _KNOT3 + "; at |x| = 2 every derivative order is 0 or a jump",
     _B + "__cardinal__mutmut_7": "the outer piece is assigned after the inner one and "
