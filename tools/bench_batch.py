@@ -24,6 +24,9 @@ from pathlib import Path
 
 import pandas as pd
 
+sys.path.insert(0, str(Path(__file__).resolve().parent))  # tools/provenance.py
+import provenance  # noqa: E402
+
 PROBLEM = """name: bench_{i}
 robot: g1
 input:
@@ -115,6 +118,8 @@ def main() -> None:
             f"| {mode} | {v:.1f} | {med['serial'] / v:.2f} | {work[mode]:.1f} | {load[mode]:.1f} |"
         )
     (out / "batch.md").write_text("\n".join(lines) + "\n")
+    for name in ("batch.csv", "batch.md"):  # commit, command, date, cores
+        provenance.stamp(out / name, __file__, None, repeats=args.repeats, n=args.n)
     print("\n".join(lines))
 
 

@@ -1,0 +1,318 @@
+"""Mutation testing of core modules with mutmut: how many small code changes do the tests catch?
+
+For each module, a scratch copy of the repository (tracked files, no results) gets a
+``[mutmut]`` section that mutates only that module and runs only its test files; mutmut then
+applies each mutant (an operator, constant or condition changed, a call argument dropped, ...)
+and runs the tests that reach the mutated function. A mutant is *killed* when a test fails,
+*survived* when all pass (a hole in the tests, or an equivalent mutant), *timeout* when the
+tests hang. Writes ``results/bench/mutation.csv`` (module, mutants, killed, survived, timeout,
+other, survived_pct, equivalent, unjustified) and ``results/bench/mutation.md`` (the table,
+then each survivor with its diff and, if listed in :data:`EQUIVALENT`, why it cannot be
+caught), each with a provenance sidecar (``tools/provenance.py``).
+
+Too slow for CI (minutes per module, all tests of the module per mutant); run by hand, niced,
+on a quiet machine::
+
+    nice -n 19 python tools/mutation.py                       # the default modules
+    nice -n 19 python tools/mutation.py base/bspline.py       # one module
+    python tools/mutation.py --list                           # modules and their tests
+    python tools/mutation.py --rewrite     # report again from mutation.json (new EQUIVALENT)
+
+Target (issue #19): at most 10 % surviving mutants per module, each survivor killed by a new
+test or listed in :data:`EQUIVALENT` with the reason.
+"""
+
+from __future__ import annotations
+
+import argparse
+import ast
+import csv
+import difflib
+import json
+import os
+import re
+import shutil
+import subprocess
+import sys
+import tempfile
+import time
+from pathlib import Path
+
+sys.path.insert(0, str(Path(__file__).resolve().parent))  # tools/provenance.py
+import provenance  # noqa: E402
+
+ROOT = Path(__file__).resolve().parents[1]
+MUTMUT = Path(sys.executable).with_name("mutmut")
+#: module (relative to casretarget/) -> the test files that check it (fast ones only).
+MODULE_TESTS = {
+    "base/bspline.py": ["tests/test_bspline.py"],
+    "base/atomic.py": ["tests/test_atomic.py"],
+    "base/geometry.py": ["tests/test_geometry.py"],
+}
+DEFAULT_MODULES = list(MODULE_TESTS)
+#: mutmut mutant name -> why no test can tell it from the original (listed in mutation.md).
+_B = "casretarget.base.bspline.x"
+_S = _B + "ǁUniformCubicBSplineǁ"
+_KNOT3 = (
+    "changes only the third derivative exactly on a knot, where it jumps (no one-sided value "
+    "is 'right'; deriv 0..2 agree there by C2 continuity, and nothing samples deriv 3 on knots)"
+)
+_DTYPE = "dtype=float dropped: the inputs are already float arrays, or become float at once"
+_ZERO = "adds or subtracts 0.0 (the code writes `- 0.0` for readability)"
+_A = "casretarget.base.atomic.x"
+_G = "casretarget.base.geometry.x"
+_SUFFIX = (
+    "length of the random part of a temporary name (8 or 9 hex digits): only uniqueness matters"
+)
+EQUIVALENT: dict[str, str] = {
+    _A + "__umask__mutmut_3": "os.umask(1) instead of os.umask(0) to read the mask: the "
+    "returned old mask is the same and it is restored on the next line",
+    _A + "_atomic_write_text__mutmut_5": _SUFFIX,
+    _A + "__swap__mutmut_8": _SUFFIX,
+    _G + "_convex_hull__mutmut_6": _DTYPE + " (each coordinate goes through float())",
+    _G + "_convex_hull__mutmut_8": _DTYPE + " (each coordinate goes through float())",
+    _G + "_convex_hull__mutmut_9": "two distinct points through the monotone chain give the "
+    "same two points (lower[:-1] + upper[:-1] = [p0, p1])",
+    _G + "_convex_hull__mutmut_16": _DTYPE + " (a list of float tuples, or empty: float64)",
+    _G + "_convex_hull__mutmut_18": _DTYPE + " (a list of float tuples, or empty: float64)",
+    _G + "_convex_hull__mutmut_20": "reshape(-2, 2): NumPy treats any negative size as 'infer'",
+    _G + "_convex_hull__mutmut_73": _DTYPE + " (a list of float tuples)",
+    _G + "_convex_hull__mutmut_75": _DTYPE + " (a list of float tuples)",
+    _G + "_polygon_margin__mutmut_3": _DTYPE + " (p meets float arrays at once)",
+    _G + "_polygon_margin__mutmut_5": _DTYPE + " (p meets float arrays at once)",
+    _G + "_polygon_margin__mutmut_10": 'float("NAN") is the same NaN as float("nan")',
+    _B + "__cardinal__mutmut_6": _KNOT3,
+    _B + "__cardinal__mutmut_12": _KNOT3 + "; at |x| = 2 every derivative order is 0 or a jump",
+    _B + "__cardinal__mutmut_7": "the outer piece is assigned after the inner one and "
+    "overrides it on 1 <= |x| < 2, so widening `inner` changes nothing",
+    _B + "__cardinal__mutmut_16": _DTYPE,
+    _B + "__cardinal__mutmut_18": _DTYPE,
+    _S + "_local__mutmut_4": _DTYPE,
+    _S + "_local__mutmut_6": _DTYPE,
+    _S + "_local__mutmut_19": "< vs <= at exactly t0 - tol: differs on one float only",
+    _S + "_local__mutmut_22": "> vs >= at exactly t1 + tol: differs on one float only",
+    _S + "basis__mutmut_9": "float segment indices: i - 1 is the same number and SciPy casts "
+    "float column indices of the COO triplets to int",
+    _S + "basis__mutmut_20": _ZERO,
+    _S + "basis__mutmut_30": _ZERO,
+    _S + "evaluate__mutmut_7": _DTYPE,
+    _S + "evaluate__mutmut_9": _DTYPE,
+    _S + "fit__mutmut_4": _DTYPE,
+    _S + "fit__mutmut_6": _DTYPE,
+    _S + "fit__mutmut_16": "reshape(n, -2): NumPy treats any negative size as 'infer'",
+    _S + "fit__mutmut_53": "the value put in place of NaN has weight 0, so it never counts",
+    _S + "fit__mutmut_58": "G2 computed also when roughness = 0: multiplied by 0",
+    _S + "fit__mutmut_61": "G2 computed also when roughness = 0: multiplied by 0",
+    _S + "fit__mutmut_63": "with roughness = 0 the placeholder (0 or 1) is multiplied by 0",
+    _S + "_local__mutmut_29": "times past t1 by less than the 1e-9 s tolerance evaluated "
+    "unclipped: the values move by O(1e-9 / h) relative, inside every tolerance",
+    _S + "fit__mutmut_31": _DTYPE,
+    _S + "fit__mutmut_33": _DTYPE,
+    _S + "fit__mutmut_35": "reshape(n, -2): NumPy treats any negative size as 'infer'",
+    _S + "fit__mutmut_70": "the 1e-12 ridge only keeps rank-deficient systems solvable; its "
+    "sign moves coefficients by O(1e-12) relative, below every test tolerance and any use",
+}
+STATUSES = ("killed", "survived", "timeout")
+
+
+def scratch_copy(dest: Path) -> None:
+    """The tracked files of the repository (without results/) copied to ``dest``."""
+    files = subprocess.run(
+        ["git", "-C", str(ROOT), "ls-files"], capture_output=True, text=True, check=True
+    ).stdout.splitlines()
+    for rel in files:
+        if rel.startswith("results/") or not (ROOT / rel).is_file():
+            continue
+        (dest / rel).parent.mkdir(parents=True, exist_ok=True)
+        shutil.copy2(ROOT / rel, dest / rel)
+
+
+def configure(dest: Path, module: str, tests: list[str]) -> None:
+    """Append the ``[mutmut]`` section: mutate ``casretarget/<module>``, run ``tests``."""
+    lines = [
+        "",
+        "[mutmut]",
+        "source_paths = casretarget",
+        f"only_mutate = casretarget/{module}",
+        "pytest_add_cli_args_test_selection =",
+        *(f"    {t}" for t in tests),
+        "",
+    ]
+    with open(dest / "setup.cfg", "a") as f:
+        f.write("\n".join(lines))
+
+
+def mutant_functions(mutated_source: str) -> dict[str, str]:
+    """Source of every function in mutmut's mutated module (``mutants/...``), by name: each
+    mutant is a copy of its function named ``<function>__mutmut_<k>`` next to the original
+    ``<function>__mutmut_orig``."""
+    lines = mutated_source.splitlines()
+    out = {}
+    for n in ast.walk(ast.parse(mutated_source)):
+        if isinstance(n, ast.FunctionDef) and n.end_lineno is not None:
+            out[n.name] = "\n".join(lines[n.lineno - 1 : n.end_lineno])
+    return out
+
+
+def mutant_diff(funcs: dict[str, str], name: str) -> str:
+    """The lines a mutant changes (faster than one ``mutmut show`` process per mutant)."""
+    short = name.rsplit(".", 1)[-1]
+    base = short.rsplit("__mutmut_", 1)[0] + "__mutmut_orig"
+    if base not in funcs or short not in funcs:
+        return f"(source of {short} not found)"
+    a = funcs[base].replace(base, "f", 1).splitlines()  # same name, so the def lines compare
+    b = funcs[short].replace(short, "f", 1).splitlines()
+    diff = difflib.unified_diff(a, b, lineterm="", n=0)
+    return "\n".join(x for x in diff if not x.startswith(("---", "+++", "@@")))
+
+
+def run_module(module: str, tests: list[str], children: int, keep: Path | None) -> dict:
+    """Run mutmut on one module in a scratch copy; its counts and survivors' diffs."""
+    tmp = Path(tempfile.mkdtemp(prefix="casretarget-mutation-"))
+    try:
+        scratch_copy(tmp)
+        for t in tests:  # the working tree's tests, committed or not
+            shutil.copy2(ROOT / t, tmp / t)
+        configure(tmp, module, tests)
+        env = {k: v for k, v in os.environ.items() if k != "PYTHONPATH"}
+        t0 = time.perf_counter()
+        run = subprocess.run(
+            [str(MUTMUT), "run", "--max-children", str(children)],
+            cwd=tmp,
+            env=env,
+            capture_output=True,
+            text=True,
+        )
+        wall = time.perf_counter() - t0
+        if run.returncode != 0:
+            tail = (run.stdout + run.stderr)[-2000:]
+            raise RuntimeError(f"mutmut run failed on {module}:\n{tail}")
+        res = subprocess.run(
+            [str(MUTMUT), "results", "--all", "true"],
+            cwd=tmp,
+            env=env,
+            capture_output=True,
+            text=True,
+            check=True,
+        ).stdout
+        status = dict(
+            (m.group(1), m.group(2).strip())
+            for m in re.finditer(r"^\s*(\S+): (.+)$", res, re.MULTILINE)
+        )
+        funcs = mutant_functions((tmp / "mutants" / "casretarget" / module).read_text())
+        diffs = {n: mutant_diff(funcs, n) for n, st in status.items() if st == "survived"}
+        if keep is not None:
+            shutil.copytree(tmp / "mutants", keep / module.replace("/", "_"), dirs_exist_ok=True)
+        return {"module": module, "tests": tests, "status": status, "diffs": diffs, "wall_s": wall}
+    finally:
+        shutil.rmtree(tmp, ignore_errors=True)
+
+
+def summary(r: dict) -> dict:
+    """One CSV row of a module's result."""
+    st = list(r["status"].values())
+    surv = [n for n, s in r["status"].items() if s == "survived"]
+    equiv = [n for n in surv if n in EQUIVALENT]
+    n = len(st)
+    return {
+        "module": f"casretarget/{r['module']}",
+        "tests": " ".join(r["tests"]),
+        "mutants": n,
+        "killed": st.count("killed"),
+        "survived": len(surv),
+        "timeout": st.count("timeout"),
+        "other": sum(s not in STATUSES for s in st),
+        "survived_pct": round(100.0 * len(surv) / n, 1) if n else 0.0,
+        "equivalent": len(equiv),
+        "unjustified": len(surv) - len(equiv),
+        "wall_s": round(r["wall_s"], 1),
+    }
+
+
+def write_report(results: list[dict], out: Path, argv: list[str], run_cmd: str = "") -> None:
+    """``mutation.csv``, ``mutation.md`` and the raw ``mutation.json`` (every mutant's status,
+    survivors' diffs; + provenance sidecars) in ``out``."""
+    rows = [summary(r) for r in results]
+    out.mkdir(parents=True, exist_ok=True)
+    run_cmd = run_cmd or provenance.command(__file__, argv)
+    raw = {"command": run_cmd, "results": results}
+    (out / "mutation.json").write_text(json.dumps(raw, indent=1, ensure_ascii=False) + "\n")
+    with open(out / "mutation.csv", "w", newline="") as f:
+        w = csv.DictWriter(f, fieldnames=list(rows[0]))
+        w.writeheader()
+        w.writerows(rows)
+    cols = ["module", "mutants", "killed", "survived", "timeout", "other", "survived_pct"]
+    cols += ["equivalent", "unjustified"]
+    md = [
+        "# Mutation testing (mutmut)",
+        "",
+        f"Command: `{run_cmd}` (see the module docstring).",
+        "Target: at most 10 % survivors per module, each killed or justified as equivalent.",
+        "",
+        "| " + " | ".join(cols) + " | tests |",
+        "|" + "---|" * (len(cols) + 1),
+    ]
+    md += ["| " + " | ".join(str(r[c]) for c in cols) + f" | {r['tests']} |" for r in rows]
+    for r in results:
+        if not r["diffs"]:
+            continue
+        md += ["", f"## Survivors in casretarget/{r['module']}", ""]
+        for name, diff in r["diffs"].items():
+            why = EQUIVALENT.get(name, "NOT JUSTIFIED: needs a test")
+            md += [f"### `{name}`", "", f"Equivalent: {why}", "", "```diff", diff, "```", ""]
+    (out / "mutation.md").write_text("\n".join(md) + "\n")
+    for name in ("mutation.csv", "mutation.md", "mutation.json"):
+        provenance.stamp(out / name, __file__, argv, mutmut=_mutmut_version())
+
+
+def _mutmut_version() -> str:
+    out = subprocess.run([str(MUTMUT), "--version"], capture_output=True, text=True)
+    return out.stdout.strip() or "unknown"
+
+
+def main(argv: list[str] | None = None) -> int:
+    argv = sys.argv[1:] if argv is None else argv
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("modules", nargs="*", default=DEFAULT_MODULES, help="under casretarget/")
+    ap.add_argument("--out", type=Path, default=ROOT / "results" / "bench")
+    ap.add_argument("--children", type=int, default=1, help="parallel mutmut workers")
+    ap.add_argument("--keep", type=Path, help="copy mutmut's mutants/ folders here")
+    ap.add_argument("--list", action="store_true", help="print the modules and their tests")
+    ap.add_argument(
+        "--rewrite",
+        action="store_true",
+        help="rewrite mutation.md/csv from <out>/mutation.json with the current EQUIVALENT list",
+    )
+    a = ap.parse_args(argv)
+    if a.list:
+        for m, t in MODULE_TESTS.items():
+            print(f"{m}: {' '.join(t)}")
+        return 0
+    if a.rewrite:
+        raw = json.loads((a.out / "mutation.json").read_text())
+        write_report(raw["results"], a.out, argv, raw["command"])
+        print(f"rewrote {a.out / 'mutation.csv'} and {a.out / 'mutation.md'}")
+        return 0
+    bad = [m for m in a.modules if m not in MODULE_TESTS]
+    if bad:
+        ap.error(f"unknown module {bad[0]!r}; valid: {', '.join(MODULE_TESTS)}")
+    if not MUTMUT.is_file():
+        ap.error(f"mutmut not found next to {sys.executable}: pip install mutmut")
+    results = []
+    for m in a.modules:
+        print(f"{m}: mutating ({' '.join(MODULE_TESTS[m])}) ...", flush=True)
+        r = run_module(m, MODULE_TESTS[m], a.children, a.keep)
+        s = summary(r)
+        print(
+            f"  {s['mutants']} mutants: {s['killed']} killed, {s['survived']} survived "
+            f"({s['survived_pct']} %), {s['timeout']} timeout, {s['wall_s']} s",
+            flush=True,
+        )
+        results.append(r)
+    write_report(results, a.out, argv)
+    print(f"wrote {a.out / 'mutation.csv'} and {a.out / 'mutation.md'}")
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
