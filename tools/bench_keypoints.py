@@ -29,6 +29,9 @@ import pandas as pd
 ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT))
 
+sys.path.insert(0, str(Path(__file__).resolve().parent))  # tools/provenance.py
+import provenance  # noqa: E402
+
 from casretarget.base.data_paths import resolve_input_path  # noqa: E402
 from casretarget.config.problem import load_problem  # noqa: E402
 from casretarget.io.motion_ops import split_repetitions  # noqa: E402
@@ -111,6 +114,8 @@ def main(argv=None) -> None:
         w.writeheader()
         w.writerows(rows)
     (args.out / "keypoints.md").write_text(markdown(rows))
+    for name in ("keypoints.csv", "keypoints.md"):
+        provenance.stamp(args.out / name, __file__, argv, reuse=args.reuse, runs=str(args.runs))
     print(pd.DataFrame(rows).to_string(index=False))
 
 
