@@ -166,6 +166,7 @@ def smooth(
     check_n_basis(problem, len(t))
     spline = UniformCubicBSpline(float(t[0]), float(t[-1]), problem.n_basis)
     terms = default_terms(robot, problem.tolerances)
+    opts = dict(problem.solver_options.get(name, {}))
     nlp = build_nlp(
         robot,
         spline,
@@ -176,8 +177,9 @@ def smooth(
         roughness=problem.regularisation["roughness"],
         base_smoothing=problem.regularisation["base_smoothing"],
         com_acceleration=problem.regularisation["com_acceleration"],
+        formulation=str(opts.pop("formulation", "reduced")),
+        hessian=str(opts.pop("hessian", "exact")),
     )
-    opts = dict(problem.solver_options.get(name, {}))
     if name == "unconstrained" and problem.unconstrained_base == "pelvis":
         opts["base"] = pelvis_base(robot, mapped)
     result = solve(nlp, name, opts)

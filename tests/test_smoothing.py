@@ -229,8 +229,9 @@ def test_stance_and_static_torque_hold_after_solve(ipopt_result):
     assert r.max_violation["static_torque_ratio"] <= 0.8 + 1e-6
 
 
+@pytest.mark.parametrize("formulation", ["reduced", "lifted"])
 @pytest.mark.parametrize("robot_name", ["g1", "talos"])
-def test_block_hessian_equals_casadi_hessian(robot_name):
+def test_block_hessian_equals_casadi_hessian(robot_name, formulation):
     """The per-sample SX Hessian blocks assemble to CasADi's own Lagrangian Hessian."""
     from casretarget.base.bspline import UniformCubicBSpline
     from casretarget.config.problem import TOLERANCE_DEFAULTS
@@ -249,6 +250,7 @@ def test_block_hessian_equals_casadi_hessian(robot_name):
         roughness=1e-3,
         base_smoothing=0.7,
         com_acceleration=0.1,
+        formulation=formulation,
     )
     lam = ca.MX.sym("lam", nlp.g.numel())
     lf = ca.MX.sym("lf")
@@ -263,8 +265,9 @@ def test_block_hessian_equals_casadi_hessian(robot_name):
     assert np.abs(a - b).max() <= 1e-9 * max(1.0, np.abs(a).max())
 
 
+@pytest.mark.parametrize("formulation", ["reduced", "lifted"])
 @pytest.mark.parametrize("robot_name", ["g1", "talos"])
-def test_assembled_jacobian_equals_casadi(robot_name):
+def test_assembled_jacobian_equals_casadi(robot_name, formulation):
     """The per-sample block ``jac_g`` equals CasADi's own Jacobian of g (values and g)."""
     from casretarget.base.bspline import UniformCubicBSpline
     from casretarget.config.problem import TOLERANCE_DEFAULTS
@@ -281,6 +284,7 @@ def test_assembled_jacobian_equals_casadi(robot_name):
         q,
         np.ones_like(q),
         default_terms(robot, tol),
+        formulation=formulation,
     )
     ref = ca.Function("j", [nlp.w], [nlp.g, ca.jacobian(nlp.g, nlp.w)])
     rng = np.random.default_rng(6)

@@ -59,35 +59,62 @@ class SparseAssembler:
         self.values: list = []
         self.rows: list[np.ndarray] = []
         self.cols: list[np.ndarray] = []
+        self.weights: list[np.ndarray] = []
+        self.sources: list[np.ndarray] = []
 
-    def add(self, values, rows: np.ndarray, cols: np.ndarray) -> None:
-        """``values`` (column, len(rows)) land at (rows, cols) of the full matrix."""
+    def add(
+        self,
+        values,
+        rows: np.ndarray,
+        cols: np.ndarray,
+        weights: np.ndarray | None = None,
+        source: np.ndarray | None = None,
+    ) -> None:
+        """Entry e of the matrix gets ``weights[e] * values[source[e]]`` at (rows[e], cols[e]).
+
+        Without ``weights``/``source``: ``values`` has one entry per position. Weighted,
+        repeated sources carry the chain rule through a linear map (the reduced formulation:
+        ``q_t = B_t C`` sends one q-entry of a sample block to the 4 active coefficients).
+        """
+        rows = np.asarray(rows, np.int64).ravel()
+        cols = np.asarray(cols, np.int64).ravel()
         self.values.append(values)
-        self.rows.append(np.asarray(rows, int).ravel())
-        self.cols.append(np.asarray(cols, int).ravel())
+        self.rows.append(rows)
+        self.cols.append(cols)
+        self.weights.append(
+            np.ones(len(rows)) if weights is None else np.asarray(weights, float).ravel()
+        )
+        self.sources.append(
+            np.arange(len(rows)) if source is None else np.asarray(source, np.int64).ravel()
+        )
 
     def matrix(self) -> ca.MX:
-        """The assembled sparse MX matrix."""
+        """The assembled sparse MX matrix: ``nz = S @ vertcat(values)``, S constant sparse."""
         r = np.concatenate(self.rows)
         c = np.concatenate(self.cols)
-        keep = r <= c if self.upper else np.ones(len(r), bool)
-        idx = np.flatnonzero(keep)
-        rr, cc = r[keep], c[keep]
-        pattern = sp.csc_matrix((np.ones(len(rr)), (rr, cc)), shape=self.shape)
-        pattern.sum_duplicates()
-        pattern.sort_indices()
-        lookup = sp.csc_matrix(
-            (np.arange(pattern.nnz) + 1.0, pattern.indices, pattern.indptr), shape=pattern.shape
-        )
-        target = np.asarray(lookup[rr, cc]).ravel().astype(int) - 1
-        scatter = sp.csc_matrix((np.ones(len(idx)), (target, idx)), shape=(pattern.nnz, len(r)))
+        wt = np.concatenate(self.weights)
+        offsets = np.cumsum([0] + [_numel(v) for v in self.values])
+        src = np.concatenate([s + o for s, o in zip(self.sources, offsets[:-1], strict=True)])
+        keep = (r <= c) if self.upper else np.ones(len(r), bool)
+        keep &= wt != 0
+        rr, cc, wt, src = r[keep], c[keep], wt[keep], src[keep]
+        # Pattern and slot of each entry in the CSC nonzeros, by one sort of the linear index.
+        lin = cc * self.shape[0] + rr
+        uniq, target = np.unique(lin, return_inverse=True)
+        p_rows, p_cols = uniq % self.shape[0], uniq // self.shape[0]
+        indptr = np.searchsorted(p_cols, np.arange(self.shape[1] + 1))
+        scatter = sp.csc_matrix((wt, (target, src)), shape=(len(uniq), int(offsets[-1])))
         parts = [
             v if isinstance(v, ca.MX) else ca.MX(ca.DM(np.asarray(v, float).reshape(-1, 1)))
             for v in self.values
         ]
         nz = ca.mtimes(sparse_dm(scatter), ca.vertcat(*parts))
-        sparsity = ca.Sparsity(*self.shape, pattern.indptr.tolist(), pattern.indices.tolist())
+        sparsity = ca.Sparsity(*self.shape, indptr.tolist(), p_rows.tolist())
         return ca.MX(sparsity, nz)
+
+
+def _numel(v) -> int:
+    return int(v.numel()) if isinstance(v, ca.MX) else int(np.asarray(v).size)
 
 
 class HessianAssembler(SparseAssembler):

@@ -43,6 +43,7 @@ import pinocchio as pin
 from scipy.spatial.transform import Rotation
 
 from casretarget.base.bspline import UniformCubicBSpline
+from casretarget.base.errors import ConfigError, unknown_name
 from casretarget.robots.model import SIDES, Robot
 from casretarget.robots.symbolic import SymbolicKinematics, rpy_to_rot
 from casretarget.smoothing.constraints import (
@@ -53,6 +54,7 @@ from casretarget.smoothing.constraints import (
     WindowContext,
 )
 from casretarget.smoothing.derivatives import sparse_dm
+from casretarget.smoothing.layout import FORMULATIONS, Layout
 
 # Default roughness weight [s^4]. It multiplies the *time-averaged* squared joint acceleration.
 # (It used to multiply int qdd^2 dt * T^3, which grows with the fourth power of the number of
@@ -60,6 +62,7 @@ from casretarget.smoothing.derivatives import sparse_dm
 # flattened every squat, knee 1.45 rad vs 1.83 measured.) 5.5e-4 reproduces the former
 # weight 1e-6 on a 4.84 s motion (the single-squat problems).
 ROUGHNESS = 5.5e-4
+HESSIANS = ("exact", "convexified")
 FOOT_ANCHOR = 1e-2  # left sole's pull to its standing (x, y, yaw) [1/m^2, 1/rad^2]
 
 
@@ -137,6 +140,8 @@ class RetargetingNLP:
     reduced_lbg: np.ndarray = None
     reduced_ubg: np.ndarray = None
     build_time_s: float = 0.0
+    layout: Layout = None
+    formulation: str = "reduced"
 
     @property
     def n_frames(self) -> int:
@@ -151,34 +156,36 @@ class RetargetingNLP:
     def unpack(self, w: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         """Split a solution into coefficients (N_B, N_J), base (N_T, 6) and feet (2, 3)."""
         w = np.asarray(w, float).ravel()
-        nb, nj, nt = self.spline.n_basis, self.robot.n_joints, self.n_frames
-        c = w[: self.n_coef].reshape(nj, nb).T
-        x = w[self.n_coef : self.n_coef + (9 + nj) * nt].reshape(nt, 9 + nj)
-        feet = w[self.n_coef + (9 + nj) * nt :].reshape(2, 3)
-        return c, x[:, :6], feet
+        lay = self.layout
+        c = w[: lay.n_coef].reshape(lay.n_joints, lay.n_basis).T
+        x = w[lay.samples].reshape(lay.n_frames, lay.nx)
+        return c, x[:, :6], w[lay.feet0 :].reshape(2, 3)
 
     def reduce(self, w: np.ndarray) -> np.ndarray:
-        """Lifted variables -> reduced ones ``[vec(C), base, feet]`` (q_t dropped)."""
+        """Variables of this NLP -> ``[vec(C), base, feet]`` (q_t and c_t dropped)."""
         c, base, feet = self.unpack(w)
         return np.concatenate([c.T.ravel(), base.ravel(), feet.ravel()])
 
     def unreduce(self, wr: np.ndarray) -> np.ndarray:
-        """Reduced variables -> lifted ones."""
+        """``[vec(C), base, feet]`` -> variables of this NLP."""
         nb, nj, nt = self.spline.n_basis, self.robot.n_joints, self.n_frames
         wr = np.asarray(wr, float).ravel()
         c = wr[: nb * nj].reshape(nj, nb).T
         return self.pack(c, wr[nb * nj : nb * nj + 6 * nt].reshape(nt, 6), wr[-6:].reshape(2, 3))
 
     def pack(self, c: np.ndarray, base: np.ndarray, feet: np.ndarray) -> np.ndarray:
-        """Inverse of :meth:`unpack` (lifted joints and CoM set consistently)."""
+        """Inverse of :meth:`unpack` (lifted joints and CoM, if any, set consistently)."""
+        lay = self.layout
         q = self.spline.evaluate(c, self.time)
         feet = np.asarray(feet, float).ravel()
-        com = np.array(
-            self.frame_function.map(self.n_frames)(
-                np.asarray(base).T, q.T, np.tile(feet[:, None], (1, self.n_frames))
-            )[1]
-        ).T
-        return np.concatenate([np.asarray(c).T.ravel(), np.hstack([base, q, com]).ravel(), feet])
+        parts = [np.asarray(base)]
+        if lay.lifted_q:
+            parts.append(q)
+        if lay.lifted_com:
+            fmap = self.frame_function.map(self.n_frames)
+            com = fmap(np.asarray(base).T, q.T, np.tile(feet[:, None], (1, self.n_frames)))[1]
+            parts.append(np.array(com).T)
+        return np.concatenate([np.asarray(c).T.ravel(), np.hstack(parts).ravel(), feet])
 
 
 def base_to_pose(base: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
@@ -311,6 +318,146 @@ def initial_guess(
     return c, base, feet
 
 
+@dataclass
+class _Data:
+    """Numeric data the objective and rows are built from (shared by both formulations)."""
+
+    basis: ca.DM
+    dbasis: ca.DM
+    gram2: ca.DM
+    q_hat: np.ndarray
+    w_track: np.ndarray
+    spacing: float
+    dt: float
+    roughness: float
+    base_smoothing: float
+    com_acceleration: float
+    fmap: ca.Function
+    wmap: ca.Function | None
+    terms: list
+
+
+def _assemble(d: _Data, c, base, q_frames, feet, com_frames=None):
+    """Objective, tracking term, [frame; window; spline/feet residuals], spline samples, the
+    CoM lifting residual (lifted CoM only) and the linear rows ``(kind, g, lb, ub, spline)``."""
+    nt, nj = d.w_track.shape
+    q = ca.mtimes(d.basis, c)  # N_T x N_J, the spline at the samples
+    err = q - ca.DM(d.q_hat)
+    tracking = ca.sum1(ca.sum2(ca.DM(d.w_track) * err**2)) / max(float(d.w_track.sum()), 1e-12)
+    rough = ca.sum1(ca.sum2(c * ca.mtimes(d.gram2, c))) / nj
+    d2 = base[:, 2:] - 2 * base[:, 1:-1] + base[:, :-2] if nt > 2 else ca.MX(0)
+    f = tracking + d.roughness * rough + d.base_smoothing * ca.sumsqr(d2) / max(nt, 1)
+    g_frames, com_all = d.fmap(base, q_frames, ca.repmat(feet, 1, nt))  # (n_g, N_T), (3, N_T)
+    rows = [ca.vec(g_frames.T)]  # all samples of residual 0, then residual 1, ...
+    cw = com_all if com_frames is None else com_frames
+    if d.com_acceleration > 0 and nt > 2:
+        acc = (cw[:, 2:] - 2 * cw[:, 1:-1] + cw[:, :-2]) / d.dt**2
+        f = f + d.com_acceleration * ca.sumsqr(acc) / (nt - 2)
+    if d.wmap is not None:
+        g_win = d.wmap(cw[:, :-2], cw[:, 1:-1], cw[:, 2:], ca.repmat(feet, 1, nt - 2))
+        rows.append(ca.vec(g_win.T))
+    sctx = SplineContext(c, d.basis, d.dbasis, d.spacing)
+    linear = []  # (kind, residuals, lb, ub, is_spline) of the spline and foot-pose terms
+    for term in d.terms:
+        for is_spline, out in ((True, term.spline(sctx)), (False, term.feet(feet))):
+            if out is not None:
+                rows.append(out[0])
+                linear.append((term.kind, *out, is_spline))
+    com_res = None if com_frames is None else ca.vec(com_all - com_frames)
+    return f, tracking, rows, q, com_res, linear
+
+
+def _split(w: ca.MX, lay: Layout):
+    """``w`` -> (C, base, q_lift or None, com_lift or None, feet) as MX."""
+    c = ca.reshape(w[: lay.n_coef], lay.n_basis, lay.n_joints)
+    x = ca.reshape(w[lay.samples], lay.nx, lay.n_frames)
+    q = x[6 : 6 + lay.n_joints, :] if lay.lifted_q else None
+    com = x[lay.com_offset :, :] if lay.lifted_com else None
+    return c, x[:6, :], q, com, w[lay.feet0 :]
+
+
+def _symbolic_parts(robot: Robot, terms: list[ConstraintTerm], t: np.ndarray):
+    """Cached frame and window functions, their blocks, and the sample time [s]."""
+    tkey = _terms_key(robot, terms)
+    fn, blocks = _cached(("frame", tkey), lambda: frame_function(robot, terms))
+    dt = float(np.median(np.diff(t))) if len(t) > 1 else 1.0
+    wfn, wblocks = (
+        _cached(("window", tkey, dt), lambda: window_function(robot, terms, dt))
+        if len(t) > 2
+        else (None, [])
+    )
+    return fn, blocks, wfn, wblocks, dt
+
+
+def _row_bounds(nlp: RetargetingNLP, fn, wfn, blocks, wblocks, linear):
+    """Bounds and :class:`Block` list of frame, window and linear rows; sets ``nlp.blocks``.
+
+    Returns ``(lbg parts, ubg parts, const_rows, next row)``; ``const_rows`` are the
+    ``(first row, MX)`` of rows linear in the coefficients (constant Jacobian)."""
+    nt = nlp.n_frames
+    lbg, ubg = [np.repeat(fn.lb, nt)], [np.repeat(fn.ub, nt)]
+    nlp.blocks = [
+        Block(bl.kind, bl.start * nt, bl.stop * nt, bl.labels, True, nt, 0) for bl in blocks
+    ]
+    start = fn.size1_out(0) * nt
+    if wfn is not None:
+        nw = nt - 2
+        lbg.append(np.repeat(wfn.lb, nw))
+        ubg.append(np.repeat(wfn.ub, nw))
+        nlp.blocks += [
+            Block(bl.kind, start + bl.start * nw, start + bl.stop * nw, bl.labels, True, nw, 1)
+            for bl in wblocks
+        ]
+        start += wfn.size1_out(0) * nw
+    const_rows = []
+    for kind, gs, lb, ub, is_spline in linear:
+        lbg.append(lb)
+        ubg.append(ub)
+        nlp.blocks.append(Block(kind, start, start + gs.numel(), [], False))
+        if is_spline:
+            const_rows.append((start, gs))
+        start += gs.numel()
+    return lbg, ubg, const_rows, start
+
+
+def _reduced_function(d: _Data, lay: Layout) -> ca.Function:
+    """``(f, tracking, g)`` of ``[vec(C), base, feet]`` (q_t = B_t C, CoM substituted)."""
+    nb, nj, nt = lay.n_basis, lay.n_joints, lay.n_frames
+    wr = ca.MX.sym("w_reduced", nb * nj + 6 * nt + 6)
+    cr = ca.reshape(wr[: nb * nj], nb, nj)
+    br = ca.reshape(wr[nb * nj : nb * nj + 6 * nt], 6, nt)
+    fr, trr, rows_r, _, _, _ = _assemble(
+        d, cr, br, ca.mtimes(d.basis, cr).T, wr[nb * nj + 6 * nt :]
+    )
+    return ca.Function(
+        "reduced", [wr], [fr, trr, ca.vertcat(*rows_r)], ["w"], ["f", "tracking", "g"]
+    )
+
+
+def _variable_bounds(lay: Layout, terms) -> tuple[np.ndarray, np.ndarray]:
+    """Joint limits on the coefficients; everything else free."""
+    lbw, ubw = -np.inf * np.ones(lay.n), np.inf * np.ones(lay.n)
+    for term in terms:
+        if isinstance(term, JointLimits):
+            lo, hi = term.bounds(lay.n_basis)
+            lbw[: lay.n_coef], ubw[: lay.n_coef] = lo.T.ravel(), hi.T.ravel()
+    return lbw, ubw
+
+
+def _tie_rows(nlp, lay: Layout, rows, lbg, ubg, const_rows, start, com_res, lift):
+    """Append the CoM tie (lifted CoM) and the spline tie (lifted q) rows and blocks."""
+    for kind, res in (("com_lift", com_res), ("spline_lift", lift)):
+        if res is None:
+            continue
+        rows.append(res)
+        lbg.append(np.zeros(res.numel()))
+        ubg.append(np.zeros(res.numel()))
+        nlp.blocks.append(Block(kind, start, start + res.numel(), [], False))
+        if kind == "spline_lift":
+            const_rows.append((start, res))
+        start += res.numel()
+
+
 def build_nlp(
     robot: Robot,
     spline: UniformCubicBSpline,
@@ -322,6 +469,8 @@ def build_nlp(
     base_smoothing: float = 1.0,
     parallel: str = "serial",
     com_acceleration: float = 0.0,
+    formulation: str = "reduced",
+    hessian: str = "exact",
 ) -> RetargetingNLP:
     """Build the NLP.
 
@@ -337,119 +486,44 @@ def build_nlp(
         com_acceleration: Weight rho_a [s^4/m^2] of the mean squared CoM acceleration: a soft,
             convex stand-in for the ZMP constraint (the CoP shifts by z a / g).
         parallel: CasADi map parallelisation (``serial``, ``thread``, ``openmp``).
+        formulation: ``reduced`` (q_t = B_t C substituted, default) or ``lifted`` (q_t
+            variables tied by equalities); see :mod:`casretarget.smoothing.layout`.
+        hessian: ``exact`` or ``convexified`` (per-sample blocks projected onto the PSD
+            cone, :mod:`casretarget.smoothing.convexify`).
 
     Returns:
         The :class:`RetargetingNLP`.
     """
     t0 = time.perf_counter()
+    if formulation not in FORMULATIONS:
+        raise ConfigError(unknown_name("solver.options.formulation", formulation, FORMULATIONS))
+    if hessian not in HESSIANS:
+        raise ConfigError(unknown_name("solver.options.hessian", hessian, HESSIANS))
     nb, nj, nt = spline.n_basis, robot.n_joints, len(t)
     w_track = np.where(np.isfinite(q_meas), weights, 0.0)
-    q_hat = np.where(np.isfinite(q_meas), q_meas, 0.0)
     nlp = RetargetingNLP(robot, spline, np.asarray(t, float), q_meas, w_track, terms)
-
-    nx = 9 + nj
-    w = ca.MX.sym("w", nb * nj + nx * nt + 6)
-    c = ca.reshape(w[: nb * nj], nb, nj)
-    x = ca.reshape(w[nb * nj : nb * nj + nx * nt], nx, nt)
-    base, q_lift, com_lift = x[:6, :], x[6 : 6 + nj, :], x[6 + nj :, :]
-    feet = w[nb * nj + nx * nt :]
-    basis = spline.basis(t)
-    gram2 = spline.gram(2) / (t[-1] - t[0])
-    b = sparse_dm(basis)
-    db = sparse_dm(spline.basis(t, 1))
-
-    g2 = ca.DM(gram2)
-    tkey = _terms_key(robot, terms)
-    fn, blocks = _cached(("frame", tkey), lambda: frame_function(robot, terms))
+    fn, blocks, wfn, wblocks, dt = _symbolic_parts(robot, terms, t)
+    lifted = formulation == "lifted"
+    lay = Layout(nb, nj, nt, lifted, lifted or com_acceleration > 0 or wfn is not None)
+    nlp.layout, nlp.formulation, nlp.frame_function = lay, formulation, fn
+    basis, gram2 = spline.basis(t), spline.gram(2) / (t[-1] - t[0])
     fmap = fn.map(nt, parallel, 2) if parallel != "serial" else fn.map(nt)
-    n_gf = fn.size1_out(0)
-    dt = float(np.median(np.diff(t))) if nt > 1 else 1.0
-    wfn, wblocks = (
-        _cached(("window", tkey, dt), lambda: window_function(robot, terms, dt))
-        if nt > 2
-        else (None, [])
-    )
-    wmap = wfn.map(nt - 2) if wfn is not None else None
-
-    def assemble(c, base, q_frames, feet, com_frames=None):
-        """Objective, tracking term, [frame; window; spline/feet residuals], spline samples
-        and (lifted CoM only) the CoM lifting residual."""
-        q = ca.mtimes(b, c)  # N_T x N_J, the spline at the samples
-        err = q - ca.DM(q_hat)
-        tracking = ca.sum1(ca.sum2(ca.DM(w_track) * err**2)) / max(float(w_track.sum()), 1e-12)
-        rough = ca.sum1(ca.sum2(c * ca.mtimes(g2, c))) / nj
-        d2 = base[:, 2:] - 2 * base[:, 1:-1] + base[:, :-2] if nt > 2 else ca.MX(0)
-        f = tracking + roughness * rough + base_smoothing * ca.sumsqr(d2) / max(nt, 1)
-        g_frames, com_all = fmap(base, q_frames, ca.repmat(feet, 1, nt))  # (n_g, N_T), (3, N_T)
-        rows = [ca.vec(g_frames.T)]  # all samples of residual 0, then residual 1, ...
-        cw = com_all if com_frames is None else com_frames
-        if com_acceleration > 0 and nt > 2:
-            acc = (cw[:, 2:] - 2 * cw[:, 1:-1] + cw[:, :-2]) / dt**2
-            f = f + com_acceleration * ca.sumsqr(acc) / (nt - 2)
-        if wfn is not None:
-            g_win = wmap(cw[:, :-2], cw[:, 1:-1], cw[:, 2:], ca.repmat(feet, 1, nt - 2))
-            rows.append(ca.vec(g_win.T))
-        sctx = SplineContext(c, b, db, spline.h)
-        linear = []  # (kind, residuals, lb, ub) of the spline and foot-pose terms
-        for term in terms:
-            for is_spline, out in ((True, term.spline(sctx)), (False, term.feet(feet))):
-                if out is not None:
-                    rows.append(out[0])
-                    linear.append((term.kind, *out, is_spline))
-        com_res = None if com_frames is None else ca.vec(com_all - com_frames)
-        return f, tracking, rows, q, com_res, linear
-
-    f, tracking, rows, q, com_res, linear = assemble(c, base, q_lift, feet, com_lift)
-    lift = ca.vec(q_lift - q.T)
-    lbg, ubg = [np.repeat(fn.lb, nt)], [np.repeat(fn.ub, nt)]
-    nlp.blocks = [
-        Block(bl.kind, bl.start * nt, bl.stop * nt, bl.labels, True, nt, 0) for bl in blocks
-    ]
-    start = n_gf * nt
-    if wfn is not None:
-        nw = nt - 2
-        lbg.append(np.repeat(wfn.lb, nw))
-        ubg.append(np.repeat(wfn.ub, nw))
-        nlp.blocks += [
-            Block(bl.kind, start + bl.start * nw, start + bl.stop * nw, bl.labels, True, nw, 1)
-            for bl in wblocks
-        ]
-        start += wfn.size1_out(0) * nw
-    const_rows = []  # (first row, MX) of rows linear in w: their Jacobian is a constant
-    for kind, gs, lb, ub, is_spline in linear:
-        lbg.append(lb)
-        ubg.append(ub)
-        nlp.blocks.append(Block(kind, start, start + gs.numel(), [], False))
-        if is_spline:
-            const_rows.append((start, gs))
-        start += gs.numel()
-    # The reduced problem (q_t = B_t C substituted) for gradient-only solvers.
-    wr = ca.MX.sym("w_reduced", nb * nj + 6 * nt + 6)
-    cr = ca.reshape(wr[: nb * nj], nb, nj)
-    br = ca.reshape(wr[nb * nj : nb * nj + 6 * nt], 6, nt)
-    fr, trr, rows_r, _, _, _ = assemble(cr, br, ca.mtimes(b, cr).T, wr[nb * nj + 6 * nt :])
-    nlp.reduced = ca.Function(
-        "reduced", [wr], [fr, trr, ca.vertcat(*rows_r)], ["w"], ["f", "tracking", "g"]
-    )
+    d = _Data(
+        sparse_dm(basis), sparse_dm(spline.basis(t, 1)), ca.DM(gram2),
+        np.where(np.isfinite(q_meas), q_meas, 0.0), w_track, spline.h, dt, roughness,
+        base_smoothing, com_acceleration, fmap, wfn.map(nt - 2) if wfn is not None else None,
+        terms,
+    )  # fmt: skip
+    w = ca.MX.sym("w", lay.n)
+    c, base, q_lift, com_lift, feet = _split(w, lay)
+    q_frames = q_lift if lifted else ca.mtimes(d.basis, c).T
+    f, tracking, rows, q, com_res, linear = _assemble(d, c, base, q_frames, feet, com_lift)
+    lbg, ubg, const_rows, start = _row_bounds(nlp, fn, wfn, blocks, wblocks, linear)
+    nlp.reduced = _reduced_function(d, lay)
     nlp.reduced_lbg, nlp.reduced_ubg = np.concatenate(lbg), np.concatenate(ubg)
-    # Lifted CoM (so accelerations in window terms touch 3 variables per sample, not 6 + N_J).
-    rows.append(com_res)
-    lbg.append(np.zeros(com_res.numel()))
-    ubg.append(np.zeros(com_res.numel()))
-    nlp.blocks.append(Block("com_lift", start, start + com_res.numel(), [], False))
-    start += com_res.numel()
-    rows.append(lift)
-    lbg.append(np.zeros(lift.numel()))
-    ubg.append(np.zeros(lift.numel()))
-    nlp.blocks.append(Block("spline_lift", start, start + lift.numel(), [], False))
-    const_rows.append((start, lift))
-
-    lbw = -np.inf * np.ones(w.numel())
-    ubw = np.inf * np.ones(w.numel())
-    for term in terms:
-        if isinstance(term, JointLimits):
-            lo, hi = term.bounds(nb)
-            lbw[: nb * nj], ubw[: nb * nj] = lo.T.ravel(), hi.T.ravel()
+    lift = ca.vec(q_lift - q.T) if lifted else None
+    _tie_rows(nlp, lay, rows, lbg, ubg, const_rows, start, com_res, lift)
+    nlp.lbw, nlp.ubw = _variable_bounds(lay, terms)
     c0, base0, feet0 = initial_guess(robot, spline, t, q_meas, w_track, roughness)
     # Gauge: nothing in the problem depends on where the robot stands, so translating or
     # yawing base and feet together changes neither cost nor constraints. That flat direction
@@ -458,22 +532,15 @@ def build_nlp(
     # iterations, G1 squat 51 -> 44). Fixing them by bounds took 74 iterations on the demo.
     f = f + FOOT_ANCHOR * ca.sumsqr(feet[:3] - ca.DM(feet0[0]))
     nlp.w, nlp.f, nlp.tracking, nlp.g = w, f, tracking, ca.vertcat(*rows)
-    nlp.lbw, nlp.ubw = lbw, ubw
     nlp.lbg, nlp.ubg = np.concatenate(lbg), np.concatenate(ubg)
-    nlp.frame_function = fn
     nlp.w0 = nlp.pack(c0, base0, feet0)
     nlp.objective_hessian = objective_hessian(
-        basis,
-        w_track,
-        gram2,
-        nx,
-        roughness,
-        base_smoothing,
-        com_acceleration,
-        dt,
-    )
-    nlp.hess_lag = _hessian(nlp, fn, wfn, terms, nb * nj, nx, nw=nt - 2)
-    nlp.jac_g = _jacobian(nlp, fn, wfn, terms, nb * nj, nx, nt - 2, const_rows)
+        basis, w_track, gram2, lay.nx, roughness, base_smoothing,
+        com_acceleration if lay.lifted_com else 0.0, dt,
+    )  # fmt: skip
+    smap = lay.sample_map(basis)
+    nlp.hess_lag = _hessian(nlp, fn, wfn, terms, smap, q_frames, hessian)
+    nlp.jac_g = _jacobian(nlp, fn, wfn, terms, smap, q_frames, const_rows)
     nlp.build_time_s = time.perf_counter() - t0
     return nlp
 
@@ -541,28 +608,44 @@ def _feet_term_rows(nlp: RetargetingNLP, terms):
                 break
 
 
-def _hessian(nlp: RetargetingNLP, fn: ca.Function, wfn, terms, n_c: int, nx: int, nw: int):
-    """Exact ``hess_lag`` from per-sample SX blocks (:mod:`casretarget.smoothing.derivatives`)."""
+def _block_start(nlp: RetargetingNLP, pred) -> int:
+    return min(b.start for b in nlp.blocks if pred(b))
+
+
+def _window_inputs(lay: Layout, x: ca.MX, feet: ca.MX):
+    com = x[lay.com_offset :, :]
+    nw = lay.n_frames - 2
+    return com[:, :-2], com[:, 1:-1], com[:, 2:], ca.repmat(feet, 1, nw)
+
+
+def _window_cols(lay: Layout, local: np.ndarray) -> np.ndarray:
+    """Global columns (N_T - 2, n) of window-block locals ``[c_{t-1}, c_t, c_{t+1}, feet]``."""
+    k = np.arange(lay.n_frames - 2)[:, None]
+    return np.where(
+        local[None, :] < 9, lay.com_index(k + local[None, :] // 3, local % 3), lay.feet0 + local - 9
+    )
+
+
+def _hessian(
+    nlp: RetargetingNLP, fn: ca.Function, wfn, terms, smap, q_frames, hessian: str = "exact"
+):
+    """``hess_lag`` from per-sample SX blocks, mapped to w by :meth:`Layout.sample_map`.
+
+    ``hessian="convexified"``: the frame blocks PSD-projected per sample
+    (:class:`casretarget.smoothing.convexify.ConvexifiedHessian`), the rest exact.
+    """
     from casretarget.smoothing.derivatives import HessianAssembler, block_function
 
-    robot, nt = nlp.robot, nlp.n_frames
-    nj = robot.n_joints
-    n_feet0 = n_c + nx * nt
+    lay: Layout = nlp.layout
+    nt, nj = lay.n_frames, lay.n_joints
     w = nlp.w
-    c_mx = w
-    x = ca.reshape(c_mx[n_c : n_c + nx * nt], nx, nt)
-    feet = w[n_feet0:]
+    x = ca.reshape(w[lay.samples], lay.nx, nt)
+    feet = w[lay.feet0 :]
     lam_f = ca.MX.sym("lam_f")
     lam_g = ca.MX.sym("lam_g", nlp.g.numel())
-    asm = HessianAssembler(w.numel())
+    asm = HessianAssembler(lay.n)
     hf = nlp.objective_hessian
     asm.add(lam_f * ca.DM(hf.data), hf.row, hf.col)
-
-    def starts(kind_pred):
-        bl = [b for b in nlp.blocks if kind_pred(b)]
-        return (min(b.start for b in bl), max(b.stop for b in bl)) if bl else (None, None)
-
-    # Per-sample block over z_t = [base_t, q_t, feet].
     xb, qs, fs = ca.SX.sym("b", 6), ca.SX.sym("q", nj), ca.SX.sym("f", 6)
     n_gf = fn.size1_out(0)
     lam_fr, lam_c = ca.SX.sym("lg", n_gf), ca.SX.sym("lc", 3)
@@ -573,100 +656,101 @@ def _hessian(nlp: RetargetingNLP, fn: ca.Function, wfn, terms, n_c: int, nx: int
         return block_function([xb, qs, fs], [lam_fr, lam_c], lagr, "frame_hess")
 
     hfn, lr, lc = _cached(("frame_hess", id(fn)), frame_hess)
-    c0, _ = starts(lambda b: b.kind == "com_lift")
     lam_frames = ca.reshape(lam_g[: n_gf * nt], nt, n_gf).T
-    lam_com = ca.reshape(lam_g[c0 : c0 + 3 * nt], 3, nt)
-    vals = hfn.map(nt)(x[:6, :], x[6 : 6 + nj, :], ca.repmat(feet, 1, nt), lam_frames, lam_com)
+    if lay.lifted_com:
+        c0 = _block_start(nlp, lambda b: b.kind == "com_lift")
+        lam_com = ca.reshape(lam_g[c0 : c0 + 3 * nt], 3, nt)
+    else:
+        lam_com = ca.MX(3, nt)
+    vals = hfn.map(nt)(x[:6, :], q_frames, ca.repmat(feet, 1, nt), lam_frames, lam_com)
+    from casretarget.smoothing.layout import block_hessian_entries
 
-    def g_frame(i, t):
-        return np.where(i < 6 + nj, n_c + t * nx + i, n_feet0 + i - 6 - nj)
-
-    t_idx = np.arange(nt)[:, None]
-    asm.add(ca.vec(vals), g_frame(lr[None, :], t_idx), g_frame(lc[None, :], t_idx))
-    # Window blocks over [c_{t-1}, c_t, c_{t+1}, feet], t = 1 .. N_T - 2.
-    if wfn is not None:
-        n_gw = wfn.size1_out(0)
-        cp, cc, cn, fw = (ca.SX.sym(n, k) for n, k in (("cp", 3), ("c", 3), ("cn", 3), ("f", 6)))
-        lam_w = ca.SX.sym("lw", n_gw)
+    if hessian == "exact":
+        r, cc, wt, src = block_hessian_entries(*smap, lr, lc)
+        asm.add(ca.vec(vals), r, cc, wt, src)
+    frame_vals = vals
+    if wfn is not None:  # window blocks over [c_{t-1}, c_t, c_{t+1}, feet], t = 1 .. N_T - 2
+        nw = nt - 2
+        cp, cm, cn, fw = (ca.SX.sym(n, k) for n, k in (("cp", 3), ("c", 3), ("cn", 3), ("f", 6)))
+        lam_w = ca.SX.sym("lw", wfn.size1_out(0))
         hw, wr_, wc_ = _cached(
             ("window_hess", id(wfn)),
             lambda: block_function(
-                [cp, cc, cn, fw], [lam_w], ca.dot(lam_w, wfn(cp, cc, cn, fw)), "window_hess"
+                [cp, cm, cn, fw], [lam_w], ca.dot(lam_w, wfn(cp, cm, cn, fw)), "window_hess"
             ),
         )
-        w0_, _ = starts(lambda b: b.per_frame and b.first_sample == 1)
-        lam_win = ca.reshape(lam_g[w0_ : w0_ + n_gw * nw], nw, n_gw).T
-        com = x[6 + nj :, :]
-        vals = hw.map(nw)(com[:, :-2], com[:, 1:-1], com[:, 2:], ca.repmat(feet, 1, nw), lam_win)
-
-        def g_win(i, t):  # t = window column (sample t + 1)
-            s = t + i // 3  # samples t, t+1, t+2 for i in 0..8
-            return np.where(i < 9, n_c + s * nx + 6 + nj + i % 3, n_feet0 + i - 9)
-
-        k_idx = np.arange(nw)[:, None]
-        asm.add(ca.vec(vals), g_win(wr_[None, :], k_idx), g_win(wc_[None, :], k_idx))
-    # Terms on the foot poses only.
+        w0_ = _block_start(nlp, lambda b: b.per_frame and b.first_sample == 1)
+        lam_win = ca.reshape(lam_g[w0_ : w0_ + wfn.size1_out(0) * nw], nw, wfn.size1_out(0)).T
+        vals = hw.map(nw)(*_window_inputs(lay, x, feet), lam_win)
+        asm.add(ca.vec(vals), _window_cols(lay, wr_), _window_cols(lay, wc_))
     for b, gfe, fsx in _feet_term_rows(nlp, terms):
         lam_s = ca.SX.sym("ls", gfe.numel())
         hs, sr, sc = block_function([fsx], [lam_s], ca.dot(lam_s, gfe), "feet_hess")
-        asm.add(hs(feet, lam_g[b.start : b.stop]), n_feet0 + sr, n_feet0 + sc)
-    return asm.build(w, lam_f, lam_g)
+        asm.add(hs(feet, lam_g[b.start : b.stop]), lay.feet0 + sr, lay.feet0 + sc)
+    exact = asm.build(w, lam_f, lam_g)
+    if hessian == "exact":
+        return exact
+    from casretarget.smoothing.convexify import ConvexifiedHessian
+
+    values = ca.Function("frame_hess_values", [w, lam_g], [frame_vals])
+    return ConvexifiedHessian(lay.n, nlp.g.numel(), values, lr, lc, smap, exact)
 
 
-def _jacobian(nlp: RetargetingNLP, fn, wfn, terms, n_c: int, nx: int, nw: int, const_rows):
+def _jacobian(nlp: RetargetingNLP, fn, wfn, terms, smap, q_frames, const_rows):
     """``jac_g`` from per-sample SX Jacobian blocks plus the constant Jacobian of linear rows.
 
     Row layout as built by :func:`build_nlp`: frame residual k of sample t at ``k N_T + t``,
     window residual k of window t at ``w0 + k (N_T - 2) + t``, foot-pose terms, the CoM tie
-    ``com(x_t) - com_t`` at ``c0 + 3 t + i``, then the linear spline rows and spline tie.
+    ``com(x_t) - com_t`` at ``c0 + 3 t + i`` (lifted CoM), then the linear spline rows and the
+    spline tie (lifted q).
     """
     from casretarget.smoothing.derivatives import (
         SparseAssembler,
         jacobian_block,
         jacobian_function,
     )
+    from casretarget.smoothing.layout import block_jacobian_entries
 
-    nt, nj = nlp.n_frames, nlp.robot.n_joints
+    lay: Layout = nlp.layout
+    nt, nj = lay.n_frames, lay.n_joints
     w = nlp.w
-    n_feet0 = n_c + nx * nt
-    x = ca.reshape(w[n_c : n_c + nx * nt], nx, nt)
-    feet = w[n_feet0:]
-    asm = SparseAssembler(nlp.g.numel(), w.numel())
-    c0 = next(b.start for b in nlp.blocks if b.kind == "com_lift")
-    # Frames: d[g_frame; com] / d[base_t, q_t, feet].
+    x = ca.reshape(w[lay.samples], lay.nx, nt)
+    feet = w[lay.feet0 :]
+    asm = SparseAssembler(nlp.g.numel(), lay.n)
     xb, qs, fs = ca.SX.sym("b", 6), ca.SX.sym("q", nj), ca.SX.sym("f", 6)
     n_gf = fn.size1_out(0)
     jfn, jr, jc = _cached(
         ("frame_jac", id(fn)),
         lambda: jacobian_block([xb, qs, fs], ca.vertcat(*fn(xb, qs, fs)), "frame_jac"),
     )
-    vals = jfn.map(nt)(x[:6, :], x[6 : 6 + nj, :], ca.repmat(feet, 1, nt))
+    vals = jfn.map(nt)(x[:6, :], q_frames, ca.repmat(feet, 1, nt))
     t_idx = np.arange(nt)[:, None]
-    rows = np.where(jr[None, :] < n_gf, jr[None, :] * nt + t_idx, c0 + 3 * t_idx + jr - n_gf)
-    cols = np.where(jc[None, :] < 6 + nj, n_c + t_idx * nx + jc, n_feet0 + jc - 6 - nj)
-    asm.add(ca.vec(vals), rows, cols)
-    # CoM tie: -com_t.
-    i3 = np.arange(3)[None, :]
-    asm.add(-np.ones(3 * nt), c0 + 3 * t_idx + i3, n_c + t_idx * nx + 6 + nj + i3)
+    cols, wt, src = block_jacobian_entries(*smap, jc)
+    if lay.lifted_com:
+        c0 = _block_start(nlp, lambda b: b.kind == "com_lift")
+        rows = np.where(jr[None, :] < n_gf, jr[None, :] * nt + t_idx, c0 + 3 * t_idx + jr - n_gf)
+        i3 = np.arange(3)[None, :]
+        asm.add(-np.ones(3 * nt), c0 + 3 * t_idx + i3, lay.com_index(t_idx, i3))  # -com_t
+    else:  # CoM rows of the block unused: weight 0
+        rows = np.where(jr[None, :] < n_gf, jr[None, :] * nt + t_idx, 0)
+        wt = wt * (jr < n_gf)[None, :, None]
+    rows = np.broadcast_to(rows[:, :, None], cols.shape)
+    asm.add(ca.vec(vals), rows, cols, wt, src)
     if wfn is not None:
-        w0 = min(b.start for b in nlp.blocks if b.per_frame and b.first_sample == 1)
-        cp, cc, cn, fw = (ca.SX.sym(n, k) for n, k in (("cp", 3), ("c", 3), ("cn", 3), ("f", 6)))
+        nw = nt - 2
+        w0 = _block_start(nlp, lambda b: b.per_frame and b.first_sample == 1)
+        cp, cm, cn, fw = (ca.SX.sym(n, k) for n, k in (("cp", 3), ("c", 3), ("cn", 3), ("f", 6)))
         jw, wr_, wc_ = _cached(
             ("window_jac", id(wfn)),
-            lambda: jacobian_block([cp, cc, cn, fw], wfn(cp, cc, cn, fw), "window_jac"),
+            lambda: jacobian_block([cp, cm, cn, fw], wfn(cp, cm, cn, fw), "window_jac"),
         )
-        com = x[6 + nj :, :]
-        vals = jw.map(nw)(com[:, :-2], com[:, 1:-1], com[:, 2:], ca.repmat(feet, 1, nw))
+        vals = jw.map(nw)(*_window_inputs(lay, x, feet))
         k_idx = np.arange(nw)[:, None]
-        s_idx = k_idx + wc_[None, :] // 3
-        cols = np.where(wc_[None, :] < 9, n_c + s_idx * nx + 6 + nj + wc_ % 3, n_feet0 + wc_ - 9)
-        asm.add(ca.vec(vals), w0 + wr_[None, :] * nw + k_idx, cols)
-    # Foot-pose terms (small, nonlinear in the feet only).
+        asm.add(ca.vec(vals), w0 + wr_[None, :] * nw + k_idx, _window_cols(lay, wc_))
     for b, gfe, fsx in _feet_term_rows(nlp, terms):
         jf, fr_, fc_ = jacobian_block([fsx], gfe, "feet_jac")
-        asm.add(jf(feet), b.start + fr_, n_feet0 + fc_)
-    # Linear rows: constant Jacobian, evaluated once.
-    for start, expr in const_rows:
+        asm.add(jf(feet), b.start + fr_, lay.feet0 + fc_)
+    for start, expr in const_rows:  # linear rows: constant Jacobian, evaluated once
         jl = ca.Function("jl", [w], [ca.jacobian(expr, w)])(nlp.w0).sparse().tocoo()
         asm.add(jl.data, start + jl.row, jl.col)
     return jacobian_function(w, nlp.g, asm)

@@ -83,6 +83,8 @@ def solve_ipopt(nlp: RetargetingNLP, options: dict | None = None) -> SolveResult
         "mu_strategy": "adaptive",
         **(options or {}),
     }
+    for key in ("formulation", "hessian"):  # chosen when the NLP is built (build_nlp)
+        opts.pop(key, None)
     hessian = opts.pop("exact_hessian", "blocks")
     if hessian not in ("blocks", "casadi"):
         raise SolverError(unknown_name("exact_hessian", hessian, ["blocks", "casadi"]))
