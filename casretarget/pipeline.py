@@ -41,7 +41,13 @@ from casretarget.io.synthetic import synthetic_squat
 from casretarget.robots.joint_map import JointMap, MappedMotion
 from casretarget.robots.model import Robot, load_robot
 from casretarget.smoothing.constraints import default_terms
-from casretarget.smoothing.nlp import base_to_pose, build_nlp, violations
+from casretarget.smoothing.nlp import (
+    FORMULATION_DEFAULT,
+    HESSIAN_DEFAULT,
+    base_to_pose,
+    build_nlp,
+    violations,
+)
 from casretarget.smoothing.solvers import SolveResult, solve
 
 
@@ -139,6 +145,9 @@ class SmoothingResult:
     simulation: object | None = None
     n_vars: int = 0
     n_constraints: int = 0
+    objective: float = float("nan")  # NLP objective at the solution, gauge term excluded
+    formulation: str = ""
+    hessian: str = ""
 
 
 def smooth(
@@ -177,8 +186,8 @@ def smooth(
         roughness=problem.regularisation["roughness"],
         base_smoothing=problem.regularisation["base_smoothing"],
         com_acceleration=problem.regularisation["com_acceleration"],
-        formulation=str(opts.pop("formulation", "reduced")),
-        hessian=str(opts.pop("hessian", "exact")),
+        formulation=str(opts.pop("formulation", FORMULATION_DEFAULT)),
+        hessian=(hessian := str(opts.pop("hessian", HESSIAN_DEFAULT))),
     )
     if name == "unconstrained" and problem.unconstrained_base == "pelvis":
         opts["base"] = pelvis_base(robot, mapped)
@@ -194,8 +203,9 @@ def smooth(
     err = np.where(w > 0, traj.joints - np.nan_to_num(mapped.joints), 0.0)
     rmse = float(np.sqrt((err**2 * (w > 0)).sum() / max((w > 0).sum(), 1)))
     failure = []
+    f_red, _, g_red = nlp.reduced(nlp.reduce(result.w))
     if name != "unconstrained":
-        g = np.array(nlp.reduced(nlp.reduce(result.w))[2]).ravel()
+        g = np.array(g_red).ravel()
         lifted_g = np.concatenate([g, np.zeros(len(nlp.lbg) - len(g))])
         failure = violations(nlp, lifted_g) if not result.success else []
     return SmoothingResult(
@@ -213,6 +223,9 @@ def smooth(
         failure,
         n_vars=int(nlp.w.numel()),
         n_constraints=int(nlp.g.numel()),
+        objective=float(f_red),
+        formulation=nlp.formulation,
+        hessian=hessian,
     )
 
 
@@ -283,6 +296,9 @@ def report_dict(r: SmoothingResult) -> dict:
             "solve_time_s": r.solve.solve_time_s,
             "n_vars": r.n_vars,
             "n_constraints": r.n_constraints,
+            "objective": r.objective,
+            "formulation": r.formulation,
+            "hessian": r.hessian,
             "options": {k: v for k, v in r.solve.options.items() if k != "base"},
         },
         "tracking_rmse_rad": r.tracking_rmse_rad,

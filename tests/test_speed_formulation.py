@@ -16,7 +16,7 @@ from casretarget.smoothing.nlp import build_nlp
 from casretarget.smoothing.solvers import solve
 
 
-def _problem(robot, n=24, zmp=False, com_acceleration=0.0, formulation="reduced"):
+def _problem(robot, n=24, zmp=False, com_acceleration=0.0, formulation="reduced", hessian="exact"):
     t = np.arange(n) * 0.02
     q = np.tile(robot.standing[7:], (n, 1)) + 0.15 * np.sin(4 * t)[:, None]
     tol = {**TOLERANCE_DEFAULTS, "zmp_margin_m": 0.0 if zmp else -1.0}
@@ -29,6 +29,7 @@ def _problem(robot, n=24, zmp=False, com_acceleration=0.0, formulation="reduced"
         default_terms(robot, tol),
         com_acceleration=com_acceleration,
         formulation=formulation,
+        hessian=hessian,
     )
 
 
@@ -77,21 +78,55 @@ def test_reduced_derivatives_match_finite_differences(com_acceleration):
     assert np.abs(hd - fd_h).max() <= 1e-4 * max(1.0, np.abs(fd_h).max())
 
 
-@pytest.mark.parametrize("zmp", [False, True])
-def test_reduced_and_lifted_reach_the_same_optimum(zmp):
-    """Both formulations are the same NLP: Ipopt reaches the same objective (1e-6 rel.)."""
+@pytest.mark.parametrize(
+    "zmp, configs",
+    [
+        (False, ["lifted:exact", "reduced:exact", "reduced:convexified", "lifted:convexified"]),
+        (True, ["lifted:exact", "reduced:exact"]),
+    ],
+)
+def test_formulations_and_hessians_reach_the_same_optimum(zmp, configs):
+    """Both formulations are the same NLP, and the convexified Hessian changes only the steps:
+    Ipopt reaches the same objective (1e-6 relative) and coefficients."""
     robot = load_robot("g1")
     opts = {"tol": 1e-10, "acceptable_tol": 1e-10, "max_iter": 300}
     out = {}
-    for form in ("reduced", "lifted"):
-        nlp = _problem(robot, zmp=zmp, com_acceleration=0.1, formulation=form)
+    for config in configs:
+        form, hess = config.split(":")
+        nlp = _problem(robot, zmp=zmp, com_acceleration=0.1, formulation=form, hessian=hess)
         r = solve(nlp, "ipopt", opts)
-        assert r.success, (form, r.status)
+        assert r.success, (config, r.status)
         f_red = float(nlp.reduced(nlp.reduce(r.w))[0])
         g_red = np.array(nlp.reduced(nlp.reduce(r.w))[2]).ravel()
         lb, ub = nlp.reduced_lbg, nlp.reduced_ubg
-        assert np.all(g_red >= lb - 1e-6) and np.all(g_red <= ub + 1e-6), form
-        out[form] = (f_red, nlp.unpack(r.w)[0])
-    (fr, cr), (fl, cl) = out["reduced"], out["lifted"]
-    assert abs(fr - fl) <= 1e-6 * abs(fl)
-    assert np.abs(cr - cl).max() <= 1e-3  # same coefficients [rad]
+        assert np.all(g_red >= lb - 1e-6) and np.all(g_red <= ub + 1e-6), config
+        out[config] = (f_red, nlp.unpack(r.w)[0])
+    f_ref, c_ref = out["lifted:exact"]
+    for config, (f, c) in out.items():
+        assert abs(f - f_ref) <= 1e-6 * abs(f_ref), config
+        assert np.abs(c - c_ref).max() <= 1e-3, config  # same coefficients [rad]
+
+
+def test_convexified_hessian_is_the_psd_part_of_each_block():
+    """H_conv - H_exact is PSD, and equals 0 where every sample block is already PSD."""
+    from casretarget.smoothing.convexify import psd_projection
+
+    robot = load_robot("g1")
+    ex = _problem(robot, n=10, formulation="lifted")
+    cv = _problem(robot, n=10, formulation="lifted", hessian="convexified")
+    rng = np.random.default_rng(8)
+    x = ex.w0 + 0.01 * rng.normal(size=ex.w0.size)
+    lam = rng.normal(size=ex.g.numel())
+
+    def full(nlp, lam_g):
+        h = nlp.hess_lag(x, [], 1.0, lam_g).sparse().toarray()
+        return h + h.T - np.diag(np.diag(h))
+
+    diff = full(cv, lam) - full(ex, lam)
+    assert np.linalg.eigvalsh(diff).min() >= -1e-8 * max(1.0, np.abs(diff).max())
+    assert np.abs(diff).max() > 1e-6  # random multipliers make some block indefinite
+    z = np.zeros_like(lam)  # constraint curvature off: the blocks are 0, nothing to project
+    assert np.abs(full(cv, z) - full(ex, z)).max() <= 1e-12
+    a = rng.normal(size=(3, 5, 5))
+    p = psd_projection(a + a.transpose(0, 2, 1))
+    assert np.linalg.eigvalsh(p).min() >= -1e-12

@@ -36,6 +36,7 @@ from __future__ import annotations
 
 import time
 from dataclasses import dataclass, field
+from typing import Any
 
 import casadi as ca
 import numpy as np
@@ -63,6 +64,8 @@ from casretarget.smoothing.layout import FORMULATIONS, Layout
 # weight 1e-6 on a 4.84 s motion (the single-squat problems).
 ROUGHNESS = 5.5e-4
 HESSIANS = ("exact", "convexified")
+FORMULATION_DEFAULT = "reduced"
+HESSIAN_DEFAULT = "exact"
 FOOT_ANCHOR = 1e-2  # left sole's pull to its standing (x, y, yaw) [1/m^2, 1/rad^2]
 
 
@@ -122,25 +125,25 @@ class RetargetingNLP:
     q_meas: np.ndarray
     weights: np.ndarray
     terms: list[ConstraintTerm]
-    w: ca.MX = None
-    f: ca.MX = None
-    tracking: ca.MX = None
-    g: ca.MX = None
-    lbw: np.ndarray = None
-    ubw: np.ndarray = None
-    lbg: np.ndarray = None
-    ubg: np.ndarray = None
-    w0: np.ndarray = None
+    w: Any = None  # ca.MX
+    f: Any = None  # ca.MX
+    tracking: Any = None  # ca.MX
+    g: Any = None  # ca.MX
+    lbw: Any = None  # np.ndarray
+    ubw: Any = None  # np.ndarray
+    lbg: Any = None  # np.ndarray
+    ubg: Any = None  # np.ndarray
+    w0: Any = None  # np.ndarray
     blocks: list[Block] = field(default_factory=list)
-    frame_function: ca.Function = None
-    reduced: ca.Function = None
-    hess_lag: ca.Function = None
-    objective_hessian: object = None
-    jac_g: ca.Function = None
-    reduced_lbg: np.ndarray = None
-    reduced_ubg: np.ndarray = None
+    frame_function: Any = None  # ca.Function
+    reduced: Any = None  # ca.Function
+    hess_lag: Any = None  # ca.Function
+    objective_hessian: Any = None  # object
+    jac_g: Any = None  # ca.Function
+    reduced_lbg: Any = None  # np.ndarray
+    reduced_ubg: Any = None  # np.ndarray
     build_time_s: float = 0.0
-    layout: Layout = None
+    layout: Any = None  # Layout
     formulation: str = "reduced"
 
     @property
@@ -469,8 +472,8 @@ def build_nlp(
     base_smoothing: float = 1.0,
     parallel: str = "serial",
     com_acceleration: float = 0.0,
-    formulation: str = "reduced",
-    hessian: str = "exact",
+    formulation: str = FORMULATION_DEFAULT,
+    hessian: str = HESSIAN_DEFAULT,
 ) -> RetargetingNLP:
     """Build the NLP.
 
@@ -666,7 +669,7 @@ def _hessian(
     from casretarget.smoothing.layout import block_hessian_entries
 
     if hessian == "exact":
-        r, cc, wt, src = block_hessian_entries(*smap, lr, lc)
+        r, cc, wt, src = block_hessian_entries(smap[0], smap[1], lr, lc)
         asm.add(ca.vec(vals), r, cc, wt, src)
     frame_vals = vals
     if wfn is not None:  # window blocks over [c_{t-1}, c_t, c_{t+1}, feet], t = 1 .. N_T - 2
@@ -725,7 +728,7 @@ def _jacobian(nlp: RetargetingNLP, fn, wfn, terms, smap, q_frames, const_rows):
     )
     vals = jfn.map(nt)(x[:6, :], q_frames, ca.repmat(feet, 1, nt))
     t_idx = np.arange(nt)[:, None]
-    cols, wt, src = block_jacobian_entries(*smap, jc)
+    cols, wt, src = block_jacobian_entries(smap[0], smap[1], jc)
     if lay.lifted_com:
         c0 = _block_start(nlp, lambda b: b.kind == "com_lift")
         rows = np.where(jr[None, :] < n_gf, jr[None, :] * nt + t_idx, c0 + 3 * t_idx + jr - n_gf)

@@ -1,0 +1,242 @@
+"""Speed benchmark of the whole-clip constrained retargeting (issue #14).
+
+Per problem and configuration (solver, formulation, Hessian): frames, Ipopt iterations,
+time per iteration, build time (first in the process / cached), solve time (wall and CPU),
+build + solve frames/s, and per-frame mink IK frames/s measured in the same run
+(:func:`casretarget.peers.mapped_ik`, 1 QP per frame), with the ratio. The answer is checked
+as ``report.json`` does (numeric Pinocchio: tracking RMSE, max violations, within tolerance)
+and by the objective value of the reduced NLP (no gauge term) at the solution.
+
+Writes ``OUT/speed.csv`` and ``OUT/speed.md`` (header: git commit, command, date, nproc,
+load average). The machine is shared: CPU seconds of this process are given next to wall
+seconds.
+
+    python tools/bench_speed.py                       # 4 problems, default configurations
+    python tools/bench_speed.py --quick               # g1 + demo cropped to 120 frames
+    python tools/bench_speed.py --configs reduced:convexified lifted:exact
+"""
+
+from __future__ import annotations
+
+import argparse
+import csv
+import dataclasses
+import os
+import platform
+import subprocess
+import sys
+import time
+from datetime import datetime, timezone
+from pathlib import Path
+
+import numpy as np
+
+ROOT = Path(__file__).resolve().parents[1]
+sys.path.insert(0, str(ROOT))
+
+from casretarget.base.bspline import UniformCubicBSpline  # noqa: E402
+from casretarget.base.errors import CasretargetError  # noqa: E402
+from casretarget.base.trajectory import Trajectory  # noqa: E402
+from casretarget.config.problem import load_problem  # noqa: E402
+from casretarget.peers import IKOptions, evaluate, mapped_ik, mink_available  # noqa: E402
+from casretarget.pipeline import prepare_input  # noqa: E402
+from casretarget.robots.model import load_robot  # noqa: E402
+from casretarget.smoothing.constraints import default_terms  # noqa: E402
+from casretarget.smoothing.nlp import base_to_pose, build_nlp  # noqa: E402
+from casretarget.smoothing.solvers import solve  # noqa: E402
+
+PROBLEMS = [
+    "problems/g1_squat_opencap.yaml",
+    "problems/talos_squat_opencap.yaml",
+    "problems/demo_squat.yaml",
+    "problems/g1_squats1_full.yaml",
+]
+CONFIGS = ["reduced:convexified", "lifted:convexified", "lifted:exact"]
+
+
+def crop(mapped, n: int):
+    """First ``n`` samples of a mapped motion (every per-sample array sliced)."""
+    per_sample = ("time", "joints", "weights", "pelvis", "pelvis_quat")
+    cut = {k: getattr(mapped, k)[:n] for k in per_sample if getattr(mapped, k) is not None}
+    return dataclasses.replace(mapped, **cut)
+
+
+def mink_fps(robot, mapped, reps: int) -> float:
+    """Median frames/s (setup + loop) of per-frame mink IK, 1 QP per frame."""
+    if not mink_available():
+        return float("nan")
+    return float(
+        np.median(
+            [mapped_ik(robot, mapped, IKOptions(iterations=1)).frames_per_s for _ in range(reps)]
+        )
+    )
+
+
+def build(problem, robot, mapped, form: str, hessian: str):
+    """Build the NLP; returns (nlp, wall seconds)."""
+    t = mapped.time
+    spline = UniformCubicBSpline(float(t[0]), float(t[-1]), problem.n_basis)
+    t0 = time.perf_counter()
+    nlp = build_nlp(
+        robot,
+        spline,
+        t,
+        mapped.joints,
+        mapped.weights,
+        default_terms(robot, problem.tolerances),
+        roughness=problem.regularisation["roughness"],
+        base_smoothing=problem.regularisation["base_smoothing"],
+        com_acceleration=problem.regularisation["com_acceleration"],
+        formulation=form,
+        hessian=hessian,
+    )
+    return nlp, time.perf_counter() - t0
+
+
+def run_config(problem, robot, mapped, config: str, fps_ik: float) -> dict:
+    """One (formulation, Hessian) configuration with Ipopt: timings and the answer's checks."""
+    form, hessian = config.split(":")
+    _, build_first = build(problem, robot, mapped, form, hessian)
+    nlp, build_cached = build(problem, robot, mapped, form, hessian)
+    opts = {k: v for k, v in problem.solver_options.get("ipopt", {}).items()}
+    opts.pop("formulation", None)
+    opts.pop("hessian", None)
+    c0 = time.process_time()
+    r = solve(nlp, "ipopt", opts)
+    cpu = time.process_time() - c0
+    coef, base, _ = nlp.unpack(r.w)
+    pos, quat = base_to_pose(base)
+    t = mapped.time
+    traj = Trajectory(
+        t.copy(), pos, quat, nlp.spline.evaluate(coef, t), list(robot.joint_names), nlp.spline, coef
+    )
+    ev = evaluate(robot, problem, mapped, traj, simulate=False)
+    wall = build_cached + r.solve_time_s + r.setup_time_s
+    fps = len(t) / wall
+    return {
+        "problem": problem.name,
+        "solver": "ipopt",
+        "formulation": form,
+        "hessian": hessian,
+        "frames": len(t),
+        "n_vars": int(nlp.w.numel()),
+        "n_constraints": int(nlp.g.numel()),
+        "status": r.status,
+        "iterations": r.iterations,
+        "time_per_iteration_s": r.solve_time_s / max(r.iterations, 1),
+        "cpu_per_iteration_s": cpu / max(r.iterations, 1),
+        "build_first_s": build_first,
+        "build_cached_s": build_cached,
+        "solve_s": r.solve_time_s,
+        "solve_cpu_s": cpu,
+        "frames_per_s": fps,
+        "mink_frames_per_s": fps_ik,
+        "ratio_to_mink": fps / fps_ik if fps_ik == fps_ik else float("nan"),
+        "objective": float(nlp.reduced(nlp.reduce(r.w))[0]),
+        "tracking_rmse_rad": ev["tracking_rmse_rad"],
+        "within_tolerance": ev["within_tolerance"],
+        "outside_tolerance": ev["outside_tolerance"],
+        "max_foot_slip_m": ev["max_foot_slip_m"],
+        "max_foot_height_m": ev["max_foot_height_m"],
+        "max_foot_tilt_rad": ev["max_foot_tilt_rad"],
+        "max_com_outside_support_m": ev["max_com_outside_support_m"],
+    }
+
+
+def bench_problem(path: str, configs: list[str], args) -> list[dict]:
+    """Rows of one problem (one ``note`` row if its input is missing)."""
+    try:
+        problem = load_problem(ROOT / path)
+        robot = load_robot(problem.robot)
+        mapped, _ = prepare_input(problem, robot)
+    except CasretargetError as e:
+        return [{"problem": Path(path).stem, "status": f"skipped: {e}"}]
+    if args.quick:
+        n_full = len(mapped.time)
+        mapped = crop(mapped, min(120, n_full))
+        problem = dataclasses.replace(
+            problem, n_basis=max(8, round(problem.n_basis * len(mapped.time) / n_full))
+        )
+    fps_ik = mink_fps(robot, mapped, args.reps)
+    rows = []
+    for config in configs:
+        print(f"{problem.name}: {config} ...", file=sys.stderr, flush=True)
+        row = run_config(problem, robot, mapped, config, fps_ik)
+        print(
+            f"  {row['iterations']} it, build {row['build_cached_s']:.2f} s, solve "
+            f"{row['solve_s']:.2f} s ({row['solve_cpu_s']:.2f} CPU s), {row['frames_per_s']:.0f}"
+            f" frames/s vs mink {fps_ik:.0f}, objective {row['objective']:.9g}",
+            file=sys.stderr,
+            flush=True,
+        )
+        rows.append(row)
+    return rows
+
+
+def header(argv: list[str]) -> list[str]:
+    """Provenance lines for the markdown table."""
+    try:
+        commit = subprocess.run(
+            ["git", "rev-parse", "--short", "HEAD"], cwd=ROOT, capture_output=True, text=True
+        ).stdout.strip()
+    except OSError:
+        commit = "?"
+    return [
+        f"- commit: `{commit}`",
+        f"- command: `python tools/bench_speed.py {' '.join(argv)}`",
+        f"- date: {datetime.now(timezone.utc).strftime('%Y-%m-%d %H:%M UTC')}",
+        f"- nproc: {os.cpu_count()}, load average at the end: {os.getloadavg()[0]:.1f}"
+        f" (shared machine: compare CPU seconds), {platform.processor() or platform.machine()}",
+    ]
+
+
+def write(rows: list[dict], out: Path, argv: list[str]) -> None:
+    """speed.csv and speed.md."""
+    out.mkdir(parents=True, exist_ok=True)
+    keys = list(dict.fromkeys(k for r in rows for k in r))
+    with (out / "speed.csv").open("w", newline="") as f:
+        w = csv.DictWriter(f, fieldnames=keys)
+        w.writeheader()
+        w.writerows(rows)
+    cols = [
+        ("problem", "problem"), ("formulation", "form"), ("hessian", "Hessian"),
+        ("frames", "frames"), ("iterations", "it"), ("time_per_iteration_s", "s/it"),
+        ("cpu_per_iteration_s", "CPU s/it"), ("build_first_s", "build 1st [s]"),
+        ("build_cached_s", "build cached [s]"), ("solve_s", "solve [s]"),
+        ("solve_cpu_s", "solve CPU [s]"), ("frames_per_s", "frames/s"),
+        ("mink_frames_per_s", "mink frames/s"), ("ratio_to_mink", "ratio"),
+        ("objective", "objective"), ("tracking_rmse_rad", "RMSE [rad]"),
+        ("within_tolerance", "within tol."), ("status", "status"),
+    ]  # fmt: skip
+
+    def fmt(v):
+        if isinstance(v, float):
+            return f"{v:.9g}" if abs(v) < 1 and v != 0 else f"{v:.3g}"
+        return str(v)
+
+    lines = ["# Speed benchmark (issue #14)", "", *header(argv), ""]
+    lines.append("| " + " | ".join(c[1] for c in cols) + " |")
+    lines.append("|" + "---|" * len(cols))
+    for r in rows:
+        lines.append("| " + " | ".join(fmt(r.get(c[0], "")) for c in cols) + " |")
+    (out / "speed.md").write_text("\n".join(lines) + "\n")
+
+
+def main(argv: list[str] | None = None) -> int:
+    argv = sys.argv[1:] if argv is None else argv
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--quick", action="store_true", help="g1 + demo, first 120 frames")
+    ap.add_argument("--problems", nargs="*", default=None)
+    ap.add_argument("--configs", nargs="*", default=CONFIGS, help="formulation:hessian")
+    ap.add_argument("--reps", type=int, default=3, help="mink IK repetitions (median)")
+    ap.add_argument("--out", default=str(ROOT / "results" / "bench"))
+    args = ap.parse_args(argv)
+    problems = args.problems or (PROBLEMS[::2] if args.quick else PROBLEMS)
+    rows = [row for p in problems for row in bench_problem(p, args.configs, args)]
+    write(rows, Path(args.out), argv)
+    print(f"wrote {Path(args.out) / 'speed.csv'} and speed.md", file=sys.stderr)
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())
