@@ -81,7 +81,7 @@ def test_reduced_derivatives_match_finite_differences(com_acceleration):
 @pytest.mark.parametrize(
     "zmp, configs",
     [
-        (False, ["lifted:exact", "reduced:exact", "reduced:convexified", "lifted:convexified"]),
+        (False, ["lifted:exact", "reduced:exact", "lifted:shifted", "reduced:convexified"]),
         (True, ["lifted:exact", "reduced:exact"]),
     ],
 )

@@ -47,11 +47,17 @@ from casretarget.smoothing.solvers import solve  # noqa: E402
 
 PROBLEMS = [
     "problems/g1_squat_opencap.yaml",
-    "problems/talos_squat_opencap.yaml",
     "problems/demo_squat.yaml",
+    "problems/talos_squat_opencap.yaml",
     "problems/g1_squats1_full.yaml",
 ]
-CONFIGS = ["reduced:convexified", "lifted:convexified", "lifted:exact"]
+CONFIGS = ["lifted:exact", "lifted:shifted", "reduced:exact"]
+# The longer runs: the reduced formulation is measured slower on the single squats (G1
+# cropped to 200 frames: 120 iterations against 48), so it is left out of them.
+LONG = {
+    "talos_squat_opencap": ["lifted:exact", "lifted:shifted"],
+    "g1_squats1_full": ["lifted:exact", "lifted:shifted"],
+}
 
 
 def crop(mapped, n: int):
@@ -159,6 +165,8 @@ def bench_problem(path: str, configs: list[str], args) -> list[dict]:
         )
     fps_ik = mink_fps(robot, mapped, args.reps)
     rows = []
+    if args.configs == CONFIGS:
+        configs = LONG.get(problem.name, configs)
     for config in configs:
         print(f"{problem.name}: {config} ...", file=sys.stderr, flush=True)
         row = run_config(problem, robot, mapped, config, fps_ik)
@@ -231,9 +239,11 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--reps", type=int, default=3, help="mink IK repetitions (median)")
     ap.add_argument("--out", default=str(ROOT / "results" / "bench"))
     args = ap.parse_args(argv)
-    problems = args.problems or (PROBLEMS[::2] if args.quick else PROBLEMS)
-    rows = [row for p in problems for row in bench_problem(p, args.configs, args)]
-    write(rows, Path(args.out), argv)
+    problems = args.problems or (PROBLEMS[:2] if args.quick else PROBLEMS)
+    rows: list[dict] = []
+    for p in problems:  # written after each problem: a long run leaves partial results
+        rows += bench_problem(p, args.configs, args)
+        write(rows, Path(args.out), argv)
     print(f"wrote {Path(args.out) / 'speed.csv'} and speed.md", file=sys.stderr)
     return 0
 

@@ -40,6 +40,18 @@ def psd_projection(blocks: np.ndarray) -> np.ndarray:
     return (vec * np.maximum(lam, 0.0)[:, None, :]) @ vec.transpose(0, 2, 1)
 
 
+def psd_shift(blocks: np.ndarray) -> np.ndarray:
+    """Per block the smallest ``delta >= 0`` making ``block + delta I`` PSD [-]."""
+    try:
+        from threadpoolctl import threadpool_limits
+    except ImportError:  # pragma: no cover - optional
+        lam = np.linalg.eigvalsh(blocks)
+    else:
+        with threadpool_limits(limits=1, user_api="blas"):
+            lam = np.linalg.eigvalsh(blocks)
+    return np.maximum(-lam[:, 0], 0.0)
+
+
 class ConvexifiedHessian(ca.Callback):
     """``hess_lag(x, p, lam_f, lam_g) -> triu(H)`` with PSD-projected sample blocks.
 
@@ -53,14 +65,22 @@ class ConvexifiedHessian(ca.Callback):
         exact: ``(w, lam_f, lam_g) -> triu`` of the remaining (exact) part, with sparsity.
     """
 
-    def __init__(self, n, n_g, block_values, rows, cols, smap, exact: ca.Function) -> None:
+    def __init__(
+        self, n, n_g, block_values, rows, cols, smap, exact: ca.Function, mode: str = "project"
+    ) -> None:
         ca.Callback.__init__(self)
+        self.mode = mode
         self.n, self.n_g = n, n_g
         self.block_values, self.exact = block_values, exact
         idx, wt = smap
         self.nt, self.nz = idx.shape[0], idx.shape[1]
         self.rows, self.cols = np.asarray(rows), np.asarray(cols)
-        full_r, full_c = np.meshgrid(np.arange(self.nz), np.arange(self.nz), indexing="ij")
+        if mode == "project":  # every entry of the (dense) projected blocks
+            full_r, full_c = np.meshgrid(np.arange(self.nz), np.arange(self.nz), indexing="ij")
+            n_src = self.nz * self.nz
+        else:  # shift: the diagonal of each block (the exact part carries the blocks)
+            full_r = full_c = np.arange(self.nz)
+            n_src = self.nz
         r, c, w, src = block_hessian_entries(idx, wt, full_r.ravel(), full_c.ravel())
         ex = exact.sparsity_out(0)
         er, ec = (np.asarray(v, np.int64) for v in ex.get_triplet())
@@ -68,9 +88,7 @@ class ConvexifiedHessian(ca.Callback):
         uniq, target = np.unique(lin, return_inverse=True)
         self.pattern_rows, self.pattern_cols = uniq % n, uniq // n
         m = len(r)
-        self.scatter = sp.csr_matrix(
-            (w, (target[:m], src)), shape=(len(uniq), self.nt * self.nz * self.nz)
-        )
+        self.scatter = sp.csr_matrix((w, (target[:m], src)), shape=(len(uniq), self.nt * n_src))
         self.exact_scatter = sp.csr_matrix(
             (np.ones(len(er)), (target[m:], np.arange(len(er)))), shape=(len(uniq), len(er))
         )
@@ -102,9 +120,12 @@ class ConvexifiedHessian(ca.Callback):
         vals = np.array(self.block_values(x, lam_g))  # (nnz, N_T)
         dense = np.zeros((self.nt, self.nz, self.nz))
         dense[:, self.rows, self.cols] = vals.T
-        proj = psd_projection(dense)
+        if self.mode == "project":
+            extra = psd_projection(dense).ravel()
+        else:
+            extra = np.repeat(psd_shift(dense), self.nz)
         ex = np.array(self.exact(x, [], lam_f, lam_g).nonzeros())
-        nz = self.scatter @ proj.ravel() + self.exact_scatter @ ex
+        nz = self.scatter @ extra + self.exact_scatter @ ex
         return [ca.DM(self.sparsity, nz)]
 
 

@@ -63,8 +63,8 @@ from casretarget.smoothing.layout import FORMULATIONS, Layout
 # flattened every squat, knee 1.45 rad vs 1.83 measured.) 5.5e-4 reproduces the former
 # weight 1e-6 on a 4.84 s motion (the single-squat problems).
 ROUGHNESS = 5.5e-4
-HESSIANS = ("exact", "convexified")
-FORMULATION_DEFAULT = "reduced"
+HESSIANS = ("exact", "convexified", "shifted")
+FORMULATION_DEFAULT = "lifted"
 HESSIAN_DEFAULT = "exact"
 FOOT_ANCHOR = 1e-2  # left sole's pull to its standing (x, y, yaw) [1/m^2, 1/rad^2]
 
@@ -144,7 +144,7 @@ class RetargetingNLP:
     reduced_ubg: Any = None  # np.ndarray
     build_time_s: float = 0.0
     layout: Any = None  # Layout
-    formulation: str = "reduced"
+    formulation: str = "lifted"
 
     @property
     def n_frames(self) -> int:
@@ -668,7 +668,7 @@ def _hessian(
     vals = hfn.map(nt)(x[:6, :], q_frames, ca.repmat(feet, 1, nt), lam_frames, lam_com)
     from casretarget.smoothing.layout import block_hessian_entries
 
-    if hessian == "exact":
+    if hessian != "convexified":  # exact blocks (shifted: plus a diagonal, in the callback)
         r, cc, wt, src = block_hessian_entries(smap[0], smap[1], lr, lc)
         asm.add(ca.vec(vals), r, cc, wt, src)
     frame_vals = vals
@@ -696,7 +696,8 @@ def _hessian(
     from casretarget.smoothing.convexify import ConvexifiedHessian
 
     values = ca.Function("frame_hess_values", [w, lam_g], [frame_vals])
-    return ConvexifiedHessian(lay.n, nlp.g.numel(), values, lr, lc, smap, exact)
+    mode = "project" if hessian == "convexified" else "shift"
+    return ConvexifiedHessian(lay.n, nlp.g.numel(), values, lr, lc, smap, exact, mode)
 
 
 def _jacobian(nlp: RetargetingNLP, fn, wfn, terms, smap, q_frames, const_rows):
