@@ -13,6 +13,18 @@ eigenvalue clip ``V max(Lambda, 0) V^T`` and ``P_t`` the chain rule of
 sum is PSD: with a full-rank constraint Jacobian one factorisation per iteration suffices.
 Only the step changes, not the KKT conditions: Ipopt converges to the same point (the
 termination test uses the exact gradients). Window (ZMP) blocks are added exactly.
+
+Two modes, measured on this shared 2-core machine (CPU seconds of the solve):
+
+* ``project`` (``hessian: convexified``): no inertia correction at all, but the projected
+  blocks are dense (G1 Hessian nnz 0.42 M against 0.24 M) and the callback costs ~0.2 s:
+  G1 485 samples 41 iterations, 49.5 CPU s against the exact Hessian's 48, 26.8 CPU s.
+* ``shift`` (``hessian: shifted``): ``H_t + delta_t I`` with ``delta_t = max(0,
+  -lambda_min(H_t))``, the exact sparsity plus the block diagonals; no inertia correction
+  either. G1 cropped to 200 samples: 48 iterations, 10.6 CPU s against 48, 11.7 CPU s;
+  demo cropped to 120 samples: 24 iterations, 3.2 CPU s against 36, 4.8 CPU s. The shift
+  persists at the solution (active constraints with curvature), so the last digits converge
+  linearly.
 """
 
 from __future__ import annotations

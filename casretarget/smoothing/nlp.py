@@ -16,6 +16,15 @@ Decision variables ``w = [vec(C), x_1 .. x_NT, feet]`` with ``x_t = [base_t, q_t
   per neighbouring sample.
 * ``feet = [x_l, y_l, yaw_l, x_r, y_r, yaw_r]``: the one ground pose each sole keeps.
 
+``formulation="reduced"`` drops q_t (``q_t = B_t C`` substituted; c_t kept only when the
+CoM-acceleration cost or a window term needs it); its exact derivatives come from the same
+per-sample blocks, carried to w by the chain rule through the sparse basis
+(:mod:`casretarget.smoothing.layout`). Its KKT is smaller but denser (G1, 485 samples:
+5,241 variables / 16,364 rows against 19,306 / 30,429, Jacobian nnz 0.91 M against 0.34 M)
+and measured slower (G1 cropped to 200 samples: 120 Ipopt iterations, 40.6 CPU s against 48
+iterations, 11.7 CPU s), so ``lifted`` stays the default. All index arithmetic is in
+:class:`~casretarget.smoothing.layout.Layout`.
+
 Objective: ``sum_tj w_tj (q_tj - qhat_tj)^2 / sum w`` (mean weighted squared tracking error,
 missing samples have weight 0) ``+ rho_c * mean_j (1/T) int qdd_j^2 dt`` (roughness: rho_c
 [s^4] times the time-averaged squared joint acceleration, so its weight does not grow with
