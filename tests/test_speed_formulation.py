@@ -127,6 +127,10 @@ def test_convexified_hessian_is_the_psd_part_of_each_block():
     assert np.abs(diff).max() > 1e-6  # random multipliers make some block indefinite
     z = np.zeros_like(lam)  # constraint curvature off: the blocks are 0, nothing to project
     assert np.abs(full(cv, z) - full(ex, z)).max() <= 1e-12
+    sh = _problem(robot, n=10, formulation="lifted", hessian="shifted")
+    shift = full(sh, lam) - full(ex, lam)  # a non-negative diagonal, nonzero somewhere
+    assert np.abs(shift - np.diag(np.diag(shift))).max() <= 1e-12
+    assert np.diag(shift).min() >= 0.0 and np.diag(shift).max() > 1e-6
     a = rng.normal(size=(3, 5, 5))
     p = psd_projection(a + a.transpose(0, 2, 1))
     assert np.linalg.eigvalsh(p).min() >= -1e-12
