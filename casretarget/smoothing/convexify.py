@@ -21,10 +21,10 @@ Two modes, measured on this shared 2-core machine (CPU seconds of the solve):
   G1 485 samples 41 iterations, 49.5 CPU s against the exact Hessian's 48, 26.8 CPU s.
 * ``shift`` (``hessian: shifted``): ``H_t + delta_t I`` with ``delta_t = max(0,
   -lambda_min(H_t))``, the exact sparsity plus the block diagonals; no inertia correction
-  either. G1 cropped to 200 samples: 48 iterations, 10.6 CPU s against 48, 11.7 CPU s;
-  demo cropped to 120 samples: 24 iterations, 3.2 CPU s against 36, 4.8 CPU s. The shift
-  persists at the solution (active constraints with curvature), so the last digits converge
-  linearly.
+  either. Full problems (results/bench/speed.md): TALOS 82 iterations, 39.5 s against the
+  exact Hessian's 122, 69.3 s; but G1 58 against 48 and demo 126 against 56 iterations. The
+  shift persists at the solution (active constraints with curvature), so the last digits
+  converge linearly; hence not the default.
 """
 
 from __future__ import annotations
