@@ -48,7 +48,13 @@ from casretarget.robots.keypoint_ik import keypoints_to_joints
 from casretarget.robots.model import Robot, load_robot
 from casretarget.robots.timescale import SlowdownChoice, automatic_slowdown
 from casretarget.smoothing.constraints import build_terms, default_terms
-from casretarget.smoothing.nlp import base_to_pose, build_nlp, violations
+from casretarget.smoothing.nlp import (
+    FORMULATION_DEFAULT,
+    HESSIAN_DEFAULT,
+    base_to_pose,
+    build_nlp,
+    violations,
+)
 from casretarget.smoothing.solvers import SolveResult, make_solver
 
 if TYPE_CHECKING:
@@ -203,6 +209,9 @@ class SmoothingResult:
     simulation: SimulationResult | None = None
     n_vars: int = 0
     n_constraints: int = 0
+    objective: float = float("nan")  # NLP objective at the solution, gauge term excluded
+    formulation: str = ""
+    hessian: str = ""
 
 
 def smooth(
@@ -230,6 +239,10 @@ def smooth(
     check_n_basis(problem, len(t))
     spline = UniformCubicBSpline(float(t[0]), float(t[-1]), problem.n_basis)
     terms = default_terms(robot, problem.tolerances)
+    opts = dict(problem.solver_options.get(name, {}))
+    # chosen when the NLP is built, not by the solver (see casretarget.smoothing.nlp)
+    formulation = str(opts.pop("formulation", FORMULATION_DEFAULT))
+    hessian = str(opts.pop("hessian", HESSIAN_DEFAULT))
     nlp = build_nlp(
         robot,
         spline,
@@ -240,8 +253,10 @@ def smooth(
         roughness=problem.regularisation.roughness,
         base_smoothing=problem.regularisation.base_smoothing,
         com_acceleration=problem.regularisation.com_acceleration,
+        formulation=formulation,
+        hessian=hessian,
     )
-    method = make_solver(name, problem.solver_options.get(name, {}))
+    method = make_solver(name, opts)
     if method.uses_reference_base and problem.unconstrained_base == "pelvis":
         method.reference_base = pelvis_base(robot, mapped)
     with reraise_interrupt():  # CasADi's Ipopt swallows Ctrl-C: never write a stopped solve
@@ -264,8 +279,9 @@ def smooth(
     err = np.where(w > 0, traj.joints - np.nan_to_num(mapped.joints), 0.0)
     rmse = float(np.sqrt((err**2 * (w > 0)).sum() / max((w > 0).sum(), 1)))
     failure = []
+    f_red, _, g_red = nlp.reduced(nlp.reduce(result.w))
     if method.constrained and not result.success:
-        g = np.array(nlp.reduced(nlp.reduce(result.w))[2]).ravel()
+        g = np.array(g_red).ravel()
         lifted_g = np.concatenate([g, np.zeros(len(nlp.lbg) - len(g))])
         failure = violations(nlp, lifted_g)
     return SmoothingResult(
@@ -283,6 +299,9 @@ def smooth(
         failure,
         n_vars=int(nlp.w.numel()),
         n_constraints=int(nlp.g.numel()),
+        objective=float(f_red),
+        formulation=nlp.formulation,
+        hessian=hessian,
     )
 
 
@@ -344,6 +363,9 @@ def report_dict(r: SmoothingResult) -> dict:
             "solve_time_s": r.solve.solve_time_s,
             "n_vars": r.n_vars,
             "n_constraints": r.n_constraints,
+            "objective": r.objective,
+            "formulation": r.formulation,
+            "hessian": r.hessian,
             "options": {k: v for k, v in r.solve.options.items() if k != "base"},
         },
         "tracking_rmse_rad": r.tracking_rmse_rad,

@@ -112,6 +112,8 @@ class Ipopt(Solver):
         passed through.
         """
         opts = self.options.to_dict()
+        for key in ("formulation", "hessian"):  # chosen when the NLP is built (build_nlp)
+            opts.pop(key, None)
         hessian = opts.pop("exact_hessian", "blocks")
         if hessian not in ("blocks", "casadi"):
             raise SolverError(unknown_name("exact_hessian", hessian, ["blocks", "casadi"]))
