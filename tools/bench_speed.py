@@ -228,6 +228,11 @@ def write(rows: list[dict], out: Path, argv: list[str]) -> None:
     for r in rows:
         lines.append("| " + " | ".join(fmt(r.get(c[0], "")) for c in cols) + " |")
     (out / "speed.md").write_text("\n".join(lines) + "\n")
+    sys.path.insert(0, str(Path(__file__).resolve().parent))  # tools/provenance.py
+    import provenance
+
+    for name in ("speed.csv", "speed.md"):
+        provenance.stamp(out / name, __file__, argv)
 
 
 def main(argv: list[str] | None = None) -> int:
