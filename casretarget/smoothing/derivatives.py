@@ -15,6 +15,8 @@ rows (lifting ties, spline terms), computed once.
 
 from __future__ import annotations
 
+from typing import cast
+
 import casadi as ca
 import numpy as np
 import scipy.sparse as sp
@@ -25,7 +27,7 @@ def block_function(z_parts: list, lam: list, expr: ca.SX, name: str):
     z = ca.vertcat(*z_parts)
     h = ca.hessian(expr, z)[0]
     rows, cols = h.sparsity().get_triplet()
-    nz = ca.vertcat(*h.nonzeros()) if h.nnz() else ca.SX.zeros(0, 1)
+    nz = ca.vertcat(*cast(list, h.nonzeros())) if h.nnz() else ca.SX.zeros(0, 1)
     return ca.Function(name, [*z_parts, *lam], [nz]), np.array(rows, int), np.array(cols, int)
 
 
@@ -41,7 +43,7 @@ def jacobian_block(z_parts: list, expr: ca.SX, name: str):
     """SX function (parts...) -> nonzeros of the Jacobian of expr w.r.t. the parts."""
     j = ca.jacobian(expr, ca.vertcat(*z_parts))
     rows, cols = j.sparsity().get_triplet()
-    nz = ca.vertcat(*j.nonzeros()) if j.nnz() else ca.SX.zeros(0, 1)
+    nz = ca.vertcat(*cast(list, j.nonzeros())) if j.nnz() else ca.SX.zeros(0, 1)
     return ca.Function(name, z_parts, [nz]), np.array(rows, int), np.array(cols, int)
 
 

@@ -45,7 +45,7 @@ from __future__ import annotations
 
 import time
 from dataclasses import dataclass, field
-from typing import Any
+from typing import Any, cast
 
 import casadi as ca
 import numpy as np
@@ -242,7 +242,7 @@ def frame_function(
         rows.append((g, lb, ub))
         blocks.append(Block(term.kind, start, start + g.numel(), term.labels(), True))
         start += g.numel()
-    g = ca.vertcat(*[r[0] for r in rows])
+    g = ca.vertcat(*[cast(ca.SX, r[0]) for r in rows])  # frame hooks return SX
     fn = ca.Function(
         "frame_residuals", [xb, q, feet], [g, com], ["base", "q", "feet"], ["g", "com"]
     )
@@ -276,7 +276,8 @@ def window_function(robot: Robot, terms: list[ConstraintTerm], dt: float):
         start += out[0].numel()
     if not rows:
         return None, []
-    fn = ca.Function("window_residuals", [cp, c, cn, feet], [ca.vertcat(*[r[0] for r in rows])])
+    g_win = ca.vertcat(*[cast(ca.SX, r[0]) for r in rows])  # window hooks return SX
+    fn = ca.Function("window_residuals", [cp, c, cn, feet], [g_win])
     fn.lb = np.concatenate([r[1] for r in rows])  # type: ignore[attr-defined]
     fn.ub = np.concatenate([r[2] for r in rows])  # type: ignore[attr-defined]
     return fn, blocks
