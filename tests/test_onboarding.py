@@ -127,3 +127,16 @@ def test_cli_robot_init_writes_a_loadable_file_and_refuses_to_overwrite(tmp_path
     assert load_robot(str(out)).name == "t"
     assert main(["robot", "init", str(URDFS["talos"]), "--out", str(out)]) == 2
     assert "--force" in capsys.readouterr().err
+
+
+def test_sole_of_point_contacts_is_inside_their_hull():
+    """G1 stands on four spheres (a trapezoid): the guessed sole is the hand-written one
+    (full length, the narrow end's width), not the bounding box that overstates support."""
+    ob = _guess("g1")
+    hand = load_robot("g1")
+    for s in SIDES:
+        assert ob.soles[s]["length"] == pytest.approx(hand.soles[s].length, abs=1e-6)
+        assert ob.soles[s]["width"] == pytest.approx(hand.soles[s].width, abs=1e-6)
+        np.testing.assert_allclose(
+            ob.soles[s]["origin"], hand.soles[s].placement.translation, atol=1e-5
+        )

@@ -12,8 +12,8 @@ posture and written to a YAML file for review, each guess marked ``# guess``:
   segment (thigh/shank, upper arm/forearm), so the joints at their ends are the proximal,
   middle and distal keypoints. A joint whose name says ``knee``/``elbow`` is preferred;
 * **feet and soles**: the foot is the lowest link of a leg that has collision geometry; its
-  sole rectangle is the bounding rectangle of that geometry's lowest points (boxes, spheres,
-  cylinders, meshes via Pinocchio/coal), written explicitly as ``soles:``;
+  sole rectangle is the largest rectangle inside the convex hull of that geometry's lowest
+  points (boxes, spheres, cylinders, meshes via Pinocchio/coal), written as ``soles:``;
 * **standing posture**: a small least-squares search over the leg joints (feet flat and level,
   side by side, CoM over the middle of the feet, knees bent by 0.3 rad), within the limits;
 * **servo gains**: kp = 6 x effort limit [N m/rad] and kd = kp / 30 [N m s/rad]: the ratio of
@@ -258,7 +258,7 @@ def _sole(model, data, gmodel, leg: list[int], side: str) -> tuple[str, dict]:
     joint = min(points, key=lambda j: points[j][:, 2].min())
     pts = points[joint]
     bottom = pts[pts[:, 2] < pts[:, 2].min() + BOTTOM_BAND]
-    lo, hi = bottom[:, :2].min(0), bottom[:, :2].max(0)
+    lo, hi = _inscribed_rectangle(bottom[:, :2])
     link = _link_of(model, joint)
     frame = data.oMf[model.getFrameId(link)]
     if not np.allclose(frame.rotation, np.eye(3), atol=1e-6):
@@ -271,6 +271,40 @@ def _sole(model, data, gmodel, leg: list[int], side: str) -> tuple[str, dict]:
     sole: dict = {"origin": [round(float(v), 5) for v in origin]}
     sole.update(length=round(float(hi[0] - lo[0]), 5), width=round(float(hi[1] - lo[1]), 5))
     return link, sole
+
+
+def _inscribed_rectangle(points: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Axis-aligned rectangle (lo, hi) [m] inside the convex hull of the sole's bottom points.
+
+    The bounding box of a flat sole's bottom face is the sole; for point contacts (G1's four
+    spheres stand on a trapezoid) it overstates the support, and the plan then puts the CoP
+    where the real foot has none (an onboarded G1 tipped in MuJoCo at t = 3.6 s). So the
+    largest-area box about the bounding box's centre whose corners are inside the hull is
+    taken (length fractions 1 ... 0.5, width bisected): for G1 the hand-written sole, full
+    length and the narrow end's width.
+    """
+    from casretarget.base.geometry import convex_hull, polygon_margin
+
+    hull = convex_hull(points)
+    lo, hi = points.min(0), points.max(0)
+    mid, half = (lo + hi) / 2, (hi - lo) / 2
+
+    def inside(h: np.ndarray) -> bool:
+        corners = [mid + h * np.array(c) for c in ((1, 1), (-1, 1), (-1, -1), (1, -1))]
+        return all(polygon_margin(c, hull) >= -1e-9 for c in corners)
+
+    if len(hull) < 3 or inside(half):
+        return lo, hi
+    best = np.zeros(2)
+    for f in np.linspace(1.0, 0.5, 11):  # length fraction; the width is bisected for each
+        a, b = 0.0, 1.0
+        for _ in range(30):
+            m = (a + b) / 2
+            a, b = (m, b) if inside(half * [f, m]) else (a, m)
+        if f * a > best[0] * best[1] + 1e-12:
+            best = np.array([f, a])
+    half = half * best
+    return mid - half, mid + half
 
 
 def _standing_residuals(model, data, x, idx, sole_frames, q0, q_ref, knee_weight) -> np.ndarray:
@@ -516,7 +550,7 @@ def robot_yaml(ob: Onboarding, yaml_dir: Path) -> str:
         f"urdf: {portable_urdf_uri(ob.urdf, yaml_dir)}",
         "feet:  # guess: the lowest links of the two leg chains that carry collision geometry",
         *[f"  {s}: {ob.feet[s]}" for s in SIDES],
-        "soles:  # guess: bounding rectangle of each foot's lowest collision points [m]",
+        "soles:  # guess: largest rectangle inside each foot's lowest collision points [m]",
         *[
             f"  {s}: {{origin: [{', '.join(q(v) for v in ob.soles[s]['origin'])}], "
             f"length: {q(ob.soles[s]['length'])}, width: {q(ob.soles[s]['width'])}}}"
