@@ -17,11 +17,12 @@ posture and written to a YAML file for review, each guess marked ``# guess``:
 * **standing posture**: a small least-squares search over the leg joints (feet flat and level,
   side by side, CoM over the middle of the feet, knees bent by 0.3 rad), within the limits;
 * **servo gains**: kp = 6 x effort limit [N m/rad] and kd = kp / 30 [N m s/rad]: the ratio of
-  the hand-tuned G1 and TALOS gains (kp / effort = 3.2 ... 10, median 6.5). Where the URDF's
-  effort limits are all equal or zero (placeholders: JVRC-1, Romeo), the effort is replaced by
-  the joint's gravity torque scale ``m g l`` (the mass it carries, the rest of the body for a
-  leg joint, times the distance to that mass's CoM), which for G1's knee and hip (150, 82
-  N m) is close to their effort limits (139, 88 N m).
+  the hand-tuned G1 and TALOS gains (kp / effort = 3.2 ... 10, median 6.5); leg joints at
+  least 4.5 x the body's toppling stiffness m g h / 2 (:data:`LEG_STIFFNESS_MARGIN`). Where
+  the URDF's effort limits are all equal or zero (placeholders: JVRC-1, Romeo), the effort
+  is replaced by the joint's gravity torque scale ``m g l`` (the mass it carries, the rest of
+  the body for a leg joint, times the distance to that mass's CoM), which for G1's knee and
+  hip (150, 82 N m) is close to their effort limits (139, 88 N m).
 
 A guess that cannot be made (fewer than two legs, a foot without geometry, a root frame that
 is not x forward / y left / z up) raises :class:`~casretarget.base.errors.RobotError` naming
@@ -44,6 +45,11 @@ SIDES = ("left", "right")
 KNEE_BEND = 0.3  # standing knee flexion [rad]
 KP_PER_EFFORT = 6.0  # [1/rad]
 KD_OVER_KP = 1.0 / 30.0  # [s]
+# Leg servos at least this many times the toppling stiffness m g h / 2 of the body standing on
+# two legs. Measured: an onboarded G1 with kp = 6 x effort (ankles 300) tipped in MuJoCo at
+# t = 3.6 s of the marker squat, with the hand-tuned gains (ankles 500) it stands; G1's and
+# TALOS's hand-tuned leg gains are 4.4x and 4.9x that stiffness (this rule: 509 and 1845).
+LEG_STIFFNESS_MARGIN = 4.5
 BOTTOM_BAND = 0.003  # points this close to a foot's lowest point form its sole [m]
 
 
@@ -373,11 +379,23 @@ def _load_proxy(model: pin.Model, q: np.ndarray, legs: dict[str, Limb]) -> np.nd
 
 
 def _gains(model: pin.Model, q: np.ndarray, legs: dict[str, Limb]) -> dict:
+    """kp = 6 x effort (or gravity-torque scale) [N m/rad]; leg joints at least
+    :data:`LEG_STIFFNESS_MARGIN` x the toppling stiffness ``m g h / 2`` of the body standing
+    on them (an inverted pendulum on two legs); kd = kp / 30."""
     effort = model.effortLimit[6:]
     scale = _load_proxy(model, q, legs) if _placeholder_efforts(effort) else effort
+    data = model.createData()
+    com = pin.centerOfMass(model, data, q)
+    pin.framesForwardKinematics(model, data, q)
+    ground = min(data.oMi[leg.joints[-1]].translation[2] for leg in legs.values())
+    topple = data.mass[0] * 9.81 * max(com[2] - ground, 0.0) / 2
+    in_leg = {j for leg in legs.values() for j in leg.joints}
     out = {}
     for i, j in enumerate(range(2, model.njoints)):
-        kp = round(float(np.clip(KP_PER_EFFORT * scale[i], 5.0, 5000.0)), 1)
+        kp = KP_PER_EFFORT * scale[i]
+        if j in in_leg:
+            kp = max(kp, LEG_STIFFNESS_MARGIN * topple)
+        kp = round(float(np.clip(kp, 5.0, 5000.0)), 1)
         out[model.names[j]] = (kp, round(kp * KD_OVER_KP, 2))
     return out
 
