@@ -40,6 +40,22 @@ def cmd_run(args) -> int:
     return EXIT_OK if ok else EXIT_FAILED
 
 
+def readable(key: str, value) -> str:
+    """A report value in the units people read: mm, deg, deg/s, % (report.json keeps SI)."""
+    if not isinstance(value, float):
+        return f"{key} {value}"
+    for suffix, unit, factor in (
+        ("_rad_s", "deg/s", 180 / 3.141592653589793),
+        ("_rad", "deg", 180 / 3.141592653589793),
+        ("_m", "mm", 1000.0),
+        ("_ratio", "%", 100.0),
+    ):
+        if key.endswith(suffix) or (suffix == "_ratio" and key.endswith("ratio")):
+            name = key[: -len(suffix)] if key.endswith(suffix) else key
+            return f"{name} {value * factor:.3g} {unit}"
+    return f"{key} {value:.3g}"
+
+
 def _summary(rep: dict, out: Path) -> None:
     s = rep["solver"]
     mv = rep["max_violation"]
@@ -53,8 +69,8 @@ def _summary(rep: dict, out: Path) -> None:
         f"(build {s['build_time_s']:.2f} s, solve {s['solve_time_s']:.2f} s)"
     )
     print(
-        f"  tracking RMSE {rep['tracking_rmse_rad']:.4f} rad; max violation: "
-        + ", ".join(f"{k} {v:.3g}" if isinstance(v, float) else f"{k} {v}" for k, v in mv.items())
+        f"  tracking RMSE {rep['tracking_rmse_rad'] * 57.29577951308232:.2f} deg; max violation: "
+        + ", ".join(readable(k, v) for k, v in mv.items())
     )
     bad = [k for k, v in rep["within_tolerance"].items() if not v]
     if bad:
@@ -71,8 +87,17 @@ def _summary(rep: dict, out: Path) -> None:
         print(
             f"  simulation: fell {m['fell']}"
             + (f" ({m['fell_reason']})" if m["fell"] else "")
-            + f", foot slip {m['max_foot_slip_m']}, CoP margin {m['min_cop_margin_m']}, "
-            f"tracking {m['tracking_rmse_rad']}"
+            + ", "
+            + ", ".join(
+                readable(k, m[k])
+                for k in (
+                    "max_foot_slip_m",
+                    "min_cop_margin_m",
+                    "tracking_rmse_rad",
+                    "max_torque_ratio",
+                )
+                if k in m
+            )
         )
     print(
         f"  wrote {out}/ (report.json, trajectory.csv, coefficients.csv, residuals.csv"

@@ -317,3 +317,14 @@ def test_two_runs_give_byte_identical_trajectories(tmp_path):
         other = json.loads((d / "report.json").read_text())
         assert without_timings(other) == without_timings(rep)
     assert "solve_time_s" in rep["solver"] and "solve_time_s" not in without_timings(rep)["solver"]
+
+
+def test_run_summary_reads_in_mm_deg_and_percent():
+    """The end-of-run summary converts report values (SI in report.json) to mm, deg, %."""
+    from casretarget.cli import readable
+
+    assert readable("foot_height_m", 0.00100003) == "foot_height 1 mm"
+    assert readable("foot_tilt_rad", 0.008726646) == "foot_tilt 0.5 deg"
+    assert readable("joint_velocity_rad_s", 0.0) == "joint_velocity 0 deg/s"
+    assert readable("static_torque_ratio", 0.8) == "static_torque 80 %"
+    assert readable("zmp_undefined_samples", 0) == "zmp_undefined_samples 0"
