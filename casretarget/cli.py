@@ -160,7 +160,7 @@ def build_parser() -> argparse.ArgumentParser:
     r.add_argument("problem", help="problem YAML, e.g. problems/demo_squat.yaml")
     r.add_argument(
         "--solver",
-        choices=["ipopt", "penalty", "unconstrained"],
+        choices=["ipopt", "penalty", "penalty-gn", "unconstrained"],
         help="override the problem's solver",
     )
     r.add_argument("--out", help="output folder (default results/<problem name>)")

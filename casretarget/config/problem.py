@@ -51,8 +51,11 @@ TOLERANCE_DEFAULTS = {
 }
 SIGNED_TOLERANCES = ("com_margin_m", "zmp_margin_m")  # any finite value; all others > 0
 REGULARISATION_DEFAULTS = {"roughness": 5.5e-4, "base_smoothing": 1.0, "com_acceleration": 0.1}
-SOLVER_NAMES = ("ipopt", "penalty", "unconstrained")
-PENALTY_KEYS = ("lambda", "max_iter", "memory", "ftol", "gtol")
+SOLVER_NAMES = ("ipopt", "penalty", "penalty-gn", "unconstrained")
+PENALTY_KEYS = (
+    *("lambda", "max_iter", "memory", "ftol", "gtol"),
+    *("lambda0", "growth", "max_rounds", "shrink"),  # continuation (smoothing/penalty.py)
+)
 UNCONSTRAINED_BASES = ("pelvis", "held")
 SYNTHETIC_KINDS = ("squat",)
 SYNTHETIC_KEYS = ("kind", "duration_s", "depth_deg", "n_reps", "rate_hz")
@@ -246,7 +249,11 @@ def _solver(raw: dict, where: Where) -> tuple[str, dict]:
         penalty = {**penalty, "lambda": {str(k): cf.number(lam, k, wl, gt=0) for k in lam}}
     options = _numeric_options(options, w.at("options"))
     penalty = _numeric_options(penalty, wp)
-    solver_options = {"ipopt": dict(options) if name == "ipopt" else {}, "penalty": dict(penalty)}
+    solver_options = {
+        "ipopt": dict(options) if name == "ipopt" else {},
+        "penalty": dict(penalty),
+        "penalty-gn": dict(penalty),  # the same squared-hinge problem and continuation
+    }
     if name != "ipopt":
         solver_options[name] = {**solver_options.get(name, {}), **options}
     return name, solver_options
@@ -255,10 +262,10 @@ def _solver(raw: dict, where: Where) -> tuple[str, dict]:
 def _numeric_options(opts: dict, where: Where) -> dict:
     """Solver options with the common numeric ones checked and converted."""
     out = dict(opts)
-    for k in ("max_iter", "memory", "print_level"):
+    for k in ("max_iter", "memory", "print_level", "max_rounds"):
         if k in out:
             out[k] = cf.integer(out, k, where, ge=0)
-    for k in ("tol", "ftol", "gtol", "acceptable_tol", "constr_viol_tol"):
+    for k in ("tol", "ftol", "gtol", "acceptable_tol", "constr_viol_tol", "lambda0", "growth"):
         if k in out:
             out[k] = cf.number(out, k, where, gt=0)
     return out

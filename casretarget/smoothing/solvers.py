@@ -247,7 +247,26 @@ def solve_unconstrained(nlp: RetargetingNLP, options: dict | None = None) -> Sol
     )
 
 
-SOLVERS = {"ipopt": solve_ipopt, "penalty": solve_penalty, "unconstrained": solve_unconstrained}
+def _penalty_lbfgs(nlp: RetargetingNLP, options: dict | None = None) -> SolveResult:
+    from casretarget.smoothing.penalty import solve_penalty as solve_continuation
+
+    return solve_continuation(nlp, options)
+
+
+def _penalty_gn(nlp: RetargetingNLP, options: dict | None = None) -> SolveResult:
+    from casretarget.smoothing.penalty import solve_penalty_gn
+
+    return solve_penalty_gn(nlp, options)
+
+
+# "penalty" and "penalty-gn": casretarget.smoothing.penalty (squared hinge in tolerance units
+# with a lambda continuation), imported on use (it imports SolveResult from here).
+SOLVERS = {
+    "ipopt": solve_ipopt,
+    "penalty": _penalty_lbfgs,
+    "penalty-gn": _penalty_gn,
+    "unconstrained": solve_unconstrained,
+}
 
 
 def solve(nlp: RetargetingNLP, name: str = "ipopt", options: dict | None = None) -> SolveResult:
