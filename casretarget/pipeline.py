@@ -281,7 +281,7 @@ def report_dict(r: SmoothingResult) -> dict:
             "solve_time_s": r.solve.solve_time_s,
             "n_vars": r.n_vars,
             "n_constraints": r.n_constraints,
-            "options": {k: v for k, v in r.solve.options.items() if k != "base"},
+            "options": {k: v for k, v in r.solve.options.items() if k not in ("base", "penalty")},
         },
         "tracking_rmse_rad": r.tracking_rmse_rad,
         "max_violation": r.max_violation,
@@ -290,6 +290,13 @@ def report_dict(r: SmoothingResult) -> dict:
         "measured_limit_violations": r.mapped.limit_violations(r.robot),
         "joints": r.robot.joint_names,
     }
+    pen = r.solve.options.get("penalty")
+    if isinstance(pen, dict):  # penalty / penalty-gn: the continuation (smoothing/penalty.py)
+        rep["solver"]["penalty"] = {
+            k: pen[k]
+            for k in ("rounds", "lambda_final", "iterations", "converged", "max_violation")
+            if k in pen
+        }
     if not r.solve.success:
         rep["failure"] = failure_dict(r)
     if r.simulation is not None:

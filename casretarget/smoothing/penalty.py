@@ -47,20 +47,31 @@ from casretarget.base.errors import SolverError, unknown_name
 from casretarget.smoothing.nlp import RetargetingNLP
 from casretarget.smoothing.solvers import SolveResult
 
-import os
-DEBUG = bool(os.environ.get("PENALTY_DEBUG"))
 LIFT_KINDS = ("com_lift", "spline_lift")
+# Rows bounding a square from above (squared slip distance, sin^2 of the tilt): penalised
+# as the excess of its square root, i.e. of the distance itself, over the tolerance. The
+# constraint is the same; Gauss-Newton on the squared form only halves a distance excess per
+# iteration (Newton on x^2), measured on the demo: 25 iterations from a 3 cm slip to 2 mm.
+SQUARED_KINDS = ("foot_slip", "foot_tilt")
 # Scale of a row whose only finite bound is 0 (e.g. a ZMP margin of 0) [residual units].
 ZERO_BOUND_SCALE = {"com_support": 0.01, "zmp_support": 0.01}
+LBFGS_MAX_ITER = 500  # default inner cap per round of ``penalty`` (L-BFGS-B)
 DEFAULTS = {
-    "lambda0": 10.0,  # initial weight of one tolerance unit squared, every kind
+    # Initial weight of one tolerance unit squared, every kind. Small, so the first rounds
+    # keep the tracking fit while the violations shrink; on the demo lambda0 = 1 spent 139
+    # iterations in round 0 (still 1.2 units outside), 0.01 reached tolerance in 11 rounds.
+    "lambda0": 0.01,
     "lambda": {},  # per-kind initial weights overriding lambda0
     "growth": 10.0,  # lambda factor per round on the kinds still outside tolerance
-    "max_rounds": 12,
+    "max_rounds": 15,
     "shrink": 0.02,  # band tightening [tolerance units]
-    "max_iter": 2000,  # safety cap on inner iterations per round (reported if reached)
+    # Cap on inner iterations per round (reported per round in ``converged``): the early
+    # rounds need not be solved exactly, raising lambda does more (demo: 40 per round, the
+    # last round stationary after 15). The result succeeds only if its last round is
+    # stationary.
+    "max_iter": 40,
     "memory": 20,  # L-BFGS pairs
-    "ftol": 1e-12,  # relative decrease below which an inner solve is stationary
+    "ftol": 1e-7,  # relative decrease of phi below which an inner solve is stationary
     "gtol": 1e-8,  # projected-gradient norm (inf) below which it is stationary
 }
 
@@ -95,13 +106,13 @@ class PenaltyProblem:
     nlp: RetargetingNLP
     shrink: float = 0.02
     kinds: list[str] = field(default_factory=list)
-    row_kind: np.ndarray = None  # index into kinds per penalised row
-    scale: np.ndarray = None
-    lb: np.ndarray = None  # tightened
-    ub: np.ndarray = None
-    lb0: np.ndarray = None  # original
-    ub0: np.ndarray = None
-    lam_row: np.ndarray = None
+    row_kind: np.ndarray = field(init=False)  # index into kinds per penalised row
+    scale: np.ndarray = field(init=False)
+    lb: np.ndarray = field(init=False)  # tightened
+    ub: np.ndarray = field(init=False)
+    lb0: np.ndarray = field(init=False)  # original
+    ub0: np.ndarray = field(init=False)
+    lam_row: np.ndarray = field(init=False)
 
     def __post_init__(self) -> None:
         nlp = self.nlp
@@ -112,6 +123,9 @@ class PenaltyProblem:
         for b in blocks:
             self.row_kind[b.start : b.stop] = self.kinds.index(b.kind)
         self.lb0, self.ub0 = nlp.lbg[: self.n_r].copy(), nlp.ubg[: self.n_r].copy()
+        kind_of = np.array(self.kinds)[self.row_kind]
+        self.sq = np.isin(kind_of, SQUARED_KINDS) & ~np.isfinite(self.lb0) & (self.ub0 > 0)
+        self.ub0[self.sq] = np.sqrt(self.ub0[self.sq])
         self.scale = row_scales(self.lb0, self.ub0, [self.kinds[k] for k in self.row_kind])
         self.lb = self.lb0 + self.shrink * self.scale
         self.ub = self.ub0 - self.shrink * self.scale
@@ -129,7 +143,11 @@ class PenaltyProblem:
             (
                 np.ones(3 * nt),
                 (
-                    self.n_c + np.repeat(np.arange(nt) * self.nx, 3) + 6 + nj + np.tile([0, 1, 2], nt),
+                    self.n_c
+                    + np.repeat(np.arange(nt) * self.nx, 3)
+                    + 6
+                    + nj
+                    + np.tile([0, 1, 2], nt),
                     np.arange(3 * nt),
                 ),
             ),
@@ -173,7 +191,7 @@ class PenaltyProblem:
 
     def lift(self, z: np.ndarray) -> np.ndarray:
         """Reduced -> lifted variables (q_t from the spline, CoM from the kinematics)."""
-        nb, nj, nt, nx, n_c = self.nb, self.nj, self.nt, self.nx, self.n_c
+        nj, nt, nx, n_c = self.nj, self.nt, self.nx, self.n_c
         w = self.t0 @ z
         base = z[n_c : n_c + 6 * nt].reshape(nt, 6).T
         q = w[n_c : n_c + nx * nt].reshape(nt, nx)[:, 6 : 6 + nj].T
@@ -196,9 +214,9 @@ class PenaltyProblem:
         self._g = np.zeros(fn.size1_out(0))
         self._jnz = np.zeros(fn.nnz_out(1))
         for i, a in enumerate((self._w, self._p)):
-            self._buf.set_arg(i, memoryview(a))
+            self._buf.set_arg(i, memoryview(a))  # type: ignore[call-arg, arg-type]
         for i, a in enumerate((self._g, self._jnz)):
-            self._buf.set_res(i, memoryview(a))
+            self._buf.set_res(i, memoryview(a))  # type: ignore[call-arg, arg-type]
         sparsity = fn.sparsity_out(1)
         indptr, indices = sparsity.get_ccs()
         cols = np.repeat(np.arange(sparsity.size2()), np.diff(indptr))
@@ -236,6 +254,8 @@ class PenaltyProblem:
             g = self._g[: self.n_r].copy()
         else:
             g = np.array(self.g_fun(w)).ravel()
+        root = np.sqrt(np.maximum(g[self.sq], 0.0))
+        g[self.sq] = root
         hi = np.maximum(g - self.ub, 0.0) - np.maximum(self.lb - g, 0.0)
         h = hi / self.scale
         viol = (np.maximum(g - self.ub0, 0.0) + np.maximum(self.lb0 - g, 0.0)) / self.scale
@@ -246,7 +266,9 @@ class PenaltyProblem:
             return PenaltyState(phi, f, None, viol, h)
         jcom = self._block(self._com)  # d com(x_t) / d x_t
         t = (self.t0 + self.com_rows @ (jcom @ self.t0)).tocsr()
-        jr = (self._block(self._pen) @ t).tocsr()
+        dsq = np.ones(self.n_r)
+        dsq[self.sq] = 0.5 / np.maximum(root, 1e-12)  # d sqrt(g) / dg
+        jr = (sp.diags(dsq) @ (self._block(self._pen) @ t)).tocsr()
         grad = t.T @ np.array(gf).ravel() + jr.T @ (2.0 * self.lam_row * h / self.scale)
         return PenaltyState(phi, f, grad, viol, h, jr, t)
 
@@ -262,16 +284,18 @@ class PenaltyProblem:
         active = st.h != 0
         wgt = 2.0 * self.lam_row * active / self.scale**2
         jr = st.jr
+        assert jr is not None and st.t is not None, "evaluate(z, derivatives=True) first"
         n = (jr.T @ sp.diags(wgt) @ jr).tocsc()
         hf = self.hess_f
         return (st.t.T @ hf @ st.t + n).tocsc()
 
+    def held(self, z: np.ndarray, grad: np.ndarray) -> np.ndarray:
+        """Variables at a box bound whose gradient points out of the box."""
+        return ((z <= self.zlo) & (grad > 0)) | ((z >= self.zhi) & (grad < 0))
+
     def projected_gradient(self, z: np.ndarray, grad: np.ndarray) -> np.ndarray:
-        """Gradient with components pushing out of the box at an active bound zeroed."""
-        pg = grad.copy()
-        pg[(z <= self.zlo) & (grad > 0)] = 0.0
-        pg[(z >= self.zhi) & (grad < 0)] = 0.0
-        return pg
+        """Gradient with the held components (:meth:`held`) zeroed."""
+        return np.where(self.held(z, grad), 0.0, grad)
 
 
 def row_scales(lb: np.ndarray, ub: np.ndarray, kinds: list[str]) -> np.ndarray:
@@ -316,8 +340,6 @@ def continuation(prob: PenaltyProblem, z0: np.ndarray, opts: dict, lam: dict, in
         info["converged"].append(bool(conv))
         kv = prob.kind_violation(prob.evaluate(z, derivatives=False).viol)
         info["max_violation"] = kv
-        if DEBUG:
-            print("round", rnd, nit, conv, {k: f"{v:.3g}" for k, v in kv.items()}, flush=True)
         outside = [k for k, v in kv.items() if v > 0]
         if not outside and conv:
             break
@@ -364,7 +386,8 @@ def solve_penalty(nlp: RetargetingNLP, options: dict | None = None) -> SolveResu
     """
     t_setup = time.perf_counter()
     prob = PenaltyProblem(nlp, shrink=float((options or {}).get("shrink", DEFAULTS["shrink"])))
-    opts, lam = _options(options, prob.kinds)
+    # L-BFGS needs many more (cheap) iterations per round than Gauss-Newton.
+    opts, lam = _options({"max_iter": LBFGS_MAX_ITER, **(options or {})}, prob.kinds)
     hist: list = []
     bounds = list(zip(prob.zlo, prob.zhi, strict=True))
 
@@ -420,7 +443,10 @@ def factorize(a: sp.spmatrix):
 def lm_round(prob: PenaltyProblem, z: np.ndarray, opts: dict, log) -> tuple:
     """One damped Gauss-Newton minimisation of phi at fixed lambda (projected on the box).
 
-    Each iteration factorises ``N + mu diag(N)`` once (Levenberg-Marquardt damping) and
+    Each iteration factorises ``N + mu mean(diag N) I`` once (Levenberg damping; Marquardt's
+    ``mu diag(N)`` stalled on the demo at 11 tolerance units after 120 iterations, the
+    identity reached 2 units in 25: the tracking-only coefficients have a small diagonal and
+    were barely damped while the contact ones were frozen) and
     backtracks along the projected step until phi decreases (Armijo); ``mu`` shrinks by 3
     after a full step that the quadratic model predicted well and grows by 4 after a
     shortened one. Variables at a box bound whose gradient points outwards are held
@@ -433,13 +459,14 @@ def lm_round(prob: PenaltyProblem, z: np.ndarray, opts: dict, log) -> tuple:
     st = prob.evaluate(z)
     mu = float(opts.get("mu0", 1e-4))
     for it in range(1, int(opts["max_iter"]) + 1):
+        assert st.grad is not None
         pg = prob.projected_gradient(z, st.grad)
         if np.abs(pg).max(initial=0.0) <= opts["gtol"]:
             return z, it - 1, True
         n = prob.gn_matrix(st)
-        free = pg != 0
+        free = ~prob.held(z, st.grad)
         d = n.diagonal()
-        a = (n + sp.diags(mu * np.maximum(d, 1e-12 * max(d.max(), 1.0)))).tocsc()
+        a = (n + sp.diags(np.full(len(d), mu * d.mean()))).tocsc()
         a = a[free][:, free] if not free.all() else a
         dz = np.zeros_like(z)
         try:
@@ -468,12 +495,6 @@ def lm_round(prob: PenaltyProblem, z: np.ndarray, opts: dict, log) -> tuple:
         z = z_new
         st = prob.evaluate(z)
         log(it, st)
-        if DEBUG:
-            print(
-                f"  it {it} phi {st.phi:.6e} f {st.f:.4e} viol {st.viol.max():.3g} "
-                f"mu {mu:.1e} a {alpha:.2g} rel {rel:.1e} held {(~free).sum()}",
-                flush=True,
-            )
         if rel < opts["ftol"] and alpha == 1.0:
             return z, it, True
     return z, int(opts["max_iter"]), False
