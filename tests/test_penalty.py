@@ -91,9 +91,14 @@ def test_gauss_newton_matrix_is_the_hessian_where_residuals_are_linear(nlp):
     assert np.allclose(st2.grad - st.grad, n @ d, rtol=1e-3, atol=1e-9 * np.abs(st.grad).max())
 
 
+@pytest.fixture(scope="module")
+def results(nlp):
+    return {name: solve(nlp, name) for name in ("penalty", "penalty-gn")}
+
+
 @pytest.mark.parametrize("name", ["penalty", "penalty-gn"])
-def test_continuation_stops_when_within_tolerance(nlp, name):
-    r = solve(nlp, name, {"max_iter": 300})
+def test_continuation_stops_when_within_tolerance(nlp, results, name):
+    r = results[name]
     info = r.options["penalty"]
     assert r.success and info["within_tolerance"], (r.status, info["max_violation"])
     assert all(v <= 0 for v in info["max_violation"].values())
@@ -110,12 +115,12 @@ def test_continuation_stops_when_within_tolerance(nlp, name):
     assert {"iter", "objective", "inf_pr", "round"} <= set(r.history.columns)
 
 
-def test_fixed_lambda_stays_outside_and_continuation_ends_inside(nlp):
-    fixed = solve(nlp, "penalty-gn", {"lambda0": 1e-3, "max_rounds": 1, "max_iter": 300})
+def test_fixed_lambda_stays_outside_and_continuation_ends_inside(nlp, results):
+    fixed = solve(nlp, "penalty-gn", {"max_rounds": 1})  # lambda0 held: one round
     info = fixed.options["penalty"]
     assert not info["within_tolerance"] and not fixed.success
     assert max(info["max_violation"].values()) > 0
-    cont = solve(nlp, "penalty-gn", {"lambda0": 1e-3, "max_iter": 300})
+    cont = results["penalty-gn"]  # same start and lambda0, lambda raised where outside
     assert cont.success and cont.options["penalty"]["within_tolerance"]
     assert cont.options["penalty"]["rounds"] > 1
 

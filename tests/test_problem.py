@@ -94,7 +94,10 @@ def test_good_problem_loads_and_numbers_may_be_yaml_strings(tmp_path):
         (
             "solver.name",
             "snopt",
-            ["solver.name: unknown solver 'snopt'", "valid: ipopt, penalty, unconstrained"],
+            [
+                "solver.name: unknown solver 'snopt'",
+                "valid: ipopt, penalty, penalty-gn, unconstrained",
+            ],
         ),
         ("solver.options", "fast", ["solver.options: must be a mapping"]),
         ("solver.options", {"max_iter": "many"}, ["solver.options.max_iter: must be an integer"]),

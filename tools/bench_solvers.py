@@ -54,6 +54,7 @@ VARIANTS = {
     "ipopt": ("ipopt", {}),
     "ipopt_lbfgs": ("ipopt", {"hessian_approximation": "limited-memory", "max_iter": 100}),
     "penalty": ("penalty", {}),
+    "penalty-gn": ("penalty-gn", {}),
     "unconstrained": ("unconstrained", {}),
 }
 

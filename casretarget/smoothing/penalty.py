@@ -443,10 +443,10 @@ def factorize(a: sp.spmatrix):
 def lm_round(prob: PenaltyProblem, z: np.ndarray, opts: dict, log) -> tuple:
     """One damped Gauss-Newton minimisation of phi at fixed lambda (projected on the box).
 
-    Each iteration factorises ``N + mu mean(diag N) I`` once (Levenberg damping; Marquardt's
-    ``mu diag(N)`` stalled on the demo at 11 tolerance units after 120 iterations, the
-    identity reached 2 units in 25: the tracking-only coefficients have a small diagonal and
-    were barely damped while the contact ones were frozen) and
+    Each iteration factorises ``N + mu diag(N)`` once (Marquardt damping; on the tiny test
+    problem 7 rounds / 17 s against 13 rounds / 30 s with Levenberg's ``mu mean(diag N) I``,
+    which freezes the low-curvature foot-pose variables. Before rows on squares were
+    penalised by their square root, Marquardt had stalled on the demo) and
     backtracks along the projected step until phi decreases (Armijo); ``mu`` shrinks by 3
     after a full step that the quadratic model predicted well and grows by 4 after a
     shortened one. Variables at a box bound whose gradient points outwards are held
@@ -466,14 +466,17 @@ def lm_round(prob: PenaltyProblem, z: np.ndarray, opts: dict, log) -> tuple:
         n = prob.gn_matrix(st)
         free = ~prob.held(z, st.grad)
         d = n.diagonal()
-        a = (n + sp.diags(np.full(len(d), mu * d.mean()))).tocsc()
-        a = a[free][:, free] if not free.all() else a
+        a_full = (n + sp.diags(mu * np.maximum(d, 1e-6 * d.mean()))).tocsc()
+        at_lo, at_hi = z <= prob.zlo, z >= prob.zhi
         dz = np.zeros_like(z)
-        try:
+        for _ in range(4):  # also hold bound variables the step would push out, re-solve
+            a = a_full[free][:, free] if not free.all() else a_full
+            dz[:] = 0.0
             dz[free] = -factorize(a)(pg[free])
-        except RuntimeError:
-            mu *= 10
-            continue
+            out = (at_lo & (dz < 0)) | (at_hi & (dz > 0))
+            if not out.any():
+                break
+            free &= ~out
         slope = float(pg @ dz)
         alpha, trial = 1.0, None
         while alpha > 1e-8:
