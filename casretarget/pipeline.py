@@ -366,7 +366,7 @@ def report_dict(r: SmoothingResult) -> dict:
             "objective": r.objective,
             "formulation": r.formulation,
             "hessian": r.hessian,
-            "options": {k: v for k, v in r.solve.options.items() if k != "base"},
+            "options": {k: v for k, v in r.solve.options.items() if k not in ("base", "penalty")},
         },
         "tracking_rmse_rad": r.tracking_rmse_rad,
         "max_violation": r.max_violation,
@@ -384,6 +384,13 @@ def report_dict(r: SmoothingResult) -> dict:
             "fit_rmse_m": kmeta.get("fit_rmse_m", {}),
             "n_masked_frames": kmeta.get("n_masked_frames", 0),
             "rules": kmeta.get("rules", {}),
+        }
+    pen = r.solve.options.get("penalty")
+    if isinstance(pen, dict):  # penalty / penalty-gn: the continuation (smoothing/penalty.py)
+        cast(dict, rep["solver"])["penalty"] = {
+            k: pen[k]
+            for k in ("rounds", "lambda_final", "iterations", "converged", "max_violation")
+            if k in pen
         }
     if not r.solve.success:
         rep["failure"] = failure_dict(r)

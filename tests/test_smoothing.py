@@ -85,12 +85,14 @@ def _max_sole_height(robot, traj) -> float:
 
 
 def test_penalty_keeps_bounds_and_reports_violations_honestly(penalty_result):
-    """What today's penalty solver guarantees (issue #15 rewrites it): the joint box holds
-    exactly (L-BFGS-B bounds), the reported violations are the trajectory's, the penalised
-    constraint violation falls (measured max violation 0.039 -> 0.018 in 300 iterations), and
-    success is never claimed outside the tolerances."""
+    """What the penalty solver guarantees: the joint box holds exactly (L-BFGS-B bounds), at
+    most ``max_iter`` iterations per continuation round, the reported violations are the
+    trajectory's, the penalised constraint violation falls, and success is never claimed
+    outside the tolerances."""
     problem, r = penalty_result
-    assert r.solve.name == "penalty" and 0 < r.solve.iterations <= 300
+    rounds = r.solve.options["penalty"]["iterations"]
+    assert r.solve.name == "penalty" and 0 < r.solve.iterations == sum(rounds)
+    assert max(rounds) <= 300
     mv = r.max_violation
     assert mv["joint_limit_rad"] == 0 and mv["joint_velocity_rad_s"] == 0
     assert np.isfinite(list(mv.values())).all()
@@ -108,12 +110,9 @@ def test_penalty_keeps_bounds_and_reports_violations_honestly(penalty_result):
         assert all(ok.values()), ok
 
 
-@pytest.mark.xfail(
-    reason="issue #15: after 300 L-BFGS iterations the penalty result is 19x outside the "
-    "foot-height tolerance (0.019 m vs 0.001 m) and 3x outside the slip tolerance",
-    strict=False,
-)
 def test_penalty_meets_the_contact_tolerances(penalty_result):
+    """The lambda continuation (issue #15) ends inside the contact tolerances; the fixed-lambda
+    L-BFGS it replaced was 19x outside the foot-height tolerance here after 300 iterations."""
     problem, r = penalty_result
     ok = within_tolerance(r.max_violation, problem.tolerances)
     assert ok["foot_height_m"] and ok["foot_slip_m"] and ok["foot_tilt_rad"], r.max_violation
@@ -466,8 +465,7 @@ def test_unavailable_solver_and_bad_options_are_one_line_errors():
     from casretarget.base.errors import SolverError
     from casretarget.smoothing.solvers import make_solver
 
-    with pytest.raises(SolverError, match="'penalty-gn' is not available"):
-        make_solver("penalty-gn").solve(None)
+    assert make_solver("penalty-gn").name == "penalty-gn"  # registered (smoothing/penalty.py)
     with pytest.raises(SolverError, match="unknown solver 'snopt'"):
         make_solver("snopt")
     with pytest.raises(ConfigError, match="unknown field 'maxiter'"):

@@ -99,6 +99,11 @@ def test_every_bench_file_has_a_stamp(prov):
 
 
 def test_mutation_summary_and_report(tmp_path):
+    import shutil
+    import sys
+
+    if shutil.which("mutmut", path=str(Path(sys.executable).parent)) is None:
+        pytest.skip("tools/mutation.py needs mutmut: pip install -e '.[mutation]'")
     mut = load_tool("mutation")
     status = {"m.x_1": "killed", "m.x_2": "survived", "m.x_3": "timeout", "m.x_4": "killed"}
     status["m.x_5"] = "no tests"

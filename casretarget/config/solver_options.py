@@ -138,33 +138,47 @@ class IpoptOptions(SolverOptions):
 
 @dataclass(frozen=True)
 class PenaltyOptions(SolverOptions):
-    """The penalty method with L-BFGS-B (also read from the problem's ``penalty:`` section).
+    """The penalty method (also read from the problem's ``penalty:`` section): squared hinges
+    in tolerance units with a lambda continuation (:mod:`casretarget.smoothing.penalty`,
+    whose ``DEFAULTS`` give the measured reasons for these values).
 
     Attributes:
-        max_iter: Iteration limit.
+        max_iter: Inner iterations per round (L-BFGS-B 500; ``penalty-gn``: 40).
         memory: L-BFGS pairs kept.
-        ftol: Relative objective decrease to stop at.
-        gtol: Projected gradient to stop at.
-        lambda_: ``lambda`` in files: weight per constraint kind (> 0); kinds not given take
-            the term's ``penalty_weight``.
+        ftol: Relative decrease below which an inner solve is stationary.
+        gtol: Projected-gradient norm below which an inner solve is stationary.
+        lambda_: ``lambda`` in files: initial weight per constraint kind (> 0) of one
+            tolerance unit squared; kinds not given start at ``lambda0``.
+        lambda0: Initial weight of every other kind.
+        growth: Factor on lambda per round for the kinds still outside tolerance.
+        max_rounds: Continuation rounds at most.
+        shrink: Band tightening [tolerance units].
     """
 
     name: ClassVar[str] = "penalty"
     section: ClassVar[str | None] = "penalty"
     aliases: ClassVar[dict[str, str]] = {"lambda": "lambda_"}
 
-    max_iter: int = option(3000, "integer")
+    max_iter: int = option(500, "integer")  # L-BFGS-B iterations per round
     memory: int = option(20, "integer")
-    ftol: float = option(1e-15, "number")
-    gtol: float = option(1e-9, "number")
+    ftol: float = option(1e-7, "number")
+    gtol: float = option(1e-8, "number")
     lambda_: dict = option({}, "weights")
+    lambda0: float = option(0.01, "number")
+    growth: float = option(10.0, "number")
+    max_rounds: int = option(15, "integer")
+    shrink: float = option(0.02, "number")
 
 
 @dataclass(frozen=True)
 class PenaltyGNOptions(PenaltyOptions):
-    """The penalty problem with Gauss-Newton steps (same keys as ``penalty``)."""
+    """The penalty problem with Gauss-Newton steps (same keys as ``penalty``; 40 damped
+    Gauss-Newton steps per round: raising lambda does more than solving early rounds
+    exactly, see :data:`casretarget.smoothing.penalty.DEFAULTS`)."""
 
     name: ClassVar[str] = "penalty-gn"
+
+    max_iter: int = option(40, "integer")
 
 
 @dataclass(frozen=True)

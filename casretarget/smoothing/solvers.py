@@ -163,27 +163,29 @@ class Ipopt(Solver):
 
 
 class Penalty(Solver):
-    """The penalty method with L-BFGS-B (:func:`solve_penalty`)."""
+    """The paper's penalty method: squared hinges in tolerance units, L-BFGS-B, a lambda
+    continuation (:func:`casretarget.smoothing.penalty.solve_penalty`)."""
 
     name = PenaltyOptions.name
     Options = PenaltyOptions
 
     def solve(self, nlp: RetargetingNLP) -> SolveResult:
-        return solve_penalty(nlp, self.options.to_dict()).decoded(nlp)
+        from casretarget.smoothing.penalty import solve_penalty as solve_continuation
+
+        return solve_continuation(nlp, self.options.to_dict()).decoded(nlp)
 
 
 class PenaltyGN(Penalty):
-    """The penalty problem with Gauss-Newton steps (``solve_penalty_gn`` of the
-    ``casretarget.smoothing.penalty`` module, not on this branch yet)."""
+    """The same penalty problem by damped Gauss-Newton on the sparse normal equations
+    (:func:`casretarget.smoothing.penalty.solve_penalty_gn`)."""
 
     name = PenaltyGNOptions.name
     Options = PenaltyGNOptions
 
     def solve(self, nlp: RetargetingNLP) -> SolveResult:
-        raise SolverError(
-            f"solver {self.name!r} is not available in this version "
-            f"(available: {', '.join(n for n in SOLVERS if n != self.name)})"
-        )
+        from casretarget.smoothing.penalty import solve_penalty_gn
+
+        return solve_penalty_gn(nlp, self.options.to_dict()).decoded(nlp)
 
 
 class Unconstrained(Solver):
