@@ -32,7 +32,6 @@ from typing import ClassVar
 import casadi as ca
 import numpy as np
 import pandas as pd
-from scipy.optimize import minimize
 from scipy.spatial.transform import Rotation
 
 from casretarget.base.errors import SolverError, unknown_name
@@ -61,7 +60,6 @@ __all__ = [
     "make_solver",
     "solve",
     "solve_ipopt",
-    "solve_penalty",
     "solve_unconstrained",
 ]
 
@@ -204,86 +202,6 @@ class Unconstrained(Solver):
 def solve_ipopt(nlp: RetargetingNLP, options: Mapping | None = None) -> SolveResult:
     """Solve with Ipopt (:meth:`Ipopt.solve`; ``options`` as in ``IpoptOptions``)."""
     return Ipopt(options).solve(nlp)
-
-
-def solve_penalty(nlp: RetargetingNLP, options: dict | None = None) -> SolveResult:
-    """Solve the penalty problem with L-BFGS-B.
-
-    Args:
-        nlp: The built problem.
-        options: ``lambda`` (dict kind -> weight, defaults :data:`DEFAULT_LAMBDA`),
-            ``max_iter`` (default 3000), ``memory`` (L-BFGS pairs, default 20), ``ftol``,
-            ``gtol``.
-    """
-    opts = PenaltyOptions.from_dict(dict(options or {})).to_dict()
-    lam_cfg = {**DEFAULT_LAMBDA, **(opts.get("lambda") or {})}
-    kinds = {b.kind for b in nlp.blocks if b.kind != "spline_lift"}
-    bad = set(lam_cfg) - kinds - set(DEFAULT_LAMBDA)
-    if bad:
-        raise SolverError(unknown_name("penalty kind", sorted(bad)[0], kinds))
-    lam = np.zeros(len(nlp.reduced_lbg))
-    for b in nlp.blocks:
-        if b.kind != "spline_lift":
-            lam[b.start : b.stop] = lam_cfg.get(b.kind, 1e4)
-    t_setup = time.perf_counter()
-    wr = ca.MX.sym("w", nlp.reduced.size1_in(0))
-    f, _, g = nlp.reduced(wr)
-    big = 1e20
-    lb = np.where(np.isfinite(nlp.reduced_lbg), nlp.reduced_lbg, -big)
-    ub = np.where(np.isfinite(nlp.reduced_ubg), nlp.reduced_ubg, big)
-    viol = ca.fmax(g - ub, 0) ** 2 + ca.fmax(lb - g, 0) ** 2
-    phi = f + ca.dot(ca.DM(lam), viol)
-    inf_pr = ca.mmax(ca.fmax(g - ub, 0) + ca.fmax(lb - g, 0))
-    fg = ca.Function("penalty", [wr], [phi, ca.gradient(phi, wr), f, inf_pr])
-    nb_nj = nlp.n_coef
-    bounds = [(lo, hi) for lo, hi in zip(nlp.lbw[:nb_nj], nlp.ubw[:nb_nj], strict=True)]
-    bounds += [(None, None)] * (nlp.reduced.size1_in(0) - nb_nj)
-    hist: list[tuple[int, float, float]] = []
-    last: dict[str, tuple[float, float]] = {}
-
-    def fun(x):
-        v, gr, fo, ip = fg(x)
-        last["f, inf_pr"] = (float(fo), float(ip))
-        return float(v), np.array(gr).ravel()
-
-    def callback(x):
-        hist.append((len(hist), *last["f, inf_pr"]))
-
-    x0 = np.clip(
-        nlp.reduce(nlp.w0),
-        [b[0] if b[0] is not None else -np.inf for b in bounds],
-        [b[1] if b[1] is not None else np.inf for b in bounds],
-    )
-    t0 = time.perf_counter()
-    setup = t0 - t_setup
-    res = minimize(
-        fun,
-        x0,
-        jac=True,
-        method="L-BFGS-B",
-        bounds=bounds,
-        callback=callback,
-        options={
-            "maxiter": opts["max_iter"],
-            "maxcor": opts["memory"],
-            "ftol": opts["ftol"],
-            "gtol": opts["gtol"],
-            "maxfun": 10 * opts["max_iter"],
-        },
-    )
-    dt = time.perf_counter() - t0
-    history = pd.DataFrame(hist, columns=["iter", "objective", "inf_pr"])
-    return SolveResult(
-        "penalty",
-        nlp.unreduce(res.x),
-        str(res.message),
-        bool(res.success),
-        int(res.nit),
-        dt,
-        history,
-        {**opts, "lambda": lam_cfg},
-        setup,
-    )
 
 
 def solve_unconstrained(nlp: RetargetingNLP, options: dict | None = None) -> SolveResult:
