@@ -226,17 +226,10 @@ def read_bvh_file(path: str | Path) -> Bvh:
         DataError: Missing sections, unknown channel, wrong value count, non-numbers,
             frame count different from ``Frames:`` (message names the file and line).
     """
+    from casretarget.io.readers import read_text_file  # readers reads .bvh through here
+
     path = Path(path)
-    if not path.is_file():
-        raise DataError(f"{path}: file does not exist")
-    try:
-        text = path.read_text(encoding="utf-8", errors="replace")
-    except OSError as e:
-        raise DataError(f"{path}: cannot read: {e.strerror or e}") from None
-    if not text.strip():
-        raise DataError(f"{path}: file is empty")
-    if "\x00" in text:
-        raise DataError(f"{path}:{text[: text.index(chr(0))].count(chr(10)) + 1}: binary data")
+    text = read_text_file(path)
     lines = text.splitlines()
     m_line = next((i for i, s in enumerate(lines) if s.strip() == "MOTION"), None)
     if m_line is None:

@@ -48,7 +48,9 @@ def _number(cell: str, path: Path, lineno: int, what: str) -> float:
         raise DataError(f"{path}:{lineno}: {what}: cannot read {cell!r} as a number") from None
 
 
-def _read_text(path: Path) -> str:
+def read_text_file(path: str | Path) -> str:
+    """A text recording's contents; one-line DataError for a missing, unreadable, empty or
+    binary file (naming the file and the line of the first NUL byte)."""
     path = Path(path)
     if not path.is_file():
         raise DataError(f"{path}: file does not exist")
@@ -145,7 +147,7 @@ def read_mot(path: str | Path, in_degrees: bool | None = None) -> Motion:
             (message names the file and line).
     """
     path = Path(path)
-    text = _read_text(path)
+    text = read_text_file(path)
     lines = text.splitlines()
     warn = _Warnings(path)
     head = _mot_header(path, lines)
@@ -330,7 +332,7 @@ def read_trc(path: str | Path) -> Motion:
             non-numbers (message names the file and line).
     """
     path = Path(path)
-    text = _read_text(path)
+    text = read_text_file(path)
     lines = text.splitlines()
     warn = _Warnings(path)
     header, units, n_markers, rate = _trc_header(path, lines)
