@@ -371,6 +371,18 @@ def _add_robot_parsers(sub, common) -> None:
     i.set_defaults(func=cmd_robot_init)
 
 
+# Commands whose steps (input, NLP build, solver iterations, simulation, FPCA motions) are
+# shown as a progress display on stderr when it is a terminal (batch has its own).
+PROGRESS_COMMANDS = ("run", "fpca", "simulate", "sweep")
+
+
+def _progress(args):
+    from casretarget.base import progress
+
+    wanted = args.command in PROGRESS_COMMANDS and sys.stderr.isatty()
+    return progress.show(enabled=wanted)
+
+
 def _one_line(text: object) -> str:
     return " | ".join(line.strip() for line in str(text).splitlines() if line.strip())
 
@@ -398,7 +410,8 @@ def main(argv: list[str] | None = None) -> int:
     with warnings.catch_warnings():
         warnings.showwarning = _show_warning
         try:
-            return args.func(args)
+            with _progress(args):
+                return args.func(args)
         except CasretargetError as e:
             if debug:
                 raise

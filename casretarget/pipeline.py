@@ -22,6 +22,7 @@ from typing import TYPE_CHECKING, cast
 import numpy as np
 import pandas as pd
 
+from casretarget.base import progress
 from casretarget.base.atomic import check_replaceable, jsonable, replace_dir
 from casretarget.base.bspline import UniformCubicBSpline
 from casretarget.base.data_paths import resolve_input_path
@@ -233,7 +234,8 @@ def smooth(
     """
     robot = robot or load_robot(problem.robot)
     if mapped is None:
-        mapped, motion = prepare_input(problem, robot)
+        with progress.stage("read and map the input"):
+            mapped, motion = prepare_input(problem, robot)
     name = solver or problem.solver
     t = mapped.time
     check_n_basis(problem, len(t))
@@ -243,23 +245,25 @@ def smooth(
     # chosen when the NLP is built, not by the solver (see casretarget.smoothing.nlp)
     formulation = str(opts.pop("formulation", FORMULATION_DEFAULT))
     hessian = str(opts.pop("hessian", HESSIAN_DEFAULT))
-    nlp = build_nlp(
-        robot,
-        spline,
-        t,
-        mapped.joints,
-        mapped.weights,
-        terms,
-        roughness=problem.regularisation.roughness,
-        base_smoothing=problem.regularisation.base_smoothing,
-        com_acceleration=problem.regularisation.com_acceleration,
-        formulation=formulation,
-        hessian=hessian,
-    )
+    with progress.stage("build the NLP"):
+        nlp = build_nlp(
+            robot,
+            spline,
+            t,
+            mapped.joints,
+            mapped.weights,
+            terms,
+            roughness=problem.regularisation.roughness,
+            base_smoothing=problem.regularisation.base_smoothing,
+            com_acceleration=problem.regularisation.com_acceleration,
+            formulation=formulation,
+            hessian=hessian,
+        )
     method = make_solver(name, opts)
     if method.uses_reference_base and problem.unconstrained_base == "pelvis":
         method.reference_base = pelvis_base(robot, mapped)
-    with reraise_interrupt():  # CasADi's Ipopt swallows Ctrl-C: never write a stopped solve
+    # CasADi's Ipopt swallows Ctrl-C: never write a stopped solve
+    with reraise_interrupt(), progress.stage(f"solve ({name})"):
         result = method.solve(nlp)
     sol = result.decoded(nlp).solution
     assert sol is not None  # decoded() fills it in
@@ -511,5 +515,7 @@ def run(
     if simulate:
         from casretarget.check.simulate import simulate as simulate_fn
 
-        r.simulation = simulate_fn(r.robot, r.trajectory, hold_s=problem.simulation.hold_s)
-    return write_outputs(r, out, record=record, figures=record)
+        with progress.stage("simulate in MuJoCo"):
+            r.simulation = simulate_fn(r.robot, r.trajectory, hold_s=problem.simulation.hold_s)
+    with progress.stage("write results" + (" and the recording" if record else "")):
+        return write_outputs(r, out, record=record, figures=record)

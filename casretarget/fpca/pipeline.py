@@ -93,6 +93,7 @@ from typing import cast
 import numpy as np
 import pandas as pd
 
+from casretarget.base import progress
 from casretarget.base.atomic import atomic_write_text, jsonable
 from casretarget.base.bspline import UniformCubicBSpline
 from casretarget.base.errors import ConfigError, DataError, unknown_name
@@ -411,39 +412,42 @@ def smooth_inputs(
     """
     coefs, rows = [], []
     basis: UniformCubicBSpline | None = None
-    for i, (m, mm) in enumerate(zip(motions, aligned, strict=True)):
-        t0 = time.perf_counter()
-        s = _smooth_or_reuse(m, mm, robot, out / "motions" / m.motion_id, use_cache, adopt_dir)
-        if basis is None:
-            basis = s.basis
-        elif s.basis.to_dict() != basis.to_dict():
-            raise DataError(
-                f"motion {m.motion_id}: basis {s.basis.to_dict()} differs from {basis.to_dict()}"
+    with progress.stage("smooth the motions", total=len(motions)):
+        for i, (m, mm) in enumerate(zip(motions, aligned, strict=True)):
+            t0 = time.perf_counter()
+            s = _smooth_or_reuse(m, mm, robot, out / "motions" / m.motion_id, use_cache, adopt_dir)
+            if basis is None:
+                basis = s.basis
+            elif s.basis.to_dict() != basis.to_dict():
+                raise DataError(
+                    f"motion {m.motion_id}: basis {s.basis.to_dict()} differs from "
+                    f"{basis.to_dict()}"
+                )
+            within = all(within_tolerance(s.max_violation, m.problem.tolerances).values())
+            coefs.append(s.coefficients)
+            rows.append(
+                {
+                    "motion_id": m.motion_id,
+                    "class": m.cls,
+                    "subject": m.subject,
+                    "source_file": m.source_file,
+                    "repetition": m.repetition,
+                    "solver_status": s.status,
+                    "solver_success": s.success,
+                    "tracking_rmse_rad": s.rmse,
+                    "within_tolerance": within,
+                    "cache": s.cache_state,
+                    "cache_reason": s.why,
+                }
             )
-        within = all(within_tolerance(s.max_violation, m.problem.tolerances).values())
-        coefs.append(s.coefficients)
-        rows.append(
-            {
-                "motion_id": m.motion_id,
-                "class": m.cls,
-                "subject": m.subject,
-                "source_file": m.source_file,
-                "repetition": m.repetition,
-                "solver_status": s.status,
-                "solver_success": s.success,
-                "tracking_rmse_rad": s.rmse,
-                "within_tolerance": within,
-                "cache": s.cache_state,
-                "cache_reason": s.why,
-            }
-        )
-        note = "" if s.why == s.cache_state else f" ({s.why})"
-        log(
-            f"  [{i + 1}/{len(motions)}] {m.motion_id}: {s.cache_state}{note}, {s.status}, "
-            f"{s.iterations} it, {time.perf_counter() - t0:.1f} s, rmse {s.rmse:.4f} rad, "
-            f"within tol {within}",
-            flush=True,
-        )
+            note = "" if s.why == s.cache_state else f" ({s.why})"
+            log(
+                f"  [{i + 1}/{len(motions)}] {m.motion_id}: {s.cache_state}{note}, {s.status}, "
+                f"{s.iterations} it, {time.perf_counter() - t0:.1f} s, rmse {s.rmse:.4f} rad, "
+                f"within tol {within}",
+                flush=True,
+            )
+            progress.advance(m.motion_id)
     assert basis is not None  # collect_motions guarantees >= 3 motions
     return np.stack(coefs), basis, rows
 

@@ -34,6 +34,7 @@ import numpy as np
 import pandas as pd
 from scipy.spatial.transform import Rotation
 
+from casretarget.base import progress
 from casretarget.base.errors import SolverError, unknown_name
 from casretarget.config.solver_options import (
     SOLVER_OPTIONS,
@@ -66,6 +67,45 @@ __all__ = [
 # Per constraint kind, in the residual's own units: each term's ``penalty_weight``
 # (casretarget.smoothing.constraints).
 DEFAULT_LAMBDA = default_penalty_weights()
+
+
+class IterationCallback(ca.Callback):
+    """Ipopt's per-iteration hook (``iteration_callback``): one :func:`progress.advance` with
+    the iteration's objective. It copies the iterate once per iteration (~50k doubles on the
+    G1 squat: microseconds against ~0.5 s per iteration) and only runs while a progress display
+    is shown."""
+
+    def __init__(self, n_x: int, n_g: int) -> None:
+        ca.Callback.__init__(self)
+        self.n_x, self.n_g, self.k = n_x, n_g, 0
+        self.construct("progress", {})
+
+    def get_n_in(self) -> int:
+        return ca.nlpsol_n_out()
+
+    def get_n_out(self) -> int:
+        return 1
+
+    def get_name_in(self, i: int) -> str:
+        return ca.nlpsol_out(i)
+
+    def get_name_out(self, i: int) -> str:
+        return "ret"
+
+    def get_sparsity_in(self, i: int) -> ca.Sparsity:
+        name = ca.nlpsol_out(i)
+        if name == "f":
+            return ca.Sparsity.scalar()
+        if name in ("x", "lam_x"):
+            return ca.Sparsity.dense(self.n_x)
+        if name in ("g", "lam_g"):
+            return ca.Sparsity.dense(self.n_g)
+        return ca.Sparsity(0, 0)
+
+    def eval(self, arg):
+        self.k += 1
+        progress.advance(f"iteration {self.k - 1}, objective {float(arg[1]):.5g}")
+        return [0]
 
 
 class Solver:
@@ -127,6 +167,10 @@ class Ipopt(Solver):
             ipopt["hess_lag"] = nlp.hess_lag
         if opts["linear_solver"] == "spral":
             ipopt.setdefault("ipopt.spral_use_gpu", "no")
+        callback = None
+        if progress.active():  # one progress.advance() per Ipopt iteration
+            callback = IterationCallback(int(nlp.w.numel()), int(nlp.g.numel()))
+            ipopt["iteration_callback"] = callback
         t_setup = time.perf_counter()
         try:
             solver = ca.nlpsol("retarget", "ipopt", {"x": nlp.w, "f": nlp.f, "g": nlp.g}, ipopt)
