@@ -147,6 +147,17 @@ def task_key(problem: Problem, simulate: bool, record: bool) -> dict:
     }
 
 
+def is_fpca_problem(path: Path) -> bool:
+    """Whether a YAML file is an FPCA problem (top-level ``classes``), not a run problem."""
+    try:
+        from casretarget.base.yaml_io import read_yaml
+
+        raw = read_yaml(path, "problem")
+    except CasretargetError:
+        return False  # the run-problem loader reports what is wrong with it
+    return isinstance(raw, dict) and "classes" in raw
+
+
 def collect_problem_files(problems: Iterable[str], patterns: Iterable[str] = ()) -> list[Path]:
     """The problem files named and matched by ``--glob`` patterns, in order, without repeats.
 
@@ -162,7 +173,14 @@ def collect_problem_files(problems: Iterable[str], patterns: Iterable[str] = ())
         hits = sorted(globlib.glob(pat, recursive=True))
         if not hits:
             raise ConfigError(f"--glob {pat!r} matches no file")
-        out += [Path(h) for h in hits if Path(h).is_file()]
+        for h in map(Path, hits):
+            if h.is_file() and is_fpca_problem(h):  # `problems/*.yaml` holds one
+                print(
+                    f"casretarget: batch skips {h}: an FPCA problem (run: casretarget fpca {h})",
+                    file=sys.stderr,
+                )
+            elif h.is_file():
+                out.append(h)
     seen: set[Path] = set()
     unique: list[Path] = []
     for f in out:

@@ -267,3 +267,13 @@ def test_tidy_up_after_killed_workers(tmp_path):
     batch._remove_partial(batch.plan_tasks(files, out, False, False))
     assert sorted(p.name for p in out.iterdir()) == ["b"]
     assert (out / "b" / "report.json").is_file()
+
+
+def test_glob_skips_fpca_problem_files(tmp_path, capsys):
+    """`--glob 'problems/*.yaml'` holds the FPCA problem: skipped with a note, not an error."""
+    from casretarget.batch import collect_problem_files
+
+    files = collect_problem_files([], ["problems/*.yaml"])
+    names = {f.name for f in files}
+    assert "g1_squat_fpca.yaml" not in names and "demo_squat.yaml" in names
+    assert "casretarget fpca problems/g1_squat_fpca.yaml" in capsys.readouterr().err
