@@ -16,8 +16,8 @@ import pinocchio as pin
 
 from casretarget.base.geometry import convex_hull
 from casretarget.base.trajectory import Trajectory
-from casretarget.robots.model import SIDES, Robot
-from casretarget.smoothing.constraints import Samples, build_terms, contact_free_joints
+from casretarget.robots.model import SIDES, Robot, contact_free_joints
+from casretarget.smoothing.constraints import Samples, build_terms
 
 # Column order of residuals.csv and key order of max_violation as written before the terms
 # measured themselves (file and report stability); columns of newer terms follow these.

@@ -407,3 +407,15 @@ def load_robot(name_or_path: str) -> Robot:
         _gains(cfg, joint_names),
         cfg,
     )
+
+
+def contact_free_joints(robot: Robot) -> list[str]:
+    """Actuated joints whose subtree holds neither foot (their load is gravity alone)."""
+    model = robot.model
+    foot_chain = set()
+    for s in SIDES:
+        j = model.frames[robot.frame_id(robot.soles[s].link)].parentJoint
+        while j > 0:
+            foot_chain.add(j)
+            j = model.parents[j]
+    return [n for n in robot.joint_names if model.getJointId(n) not in foot_chain]

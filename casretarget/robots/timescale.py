@@ -40,7 +40,7 @@ import pinocchio as pin
 from scipy.spatial.transform import Rotation
 
 from casretarget.base.bspline import UniformCubicBSpline
-from casretarget.robots.model import SIDES, Robot
+from casretarget.robots.model import Robot, contact_free_joints
 
 GRAVITY = 9.81  # [m/s^2]
 # Least torque headroom left to the dynamics where the static torque is already near or over
@@ -158,14 +158,6 @@ def _dynamics(robot: Robot, time, joints, weights, n_basis: int, base=None) -> _
     return out
 
 
-def foot_free_mask(robot: Robot) -> np.ndarray:
-    """Which actuated joints have no foot in their subtree (N_J,) [bool]."""
-    model = robot.model
-    feet = {model.frames[robot.frame_id(robot.soles[s].frame)].parentJoint for s in SIDES}
-    free = [not (feet & set(model.subtrees[j])) for j in range(2, model.njoints)]
-    return np.array(free, bool)
-
-
 def zmp(dyn: _Dynamics, s: float) -> np.ndarray:
     """Zero-moment point on the ground (N, 2) [m] at time scaling ``s``."""
     f = dyn.dh_1[:, :3] / s**2 + np.array([0.0, 0.0, dyn.mass * GRAVITY])
@@ -218,7 +210,7 @@ def automatic_slowdown(
     """
     dyn = _dynamics(robot, np.asarray(time, float), joints, weights, n_basis, base)
     grid = 1.0 + step * np.arange(int(round((max_factor - 1.0) / step)) + 1)
-    free = foot_free_mask(robot)
+    free = np.isin(robot.joint_names, contact_free_joints(robot))
     headroom = np.maximum(
         torque_ratio * robot.effort_max - np.abs(dyn.tau_g), MIN_HEADROOM_RATIO * robot.effort_max
     )[:, free]

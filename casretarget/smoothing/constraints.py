@@ -43,7 +43,7 @@ import numpy as np
 from casretarget.base.errors import ConfigError, unknown_name
 from casretarget.base.geometry import polygon_margin
 from casretarget.config.settings import Tolerances
-from casretarget.robots.model import SIDES, Robot
+from casretarget.robots.model import SIDES, Robot, contact_free_joints
 
 INF = np.inf
 EXACT = 1e-6  # slack of "within tolerance" for hard limits (joint limits, support) [units]
@@ -565,18 +565,6 @@ class StaticTorqueLimits(ConstraintTerm):
 
     def tolerance_lines(self):
         return {"static_torque_ratio": self.ratio}
-
-
-def contact_free_joints(robot: Robot) -> list[str]:
-    """Actuated joints whose subtree holds neither foot (their load is gravity alone)."""
-    model = robot.model
-    foot_chain = set()
-    for s in SIDES:
-        j = model.frames[robot.frame_id(robot.soles[s].link)].parentJoint
-        while j > 0:
-            foot_chain.add(j)
-            j = model.parents[j]
-    return [n for n in robot.joint_names if model.getJointId(n) not in foot_chain]
 
 
 @dataclass
