@@ -30,7 +30,13 @@ from casretarget.base.errors import ConfigError, unknown_name
 from casretarget.base.interrupts import reraise_interrupt
 from casretarget.base.motion import Motion
 from casretarget.base.trajectory import Trajectory
-from casretarget.check.evaluation import COLUMN_ORDER, max_violation, ordered, residual_series
+from casretarget.check.evaluation import (
+    COLUMN_ORDER,
+    VIOLATION_ORDER,
+    max_violation,
+    ordered,
+    residual_series,
+)
 from casretarget.config.problem import Problem, check_n_basis, check_references
 from casretarget.config.settings import Tolerances
 from casretarget.io.bvh import keypoints_from_bvh
@@ -60,18 +66,6 @@ from casretarget.smoothing.solvers import SolveResult, make_solver
 
 if TYPE_CHECKING:
     from casretarget.check.simulate import SimulationResult
-
-# Key order of within_tolerance as written before the terms judged themselves.
-WITHIN_ORDER = (
-    "joint_limit_rad",
-    "joint_velocity_rad_s",
-    "foot_tilt_rad",
-    "foot_height_m",
-    "foot_slip_m",
-    "com_outside_support_m",
-    "static_torque_ratio",
-    "zmp_outside_support_m",
-)
 
 
 def load_motion(problem: Problem) -> Motion:
@@ -324,7 +318,7 @@ def within_tolerance(mv: dict, tol: Tolerances | Mapping, slack: float = 1.05) -
     out: dict = {}
     for term in build_terms(None, tol):
         out.update(term.within(mv, slack))
-    return ordered(out, WITHIN_ORDER)
+    return ordered(out, VIOLATION_ORDER)  # the keys are max_violation's, in its order
 
 
 def report_dict(r: SmoothingResult) -> dict:
