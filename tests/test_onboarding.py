@@ -140,3 +140,20 @@ def test_sole_of_point_contacts_is_inside_their_hull():
         np.testing.assert_allclose(
             ob.soles[s]["origin"], hand.soles[s].placement.translation, atol=1e-5
         )
+
+
+def test_shipped_jvrc1_stands_in_mujoco():
+    """JVRC-1 (COLLADA meshes: MuJoCo drops them and stands it on boxes under its soles)."""
+    robot = load_robot("jvrc1")
+    q = robot.standing
+    traj = Trajectory(
+        np.array([0.0, 1.0]),
+        np.tile(q[:3], (2, 1)),
+        np.tile(q[3:7], (2, 1)),
+        np.tile(q[7:], (2, 1)),
+        list(robot.joint_names),
+    )
+    res = simulate(robot, traj, hold_s=0.5)
+    assert res.metrics["fell"] is False
+    assert res.metrics["min_cop_margin_m"] > 0.03  # measured 63 mm
+    assert res.metrics["max_foot_slip_m"] < 1e-3
