@@ -96,3 +96,114 @@ def test_unaligned_joints_match_pinocchio():
         pin.centerOfMass(model, data, q),
         atol=1e-9,
     )
+
+
+def every_joint_type_model() -> pin.Model:
+    """Free-flyer root, then one joint of each type the tracer supports (revolute X/Y/Z,
+    prismatic X/Y/Z, unaligned revolute and prismatic), each carrying an off-centre body and
+    a frame. G1 and TALOS have revolute joints only: this is where prismatic and unaligned
+    joints are checked (mutation testing found them unchecked)."""
+    model = pin.Model()
+    parent = model.addJoint(0, pin.JointModelFreeFlyer(), pin.SE3.Identity(), "root")
+    axis_u = np.array([0.3, -0.5, 0.8]) / np.linalg.norm([0.3, -0.5, 0.8])
+    joints = [
+        pin.JointModelRX(), pin.JointModelPY(), pin.JointModelRZ(), pin.JointModelPX(),
+        pin.JointModelRY(), pin.JointModelPZ(), pin.JointModelRevoluteUnaligned(*axis_u),
+        pin.JointModelPrismaticUnaligned(*axis_u[::-1]),
+    ]  # fmt: skip
+    rng = np.random.default_rng(3)
+    model.appendBodyToJoint(parent, random_inertia(rng), pin.SE3.Identity())
+    for i, jm in enumerate(joints):
+        placement = pin.SE3(pin.rpy.rpyToMatrix(*rng.normal(size=3)), rng.normal(size=3) * 0.2)
+        parent = model.addJoint(parent, jm, placement, f"j{i}")
+        model.appendBodyToJoint(parent, random_inertia(rng), pin.SE3.Identity())
+        add_frame(model, f"b{i}", parent)
+    return model
+
+
+def random_inertia(rng) -> pin.Inertia:
+    """A body of 0.5-2 kg, its CoM up to 10 cm off the joint, a positive definite inertia."""
+    a = rng.normal(size=(3, 3)) * 0.05
+    return pin.Inertia(rng.uniform(0.5, 2.0), rng.normal(size=3) * 0.1, a @ a.T + 1e-3 * np.eye(3))
+
+
+def add_frame(model: pin.Model, name: str, joint: int) -> None:
+    model.addFrame(pin.Frame(name, joint, 0, pin.SE3.Identity(), pin.FrameType.OP_FRAME))
+
+
+def test_every_supported_joint_type_matches_pinocchio():
+    model = every_joint_type_model()
+    data = model.createData()
+    kin = SymbolicKinematics(model)
+    frames = [f"b{i}" for i in range(8)]
+    fk = kin.function(frames)
+    f_rnea, f_cm = _functions(model)
+    rng = np.random.default_rng(0)
+    for _ in range(5):
+        q = pin.randomConfiguration(model, -np.ones(model.nq), np.ones(model.nq))
+        q[3:7] = rng.normal(size=4)
+        q[3:7] /= np.linalg.norm(q[3:7])
+        v, a = rng.normal(size=model.nv), rng.normal(size=model.nv)
+        pin.framesForwardKinematics(model, data, q)
+        out = fk(q)
+        for i, name in enumerate(frames):
+            m = data.oMf[model.getFrameId(name)]
+            np.testing.assert_allclose(np.array(out[2 * i]).ravel(), m.translation, atol=1e-9)
+            np.testing.assert_allclose(np.array(out[2 * i + 1]), m.rotation, atol=1e-9)
+        np.testing.assert_allclose(
+            np.array(out[-1]).ravel(), pin.centerOfMass(model, data, q), atol=1e-9
+        )
+        np.testing.assert_allclose(
+            np.array(f_rnea(q, v, a)).ravel(), pin.rnea(model, data, q, v, a), atol=1e-9
+        )
+        pin.computeCentroidalMomentumTimeVariation(model, data, q, v, a)
+        h, dh = (np.array(x).ravel() for x in f_cm(q, v, a))
+        np.testing.assert_allclose(h, data.hg.vector, atol=1e-9)
+        np.testing.assert_allclose(dh, data.dhg.vector, atol=1e-9)
+
+
+@pytest.mark.parametrize(
+    "joint", [pin.JointModelRUBX(), pin.JointModelSpherical(), pin.JointModelPlanar()]
+)
+def test_unsupported_joint_types_are_named_with_the_valid_ones(joint):
+    from casretarget.base.errors import RobotError
+
+    model = pin.Model()
+    root = model.addJoint(0, pin.JointModelFreeFlyer(), pin.SE3.Identity(), "root")
+    rng = np.random.default_rng(0)
+    model.appendBodyToJoint(root, random_inertia(rng), pin.SE3.Identity())
+    j = model.addJoint(root, joint, pin.SE3.Identity(), "bad")
+    model.appendBodyToJoint(j, random_inertia(rng), pin.SE3.Identity())
+    add_frame(model, "b", j)
+    with pytest.raises(RobotError) as e:
+        SymbolicKinematics(model).function(["b"])
+    msg = str(e.value)
+    assert joint.shortname() in msg
+    assert "valid: free-flyer root, revolute, prismatic, fixed" in msg
+
+
+def test_tracer_api_names_masses_and_errors():
+    """What callers rely on besides the numbers: sizes, total mass, function and I/O names,
+    and one-line errors naming what is wrong (mutation testing found these unchecked)."""
+    from casretarget.base.errors import RobotError
+
+    model = every_joint_type_model()
+    kin = SymbolicKinematics(model)
+    assert kin.n_joints == model.nq - 7 == 8
+    assert kin.total_mass == pytest.approx(pin.computeTotalMass(model), rel=1e-12)
+    fn = kin.function(["b0", "b7"])
+    assert fn.name() == "kinematics"
+    assert fn.name_in() == ["q"]
+    assert fn.name_out() == ["p_b0", "R_b0", "p_b7", "R_b7", "com"]
+    assert kin.function(["b1"], name="k2").name() == "k2"
+    with pytest.raises(RobotError, match=r"unknown frame 'nope' \(valid: .*b0.*\)"):
+        kin.function(["nope"])
+    # static torque is defined for revolute joints only: the prismatic j1 is named
+    q = ca.SX.sym("q", model.nq)
+    with pytest.raises(RobotError, match=r"static torque needs a revolute joint, .*j1.* is "):
+        kin.trace(quat_to_rot(q[3:7]), q[:3], q[7:], ["b1"], torque_joints=(3,))
+    fixed_root = pin.Model()
+    j = fixed_root.addJoint(0, pin.JointModelRX(), pin.SE3.Identity(), "hinge")
+    fixed_root.appendBodyToJoint(j, random_inertia(np.random.default_rng(0)), pin.SE3.Identity())
+    with pytest.raises(RobotError, match="SymbolicKinematics needs a free-flyer root joint"):
+        SymbolicKinematics(fixed_root)

@@ -93,9 +93,16 @@ def _unaligned_axis(jm) -> np.ndarray:
 
 
 def _joint_motion(jm, qi: ca.SX) -> tuple[ca.SX, ca.SX]:
-    """(R, p) of a 1-DoF joint's motion for its coordinate ``qi``."""
+    """(R, p) of a 1-DoF joint's motion for its coordinate ``qi``.
+
+    Unbounded revolute joints (``JointModelRUBX``..: two coordinates, cos and sin) are not
+    1-DoF in q and are refused with the other unsupported types (found by a test over every
+    joint type: the former name check looked for "Unbounded", which their names lack).
+    """
     name = jm.shortname()
-    if name.startswith("JointModelR") and name[-1] in _AXES and "Unbounded" not in name:
+    if jm.nq != 1 or jm.nv != 1:
+        name = f"{name} (nq={jm.nq}, nv={jm.nv})"
+    elif name.startswith("JointModelR") and name[-1] in _AXES:
         return rotation_about(_AXES[name[-1]], qi), ca.SX.zeros(3)
     if name == "JointModelRevoluteUnaligned":
         return rotation_about(_unaligned_axis(jm), qi), ca.SX.zeros(3)
