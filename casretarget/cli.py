@@ -9,6 +9,7 @@ import warnings
 from pathlib import Path
 
 from casretarget.base.errors import CasretargetError, CasretargetWarning, ConfigError
+from casretarget.config.settings import FEEDFORWARD_MODES
 from casretarget.config.solver_options import SOLVER_OPTIONS
 
 RESULTS = Path("results")
@@ -93,10 +94,12 @@ def _summary(rep: dict, out: Path) -> None:
                 for k in (
                     "max_foot_slip_m",
                     "min_cop_margin_m",
+                    "min_foot_cop_margin_m",
+                    "cop_prediction_rmse_m",
                     "tracking_rmse_rad",
                     "max_torque_ratio",
                 )
-                if k in m
+                if m.get(k) is not None
             )
         )
     print(
@@ -111,7 +114,7 @@ def cmd_simulate(args) -> int:
 
     from casretarget.base.atomic import atomic_write_text, check_replaceable, jsonable, replace_dir
     from casretarget.base.errors import DataError
-    from casretarget.check.simulate import simulate_result_dir
+    from casretarget.check.simulate import SimulationOptions, simulate_result_dir
     from casretarget.robots.model import load_robot
 
     d = Path(args.result_dir)
@@ -133,7 +136,8 @@ def cmd_simulate(args) -> int:
     same = out.resolve() == d.resolve()
     if not same:
         check_replaceable(out)
-    res = simulate_result_dir(load_robot(robot_name), d, hold_s=args.hold)
+    opts = SimulationOptions(feedforward=args.feedforward)
+    res = simulate_result_dir(load_robot(robot_name), d, hold_s=args.hold, options=opts)
     rep["simulation"] = res.metrics
     text = json.dumps(jsonable(rep), indent=2)
     if same:  # only report.json changes: one atomic file replacement
@@ -300,6 +304,13 @@ def build_parser() -> argparse.ArgumentParser:
     s.add_argument("result_dir")
     s.add_argument("--robot", help="robot (default: from the folder's report.json)")
     s.add_argument("--hold", type=float, default=1.0, help="hold the last posture [s]")
+    s.add_argument(
+        "--feedforward",
+        choices=FEEDFORWARD_MODES,
+        default="gravity",
+        help="servo feed-forward torques: quasi-static (gravity, default), whole-body inverse "
+        "dynamics of the plan, or none",
+    )
     s.add_argument(
         "--out",
         help="write a copy of the result folder with the updated report.json there "

@@ -428,6 +428,27 @@ def failure_dict(r: SmoothingResult) -> dict:
     }
 
 
+def planned_columns(plan, robot) -> pd.DataFrame:
+    """What the plan asks of the robot per sample (``residuals.csv``): inverse dynamics.
+
+    Columns: ``planned_cop_{x,y}_m`` (whole support), ``planned_{left,right}_cop_{x,y}_m``
+    (each sole's own), ``planned_{left,right}_fz_n`` (normal forces) and
+    ``planned_torque_ratio`` (largest |torque| / effort limit over the joints), from
+    :func:`casretarget.check.feedforward.plan_feedforward`.
+    """
+    cols: dict[str, np.ndarray] = {
+        "planned_cop_x_m": plan.cop[:, 0],
+        "planned_cop_y_m": plan.cop[:, 1],
+    }
+    for k, side in enumerate(("left", "right")):
+        cols[f"planned_{side}_cop_x_m"] = plan.foot_cop[:, k, 0]
+        cols[f"planned_{side}_cop_y_m"] = plan.foot_cop[:, k, 1]
+        cols[f"planned_{side}_fz_n"] = plan.wrenches[:, k, 2]
+    limit = np.where(robot.effort_max > 0, robot.effort_max, np.inf)
+    cols["planned_torque_ratio"] = np.max(np.abs(plan.torques) / limit, axis=1)
+    return pd.DataFrame(cols)
+
+
 def write_outputs(r: SmoothingResult, out: Path, record: bool = True, figures: bool = True) -> dict:
     """Write every output of a run into the folder ``out`` and return the report.
 
@@ -451,6 +472,9 @@ def _write_outputs(r: SmoothingResult, out: Path, record: bool, figures: bool) -
         r.mapped.joints,
         list(r.mapped.joint_names),
     )
+    from casretarget.check.feedforward import plan_feedforward
+
+    plan = plan_feedforward(r.robot, r.trajectory)
     sim_traj = cop = None
     if r.simulation is not None:
         sim_traj = r.simulation.to_trajectory()
@@ -483,11 +507,13 @@ def _write_outputs(r: SmoothingResult, out: Path, record: bool, figures: bool) -
             iterations=r.solve.history,
             markers=markers,
             cop=cop,
+            planned_cop=(plan.time, plan.cop),
             description=desc,
         )
     rep["record_time_s"] = time.perf_counter() - t0
     r.trajectory.save(out)
-    r.residuals.to_csv(out / "residuals.csv", index=False, float_format="%.9g")
+    table = pd.concat([r.residuals, planned_columns(plan, r.robot)], axis=1)
+    table.to_csv(out / "residuals.csv", index=False, float_format="%.9g")
     (out / "report.json").write_text(json.dumps(jsonable(rep), indent=2))
     return rep
 
@@ -507,9 +533,13 @@ def run(
     check_replaceable(out)
     r = smooth(problem, solver)
     if simulate:
+        from casretarget.check.simulate import SimulationOptions
         from casretarget.check.simulate import simulate as simulate_fn
 
+        opts = SimulationOptions(feedforward=problem.simulation.feedforward)
         with progress.stage("simulate in MuJoCo"):
-            r.simulation = simulate_fn(r.robot, r.trajectory, hold_s=problem.simulation.hold_s)
+            r.simulation = simulate_fn(
+                r.robot, r.trajectory, hold_s=problem.simulation.hold_s, options=opts
+            )
     with progress.stage("write results" + (" and the recording" if record else "")):
         return write_outputs(r, out, record=record, figures=record)

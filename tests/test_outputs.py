@@ -11,6 +11,9 @@ import subprocess
 import sys
 from pathlib import Path
 
+import numpy as np
+import pandas as pd
+import pinocchio as pin
 import pytest
 import yaml
 
@@ -328,3 +331,21 @@ def test_run_summary_reads_in_mm_deg_and_percent():
     assert readable("joint_velocity_rad_s", 0.0) == "joint_velocity 0 deg/s"
     assert readable("static_torque_ratio", 0.8) == "static_torque 80 %"
     assert readable("zmp_undefined_samples", 0) == "zmp_undefined_samples 0"
+
+
+def test_residuals_carry_what_the_plan_asks_of_the_robot(tmp_path, unconstrained_result):
+    """residuals.csv: the plan's inverse dynamics per sample. The soles together carry the
+    weight plus the vertical inertia force (this 1 s squat: -17 % .. +30 %; the CoM starts
+    and ends at rest, so the time average is the weight); each sole's CoP is under that sole."""
+    out = tmp_path / "res"
+    write_outputs(unconstrained_result, out, record=False, figures=False)
+    table = pd.read_csv(out / "residuals.csv")
+    robot = unconstrained_result.robot
+    weight = pin.computeTotalMass(robot.model) * 9.81
+    fz = table["planned_left_fz_n"] + table["planned_right_fz_n"]
+    assert (fz > 0.7 * weight).all() and (fz < 1.4 * weight).all() and np.ptp(fz) > 0.2 * weight
+    assert abs(np.trapezoid(fz, table["time"]) / np.ptp(table["time"]) / weight - 1) < 0.02
+    assert (table["planned_torque_ratio"] > 0).all()
+    left, right = table["planned_left_cop_y_m"].mean(), table["planned_right_cop_y_m"].mean()
+    assert left > 0.05 > -0.05 > right
+    assert table["planned_cop_x_m"].notna().all() and table["planned_cop_y_m"].notna().all()

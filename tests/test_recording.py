@@ -101,6 +101,8 @@ def run_inputs(g1):
     mpos[10, 1] = np.nan
     markers = (t, ["LASI", "RASI", "LHEE", "RHEE"], mpos)
     cop = (ts, np.zeros((2 * N, 2)))
+    planned = np.zeros((N, 2))
+    planned[3] = np.nan  # no vertical force: no CoP, sample left out
     return dict(
         robot=g1,
         trajectory=smoothed,
@@ -111,6 +113,7 @@ def run_inputs(g1):
         iterations=iterations,
         markers=markers,
         cop=cop,
+        planned_cop=(t, planned),
         description="## problem\nwalk\n\n## status\nconverged",
     )
 
@@ -149,6 +152,7 @@ def test_record_run_entities(run_rrd, run_inputs):
         "world/com_ground",
         "world/support",
         "world/cop",
+        "world/cop_plan",
         "plots/solver/objective",
         "plots/solver/inf_pr",
         "description",
@@ -162,6 +166,7 @@ def test_record_run_entities(run_rrd, run_inputs):
             for e in s
         ), key
         assert f"world/{key}/tf_static" in s
+    assert temporal_rows(s, "world/cop_plan") == N - 1
     g1 = run_inputs["robot"]
     for j in g1.joint_names:
         limb = limb_of(j)

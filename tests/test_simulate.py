@@ -205,9 +205,9 @@ def test_metrics_match_recorded_values(case):
     else:
         q = leaning_posture(robot, 0.35)
         res = simulate(robot, constant_trajectory(robot, q, 1.0), hold_s=0.5)
-    got = {k: v for k, v in res.metrics.items() if k != "real_time_factor"}
+    assert tuple(res.metrics) == METRIC_KEYS
     want = RECORDED[case]
-    assert tuple(got) == tuple(k for k in METRIC_KEYS if k != "real_time_factor")
+    got = {k: res.metrics[k] for k in want}  # the plan-agreement keys came later
     if mujoco.__version__ == RECORDED_MUJOCO:
         assert got == want
     else:  # another MuJoCo build may differ in the last digits

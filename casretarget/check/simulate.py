@@ -83,6 +83,7 @@ import numpy as np
 from casretarget.base.errors import ConfigError, DataError, unknown_name
 from casretarget.base.geometry import convex_hull, polygon_margin
 from casretarget.base.trajectory import Trajectory
+from casretarget.check.feedforward import check_mode, plan_feedforward
 from casretarget.robots.model import SIDES, Robot
 
 METRIC_KEYS = (
@@ -97,6 +98,10 @@ METRIC_KEYS = (
     "max_torque_ratio",
     "min_cop_margin_m",
     "real_time_factor",
+    "cop_prediction_rmse_m",
+    "torque_prediction_rmse_nm",
+    "min_foot_cop_margin_m",
+    "feedforward",
 )
 
 _INTEGRATORS = {
@@ -121,8 +126,12 @@ class SimulationOptions:
         contact_force_ratio: Foot normal force (fraction of weight) to count it in contact.
         cop_force_ratio: Total normal force (fraction of weight) to evaluate the CoP.
         post_fall_s: Simulated time kept after a fall before stopping [s].
-        gravity_feedforward: Add the quasi-static joint torques that hold each commanded
-            posture against gravity on both feet (see :func:`static_torques`) to the servos.
+        gravity_feedforward: Legacy switch: False means ``feedforward="none"``.
+        feedforward: Joint torques added to the servos
+            (:mod:`casretarget.check.feedforward`): ``gravity`` (default: the quasi-static
+            torques holding each commanded posture on both feet), ``inverse_dynamics``
+            (whole-body RNEA with the motion's velocities and accelerations, the same sole
+            wrench split) or ``none``.
     """
 
     timestep: float = 0.002
@@ -136,6 +145,11 @@ class SimulationOptions:
     post_fall_s: float = 0.5
     gravity_feedforward: bool = True
     noslip_iterations: int = 0
+    feedforward: str = "gravity"
+
+    def feedforward_mode(self) -> str:
+        """The effective feed-forward (``gravity_feedforward=False`` means ``none``)."""
+        return check_mode(self.feedforward) if self.gravity_feedforward else "none"
 
 
 @dataclass
@@ -164,6 +178,11 @@ class SimulationResult:
         support_polygon: Per sample, the support polygon's vertices (K, 2), counter-clockwise
             (K = 0 when no foot is in contact).
         torso_tilt_deg: Torso tilt away from the commanded torso orientation (N,) [deg].
+        foot_cop_xy: Each loaded sole's own centre of pressure (N, 2, 2) [m] (NaN: unloaded).
+        foot_cop_margin: Its signed distance inside that sole's rectangle (N, 2) [m].
+        cop_plan: The plan's centre of pressure (inverse dynamics) at the log times (N, 2) [m].
+        torques_plan: The plan's joint torques (inverse dynamics) at the log times (N, N_J)
+            [N m].
     """
 
     metrics: dict
@@ -185,6 +204,10 @@ class SimulationResult:
     sole_corners: np.ndarray
     support_polygon: list[np.ndarray] = field(repr=False)
     torso_tilt_deg: np.ndarray = field(default_factory=lambda: np.zeros(0))
+    foot_cop_xy: np.ndarray = field(default_factory=lambda: np.zeros((0, 2, 2)))
+    foot_cop_margin: np.ndarray = field(default_factory=lambda: np.zeros((0, 2)))
+    cop_plan: np.ndarray = field(default_factory=lambda: np.zeros((0, 2)))
+    torques_plan: np.ndarray = field(default_factory=lambda: np.zeros((0, 0)))
     _t0: float = field(default=0.0, repr=False)
 
     def to_trajectory(self, include_settle: bool = False) -> Trajectory:
@@ -216,24 +239,7 @@ def static_torques(robot: Robot, trajectory: Trajectory, moment_weight: float = 
     Returns:
         (N_T, N_J) torques in robot joint order.
     """
-    import pinocchio as pin
-
-    model, data = robot.model, robot.model.createData()
-    idx, have = _joint_map(robot, trajectory)
-    fids = [robot.frame_id(robot.soles[s].frame) for s in SIDES]
-    d_inv = np.diag(1.0 / np.r_[1, 1, 1, [moment_weight] * 3, 1, 1, 1, [moment_weight] * 3])
-    out = np.zeros((trajectory.n_frames, robot.n_joints))
-    for k in range(trajectory.n_frames):
-        qj = robot.standing[7:].copy()
-        qj[have] = trajectory.joints[k, idx[have]]
-        quat = trajectory.base_quat[k] / np.linalg.norm(trajectory.base_quat[k])
-        q = np.concatenate([trajectory.base_pos[k], quat, qj])
-        g = pin.computeGeneralizedGravity(model, data, q)
-        jac = [pin.computeFrameJacobian(model, data, q, f, pin.LOCAL_WORLD_ALIGNED) for f in fids]
-        a = np.hstack([j[:, :6].T for j in jac]) @ d_inv
-        w = d_inv @ np.linalg.lstsq(a, g[:6], rcond=None)[0]
-        out[k] = g[6:] - jac[0][:, 6:].T @ w[:6] - jac[1][:, 6:].T @ w[6:]
-    return out
+    return plan_feedforward(robot, trajectory, "gravity", moment_weight).torques
 
 
 def _torso_axes(robot: Robot, pos: np.ndarray, quat: np.ndarray, joints: np.ndarray):
@@ -371,6 +377,10 @@ class _Timeline:
         q_ref_log: Commanded joints per log sample [rad].
         base_ref_log: Commanded base position per log sample [m].
         torso_z_ref: Commanded torso z axis per log sample (world).
+        cop_plan_log: The plan's centre of pressure per log sample (inverse dynamics,
+            :mod:`casretarget.check.feedforward`) [m].
+        tau_plan_log: The plan's joint torques per log sample (inverse dynamics) [N m].
+        feedforward: The servo feed-forward used (``SimulationOptions.feedforward_mode``).
     """
 
     t0: float
@@ -384,6 +394,9 @@ class _Timeline:
     q_ref_log: np.ndarray
     base_ref_log: np.ndarray
     torso_z_ref: np.ndarray
+    cop_plan_log: np.ndarray
+    tau_plan_log: np.ndarray
+    feedforward: str = "gravity"
 
 
 def _timeline(
@@ -402,8 +415,10 @@ def _timeline(
     v_ref[(t_step < t0) | (t_step > t_end)] = 0.0
     ratio = np.divide(mr.kd, mr.kp, out=np.zeros_like(mr.kd), where=mr.kp > 0)
     ctrl_all = q_ref + ratio * v_ref
-    if opt.gravity_feedforward:
-        tau = static_torques(robot, trajectory)
+    plan = plan_feedforward(robot, trajectory, "inverse_dynamics")
+    mode = opt.feedforward_mode()
+    if mode != "none":
+        tau = plan.torques if mode == "inverse_dynamics" else static_torques(robot, trajectory)
         tau_t = np.column_stack(
             [np.interp(np.clip(t_step, t0, t_end), trajectory.time, c) for c in tau.T]
         )
@@ -427,7 +442,17 @@ def _timeline(
         # Commanded torso z axis per log sample: a fall is a departure from the motion,
         # not a posture (a squat may lean the trunk forward by more than 30 deg).
         torso_z_ref=_torso_axes(robot, base_ref_log, base_quat_ref_log, q_ref_log),
+        cop_plan_log=_interp_rows(np.clip(t_log, t0, t_end), plan.time, plan.cop),
+        tau_plan_log=_interp_rows(np.clip(t_log, t0, t_end), plan.time, plan.torques),
+        feedforward=mode,
     )
+
+
+def _interp_rows(t: np.ndarray, tp: np.ndarray, values: np.ndarray) -> np.ndarray:
+    """Column-wise linear interpolation of ``values`` (len(tp), k) at ``t``."""
+    if len(tp) == 1:
+        return np.repeat(values, len(t), 0)
+    return np.column_stack([np.interp(t, tp, c) for c in values.T])
 
 
 def _place_on_ground(robot: Robot, trajectory: Trajectory, mr, m, d, tl: _Timeline) -> float:
@@ -498,6 +523,8 @@ class _Logger:
             "com_xy": np.zeros((n, 2)),
             "cop_xy": np.full((n, 2), np.nan),
             "cop_margin": np.full(n, np.nan),
+            "foot_cop_xy": np.full((n, 2, 2), np.nan),
+            "foot_cop_margin": np.full((n, 2), np.nan),
             "foot_force": np.zeros((n, 2)),
             "in_contact": np.zeros((n, 2), bool),
             "sole_pos": np.zeros((n, 2, 3)),
@@ -542,7 +569,7 @@ class _Logger:
         """Normal force per foot, contact flags, support polygon and CoP of sample ``i``."""
         L, m, d, weight = self.series, self.m, self.d, self.weight
         fz = np.zeros(2)
-        wp = np.zeros(2)
+        wp = np.zeros((2, 2))
         for c in range(d.ncon):
             con = d.contact[c]
             g1 = self.geom_side[con.geom1]
@@ -552,15 +579,19 @@ class _Logger:
             mujoco.mj_contactForce(m, d, c, self._f6)
             fw = con.frame.reshape(3, 3).T @ self._f6[:3]
             fz[side] += fw[2]
-            wp += fw[2] * con.pos[:2]
+            wp[side] += fw[2] * con.pos[:2]
         L["foot_force"][i] = fz
         contact = fz > self.opt.contact_force_ratio * weight
         L["in_contact"][i] = contact
+        for k in np.flatnonzero(contact):  # each sole's own CoP, against its own rectangle
+            L["foot_cop_xy"][i, k] = wp[k] / fz[k]
+            sole = convex_hull(L["sole_corners"][i, k])
+            L["foot_cop_margin"][i, k] = polygon_margin(L["foot_cop_xy"][i, k], sole)
         pts = L["sole_corners"][i][contact].reshape(-1, 2)
         poly = convex_hull(pts) if len(pts) else np.zeros((0, 2))
         self.polygons.append(poly)
         if fz.sum() > self.opt.cop_force_ratio * weight:
-            cop = wp / fz.sum()
+            cop = wp.sum(0) / fz.sum()
             L["cop_xy"][i] = cop
             L["cop_margin"][i] = polygon_margin(cop, poly)
 
@@ -664,6 +695,8 @@ def _result(robot: Robot, mr, tl: _Timeline, logger: _Logger, st: _Stepping) -> 
         fell_time,
         st.sim_time / st.wall if st.wall > 0 else float("inf"),
     )
+    metrics.update(_prediction_metrics(L, counted, tl, n))
+    metrics["feedforward"] = tl.feedforward
     return SimulationResult(
         metrics=metrics,
         joint_names=list(robot.joint_names),
@@ -672,9 +705,34 @@ def _result(robot: Robot, mr, tl: _Timeline, logger: _Logger, st: _Stepping) -> 
         base_ref=tl.base_ref_log[:n],
         joints_ref=tl.q_ref_log[:n],
         support_polygon=logger.polygons[:n],
+        cop_plan=tl.cop_plan_log[:n],
+        torques_plan=tl.tau_plan_log[:n],
         _t0=tl.t0 - 1e-9,
         **L,
     )
+
+
+def _prediction_metrics(L: dict, counted: np.ndarray, tl: _Timeline, n: int) -> dict:
+    """How far the simulation departs from what the plan predicts (inverse dynamics).
+
+    ``cop_prediction_rmse_m``: RMS distance between the simulated and the planned centre of
+    pressure over the counted samples where both exist; ``torque_prediction_rmse_nm``: RMS of
+    simulated actuator torque minus planned joint torque (all joints);
+    ``min_foot_cop_margin_m``: smallest distance of a sole's own CoP inside its own sole
+    rectangle while that sole carries load (negative: outside, the foot rolls).
+    """
+    idx = np.nonzero(counted)[0]
+    cop_sim, cop_plan = L["cop_xy"][idx], tl.cop_plan_log[:n][idx]
+    ok = np.isfinite(cop_sim).all(1) & np.isfinite(cop_plan).all(1)
+    err = np.linalg.norm(cop_sim[ok] - cop_plan[ok], axis=1)
+    dtau = L["torques"][idx] - tl.tau_plan_log[:n][idx]
+    foot = L["foot_cop_margin"][idx]
+    foot = foot[np.isfinite(foot)]
+    return {
+        "cop_prediction_rmse_m": float(np.sqrt(np.mean(err**2))) if len(err) else None,
+        "torque_prediction_rmse_nm": float(np.sqrt(np.mean(dtau**2))) if dtau.size else None,
+        "min_foot_cop_margin_m": float(foot.min()) if len(foot) else None,
+    }
 
 
 def _metrics(

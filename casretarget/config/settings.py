@@ -29,6 +29,15 @@ def number_field(default: float, *, gt: float | None = None, ge: float | None = 
     return field(default=default, metadata={"gt": gt, "ge": ge})
 
 
+def choice_field(default: str, choices: tuple[str, ...]) -> Any:
+    """A dataclass field holding one of ``choices`` (a string) with a default."""
+    return field(default=default, metadata={"choices": choices})
+
+
+#: Joint torques the MuJoCo check adds to its servos (``simulation.feedforward``).
+FEEDFORWARD_MODES = ("inverse_dynamics", "gravity", "none")
+
+
 class Section:
     """Mixin of the typed sections: dict views for reports and dict-style readers."""
 
@@ -54,7 +63,7 @@ def numbers_from_dict(
     """Validate a mapping of numbers against the dataclass ``cls`` (see :func:`number_field`).
 
     Args:
-        cls: A dataclass whose fields are all :func:`number_field`.
+        cls: A dataclass whose fields are all :func:`number_field` or :func:`choice_field`.
         raw: The parsed YAML section (``None`` = absent: all defaults).
         where: Location of the section (``<file>: tolerances``).
         null_is_default: Whether an empty YAML value (``key:``) means the default (else it is
@@ -67,9 +76,11 @@ def numbers_from_dict(
     d = cf.mapping(raw, where)
     fs = dataclasses.fields(cls)  # type: ignore[arg-type]
     cf.check_keys(d, [f.name for f in fs], where)
-    values = {}
+    values: dict[str, Any] = {}
     for f in fs:
-        if f.name in d:
+        if f.name in d and "choices" in f.metadata:
+            values[f.name] = cf.choice(d, f.name, f.metadata["choices"], where, f.default)
+        elif f.name in d:
             kw: dict[str, Any] = {"default": f.default} if null_is_default else {}
             values[f.name] = cf.number(
                 d, f.name, where, gt=f.metadata["gt"], ge=f.metadata["ge"], **kw
@@ -144,9 +155,13 @@ class Simulation(Section):
 
     Attributes:
         hold_s: Time the last pose is held after the motion [s].
+        feedforward: Joint torques added to the servos: ``gravity`` (quasi-static, default),
+            ``inverse_dynamics`` (whole-body RNEA of the planned motion) or ``none``
+            (:mod:`casretarget.check.feedforward`).
     """
 
     hold_s: float = number_field(1.0, ge=0)
+    feedforward: str = choice_field("gravity", FEEDFORWARD_MODES)
 
     @classmethod
     def from_dict(cls, raw: Mapping | None, where: Where | None = None) -> Simulation:

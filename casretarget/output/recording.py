@@ -32,6 +32,8 @@ Entity path                                    Content
                                                convex hull (on the floor) of the soles within
                                                :data:`CONTACT_HEIGHT` of the ground
 ``world/cop``                                  Points3D, simulated centre of pressure (z = 0)
+``world/cop_plan``                             Points3D, the plan's centre of pressure by
+                                               inverse dynamics (z = 0, green)
 ``plots/joints/<limb>/<joint>/measured``       Scalars [rad], mapped human joint angle
 ``plots/joints/<limb>/<joint>/smoothed``       Scalars [rad], smoothed trajectory
 ``plots/joints/<limb>/<joint>/simulated``      Scalars [rad], simulated trajectory
@@ -335,6 +337,7 @@ def record_run(
     iterations: pd.DataFrame | None = None,
     markers: tuple | None = None,
     cop: tuple | None = None,
+    planned_cop: tuple | None = None,
     description: str = "",
     application_id: str = "casretarget",
 ) -> Path:
@@ -352,6 +355,8 @@ def record_run(
         iterations: Solver log with columns ``iter``, ``objective``, ``inf_pr``.
         markers: ``(time (N,), names (M,), positions (N, M, 3) [m])``, NaN = missing.
         cop: ``(time (N,), xy (N, 2) [m])`` simulated centre of pressure.
+        planned_cop: ``(time (N,), xy (N, 2) [m])`` the plan's centre of pressure
+            (:mod:`casretarget.check.feedforward`; NaN samples skipped).
         description: Markdown text (problem, robot, solver, status).
         application_id: Rerun application id.
 
@@ -382,6 +387,8 @@ def record_run(
             _log_markers(rec, markers)
         if cop is not None:
             _log_cop(rec, cop)
+        if planned_cop is not None:
+            _log_cop(rec, planned_cop, "world/cop_plan", (44, 160, 44))
         _log_joint_plots(rec, traj, measured, simulated)
         if residuals is not None and len(residuals):
             _log_residuals(rec, residuals, tolerances or {})
@@ -394,12 +401,12 @@ def record_run(
     return path
 
 
-def _log_cop(rec, cop: tuple) -> None:
-    """Simulated centre of pressure ``(time (N,), xy (N, 2) [m])`` on the floor."""
+def _log_cop(rec, cop: tuple, entity: str = "world/cop", color=(255, 127, 14)) -> None:
+    """A centre of pressure ``(time (N,), xy (N, 2) [m])`` on the floor."""
     ct, cxy = cop
     cxy = np.asarray(cxy, float).reshape(len(ct), 2)
     p = np.column_stack([cxy, np.zeros(len(ct))])[:, None, :]
-    _log_points_series(rec, "world/cop", ct, p, radius=0.02, color=(255, 127, 14))
+    _log_points_series(rec, entity, ct, p, radius=0.02, color=color)
 
 
 def _log_run_description(rec, robot: Robot, traj: Trajectory, description: str) -> None:
