@@ -205,9 +205,11 @@ def plot_scaling(df: pd.DataFrame, path: Path) -> None:
     ):
         d = df[df["sweep"] == sweep]
         for solver, g in d.groupby("solver"):
-            total = g["build_s"] + g["solve_s"]
-            ax.plot(g[x], g["solve_s"], "o-", label=f"{solver} solve")
-            ax.plot(g[x], total, "x--", alpha=0.5, label=f"{solver} build+solve")
+            # the unconstrained fit has no iterative solve (empty solve_s): its time is build
+            total = g["build_s"] + g["solve_s"].fillna(0.0)
+            if g["solve_s"].notna().any():
+                ax.plot(g[x], g["solve_s"], "o-", label=f"{solver} solve")
+            ax.plot(g[x], total, "x--", alpha=0.6, label=f"{solver} build+solve")
         ax.set_xlabel(label)
         ax.set_ylabel("time [s]")
         ax.set_yscale("log")
@@ -269,10 +271,16 @@ def main(argv: list[str] | None = None) -> None:
     ap.add_argument("--no-sim", action="store_true")
     ap.add_argument("--quick", action="store_true", help="demo problem, 100/200 frames, N_B 10/20")
     ap.add_argument("--out", default="results/bench")
+    ap.add_argument("--plot-only", action="store_true", help="redraw scaling.png from scaling.csv")
     a = ap.parse_args(argv)
 
     def stamp(path: Path) -> None:
         provenance.stamp(path, __file__, argv, penalty_max_iter=a.penalty_max_iter)
+
+    if a.plot_only:
+        plot_scaling(pd.read_csv(Path(a.out) / "scaling.csv"), Path(a.out) / "scaling.png")
+        stamp(Path(a.out) / "scaling.png")
+        return
 
     if a.quick:
         a.problems, a.frames, a.n_basis, a.repeat = [DEFAULT_PROBLEMS[0]], "100,200", "10,20", 1

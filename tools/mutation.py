@@ -48,6 +48,8 @@ MODULE_TESTS = {
     "base/bspline.py": ["tests/test_bspline.py"],
     "base/atomic.py": ["tests/test_atomic.py"],
     "base/geometry.py": ["tests/test_geometry.py"],
+    "robots/symbolic.py": ["tests/test_symbolic.py", "tests/test_symbolic_dynamics.py"],
+    "io/readers.py": ["tests/test_readers.py"],
 }
 DEFAULT_MODULES = list(MODULE_TESTS)
 #: mutmut mutant name -> why no test can tell it from the original (listed in mutation.md).
@@ -236,6 +238,7 @@ def write_report(results: list[dict], out: Path, argv: list[str], run_cmd: str =
     out.mkdir(parents=True, exist_ok=True)
     run_cmd = run_cmd or provenance.command(__file__, argv)
     raw = {"command": run_cmd, "results": results}
+    commands = list(dict.fromkeys(r.get("command", run_cmd) for r in results))
     (out / "mutation.json").write_text(json.dumps(raw, indent=1, ensure_ascii=False) + "\n")
     with open(out / "mutation.csv", "w", newline="") as f:
         w = csv.DictWriter(f, fieldnames=list(rows[0]))
@@ -246,7 +249,8 @@ def write_report(results: list[dict], out: Path, argv: list[str], run_cmd: str =
     md = [
         "# Mutation testing (mutmut)",
         "",
-        f"Command: `{run_cmd}` (see the module docstring).",
+        "Commands: " + ", ".join(f"`{c}`" for c in commands) + " (see the module docstring;"
+        " each module's own command and commit are in mutation.json).",
         "Target: at most 10 % survivors per module, each killed or justified as equivalent.",
         "",
         "| " + " | ".join(cols) + " | tests |",
@@ -279,6 +283,11 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--keep", type=Path, help="copy mutmut's mutants/ folders here")
     ap.add_argument("--list", action="store_true", help="print the modules and their tests")
     ap.add_argument(
+        "--merge",
+        action="store_true",
+        help="keep the other modules' results of <out>/mutation.json (each with its command)",
+    )
+    ap.add_argument(
         "--rewrite",
         action="store_true",
         help="rewrite mutation.md/csv from <out>/mutation.json with the current EQUIVALENT list",
@@ -308,7 +317,15 @@ def main(argv: list[str] | None = None) -> int:
             f"({s['survived_pct']} %), {s['timeout']} timeout, {s['wall_s']} s",
             flush=True,
         )
+        r["command"] = provenance.command(__file__, argv)
+        r["commit"] = provenance.commit()
         results.append(r)
+    if a.merge and (a.out / "mutation.json").is_file():
+        done = {r["module"] for r in results}
+        old = json.loads((a.out / "mutation.json").read_text())
+        for r in old["results"]:
+            r.setdefault("command", old["command"])
+        results = [r for r in old["results"] if r["module"] not in done] + results
     write_report(results, a.out, argv)
     print(f"wrote {a.out / 'mutation.csv'} and {a.out / 'mutation.md'}")
     return 0
