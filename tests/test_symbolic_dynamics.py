@@ -178,8 +178,8 @@ def test_unsupported_joint_types_are_named_with_the_valid_ones(joint):
     with pytest.raises(RobotError) as e:
         SymbolicKinematics(model).function(["b"])
     msg = str(e.value)
-    assert joint.shortname() in msg
-    assert "valid: free-flyer root, revolute, prismatic, fixed" in msg
+    assert msg.startswith(f"joint type {joint.shortname()} (nq={joint.nq}, nv={joint.nv}) is not")
+    assert msg.endswith(" (valid: free-flyer root, revolute, prismatic, fixed)")
 
 
 def test_tracer_api_names_masses_and_errors():
@@ -205,5 +205,6 @@ def test_tracer_api_names_masses_and_errors():
     fixed_root = pin.Model()
     j = fixed_root.addJoint(0, pin.JointModelRX(), pin.SE3.Identity(), "hinge")
     fixed_root.appendBodyToJoint(j, random_inertia(np.random.default_rng(0)), pin.SE3.Identity())
-    with pytest.raises(RobotError, match="SymbolicKinematics needs a free-flyer root joint"):
+    with pytest.raises(RobotError) as e:
         SymbolicKinematics(fixed_root)
+    assert str(e.value) == "SymbolicKinematics needs a free-flyer root joint"

@@ -66,7 +66,35 @@ _G = "casretarget.base.geometry.x"
 _SUFFIX = (
     "length of the random part of a temporary name (8 or 9 hex digits): only uniqueness matters"
 )
+_K = "casretarget.robots.symbolic.x"
+_KS = _K + "ǁSymbolicKinematicsǁ"
+_UNIVERSE = (
+    "adds joint 0 (the universe: zero inertia, zero velocity) to a sum or a dict entry that "
+    "is never read"
+)
 EQUIVALENT: dict[str, str] = {
+    _K + "__unaligned_axis__mutmut_2": _DTYPE + " (Pinocchio's axis is a float64 array)",
+    _K + "__unaligned_axis__mutmut_4": _DTYPE + " (Pinocchio's axis is a float64 array)",
+    _KS + "__init____mutmut_27": "the loop then skips j = 1, whose parent is the universe: "
+    "only the universe's subtree mass changes, and it is never read (total_mass is joint 1's)",
+    _KS + "trace__mutmut_7": "stops the ancestor walk before the root, which the next lines "
+    "remove from the needed set anyway (its placement is the base pose)",
+    _KS + "_body_motions__mutmut_10": "vel[0] (the universe) is never read: the root's "
+    "velocity is set from v[0:6] directly",
+    _KS + "_body_motions__mutmut_12": "vel[0] (the universe) is never read",
+    _KS + "_body_motions__mutmut_14": "vel[0] (the universe) is never read",
+    _KS + "_body_motions__mutmut_21": "place[1] (the root) is never read: the backward pass "
+    "stops at the root, whose wrench is returned in its own frame",
+    _KS + "_body_forces__mutmut_4": _UNIVERSE,
+    _KS + "centroidal__mutmut_27": _UNIVERSE,
+    _KS + "rnea__mutmut_24": "placeholders of tau: every joint entry is assigned before use "
+    "and the base entries are not returned (the root's wrench is)",
+    _KS + "centroidal__mutmut_8": "gravity=None is falsy like gravity=False",
+    _KS + "forward__mutmut_11": "quat_to_rot reads the first four entries only",
+    _KS + "function__mutmut_8": "the SX symbol's own name is internal: the function's input "
+    "is named 'q' by name_in, which the test checks",
+    _KS + "function__mutmut_9": "the SX symbol's own name is internal: the function's input "
+    "is named 'q' by name_in, which the test checks",
     _A + "__umask__mutmut_3": "os.umask(1) instead of os.umask(0) to read the mask: the "
     "returned old mask is the same and it is restored on the next line",
     _A + "_atomic_write_text__mutmut_5": _SUFFIX,
