@@ -141,3 +141,19 @@ def test_static_gravity_torques_match_pinocchio(setup):
         g = pin.computeGeneralizedGravity(model, data, qq)
         ref = np.array([g[model.joints[j].idx_v] for j in ids])
         assert np.abs(np.array(fn(qq)).ravel() - ref).max() < 1e-9
+
+
+def test_rpy_to_rot_matches_pinocchio():
+    """The NLP's base orientation [roll, pitch, yaw] -> R, as pinocchio.rpy.rpyToMatrix
+    (R = Rz(yaw) Ry(pitch) Rx(roll)) and scipy's extrinsic 'xyz'."""
+    from scipy.spatial.transform import Rotation
+
+    from casretarget.robots.symbolic import rpy_to_rot
+
+    x = ca.SX.sym("x", 3)
+    fn = ca.Function("r", [x], [rpy_to_rot(x)])
+    rng = np.random.default_rng(4)
+    for rpy in rng.uniform(-np.pi, np.pi, size=(20, 3)):
+        r = np.array(fn(rpy))
+        np.testing.assert_allclose(r, pin.rpy.rpyToMatrix(*rpy), atol=1e-12)
+        np.testing.assert_allclose(r, Rotation.from_euler("xyz", rpy).as_matrix(), atol=1e-12)
