@@ -208,3 +208,36 @@ def test_tracer_api_names_masses_and_errors():
     with pytest.raises(RobotError) as e:
         SymbolicKinematics(fixed_root)
     assert str(e.value) == "SymbolicKinematics needs a free-flyer root joint"
+
+
+@pytest.mark.parametrize("robot_name", ["g1", "talos"])
+def test_frame_jacobian_and_support_statics_match_pinocchio(robot_name):
+    """The tracer's sole Jacobian = computeFrameJacobian (LOCAL_WORLD_ALIGNED); its
+    quasi-static torques with both soles carrying the weight = the numeric min-norm split
+    (robots/statics.py, the MuJoCo check's feed-forward), and they are statics: the base
+    rows balance, the soles carry the weight."""
+    from casretarget.robots.statics import split_wrenches
+
+    robot = load_robot(robot_name)
+    model, data = robot.model, robot.model.createData()
+    kin = SymbolicKinematics(model)
+    q = ca.SX.sym("q", model.nq)
+    rot = quat_to_rot(q[3:7])
+    soles = [robot.soles[s].frame for s in ("left", "right")]
+    jac = ca.Function("j", [q], [kin.frame_jacobian(rot, q[:3], q[7:], f) for f in soles])
+    statics = ca.Function("s", [q], list(kin.static_torques(rot, q[:3], q[7:], soles)))
+    rng = np.random.default_rng(2)
+    mass = pin.computeTotalMass(model)
+    for _ in range(3):
+        qq, _, _ = _random_state(model, rng)
+        for f, jf in zip(soles, jac(qq), strict=True):
+            ref = pin.computeFrameJacobian(
+                model, data, qq, robot.frame_id(f), pin.LOCAL_WORLD_ALIGNED
+            )
+            np.testing.assert_allclose(np.array(jf), ref, atol=1e-9)
+        g = pin.computeGeneralizedGravity(model, data, qq)
+        tau_ref, w_ref, _ = split_wrenches(robot, data, qq, g, 10.0)
+        tau, w = (np.array(x).ravel() for x in statics(qq))
+        np.testing.assert_allclose(tau, tau_ref, atol=1e-8)
+        np.testing.assert_allclose(w, w_ref.ravel(), atol=1e-8)
+        assert w[2] + w[8] == pytest.approx(mass * 9.81, rel=1e-9)  # the soles carry the weight

@@ -27,8 +27,10 @@ from casretarget.smoothing.constraints import (
     default_terms,
 )
 
-TOL = Tolerances(zmp_margin_m=0.0)  # every term active
+TOL = Tolerances(zmp_margin_m=0.0, leg_torque_ratio=0.9)  # every term active
 IDS = [t.kind for t in TERM_TYPES]
+# Terms without a frame hook (their residuals live on windows, the spline or the foot poses).
+WINDOW_OR_SPLINE_ONLY = {"zmp_support", "joint_limit", "joint_velocity", "foot_stance"}
 
 
 @pytest.fixture(scope="module")
@@ -77,13 +79,16 @@ def test_frame_and_window_hooks_match_finite_differences(kind, terms, robot):
     pos = {s: ca.SX.sym(f"p_{s}", 3) for s in SIDES}
     com, feet = ca.SX.sym("com", 3), ca.SX.sym("feet", 6)
     tq = {j: ca.SX.sym(f"tau_{j}") for j in term.torque_joints()}
-    x = ca.vertcat(*rpy.values(), *pos.values(), com, feet, *tq.values())
+    support = ca.SX.sym("support", robot.n_joints) if term.needs_support_torques else None
+    extra = [support] if support is not None else []
+    x = ca.vertcat(*rpy.values(), *pos.values(), com, feet, *tq.values(), *extra)
     ctx = FrameContext(
         soles={s: (rpy_to_rot(rpy[s]), pos[s]) for s in SIDES},
         com=com,
         feet={"left": (feet[0], feet[1], feet[2]), "right": (feet[3], feet[4], feet[5])},
         corners={s: robot.soles[s].corners() for s in SIDES},
         torques=tq,
+        support_torques=support,
     )
     f0 = feet_near(rng)
     x0 = np.concatenate(
@@ -93,9 +98,11 @@ def test_frame_and_window_hooks_match_finite_differences(kind, terms, robot):
             [0.02, 0.0, 0.7] + 0.01 * rng.standard_normal(3),
             f0,
             rng.standard_normal(len(tq)),
+            10 * rng.standard_normal(robot.n_joints if support is not None else 0),
         ]
     )
     out = term.frame(ctx)
+    assert out is not None or term.kind in WINDOW_OR_SPLINE_ONLY, term.kind
     if out is not None:
         assert isinstance(out, Residual)
         assert len(term.labels()) == out.g.numel()

@@ -17,6 +17,7 @@ import pinocchio as pin
 from casretarget.base.geometry import convex_hull
 from casretarget.base.trajectory import Trajectory
 from casretarget.robots.model import SIDES, Robot, contact_free_joints
+from casretarget.robots.statics import split_wrenches
 from casretarget.smoothing.constraints import Samples, build_terms
 
 # Column order of residuals.csv and key order of max_violation as written before the terms
@@ -70,6 +71,7 @@ def sample_trajectory(robot: Robot, traj: Trajectory) -> Samples:
     rot = {s: np.zeros((n, 3, 3)) for s in SIDES}
     pos = {s: np.zeros((n, 3)) for s in SIDES}
     coms, hulls = np.zeros((n, 3)), []
+    support = np.zeros((n, robot.n_joints))
     need_gravity = bool(contact_free_joints(robot))
     gravity = np.zeros((n, model.nv if need_gravity else 0))
     for k, q in enumerate(qs):
@@ -79,6 +81,9 @@ def sample_trajectory(robot: Robot, traj: Trajectory) -> Samples:
         coms[k] = pin.centerOfMass(model, data, q)
         if need_gravity:
             gravity[k] = pin.computeGeneralizedGravity(model, data, q)
+        support[k] = split_wrenches(
+            robot, data, q, pin.computeGeneralizedGravity(model, data, q), 10.0
+        )[0]
         corners = []
         for s in SIDES:
             m = data.oMf[fids[s]]
@@ -87,7 +92,7 @@ def sample_trajectory(robot: Robot, traj: Trajectory) -> Samples:
         hulls.append(convex_hull(np.vstack(corners)))
     qj = traj.joints
     v = traj.joints_at(traj.time, 1) if traj.n_frames > 1 else np.zeros_like(qj)
-    return Samples(robot, np.asarray(traj.time), rot, pos, coms, hulls, gravity, qj, v)
+    return Samples(robot, np.asarray(traj.time), rot, pos, coms, hulls, gravity, qj, v, support)
 
 
 def residual_series(robot: Robot, traj: Trajectory) -> pd.DataFrame:

@@ -6,8 +6,9 @@ analytic derivatives, the base's from central differences of its poses) must be 
 the joint torques and the two sole wrenches: the six floating-base rows are
 ``tau_b = J_lb^T w_l + J_rb^T w_r`` and the joint rows give
 ``tau_j = RNEA_j - J_lj^T w_l - J_rj^T w_r``. The split between the feet is the one of
-minimum weighted norm (moments weighted ``moment_weight`` times forces), as the quasi-static
-gravity feed-forward has always used; with ``v = a = 0`` both are the same.
+minimum weighted norm (moments weighted ``moment_weight`` times forces:
+:func:`casretarget.robots.statics.split_wrenches`), as the quasi-static gravity feed-forward
+has always used; with ``v = a = 0`` both are the same.
 
 From the wrenches come the planned centre of pressure of each sole and of the whole support
 (where the horizontal moment about a ground point vanishes): what the MuJoCo check compares
@@ -26,7 +27,8 @@ import pinocchio as pin
 from casretarget.base.errors import ConfigError, unknown_name
 from casretarget.base.trajectory import Trajectory
 from casretarget.config.settings import FEEDFORWARD_MODES
-from casretarget.robots.model import SIDES, Robot
+from casretarget.robots.model import Robot
+from casretarget.robots.statics import split_wrenches
 
 
 @dataclass
@@ -97,23 +99,6 @@ def velocities(robot: Robot, trajectory: Trajectory, q: np.ndarray) -> tuple[np.
     else:
         a[:, 6:] = np.gradient(v[:, 6:], t, axis=0)
     return v, a
-
-
-def split_wrenches(robot: Robot, data, q: np.ndarray, tau: np.ndarray, moment_weight: float):
-    """Sole wrenches of minimum weighted norm producing the base rows of ``tau``.
-
-    Returns:
-        ``(joint torques (N_J,), wrenches (2, 6), sole origins (2, 3))``.
-    """
-    model = robot.model
-    fids = [robot.frame_id(robot.soles[s].frame) for s in SIDES]
-    jac = [pin.computeFrameJacobian(model, data, q, f, pin.LOCAL_WORLD_ALIGNED) for f in fids]
-    d_inv = np.diag(1.0 / np.r_[1, 1, 1, [moment_weight] * 3, 1, 1, 1, [moment_weight] * 3])
-    a = np.hstack([j[:, :6].T for j in jac]) @ d_inv
-    w = d_inv @ np.linalg.lstsq(a, tau[:6], rcond=None)[0]
-    tau_j = tau[6:] - jac[0][:, 6:].T @ w[:6] - jac[1][:, 6:].T @ w[6:]
-    pos = np.array([data.oMf[f].translation for f in fids])
-    return tau_j, w.reshape(2, 6), pos
 
 
 def centre_of_pressure(wrenches: np.ndarray, pos: np.ndarray) -> tuple[np.ndarray, np.ndarray]:

@@ -103,6 +103,9 @@ class Tolerances(Section):
         velocity_scale: Share of the joint velocity limits allowed [-].
         static_torque_ratio: Share of the effort limit the contact-free joints' gravity torque
             may use [-].
+        leg_torque_ratio: Share of the effort limit the other joints (legs) may use for the
+            quasi-static torques with both soles carrying the weight [-]; < 0 switches the
+            term off (default; measured all the same).
         stance_offset_m: Largest fore-aft offset between the feet [m].
         toe_out_deg: Largest toe-out of each foot from the stance heading [deg].
     """
@@ -115,6 +118,7 @@ class Tolerances(Section):
     zmp_margin_m: float = number_field(-1.0)
     velocity_scale: float = number_field(1.0, gt=0)
     static_torque_ratio: float = number_field(0.8, gt=0)
+    leg_torque_ratio: float = number_field(-1.0)
     stance_offset_m: float = number_field(0.02, gt=0)
     toe_out_deg: float = number_field(20.0, gt=0)
 

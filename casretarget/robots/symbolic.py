@@ -219,6 +219,66 @@ class SymbolicKinematics:
             torques[j] = -ca.dot(ca.DM(axis), ca.cross(h[j], g_local))
         return out, com, torques
 
+    def frame_jacobian(self, base_R, base_p, q_joints, frame: str) -> ca.SX:
+        """Jacobian (6, nv) of a frame's velocity ``[v; omega]`` (world axes, at the frame
+        origin) with respect to the generalized velocity: ``pinocchio.computeFrameJacobian``
+        with ``LOCAL_WORLD_ALIGNED`` (the free-flyer's velocity in the base frame).
+
+        Args: as :meth:`trace` (``frame``: one frame name).
+        """
+        model = self.model
+        fr = model.frames[self._fid(frame)]
+        chain = []
+        j = fr.parentJoint
+        while j > 1:
+            chain.append(j)
+            j = model.parents[j]
+        world = {1: (base_R, base_p)}
+        for j in reversed(chain):
+            rp, pp = world[model.parents[j]]
+            rl, pl = self._local(j, q_joints[model.joints[j].idx_q - 7])
+            world[j] = (ca.mtimes(rp, rl), pp + ca.mtimes(rp, pl))
+        rj, pj = world[fr.parentJoint]
+        p_f = pj + ca.mtimes(rj, ca.DM(fr.placement.translation))
+        jac = ca.SX.zeros(6, model.nv)
+        r = p_f - base_p  # base: v_f = R v_b + (R w_b) x r, omega_f = R w_b
+        jac[0:3, 0:3] = base_R
+        jac[0:3, 3:6] = -ca.mtimes(ca.skew(r), base_R)
+        jac[3:6, 3:6] = base_R
+        for j in chain:
+            lin, ang = (ca.mtimes(world[j][0], ca.DM(x)) for x in self._subspace(j))
+            k = model.joints[j].idx_v
+            jac[0:3, k] = lin + ca.cross(ang, p_f - world[j][1])
+            jac[3:6, k] = ang
+        return jac
+
+    def static_torques(
+        self, base_R, base_p, q_joints, frames: list[str], moment_weight: float = 10.0
+    ) -> tuple[ca.SX, ca.SX]:
+        """Quasi-static joint torques with the weight carried by the given contact frames.
+
+        ``g = RNEA(q, 0, 0)``; the contact wrenches ``w`` (world axes at each frame origin)
+        of minimum weighted norm (moments weighted ``moment_weight`` times forces) that
+        produce the six floating-base rows ``g_b = sum_i J_ib^T w_i``; then
+        ``tau = g_j - sum_i J_ij^T w_i``. The numeric twin is
+        :func:`casretarget.robots.statics.split_wrenches` (the MuJoCo check's feed-forward).
+
+        Returns:
+            ``(tau (N_J,), w (6 n_frames,))`` [N m], [N, N m].
+        """
+        zero = ca.SX.zeros(self.model.nv)
+        g = self.rnea(base_R, base_p, q_joints, zero, zero)
+        jac = [self.frame_jacobian(base_R, base_p, q_joints, f) for f in frames]
+        # min |D^-1/2 w| with D = diag(1, 1, 1, mw^-2, ..): moments cost mw times forces
+        d = ca.DM(np.tile(np.r_[1, 1, 1, [moment_weight**-2.0] * 3], len(frames)))
+        a = ca.horzcat(*[jc[:, 0:6].T for jc in jac])  # (6, 6 n)
+        ad = a * ca.repmat(d.T, 6, 1)
+        w = d * ca.mtimes(a.T, ca.solve(ca.mtimes(ad, a.T), g[0:6]))
+        tau = g[6:]
+        for i, jc in enumerate(jac):
+            tau = tau - ca.mtimes(jc[:, 6:].T, w[6 * i : 6 * i + 6])
+        return tau, w
+
     def _axis(self, j: int) -> np.ndarray:
         jm = self.model.joints[j]
         name = jm.shortname()

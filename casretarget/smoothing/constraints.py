@@ -73,6 +73,10 @@ class FrameContext:
         feet: side -> (x [m], y [m], yaw [rad]) decision pose of the fixed foot.
         corners: side -> (4, 3) rectangle corners in the sole frame [m].
         torques: joint name -> static gravity torque [N m] (joints asked for by terms).
+        support_torques: Quasi-static torques of all actuated joints (N_J,) [N m] with both
+            soles carrying the weight (min-norm wrench split,
+            :meth:`~casretarget.robots.symbolic.SymbolicKinematics.static_torques`), when a
+            term sets ``needs_support_torques``.
     """
 
     soles: dict
@@ -80,6 +84,7 @@ class FrameContext:
     feet: dict
     corners: dict
     torques: dict = field(default_factory=dict)
+    support_torques: ca.SX | None = None
 
 
 @dataclass
@@ -135,6 +140,8 @@ class Samples:
         gravity: Generalized gravity torques (N, nv) [N m] (empty if not needed).
         joints: Joint angles (N, N_J) [rad].
         velocities: Joint velocities (N, N_J) [rad/s].
+        support_torques: Quasi-static joint torques with both soles carrying the weight
+            (N, N_J) [N m] (:func:`casretarget.robots.statics.static_joint_torques`).
     """
 
     robot: Robot
@@ -146,10 +153,14 @@ class Samples:
     gravity: np.ndarray
     joints: np.ndarray
     velocities: np.ndarray
+    support_torques: np.ndarray | None = None
 
 
 class ConstraintTerm:
     """Base class of the terms (see the module docstring for what a term owns)."""
+
+    #: The frame hook reads ``FrameContext.support_torques`` (built only when a term asks).
+    needs_support_torques: ClassVar[bool] = False
 
     kind: ClassVar[str] = ""
     penalty_weight: ClassVar[float | None] = None  # default lambda; None: not penalised
@@ -568,6 +579,72 @@ class StaticTorqueLimits(ConstraintTerm):
 
 
 @dataclass
+class LegTorqueLimits(ConstraintTerm):
+    """Quasi-static torques of the joints that carry the robot (legs) within a share of the
+    effort limit, the weight shared by the two soles as the MuJoCo check's feed-forward shares
+    it (min-norm wrench split, :mod:`casretarget.robots.statics`).
+
+    A deep squat can need more knee or ankle torque than the motors give (JVRC-1's URDF
+    limits are 100 N m): kinematically feasible, it sinks or tips in simulation. Off by
+    default (``leg_torque_ratio < 0``); measured all the same (``leg_torque_ratio`` column).
+    """
+
+    kind: ClassVar[str] = "leg_torque"
+    penalty_weight: ClassVar[float | None] = 1e-1  # [1/(N m)^2]
+    tolerance_fields: ClassVar[tuple[str, ...]] = ("leg_torque_ratio",)
+    needs_support_torques: ClassVar[bool] = True
+
+    joints: list[str] = field(default_factory=list)
+    indices: list[int] = field(default_factory=list)
+    limits: np.ndarray | list[float] = field(default_factory=list)
+    ratio: float = -1.0
+
+    @classmethod
+    def from_tolerances(cls, robot: Robot | None, tol: Tolerances) -> LegTorqueLimits:
+        if robot is None:
+            return cls(ratio=tol.leg_torque_ratio)
+        free = set(contact_free_joints(robot))
+        legs = [j for j in robot.joint_names if j not in free]
+        idx = [robot.joint_index(j) for j in legs]
+        return cls(legs, idx, [robot.effort_max[i] for i in idx], tol.leg_torque_ratio)
+
+    @property
+    def active(self) -> bool:
+        return self.ratio >= 0 and bool(self.joints)
+
+    def frame(self, ctx):
+        if not self.active or ctx.support_torques is None:
+            return None
+        g = ca.vertcat(*[ctx.support_torques[i] for i in self.indices])
+        lim = self.ratio * np.asarray(self.limits, float)
+        return Residual(g, -lim, lim)
+
+    def labels(self):
+        return [f"leg_torque_{j}" for j in self.joints]
+
+    def measure(self, s):
+        """``leg_torque_ratio``: largest quasi-static torque / effort limit over the joints
+        carrying the robot [-] (NaN where not computed)."""
+        if s.support_torques is None or not self.indices:
+            return {"leg_torque_ratio": np.full(len(s.time), np.nan)}
+        lim = np.asarray(self.limits, float)
+        tau = np.abs(s.support_torques[:, self.indices])
+        return {"leg_torque_ratio": np.max(tau / np.where(lim > 0, lim, np.inf), axis=1)}
+
+    def violation(self, res):
+        r = np.asarray(res["leg_torque_ratio"], float)
+        return {"leg_torque_ratio": float(np.nanmax(r)) if np.isfinite(r).any() else None}
+
+    def within(self, mv, slack=1.05):
+        # 1 % as for the static torques: exact statics, not a sampled contact.
+        v = mv.get("leg_torque_ratio")
+        return {"leg_torque_ratio": not self.active or (v is not None and v <= 1.01 * self.ratio)}
+
+    def tolerance_lines(self):
+        return {"leg_torque_ratio": self.ratio} if self.active else {}
+
+
+@dataclass
 class FootStance(ConstraintTerm):
     """A stable stance: feet side by side, toe-out bounded (on the fixed foot poses).
 
@@ -715,6 +792,7 @@ TERM_TYPES: tuple[type[ConstraintTerm], ...] = (
     ZmpInSupport,
     FootStance,
     StaticTorqueLimits,
+    LegTorqueLimits,
 )
 
 

@@ -226,12 +226,16 @@ def frame_function(
         if ids
         else (*kin.trace(rpy_to_rot(xb[3:6]), xb[0:3], q, frames), {})
     )
+    support = None
+    if any(t.needs_support_torques and t.active for t in terms):
+        support = kin.static_torques(rpy_to_rot(xb[3:6]), xb[0:3], q, frames)[0]
     ctx = FrameContext(
         soles={s: pl[robot.soles[s].frame] for s in SIDES},
         com=com,
         feet={"left": (feet[0], feet[1], feet[2]), "right": (feet[3], feet[4], feet[5])},
         corners={s: robot.soles[s].corners() for s in SIDES},
         torques={j: tq[i] for j, i in zip(wanted, ids, strict=True)},
+        support_torques=support,
     )
     rows, blocks, start = [], [], 0
     for term in terms:
