@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+import warnings
+
 import numpy as np
 import pytest
 
@@ -320,3 +322,487 @@ def test_cli_shows_reader_warnings_and_reports_them(tmp_path, capsys):
     assert "Traceback" not in err
     rep = json.loads((out / "report.json").read_text())
     assert any("ankle_angle_l" in w for w in rep["input"]["warnings"])
+
+
+# --- exact values, meta and messages (issue #19: mutation testing of io/readers.py)
+
+
+def messages(record):
+    return [str(x.message) for x in record]
+
+
+def error(reader, p, **kw):
+    """The one-line message of the DataError that reading ``p`` raises."""
+    with pytest.raises(DataError) as e:
+        reader(p, **kw)
+    return str(e.value)
+
+
+def test_text_file_bad_bytes_replaced_and_read_errors(tmp_path, monkeypatch):
+    from pathlib import Path
+
+    p = tmp_path / "latin1.mot"
+    p.write_bytes(b"comment=caf\xe9\ninDegrees=no\nendheader\ntime a\n0 1\n")
+    assert read_mot(p).meta["header"] == {"comment": "caf\ufffd", "inDegrees": "no"}
+    p.write_bytes(b"inDegrees=no\nendheader\ntime a\n\x00\n\x00\n")
+    assert error(read_mot, p) == f"{p}:4: binary data (NUL byte) in a text motion file"
+
+    def denied(self, *args, **kwargs):
+        raise PermissionError(13, "Permission denied")
+
+    monkeypatch.setattr(Path, "read_text", denied)
+    assert error(read_mot, p) == f"{p}: cannot read: Permission denied"
+
+
+def test_mot_meta_header_blank_line_and_tab_names(tmp_path):
+    text = (
+        "Coordinates\nversion=1\nnrows=5\ncomment=a=b\ninDegrees=yes\nendheader\n\n"
+        "time\tknee angle\tpelvis_tx\t\n0\t90\t1\n0.01\t45\t2\n"
+    )
+    p = write(tmp_path, "m.mot", text)
+    with pytest.warns(DataWarning) as w:
+        m = read_mot(p)
+    warned = [
+        f"{p}: line 3: header says nRows=5 but the file has 2 complete data rows (file truncated?)"
+    ]
+    assert messages(w) == warned
+    assert m.coordinate_names == ["knee angle", "pelvis_tx"] and m.source == str(p)
+    np.testing.assert_allclose(m.coordinates, [[np.pi / 2, 1.0], [np.pi / 4, 2.0]])
+    np.testing.assert_allclose(m.time, [0.0, 0.01])
+    assert m.meta == {
+        "format": "mot",
+        "frame": "opensim",
+        "in_degrees": True,
+        "header": {"version": "1", "nrows": "5", "comment": "a=b", "inDegrees": "yes"},
+        "n_rows_header": 5,
+        "warnings": warned,
+    }
+
+
+def test_mot_more_rows_than_header_says_and_time_only(tmp_path):
+    p = write(tmp_path, "m.mot", "nRows=1\ninDegrees=no\nendheader\ntime a_tx\n0 1\n0.5 2\n")
+    m = read_mot(p)
+    assert m.meta["n_rows_header"] == 1 and "warnings" not in m.meta
+    for deg in ("yes", "no"):
+        p = write(tmp_path, "t.mot", f"inDegrees={deg}\nendheader\ntime\n0\n0.01\n")
+        with warnings.catch_warnings():
+            warnings.simplefilter("error")
+            m = read_mot(p)
+        assert m.coordinate_names == [] and m.coordinates.shape == (2, 0)
+        assert m.n_frames == 2 and "warnings" not in m.meta
+
+
+@pytest.mark.parametrize(
+    "text, expected",
+    [
+        ("inDegrees=no\nendheader\n", "3: no column-name line after 'endheader'"),
+        ("inDegrees=no\nendheader\n\n  \n", "3: no column-name line after 'endheader'"),
+        ("inDegrees=yes\nendheader\nt a\n0 1\n", "3: first column must be 'time', got 't'"),
+        ("inDegrees=yes\nendheader\ntime a b a\n0 1 2 3\n", "3: duplicate column names ['a']"),
+        (
+            "version=1\nendheader\ntime a\n0 1\n",
+            "2: header has no inDegrees=yes|no line; pass in_degrees=",
+        ),
+        (
+            "inDegrees=maybe\nendheader\ntime a\n0 1\n",
+            "1: unknown inDegrees value 'maybe' (valid: no, yes); expected yes or no",
+        ),
+        (
+            "version=1\ninDegrees=yes\ntime a\n0 1\n",
+            "4: no 'endheader' line found (OpenSim .mot/.sto; file truncated in the header?)",
+        ),
+        ("inDegrees=yes\nendheader\ntime a\n0 1\n0.1 x\n", "5: a: cannot read 'x' as a number"),
+        ("inDegrees=no\nendheader\ntime\ta\n0\t1\n\t2\n", "5: time is missing or not finite"),
+        (
+            "inDegrees=no\nendheader\ntime a\n0 1\n0.1 2 3\n",
+            "5: 3 values, expected 2 (one per column name)",
+        ),
+        ("inDegrees=no\nendheader\ntime a\n\n", "3: no data rows after the column names"),
+        (
+            "inDegrees=no\nendheader\ntime a\n0 1\n0.02 1\n0.01 1\n",
+            "6: time 0.01 s is not after 0.02 s on line 5 (time must be strictly increasing)",
+        ),
+    ],
+)
+def test_mot_error_messages_exact(tmp_path, text, expected):
+    p = write(tmp_path, "bad.mot", text)
+    assert error(read_mot, p) == f"{p}:{expected}"
+
+
+def test_mot_infinite_values_message_lists_five_columns(tmp_path):
+    for n, listed in [(5, "a, b, c, d, e"), (6, "a, b, c, d, e ...")]:
+        names = "abcdef"[:n]
+        text = "inDegrees=no\nendheader\ntime " + " ".join(names)
+        text += "\n0 " + " ".join(["inf"] * n) + "\n0.01 " + " ".join(["0.5"] * n) + "\n"
+        p = write(tmp_path, f"i{n}.mot", text)
+        with pytest.warns(DataWarning) as w:
+            m = read_mot(p)
+        assert messages(w) == [
+            f"{p}: line 4: {n} infinite value(s) in coordinate(s) {listed}; masked as missing"
+        ]
+        assert np.isnan(m.coordinates[0]).all() and (m.coordinates[1] == 0.5).all()
+
+
+def test_mot_empty_columns_message_lists_eight(tmp_path):
+    for n, listed in [
+        (8, "c0, c1, c2, c3, c4, c5, c6, c7"),
+        (9, "c0, c1, c2, c3, c4, c5, c6, c7 ..."),
+    ]:
+        names = [f"c{k}" for k in range(n)]
+        text = "inDegrees=no\nendheader\n" + "\t".join(["time", *names]) + "\n"
+        text += "0" + "\t" * n + "\n0.01" + "\t" * n + "\n"
+        p = write(tmp_path, f"e{n}.mot", text)
+        with warnings.catch_warnings(record=True) as w:
+            warnings.simplefilter("always")
+            m = read_mot(p)
+        assert [x.category for x in w] == [DataWarning]  # no RuntimeWarning (all-NaN max)
+        assert messages(w) == [
+            f"{p}: {n} coordinate(s) without any sample (all missing): {listed}; kept, masked"
+        ]
+        assert not m.mask.any() and m.meta["warnings"] == messages(w)
+
+
+def test_mot_radians_check_message_and_limit(tmp_path):
+    for n, listed in [(5, "a, b, c, d, e"), (6, "a, b, c, d, e ...")]:
+        names = "abcdef"[:n]
+        text = "inDegrees=no\nendheader\ntime " + " ".join(names) + " f_tx\n"
+        text += "0 " + " ".join(["7"] * n) + " 100\n"
+        p = write(tmp_path, f"r{n}.mot", text)
+        with pytest.warns(DataWarning) as w:
+            read_mot(p)
+        assert messages(w) == [
+            f"{p}: line 1: inDegrees=no but {listed} exceed 6.28 rad: are the values degrees?"
+        ]
+    p = write(tmp_path, "o.mot", "version=1\nendheader\ntime a b\n0 7 1\n")
+    with pytest.warns(DataWarning) as w:
+        m = read_mot(p, in_degrees=False)  # no inDegrees line: the warning names 'endheader'
+    assert messages(w) == [
+        f"{p}: line 2: inDegrees=no but a exceed 6.28 rad: are the values degrees?"
+    ]
+    assert m.meta["in_degrees"] is False
+    p = write(tmp_path, "f.mot", f"inDegrees=no\nendheader\ntime a\n0 {2 * np.pi!r}\n0.1 -1\n")
+    with warnings.catch_warnings():
+        warnings.simplefilter("error")  # exactly one full turn is plausible: no warning
+        m = read_mot(p)
+    assert m.coordinates[0, 0] == 2 * np.pi
+
+
+TRC_HEAD = "PathFileType\t4\t(X/Y/Z)\tx.trc\n"
+
+
+def test_trc_meta_header_and_first_row_on_line_6(tmp_path):
+    text = (
+        TRC_HEAD
+        + "DataRate\tCamera Rate\tNumFrames\tNumMarkers\tUnits\t\n"
+        + "100\t\t120 Hz\t5\t2\tmm\textra\n"
+        + "Frame#\tTime\tL Knee\t\t\tM1\t\t\n"
+        + "\t\tX1\tY1\tZ1\tX2\tY2\tZ2\n"
+        + "1\t0\t1000\t2000\t3000\t4\t5\t6\n"
+        + "2\t0.01\t1\t2\t3\t4\t5\t6\n"
+    )
+    p = write(tmp_path, "m.trc", text)
+    with pytest.warns(DataWarning) as w:
+        m = read_trc(p)
+    warned = [
+        f"{p}: line 3: header says NumFrames=5 but the file has 2 data rows (file truncated?)"
+    ]
+    assert messages(w) == warned
+    assert m.marker_names == ["L Knee", "M1"] and m.source == str(p)
+    np.testing.assert_allclose(m.time, [0.0, 0.01])
+    np.testing.assert_allclose(m.markers[0], [[1, 2, 3], [0.004, 0.005, 0.006]])
+    header = {"DataRate": "100", "Camera Rate": "120 Hz", "NumFrames": "5"}
+    header |= {"NumMarkers": "2", "Units": "mm"}
+    assert m.meta == {
+        "format": "trc",
+        "frame": "opensim",
+        "units": "mm",
+        "data_rate_hz": 100.0,
+        "header": header,
+        "warnings": warned,
+    }
+
+
+def test_trc_spaces_in_header_lines_tabs_in_rows(tmp_path):
+    text = (
+        "PathFileType 4 (X/Y/Z) x.trc\n"
+        + "DataRate CameraRate NumMarkers Units\n"
+        + "0.5\t0.5\t1\tcm\n"
+        + "Frame# Time M0\n"
+        + "\t\tX1\tY1\tZ1\n"
+        + "1\t0\t1\t2\t3\n"
+        + "2\t2\t4\t5\n"
+    )
+    with warnings.catch_warnings():
+        warnings.simplefilter("error")  # no NumFrames key: nothing to compare
+        m = read_trc(write(tmp_path, "s.trc", text))
+    assert m.meta["data_rate_hz"] == 0.5 and m.meta["units"] == "cm" and "warnings" not in m.meta
+    np.testing.assert_allclose(m.markers[:, 0], [[0.01, 0.02, 0.03], [0.04, 0.05, np.nan]])
+
+
+def test_trc_zero_markers(tmp_path):
+    text = TRC_HEAD + "DataRate\tNumMarkers\tUnits\n60\t0\tm\nFrame#\tTime\n\n1\t0\n2\t0.5\n"
+    m = read_trc(write(tmp_path, "z.trc", text))
+    assert m.marker_names == [] and m.markers.shape == (2, 0, 3) and m.n_frames == 2
+
+
+def test_trc_last_row_without_final_newline(tmp_path):
+    head = trc_text("m", "\t", [["1", "0", "1", "2", "3", "4", "5", "6"]])
+    for last, marker1 in [("4\t5\t6", [4, 5, 6]), ("4\t5\t", [4, 5, np.nan])]:
+        p = write(tmp_path, "n.trc", head + "2\t0.01\t1\t2\t3\t" + last)
+        with warnings.catch_warnings():
+            warnings.simplefilter("error")
+            m = read_trc(p)  # the last row is complete: kept
+        assert m.n_frames == 2
+        np.testing.assert_allclose(m.markers[1], [[1, 2, 3], marker1])
+    p = tmp_path / "cr.trc"  # old Mac line ends (read as "\n"): the file ends with one
+    p.write_bytes((head + "2\t0.01\t1\t2\t3\r").replace("\n", "\r").encode())
+    with warnings.catch_warnings():
+        warnings.simplefilter("error")
+        m = read_trc(p)
+    assert m.n_frames == 2 and np.isnan(m.markers[1, 1]).all()
+
+
+def test_trc_row_with_frame_and_time_only_is_all_missing(tmp_path):
+    rows = [["1", "0", "1", "2", "3", "4", "5", "6"], ["2", "0.01"], ["3", "0.02", "1", "2", "3"]]
+    m = read_trc(write(tmp_path, "f.trc", trc_text("m", "\t", rows)))
+    assert m.marker_mask.tolist() == [[True, True], [False, False], [True, False]]
+
+
+def test_trc_infinite_marker_masked_with_warning(tmp_path):
+    rows = [
+        ["1", "0", "1", "2", "3", "4", "5", "6"],
+        ["2", "0.01", "1", "2", "3", "4", "-inf", "6"],
+    ]
+    p = write(tmp_path, "i.trc", trc_text("mm", "\t", rows))
+    with pytest.warns(DataWarning) as w:
+        m = read_trc(p)
+    assert messages(w) == [f"{p}: line 8: 1 infinite value(s) in marker(s) M1; masked as missing"]
+    np.testing.assert_allclose(m.markers[1, 1], [0.004, np.nan, 0.006])  # only the value
+    assert m.marker_mask.tolist() == [[True, True], [True, False]]
+
+
+def trc_lines(n_markers=2, units="mm"):
+    names = "\t".join(f"M{i}\t\t" for i in range(n_markers))
+    xyz = "\t".join(f"X{i + 1}\tY{i + 1}\tZ{i + 1}" for i in range(n_markers))
+    return [
+        TRC_HEAD.rstrip("\n"),
+        "DataRate\tCameraRate\tNumFrames\tNumMarkers\tUnits",
+        f"100\t100\t1\t{n_markers}\t{units}",
+        f"Frame#\tTime\t{names}",
+        f"\t\t{xyz}",
+        "1\t0\t1\t2\t3\t4\t5\t6",
+    ]
+
+
+def _set(k, v):
+    def f(lines):
+        lines[k] = v
+        return lines
+
+    return f
+
+
+MARKERS_2 = "(frame, time, 3 x 2 markers)"
+
+
+@pytest.mark.parametrize(
+    "mutate, expected",
+    [
+        (lambda x: x[:5], "5: no data rows after the header"),
+        (lambda x: x[:4], "4: a .trc needs 5 header lines, file ends early"),
+        (_set(0, "X" * 50), f"1: expected 'PathFileType ...', got {'X' * 40!r}"),
+        (_set(2, "100\t100\t1\t2"), "3: 4 header values for 5 keys on line 2"),
+        (
+            _set(1, "DataRate\tCameraRate\tNumFrames\tNumMarkers\tUnitz"),
+            "2: header key 'Units' missing (found: DataRate, CameraRate, NumFrames, NumMarkers, "
+            "Unitz)",
+        ),
+        (_set(1, ""), "2: header key 'DataRate' missing (found: none)"),
+        (_set(3, "Time\tM0\t\t\tM1"), "4: expected 'Frame#  Time  <marker names>'"),
+        (_set(3, "Frame#\tTime\tM0\t\t\tM0"), "4: duplicate marker names ['M0']"),
+        (
+            lambda x: [*x[:2], "100\t100\t1\t3\tmm", "Frame#\tTime\tM0\t\t\tM1\t\t\tM0", *x[4:]],
+            "4: duplicate marker names ['M0']",
+        ),
+        (_set(3, "Frame#\tTime\tM0"), "4: 1 marker names but NumMarkers=2 on line 3"),
+        (_set(2, "0.0\t100\t1\t2\tmm"), "3: DataRate=0.0, expected a rate > 0 [Hz]"),
+        (_set(2, "x\t100\t1\t2\tmm"), "3: NumMarkers/DataRate are not numbers"),
+        (_set(2, "100\t100\t1\t2\tft"), "3: unknown Units 'ft' (valid: cm, m, mm)"),
+        (lambda x: [*x, "2", "3\t0.2\t1\t2\t3"], "7: row has no frame number and time"),
+        (lambda x: [*x, "2\tabc\t1"], "7: Time: cannot read 'abc' as a number"),
+        (lambda x: [*x, "2\t0.1\t1\tabc"], "7: marker: cannot read 'abc' as a number"),
+        (lambda x: [*x, "2\t\t1\t2\t3\t4\t5\t6"], "7: time is missing or not finite"),
+        (
+            lambda x: [*x, "2\t0.1\t1\t2\t3\t4\t5\t6\t7"],
+            f"7: 9 cells, expected at most 8 {MARKERS_2}",
+        ),
+    ],
+)
+def test_trc_error_messages_exact(tmp_path, mutate, expected):
+    p = write(tmp_path, "bad.trc", "\n".join(mutate(trc_lines())) + "\n")
+    assert error(read_trc, p) == f"{p}:{expected}"
+
+
+def test_text_file_is_utf8_whatever_the_locale(tmp_path):
+    import os
+    import subprocess
+    import sys
+
+    p = tmp_path / "u.mot"
+    p.write_bytes("inDegrees=no\nendheader\ntime\tgenou_\u00e9\n0\t1\n".encode())
+    assert read_mot(p).coordinate_names == ["genou_\u00e9"]
+    env = {**os.environ, "LC_ALL": "C", "PYTHONUTF8": "0", "PYTHONCOERCECLOCALE": "0"}
+    env["PYTHONPATH"] = os.pathsep.join(sys.path)  # the same casretarget as this process
+    code = "import sys; from casretarget.io.readers import read_mot; "
+    code += "print(ascii(read_mot(sys.argv[1]).coordinate_names))"
+    run = subprocess.run([sys.executable, "-c", code, str(p)], env=env, capture_output=True)
+    assert run.returncode == 0, run.stderr.decode(errors="replace")
+    assert run.stdout.decode().strip() == ascii(["genou_\u00e9"])  # ASCII locale: still UTF-8
+
+
+BVH = """HIERARCHY
+ROOT Hips
+{
+  OFFSET 0 0 0
+  CHANNELS 6 Xposition Yposition Zposition Zrotation Xrotation Yrotation
+  End Site
+  {
+    OFFSET 0 10 0
+  }
+}
+MOTION
+Frames: 2
+Frame Time: 0.01
+0 0 0 0 0 0
+1 0 0 0 0 0
+"""
+
+
+def test_read_motion_bvh(tmp_path):
+    from casretarget.io.readers import read_bvh
+
+    p = write(tmp_path, "t.bvh", BVH)
+    for m in (read_motion(p), read_bvh(p)):
+        assert m.marker_names == ["Hips", "Hips_end"] and m.meta["format"] == "bvh"
+        np.testing.assert_allclose(m.time, [0.0, 0.01])
+
+
+def test_read_motion_unknown_extension_message(tmp_path):
+    valid = "(valid: .bvh, .c3d, .mot, .sto, .trc)"
+    p = write(tmp_path, "a.fbx", "x")
+    assert error(read_motion, p) == f"{p}: unknown motion file extension '.fbx' {valid}"
+    p = write(tmp_path, "noext", "x")
+    assert error(read_motion, p) == f"{p}: unknown motion file extension '(none)' {valid}"
+    p = write(tmp_path, "UP.TRC", "\n".join(trc_lines()) + "\n")
+    assert read_motion(p).meta["format"] == "trc"
+
+
+# --- C3D: files written with ezc3d, and a stand-in for ezc3d for what it cannot write
+
+
+def c3d_file(path, units=None, rate=50.0, labels=("A", "B"), pts=None):
+    ezc3d = pytest.importorskip("ezc3d")
+    c = ezc3d.c3d()
+    c["parameters"]["POINT"]["RATE"]["value"] = [rate]
+    c["parameters"]["POINT"]["LABELS"]["value"] = tuple(labels)
+    if units is not None:
+        c.add_parameter("POINT", "UNITS", [units])
+    if pts is None:
+        pts = np.ones((4, len(labels), 2))
+        pts[:3, :, 0] = [[1.0, 4.0], [2.0, 5.0], [3.0, 6.0]]
+    c["data"]["points"] = pts
+    c.write(str(path))
+    return path
+
+
+@pytest.mark.parametrize(
+    "units, scale, read_as",
+    [(None, 1e-3, "mm"), (" ", 1e-3, "mm"), ("m", 1.0, "m"), ("CM", 1e-2, "cm")],
+)
+def test_c3d_units(tmp_path, units, scale, read_as):
+    p = c3d_file(tmp_path / "u.c3d", units=units)
+    m = read_c3d(p)
+    np.testing.assert_allclose(m.markers[0], np.array([[1, 2, 3], [4, 5, 6]]) * scale)
+    assert m.meta == {
+        "format": "c3d",
+        "frame": "c3d",
+        "units": read_as,
+        "data_rate_hz": 50.0,
+        "first_frame": 0,
+    }
+    assert m.source == str(p) and m.marker_names == ["A", "B"]
+    np.testing.assert_allclose(m.time, [0.0, 0.02])
+
+
+def test_c3d_errors(tmp_path):
+    p = c3d_file(tmp_path / "u.c3d", units="inch")
+    assert error(read_c3d, p) == f"{p}: POINT:UNITS: unknown unit 'inch' (valid: cm, m, mm)"
+    p = tmp_path / "missing.c3d"
+    assert error(read_c3d, p) == f"{p}: file does not exist"
+
+
+class FakeEzc3d:
+    """Stands in for the ``ezc3d`` module: ``c3d(path)`` returns the given dictionary."""
+
+    def __init__(self, content):
+        self.content = content
+
+    def c3d(self, path):
+        return self.content
+
+
+def fake_c3d(monkeypatch, tmp_path, point, pts, meta_points=None, frame_rate=25.0, first=7):
+    import sys
+
+    data = {"points": pts}
+    if meta_points is not None:
+        data["meta_points"] = meta_points
+    content = {
+        "parameters": {} if point is None else {"POINT": point},
+        "data": data,
+        "header": {"points": {"frame_rate": frame_rate, "first_frame": first}},
+    }
+    monkeypatch.setitem(sys.modules, "ezc3d", FakeEzc3d(content))
+    return write(tmp_path, "fake.c3d", "x")
+
+
+def test_c3d_defaults_without_point_parameters(tmp_path, monkeypatch):
+    pts = np.ones((4, 2, 3))
+    p = fake_c3d(monkeypatch, tmp_path, None, pts)
+    m = read_c3d(p)
+    assert m.marker_names == ["point0", "point1"] and m.meta["units"] == "mm"
+    assert m.meta["data_rate_hz"] == 25.0 and m.meta["first_frame"] == 7
+    np.testing.assert_allclose(m.time, [0, 0.04, 0.08])
+    np.testing.assert_allclose(m.markers, 1e-3)
+    p = fake_c3d(monkeypatch, tmp_path, {"LABELS": {}, "UNITS": {}, "RATE": {}}, pts)
+    m = read_c3d(p)
+    assert m.marker_names == ["point0", "point1"] and m.meta["data_rate_hz"] == 25.0
+    p = fake_c3d(monkeypatch, tmp_path, {"UNITS": {"value": []}}, pts)
+    assert read_c3d(p).meta["units"] == "mm"
+
+
+def test_c3d_rate_parameter_labels_and_residuals(tmp_path, monkeypatch):
+    pts = np.ones((4, 3, 2))
+    res = np.zeros((1, 3, 2))
+    res[0, 2, 1] = -1.0  # a negative residual: missing, whatever the coordinates say
+    point = {"LABELS": {"value": ["A"]}, "UNITS": {"value": ["m"]}, "RATE": {"value": [0.5]}}
+    p = fake_c3d(monkeypatch, tmp_path, point, pts, {"residuals": res})
+    m = read_c3d(p)
+    assert m.marker_names == ["A", "point1", "point2"] and m.meta["data_rate_hz"] == 0.5
+    assert m.marker_mask.tolist() == [[True] * 3, [True, True, False]]
+    np.testing.assert_allclose(m.time, [0, 2])
+    point["RATE"] = {"value": [0.0]}
+    p = fake_c3d(monkeypatch, tmp_path, point, pts)
+    assert error(read_c3d, p) == f"{p}: POINT:RATE is 0.0, expected > 0"
+    p = fake_c3d(monkeypatch, tmp_path, {}, np.ones((4, 0, 2)))
+    assert error(read_c3d, p) == f"{p}: no 3-D points in the file"
+    p = fake_c3d(monkeypatch, tmp_path, {}, np.ones((4, 1, 2)), {})
+    assert read_c3d(p).marker_names == ["point0"]
+
+
+def test_c3d_real_squat(mocap_dir):
+    m = read_c3d(mocap_dir / "dart_squat_c3d/squat.c3d")
+    assert m.meta["format"] == "c3d" and m.meta["units"] == "mm"
+    assert m.meta["data_rate_hz"] == 120.0 and len(m.marker_names) == 53
+    assert m.markers.shape == (m.n_frames, 53, 3) and not m.marker_mask.all()
+    assert np.nanmax(np.abs(m.markers)) < 5.0  # metres, not mm

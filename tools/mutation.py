@@ -72,6 +72,19 @@ _UNIVERSE = (
     "adds joint 0 (the universe: zero inertia, zero velocity) to a sum or a dict entry that "
     "is never read"
 )
+_R = "casretarget.io.readers.x"
+_NEG = "reshape(..., -2): NumPy treats any negative size as 'infer'"
+_NROWS = (
+    "fallback key of nRows: used only when no header key is 'nrows' in any case, and then no "
+    "spelling of it is in the header either, so get() returns '' all the same"
+)
+_NOTHING = (
+    "'nothing' is unreachable: the name line is not blank, so splitting it leaves at least one "
+    "non-empty name"
+)
+_STRICT = "zip(..., strict=True) or not: `big` has one entry per rotational name, lengths match"
+_CELLS = " (every cell went through float() or is np.nan)"
+_NOT_DIGITS = "a missing key read as 'XXXX' instead of '': neither is digits, both are ignored"
 EQUIVALENT: dict[str, str] = {
     _K + "__unaligned_axis__mutmut_2": _DTYPE + " (Pinocchio's axis is a float64 array)",
     _K + "__unaligned_axis__mutmut_4": _DTYPE + " (Pinocchio's axis is a float64 array)",
@@ -141,6 +154,49 @@ EQUIVALENT: dict[str, str] = {
     _S + "fit__mutmut_35": "reshape(n, -2): NumPy treats any negative size as 'infer'",
     _S + "fit__mutmut_70": "the 1e-12 ridge only keeps rank-deficient systems solvable; its "
     "sign moves coefficients by O(1e-12) relative, below every test tolerance and any use",
+    _R + "_read_text_file__mutmut_11": '"UTF-8" and "utf-8" name the same codec',
+    _R + "__mask_bad_values__mutmut_14": _NEG,
+    _R + "__mask_bad_values__mutmut_26": _NEG,
+    _R + "__mask_bad_values__mutmut_60": _NEG,
+    _R + "_read_mot__mutmut_92": _NROWS,
+    _R + "_read_mot__mutmut_94": _NROWS,
+    _R + "_read_mot__mutmut_97": _NROWS,
+    _R + "_read_mot__mutmut_98": _NROWS,
+    _R + "_read_mot__mutmut_99": _NROWS,
+    _R + "_read_mot__mutmut_100": _NOT_DIGITS,
+    _R + "_read_mot__mutmut_110": "> vs >= inside `int(n_rows) != len(linenos)`: equal counts "
+    "never get there",
+    _R + "__mot_column_names__mutmut_35": _NOTHING,
+    _R + "__mot_column_names__mutmut_37": _NOTHING,
+    _R + "__mot_column_names__mutmut_38": _NOTHING,
+    _R + "__mot_rows__mutmut_28": "< vs <= inside `len(cells) != ncol`: equal counts never get "
+    "there",
+    _R + "__mot_rows__mutmut_66": _DTYPE + _CELLS,
+    _R + "__mot_rows__mutmut_68": _DTYPE + _CELLS,
+    _R + "__mot_to_radians__mutmut_10": "errstate(invalid=None) keeps the current setting, and "
+    "nothing inside sets 'invalid': infinities are masked before, NaN passes abs and nanmax "
+    "(fmax with initial 0) silently",
+    _R + "__mot_to_radians__mutmut_22": "initial 1.0 instead of 0.0 in the max of |rotation|: "
+    "1 < 2 pi, so the comparison with MAX_RADIANS is the same",
+    _R + "__mot_to_radians__mutmut_27": _STRICT,
+    _R + "__mot_to_radians__mutmut_30": _STRICT,
+    _R + "__mot_to_radians__mutmut_32": _STRICT,
+    _R + "_read_trc__mutmut_24": "read_text uses universal newlines: a '\\r' line end is "
+    "already '\\n', so the text never ends with '\\r'",
+    _R + "_read_trc__mutmut_50": _DTYPE + _CELLS,
+    _R + "_read_trc__mutmut_52": _DTYPE + _CELLS,
+    _R + "_read_trc__mutmut_91": _NOT_DIGITS,
+    _R + "__trc_header__mutmut_39": "zip(strict=None) is zip(strict=False)",
+    _R + "__trc_header__mutmut_42": "zip() without strict is zip(strict=False)",
+    _R + "_read_c3d__mutmut_34": _DTYPE + " (ezc3d's points are float64)",
+    _R + "_read_c3d__mutmut_36": _DTYPE + " (ezc3d's points are float64)",
+    _R + "_read_c3d__mutmut_71": "the default 'MM' is lower-cased on the next line",
+    _R + "_read_c3d__mutmut_79": "the default 'MM' is lower-cased on the same line",
+    _R + "_read_c3d__mutmut_154": "np.size(None) is 1: the residual test also runs on empty "
+    "residuals, (1, M, 0) since M > 0 is checked above, whose slice ORs an empty mask",
+    _R + "_read_c3d__mutmut_158": _DTYPE + " (ezc3d's residuals are float64)",
+    _R + "_read_c3d__mutmut_160": _DTYPE + " (ezc3d's residuals are float64)",
+    _R + "_read_c3d__mutmut_164": "assigning None into a float array stores NaN",
 }
 STATUSES = ("killed", "survived", "timeout")
 
