@@ -240,6 +240,18 @@ def test_swallowed_ctrl_c_is_raised_again_after_the_block():
 
     from casretarget.base.interrupts import reraise_interrupt
 
+    # A process started in the background by a non-interactive shell inherits SIGINT ignored
+    # (POSIX job control): give it Python's handler, as an interactive run has.
+    previous = signal.signal(signal.SIGINT, signal.default_int_handler)
+    try:
+        _swallowed_ctrl_c_case(reraise_interrupt)
+    finally:
+        signal.signal(signal.SIGINT, previous)
+
+
+def _swallowed_ctrl_c_case(reraise_interrupt):
+    import signal
+
     swallowed = False
     with pytest.raises(KeyboardInterrupt):
         with reraise_interrupt():

@@ -73,6 +73,11 @@ _UNIVERSE = (
     "is never read"
 )
 _R = "casretarget.io.readers.x"
+_STACK = (
+    "not equivalent, but untestable here: the warning's stacklevel (which caller line it "
+    "names) differs under mutmut's trampolines, which add stack frames, so no test can "
+    "expect the same line under mutmut and under plain pytest"
+)
 _NEG = "reshape(..., -2): NumPy treats any negative size as 'infer'"
 _NROWS = (
     "fallback key of nRows: used only when no header key is 'nrows' in any case, and then no "
@@ -104,6 +109,10 @@ EQUIVALENT: dict[str, str] = {
     "and the base entries are not returned (the root's wrench is)",
     _KS + "centroidal__mutmut_8": "gravity=None is falsy like gravity=False",
     _KS + "forward__mutmut_11": "quat_to_rot reads the first four entries only",
+    _R + "ǁ_Warningsǁ__call____mutmut_8": _STACK,
+    _R + "ǁ_Warningsǁ__call____mutmut_9": _STACK,
+    _KS + "static_torques__mutmut_48": "ca.repmat(x, 6) is ca.repmat(x, 6, 1): the column "
+    "count defaults to 1",
     _KS + "function__mutmut_8": "the SX symbol's own name is internal: the function's input "
     "is named 'q' by name_in, which the test checks",
     _KS + "function__mutmut_9": "the SX symbol's own name is internal: the function's input "
