@@ -50,6 +50,7 @@ MODULE_TESTS = {
     "base/geometry.py": ["tests/test_geometry.py"],
     "robots/symbolic.py": ["tests/test_symbolic.py", "tests/test_symbolic_dynamics.py"],
     "io/readers.py": ["tests/test_readers.py"],
+    "smoothing/constraints.py": ["tests/test_terms.py", "tests/test_terms_measures.py"],
 }
 DEFAULT_MODULES = list(MODULE_TESTS)
 #: mutmut mutant name -> why no test can tell it from the original (listed in mutation.md).
@@ -90,7 +91,50 @@ _NOTHING = (
 _STRICT = "zip(..., strict=True) or not: `big` has one entry per rotational name, lengths match"
 _CELLS = " (every cell went through float() or is np.nan)"
 _NOT_DIGITS = "a missing key read as 'XXXX' instead of '': neither is digits, both are ignored"
+_T = "casretarget.smoothing.constraints.x"
+_SLACK = "default of `slack` changed in a within() that never reads slack (hard limits, 1 %)"
+_ONES = "x / np.ones(n) instead of x * np.ones(n): dividing by one is multiplying by one"
+_LIMITS = (
+    _DTYPE + " (limits are effort limits, floats; int limits would become float times the "
+    "float ratio, or in np.where(..., np.inf))"
+)
+_UNDEFINED = (
+    "mv.get('zmp_undefined_samples', None) instead of 0 when the key is absent: "
+    "`not None` and `not 0` are both True"
+)
+_PLACEHOLDER = "placeholder where the ZMP is undefined (ok False): replaced by NaN just below"
 EQUIVALENT: dict[str, str] = {
+    _T + "ǁConstraintTermǁwithin__mutmut_1": "the base within() returns {} and ignores slack",
+    _T + "ǁZmpInSupportǁwithin__mutmut_1": _SLACK,
+    _T + "ǁComInSupportǁwithin__mutmut_1": _SLACK,
+    _T + "ǁStaticTorqueLimitsǁwithin__mutmut_1": _SLACK,
+    _T + "ǁLegTorqueLimitsǁwithin__mutmut_1": _SLACK,
+    _T + "ǁJointLimitsǁwithin__mutmut_1": _SLACK,
+    _T + "ǁJointVelocityLimitsǁwithin__mutmut_1": _SLACK,
+    _T + "ǁFootOnGroundǁframe__mutmut_10": _ONES,
+    _T + "ǁFootOnGroundǁframe__mutmut_14": _ONES,
+    _T + "ǁFootFlatǁframe__mutmut_19": _ONES,
+    _T + "ǁFootFlatǁframe__mutmut_23": _ONES,
+    _T + "ǁZmpInSupportǁwindow__mutmut_35": _ONES,
+    _T + "ǁZmpInSupportǁwindow__mutmut_38": _ONES,
+    _T + "ǁComInSupportǁframe__mutmut_18": _ONES,
+    _T + "ǁComInSupportǁframe__mutmut_21": _ONES,
+    _T + "ǁComInSupportǁframe__mutmut_17": "ctx.com[0:3] instead of [0:2]: edge_distances "
+    "reads p[0] and p[1] only",
+    _T + "ǁZmpInSupportǁmeasure__mutmut_45": "com[:, 2:4] is com[:, 2:3]: the CoM has 3 columns",
+    _T + "ǁZmpInSupportǁmeasure__mutmut_53": _PLACEHOLDER,
+    _T + "ǁZmpInSupportǁmeasure__mutmut_68": _PLACEHOLDER + " (None stored into the float "
+    "margin array is NaN)",
+    _T + "ǁZmpInSupportǁwithin__mutmut_4": _UNDEFINED,
+    _T + "ǁZmpInSupportǁwithin__mutmut_6": _UNDEFINED,
+    _T + "ǁStaticTorqueLimitsǁfrom_tolerances__mutmut_8": "without a robot `free` is [] and the "
+    "comprehension over it is [] without touching the robot",
+    _T + "ǁStaticTorqueLimitsǁframe__mutmut_6": _LIMITS,
+    _T + "ǁStaticTorqueLimitsǁframe__mutmut_8": _LIMITS,
+    _T + "ǁLegTorqueLimitsǁframe__mutmut_8": _LIMITS,
+    _T + "ǁLegTorqueLimitsǁframe__mutmut_10": _LIMITS,
+    _T + "ǁLegTorqueLimitsǁmeasure__mutmut_12": _LIMITS,
+    _T + "ǁLegTorqueLimitsǁmeasure__mutmut_14": _LIMITS,
     _K + "__unaligned_axis__mutmut_2": _DTYPE + " (Pinocchio's axis is a float64 array)",
     _K + "__unaligned_axis__mutmut_4": _DTYPE + " (Pinocchio's axis is a float64 array)",
     _KS + "__init____mutmut_27": "the loop then skips j = 1, whose parent is the universe: "
