@@ -50,6 +50,7 @@ MODULE_TESTS = {
     "base/geometry.py": ["tests/test_geometry.py"],
     "robots/symbolic.py": ["tests/test_symbolic.py", "tests/test_symbolic_dynamics.py"],
     "io/readers.py": ["tests/test_readers.py"],
+    "fpca/analysis.py": ["tests/test_fpca.py", "tests/test_fpca_analysis.py"],
 }
 DEFAULT_MODULES = list(MODULE_TESTS)
 #: mutmut mutant name -> why no test can tell it from the original (listed in mutation.md).
@@ -206,6 +207,56 @@ EQUIVALENT: dict[str, str] = {
     _R + "_read_c3d__mutmut_158": _DTYPE + " (ezc3d's residuals are float64)",
     _R + "_read_c3d__mutmut_160": _DTYPE + " (ezc3d's residuals are float64)",
     _R + "_read_c3d__mutmut_164": "assigning None into a float array stores NaN",
+    "casretarget.fpca.analysis.xǁMultivariateFPCAǁtransform__mutmut_15": _DTYPE
+    + " (_as_coefficients converts to float on the next line)",
+    "casretarget.fpca.analysis.xǁMultivariateFPCAǁtransform__mutmut_17": _DTYPE
+    + " (_as_coefficients converts to float on the next line)",
+    "casretarget.fpca.analysis.xǁMultivariateFPCAǁfit__mutmut_45": "svd(full_matrices=None): None "
+    "is falsy like False",
+    "casretarget.fpca.analysis.xǁMultivariateFPCAǁfit__mutmut_47": "full instead of reduced SVD: "
+    "the first min(N, P) >= k_max singular triplets, the only ones kept, are the same (signs are "
+    "fixed after)",
+    "casretarget.fpca.analysis.xǁMultivariateFPCAǁfit__mutmut_48": "full instead of reduced SVD: "
+    "the first min(N, P) >= k_max singular triplets, the only ones kept, are the same (signs are "
+    "fixed after)",
+    "casretarget.fpca.analysis.xǁMultivariateFPCAǁfit__mutmut_88": _NEG,
+    "casretarget.fpca.analysis.xǁMultivariateFPCAǁfit__mutmut_98": "sign is never 0 (each row of "
+    "vt is a unit vector, its largest |entry| is > 0), so this guard never fires",
+    "casretarget.fpca.analysis.xǁMultivariateFPCAǁfit__mutmut_100": "sign is never 0 (each row of "
+    "vt is a unit vector, its largest |entry| is > 0), so this guard never fires",
+    "casretarget.fpca.analysis.xǁMultivariateFPCAǁfit__mutmut_101": "sign is never 0 (each row of "
+    "vt is a unit vector, its largest |entry| is > 0), so this guard never fires",
+    "casretarget.fpca.analysis.xǁMultivariateFPCAǁfit__mutmut_103": "dividing by sign = +-1 is "
+    "multiplying by it",
+    "casretarget.fpca.analysis.xǁMultivariateFPCAǁfit__mutmut_105": "dividing by sign = +-1 is "
+    "multiplying by it",
+    "casretarget.fpca.analysis.xǁMultivariateFPCAǁtransform__mutmut_42": "einsum subscripts in "
+    "upper case: NumPy takes A-Z as labels like a-z, the same contraction",
+    "casretarget.fpca.analysis.xǁMultivariateFPCAǁtransform__mutmut_51": "einsum subscripts in "
+    "upper case: NumPy takes A-Z as labels like a-z, the same contraction",
+    "casretarget.fpca.analysis.xǁMultivariateFPCAǁinverse_transform__mutmut_52": "einsum "
+    "subscripts in upper case: NumPy takes A-Z as labels like a-z, the same contraction",
+    "casretarget.fpca.analysis.xǁMultivariateFPCAǁ_weights__mutmut_14": "einsum subscripts in "
+    "upper case: NumPy takes A-Z as labels like a-z, the same contraction",
+    "casretarget.fpca.analysis.xǁMultivariateFPCAǁ_whiten__mutmut_9": "einsum subscripts in upper "
+    "case: NumPy takes A-Z as labels like a-z, the same contraction",
+    "casretarget.fpca.analysis.xǁMultivariateFPCAǁ_whiten__mutmut_18": _NEG,
+    "casretarget.fpca.analysis.xǁMultivariateFPCAǁ_unwhiten__mutmut_23": _NEG,
+    "casretarget.fpca.analysis.xǁMultivariateFPCAǁ_unwhiten__mutmut_27": "lower=None is falsy "
+    "like lower=False",
+    "casretarget.fpca.analysis.xǁMultivariateFPCAǁ_unwhiten__mutmut_30": "lower=False is "
+    "solve_triangular's default",
+    "casretarget.fpca.analysis.x_nearest_centroid_loo_accuracy__mutmut_34": "astype(None) is "
+    "astype(float64), NumPy's default dtype",
+    "casretarget.fpca.analysis.x_nearest_centroid_loo_accuracy__mutmut_38": "bincount without "
+    "minlength: every class occurs in idx, so it has len(classes) entries anyway",
+    "casretarget.fpca.analysis.x_loo_refit_nearest_centroid_accuracy__mutmut_3": _DTYPE
+    + " (fit() and transform() convert the motions they get)",
+    "casretarget.fpca.analysis.x_loo_refit_nearest_centroid_accuracy__mutmut_5": _DTYPE
+    + " (fit() and transform() convert the motions they get)",
+    "casretarget.fpca.analysis.x_loo_refit_nearest_centroid_accuracy__mutmut_66": "valid[k] = None "
+    "instead of False: it is only read as a truth value",
+    "casretarget.fpca.analysis.x_fisher_ratio__mutmut_44": 'float("INF") is float("inf")',
 }
 STATUSES = ("killed", "survived", "timeout")
 
