@@ -52,6 +52,7 @@ MODULE_TESTS = {
     "io/readers.py": ["tests/test_readers.py"],
     "smoothing/constraints.py": ["tests/test_terms.py", "tests/test_terms_measures.py"],
     "fpca/analysis.py": ["tests/test_fpca.py", "tests/test_fpca_analysis.py"],
+    "check/evaluation.py": ["tests/test_evaluation.py"],
 }
 DEFAULT_MODULES = list(MODULE_TESTS)
 #: mutmut mutant name -> why no test can tell it from the original (listed in mutation.md).
@@ -104,7 +105,22 @@ _UNDEFINED = (
     "`not None` and `not 0` are both True"
 )
 _PLACEHOLDER = "placeholder where the ZMP is undefined (ok False): replaced by NaN just below"
+_E = "casretarget.check.evaluation.x_"
+_NO_GRAVITY = (
+    "the gravity array's width when no joint is contact-free: G1 and TALOS have such joints "
+    "(need_gravity is True), and without them the static-torque measure never reads it"
+)
+_COM = (
+    "pinocchio.centerOfMass without q uses the kinematics framesForwardKinematics just "
+    "computed for the same q"
+)
 EQUIVALENT: dict[str, str] = {
+    _E + "sample_trajectory__mutmut_24": _NO_GRAVITY,
+    _E + "sample_trajectory__mutmut_25": _NO_GRAVITY,
+    _E + "sample_trajectory__mutmut_44": _COM,
+    _E + "sample_trajectory__mutmut_47": _COM,
+    _E + "max_violation__mutmut_10": "every term's violation() reads only the residual table, "
+    "never the robot",
     _T + "ǁConstraintTermǁwithin__mutmut_1": "the base within() returns {} and ignores slack",
     _T + "ǁZmpInSupportǁwithin__mutmut_1": _SLACK,
     _T + "ǁComInSupportǁwithin__mutmut_1": _SLACK,
