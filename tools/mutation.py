@@ -473,6 +473,18 @@ def write_report(results: list[dict], out: Path, argv: list[str], run_cmd: str =
         provenance.stamp(out / name, __file__, argv, mutmut=_mutmut_version())
 
 
+def merge_results(results: list[dict], previous: Path) -> list[dict]:
+    """``results`` after the modules of ``previous`` (a mutation.json) that they do not
+    re-run; each kept result carries its own command (the file's, if it had none)."""
+    if not previous.is_file():
+        return results
+    done = {r["module"] for r in results}
+    old = json.loads(previous.read_text())
+    for r in old["results"]:
+        r.setdefault("command", old["command"])
+    return [r for r in old["results"] if r["module"] not in done] + results
+
+
 def _mutmut_version() -> str:
     out = subprocess.run([str(MUTMUT), "--version"], capture_output=True, text=True)
     return out.stdout.strip() or "unknown"
@@ -524,12 +536,8 @@ def main(argv: list[str] | None = None) -> int:
         r["command"] = provenance.command(__file__, argv)
         r["commit"] = provenance.commit()
         results.append(r)
-    if a.merge and (a.out / "mutation.json").is_file():
-        done = {r["module"] for r in results}
-        old = json.loads((a.out / "mutation.json").read_text())
-        for r in old["results"]:
-            r.setdefault("command", old["command"])
-        results = [r for r in old["results"] if r["module"] not in done] + results
+    if a.merge:
+        results = merge_results(results, a.out / "mutation.json")
     write_report(results, a.out, argv)
     print(f"wrote {a.out / 'mutation.csv'} and {a.out / 'mutation.md'}")
     return 0

@@ -79,11 +79,10 @@ def sample_trajectory(robot: Robot, traj: Trajectory) -> Samples:
         q[3:7] /= np.linalg.norm(q[3:7])
         pin.framesForwardKinematics(model, data, q)
         coms[k] = pin.centerOfMass(model, data, q)
+        g = pin.computeGeneralizedGravity(model, data, q)
         if need_gravity:
-            gravity[k] = pin.computeGeneralizedGravity(model, data, q)
-        support[k] = split_wrenches(
-            robot, data, q, pin.computeGeneralizedGravity(model, data, q), 10.0
-        )[0]
+            gravity[k] = g
+        support[k] = split_wrenches(robot, data, q, g, 10.0)[0]
         corners = []
         for s in SIDES:
             m = data.oMf[fids[s]]

@@ -24,7 +24,7 @@ from dataclasses import dataclass
 import numpy as np
 import pinocchio as pin
 
-from casretarget.base.errors import ConfigError, unknown_name
+from casretarget.base.errors import ConfigError, DataError, unknown_name
 from casretarget.base.trajectory import Trajectory
 from casretarget.config.settings import FEEDFORWARD_MODES
 from casretarget.robots.model import Robot
@@ -62,11 +62,27 @@ def check_mode(mode: str, where: str = "simulation.feedforward") -> str:
     return mode
 
 
-def configurations(robot: Robot, trajectory: Trajectory) -> np.ndarray:
-    """Pinocchio configurations (N_T, nq); robot joints the trajectory lacks at standing."""
+def joint_columns(robot: Robot, trajectory: Trajectory) -> tuple[np.ndarray, np.ndarray]:
+    """Trajectory column of each robot joint (-1: not in the trajectory) and the mask of
+    those present.
+
+    Raises:
+        DataError: The trajectory names joints the robot does not have.
+    """
+    unknown = [n for n in trajectory.joint_names if n not in robot.joint_names]
+    if unknown:
+        raise DataError(
+            f"trajectory joints {unknown} are not joints of robot {robot.name} "
+            f"(valid: {', '.join(robot.joint_names)})"
+        )
     names = trajectory.joint_names
     idx = np.array([names.index(n) if n in names else -1 for n in robot.joint_names])
-    have = idx >= 0
+    return idx, idx >= 0
+
+
+def configurations(robot: Robot, trajectory: Trajectory) -> np.ndarray:
+    """Pinocchio configurations (N_T, nq); robot joints the trajectory lacks at standing."""
+    idx, have = joint_columns(robot, trajectory)
     q = np.tile(robot.standing, (trajectory.n_frames, 1))
     q[:, :3] = trajectory.base_pos
     q[:, 3:7] = [b / np.linalg.norm(b) for b in trajectory.base_quat]  # row by row: bit-exact
@@ -90,9 +106,7 @@ def velocities(robot: Robot, trajectory: Trajectory, q: np.ndarray) -> tuple[np.
         i, j = max(k - 1, 0), min(k + 1, n - 1)
         v[k, :6] = pin.difference(robot.model, q[i], q[j])[:6] / (t[j] - t[i])
     a[:, :6] = np.gradient(v[:, :6], t, axis=0)
-    names = trajectory.joint_names
-    idx = np.array([names.index(n) if n in names else -1 for n in robot.joint_names])
-    have = idx >= 0
+    idx, have = joint_columns(robot, trajectory)
     v[:, 6:][:, have] = trajectory.joints_at(t, 1)[:, idx[have]]
     if trajectory.spline is not None and trajectory.coefficients is not None:
         a[:, 6:][:, have] = trajectory.joints_at(t, 2)[:, idx[have]]
@@ -162,5 +176,6 @@ __all__ = [
     "Feedforward",
     "centre_of_pressure",
     "check_mode",
+    "joint_columns",
     "plan_feedforward",
 ]

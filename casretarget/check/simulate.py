@@ -83,7 +83,7 @@ import numpy as np
 from casretarget.base.errors import ConfigError, DataError, unknown_name
 from casretarget.base.geometry import convex_hull, polygon_margin
 from casretarget.base.trajectory import Trajectory
-from casretarget.check.feedforward import check_mode, plan_feedforward
+from casretarget.check.feedforward import check_mode, joint_columns, plan_feedforward
 from casretarget.robots.model import SIDES, Robot
 
 METRIC_KEYS = (
@@ -274,28 +274,11 @@ def _lowest_foot_z(m: mujoco.MjModel, d: mujoco.MjData, geom_ids: list[int]) -> 
     return float(min(zs))
 
 
-def _joint_map(robot: Robot, trajectory: Trajectory) -> tuple[np.ndarray, np.ndarray]:
-    """Indices of trajectory columns per robot joint (-1: not in the trajectory)."""
-    unknown = [n for n in trajectory.joint_names if n not in robot.joint_names]
-    if unknown:
-        raise DataError(
-            f"trajectory joints {unknown} are not joints of robot {robot.name} "
-            f"(valid: {', '.join(robot.joint_names)})"
-        )
-    idx = np.array(
-        [
-            trajectory.joint_names.index(n) if n in trajectory.joint_names else -1
-            for n in robot.joint_names
-        ]
-    )
-    return idx, idx >= 0
-
-
 def _references(
     robot: Robot, trajectory: Trajectory, t: np.ndarray
 ) -> tuple[np.ndarray, np.ndarray]:
     """Commanded joints and velocities at times ``t`` (clipped to the trajectory), robot order."""
-    idx, have = _joint_map(robot, trajectory)
+    idx, have = joint_columns(robot, trajectory)
     q = np.tile(robot.standing[7:], (len(t), 1))
     v = np.zeros_like(q)
     q[:, have] = trajectory.joints_at(t)[:, idx[have]]
