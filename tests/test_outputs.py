@@ -349,3 +349,35 @@ def test_residuals_carry_what_the_plan_asks_of_the_robot(tmp_path, unconstrained
     left, right = table["planned_left_cop_y_m"].mean(), table["planned_right_cop_y_m"].mean()
     assert left > 0.05 > -0.05 > right
     assert table["planned_cop_x_m"].notna().all() and table["planned_cop_y_m"].notna().all()
+
+
+@pytest.mark.parametrize("mode", ["inverse_dynamics", "none"])
+def test_feedforward_reaches_the_simulation_from_cli_and_problem_file(tmp_path, monkeypatch, mode):
+    """`casretarget simulate --feedforward MODE` and `simulation.feedforward` in the problem
+    file both reach the MuJoCo check, which reports the mode it used; a bad mode is refused
+    by argparse (exit 2) before anything runs."""
+    import casretarget.check.simulate as sim
+
+    real = sim.simulate
+    seen = []
+
+    def spy(robot, trajectory, hold_s=1.0, options=None):
+        seen.append(options.feedforward)
+        return real(robot, trajectory, hold_s=0.0, options=options)
+
+    monkeypatch.setattr(sim, "simulate", spy)
+    p = problem_file(tmp_path, {**TINY, "simulation": {"hold_s": 0.0, "feedforward": mode}})
+    out = tmp_path / "run"
+    assert main(["run", str(p), "--out", str(out), "--no-record", "--solver", "unconstrained"]) in (
+        0,
+        1,
+    )
+    assert seen == [mode]
+    assert json.loads((out / "report.json").read_text())["simulation"]["feedforward"] == mode
+    other = "gravity"
+    assert main(["simulate", str(out), "--feedforward", other, "--hold", "0"]) in (0, 1)
+    assert seen == [mode, other]
+    assert json.loads((out / "report.json").read_text())["simulation"]["feedforward"] == other
+    with pytest.raises(SystemExit) as e:
+        main(["simulate", str(out), "--feedforward", "bogus"])
+    assert e.value.code == 2

@@ -148,3 +148,20 @@ def test_mutation_tool_runs_from_the_command_line():
         timeout=120,
     )
     assert out.returncode == 0 and "base/bspline.py: tests/test_bspline.py" in out.stdout
+
+
+def test_mutation_merge_keeps_the_other_modules_with_their_commands(tmp_path):
+    mut = load_tool("mutation")
+    prev = tmp_path / "mutation.json"
+    assert mut.merge_results([{"module": "a.py"}], prev) == [{"module": "a.py"}]  # no file
+    old = {
+        "command": "python tools/mutation.py",
+        "results": [{"module": "a.py", "v": 1}, {"module": "b.py", "v": 1, "command": "own"}],
+    }
+    prev.write_text(json.dumps(old))
+    new = [{"module": "a.py", "v": 2, "command": "python tools/mutation.py a.py --merge"}]
+    merged = mut.merge_results(new, prev)
+    assert merged == [{"module": "b.py", "v": 1, "command": "own"}, new[0]]
+    old["results"][1].pop("command")
+    prev.write_text(json.dumps(old))
+    assert mut.merge_results(new, prev)[0]["command"] == "python tools/mutation.py"
