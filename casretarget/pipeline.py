@@ -62,7 +62,7 @@ from casretarget.smoothing.nlp import (
     build_nlp,
     violations,
 )
-from casretarget.smoothing.solvers import SolveResult, make_solver
+from casretarget.smoothing.solvers import SOLVERS, SolveResult, make_solver
 
 if TYPE_CHECKING:
     from casretarget.check.simulate import SimulationResult
@@ -237,7 +237,12 @@ def smooth(
     terms = default_terms(robot, problem.tolerances)
     opts = dict(problem.solver_options.get(name, {}))
     # chosen when the NLP is built, not by the solver (see casretarget.smoothing.nlp)
-    formulation = str(opts.pop("formulation", FORMULATION_DEFAULT))
+    needed = SOLVERS[name].formulation if name in SOLVERS else None
+    formulation = str(opts.pop("formulation", needed or FORMULATION_DEFAULT))
+    if needed and formulation != needed:
+        raise ConfigError(
+            f"solver.options.formulation: solver {name!r} needs {needed!r}, got {formulation!r}"
+        )
     hessian = str(opts.pop("hessian", HESSIAN_DEFAULT))
     with progress.stage("build the NLP"):
         nlp = build_nlp(

@@ -229,7 +229,7 @@ def test_cli_writes_contract_files(tmp_path):
 @pytest.mark.parametrize(
     "change, message",
     [
-        ({"solver": {"name": "snopt"}}, "valid: ipopt, penalty, penalty-gn, unconstrained"),
+        ({"solver": {"name": "snopt"}}, "valid: ipopt, penalty, penalty-gn, interior-point, unconstrained"),
         ({"robot": "atlas"}, f"valid: {', '.join(sorted(builtin_robots()))}"),
         ({"n_basis": 2}, "n_basis"),
         ({"tolerances": {"foot_heigth_m": 1}}, "foot_height_m"),

@@ -13,7 +13,7 @@ seconds.
 
     python tools/bench_speed.py                       # 4 problems, default configurations
     python tools/bench_speed.py --quick               # g1 + demo cropped to 120 frames
-    python tools/bench_speed.py --configs reduced:convexified lifted:exact
+    python tools/bench_speed.py --configs reduced:convexified lifted:exact interior-point
 """
 
 from __future__ import annotations
@@ -51,12 +51,12 @@ PROBLEMS = [
     "problems/talos_squat_opencap.yaml",
     "problems/g1_squats1_full.yaml",
 ]
-CONFIGS = ["lifted:exact", "lifted:shifted", "reduced:exact"]
+CONFIGS = ["lifted:exact", "lifted:shifted", "reduced:exact", "interior-point"]
 # The longer runs: the reduced formulation is measured slower on the single squats (G1
 # cropped to 200 frames: 120 iterations against 48), so it is left out of them.
 LONG = {
-    "talos_squat_opencap": ["lifted:exact", "lifted:shifted"],
-    "g1_squats1_full": ["lifted:exact", "lifted:shifted"],
+    "talos_squat_opencap": ["lifted:exact", "lifted:shifted", "interior-point"],
+    "g1_squats1_full": ["lifted:exact", "lifted:shifted", "interior-point"],
 }
 
 
@@ -100,15 +100,21 @@ def build(problem, robot, mapped, form: str, hessian: str):
 
 
 def run_config(problem, robot, mapped, config: str, fps_ik: float) -> dict:
-    """One (formulation, Hessian) configuration with Ipopt: timings and the answer's checks."""
-    form, hessian = config.split(":")
+    """One configuration: ``formulation:hessian`` (Ipopt) or a solver name (its own
+    formulation, exact Hessian): timings and the answer's checks."""
+    if ":" in config:
+        name, (form, hessian) = "ipopt", config.split(":")
+    else:
+        from casretarget.smoothing.solvers import SOLVERS
+
+        name, form, hessian = config, SOLVERS[config].formulation or "lifted", "exact"
     _, build_first = build(problem, robot, mapped, form, hessian)
     nlp, build_cached = build(problem, robot, mapped, form, hessian)
-    opts = {k: v for k, v in problem.solver_options.get("ipopt", {}).items()}
+    opts = {k: v for k, v in problem.solver_options.get(name, {}).items()}
     opts.pop("formulation", None)
     opts.pop("hessian", None)
     c0 = time.process_time()
-    r = solve(nlp, "ipopt", opts)
+    r = solve(nlp, name, opts)
     cpu = time.process_time() - c0
     coef, base, _ = nlp.unpack(r.w)
     pos, quat = base_to_pose(base)
@@ -121,7 +127,7 @@ def run_config(problem, robot, mapped, config: str, fps_ik: float) -> dict:
     fps = len(t) / wall
     return {
         "problem": problem.name,
-        "solver": "ipopt",
+        "solver": name,
         "formulation": form,
         "hessian": hessian,
         "frames": len(t),
@@ -130,6 +136,8 @@ def run_config(problem, robot, mapped, config: str, fps_ik: float) -> dict:
         "status": r.status,
         "iterations": r.iterations,
         "time_per_iteration_s": r.solve_time_s / max(r.iterations, 1),
+        "factorisations": r.options.get("stats", {}).get("factorisations", ""),
+        "factor_share": r.options.get("stats", {}).get("factor_s", float("nan")) / r.solve_time_s,
         "cpu_per_iteration_s": cpu / max(r.iterations, 1),
         "build_first_s": build_first,
         "build_cached_s": build_cached,
@@ -207,9 +215,11 @@ def write(rows: list[dict], out: Path, argv: list[str]) -> None:
         w.writeheader()
         w.writerows(rows)
     cols = [
-        ("problem", "problem"), ("formulation", "form"), ("hessian", "Hessian"),
-        ("frames", "frames"), ("iterations", "it"), ("time_per_iteration_s", "s/it"),
-        ("cpu_per_iteration_s", "CPU s/it"), ("build_first_s", "build 1st [s]"),
+        ("problem", "problem"), ("solver", "solver"), ("formulation", "form"),
+        ("hessian", "Hessian"), ("frames", "frames"), ("iterations", "it"),
+        ("time_per_iteration_s", "s/it"),
+        ("cpu_per_iteration_s", "CPU s/it"), ("factor_share", "factor share"),
+        ("build_first_s", "build 1st [s]"),
         ("build_cached_s", "build cached [s]"), ("solve_s", "solve [s]"),
         ("solve_cpu_s", "solve CPU [s]"), ("frames_per_s", "frames/s"),
         ("mink_frames_per_s", "mink frames/s"), ("ratio_to_mink", "ratio"),
@@ -240,7 +250,9 @@ def main(argv: list[str] | None = None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--quick", action="store_true", help="g1 + demo, first 120 frames")
     ap.add_argument("--problems", nargs="*", default=None)
-    ap.add_argument("--configs", nargs="*", default=CONFIGS, help="formulation:hessian")
+    ap.add_argument(
+        "--configs", nargs="*", default=CONFIGS, help="formulation:hessian (Ipopt) or a solver name"
+    )
     ap.add_argument("--reps", type=int, default=3, help="mink IK repetitions (median)")
     ap.add_argument("--out", default=str(ROOT / "results" / "bench"))
     args = ap.parse_args(argv)

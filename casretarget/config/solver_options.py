@@ -182,6 +182,26 @@ class PenaltyGNOptions(PenaltyOptions):
 
 
 @dataclass(frozen=True)
+class InteriorPointOptions(SolverOptions):
+    """casretarget's own primal-dual interior point on the time-ordered condensed Newton
+    matrix (:mod:`casretarget.smoothing.interior`; Ipopt's names where they exist).
+
+    Attributes:
+        max_iter: Iteration limit.
+        tol: Convergence tolerance of the scaled optimality error (as Ipopt's ``tol``).
+        mu_strategy: adaptive (Mehrotra's predictor) | monotone (Ipopt's Fiacco-McCormick).
+        mu_init: Initial barrier parameter.
+    """
+
+    name: ClassVar[str] = "interior-point"
+
+    max_iter: int = option(300, "integer")
+    tol: float = option(1e-6, "number")
+    mu_strategy: str = option("adaptive", "string")
+    mu_init: float = option(0.1, "number")
+
+
+@dataclass(frozen=True)
 class UnconstrainedOptions(SolverOptions):
     """The least-squares spline fit alone: no options (the base follows ``unconstrained.base``)."""
 
@@ -189,8 +209,12 @@ class UnconstrainedOptions(SolverOptions):
 
 
 SOLVER_OPTIONS: dict[str, type[SolverOptions]] = {
-    c.name: c for c in (IpoptOptions, PenaltyOptions, PenaltyGNOptions, UnconstrainedOptions)
-}
+    c.name: c
+    for c in (
+        IpoptOptions, PenaltyOptions, PenaltyGNOptions, InteriorPointOptions,
+        UnconstrainedOptions,
+    )
+}  # fmt: skip
 
 
 def section_keys(section: str) -> tuple[str, ...]:

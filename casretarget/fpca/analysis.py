@@ -47,6 +47,7 @@ and mapping back with :meth:`MultivariateFPCA.inverse_transform` (:func:`synthes
 from __future__ import annotations
 
 from collections.abc import Hashable, Sequence
+from typing import Any
 
 import numpy as np
 import scipy.linalg as sla
@@ -560,7 +561,7 @@ def loo_refit_nearest_centroid_accuracy(
     ks = [int(k) for k in n_components]
     correct = dict.fromkeys(ks, 0)
     valid = dict.fromkeys(ks, True)
-    params = {**fpca_params, "n_components": None}
+    params: dict[str, Any] = {**fpca_params, "n_components": None}
     for i in range(len(c)):
         keep = [j for j in range(len(c)) if j != i]
         g_tr = [grp[j] for j in keep] if grp is not None else None

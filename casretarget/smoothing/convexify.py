@@ -91,7 +91,7 @@ class ConvexifiedHessian(ca.Callback):
             full_r, full_c = np.meshgrid(np.arange(self.nz), np.arange(self.nz), indexing="ij")
             n_src = self.nz * self.nz
         else:  # shift: the diagonal of each block (the exact part carries the blocks)
-            full_r = full_c = np.arange(self.nz)
+            full_r = full_c = np.arange(self.nz)[None, :]
             n_src = self.nz
         r, c, w, src = block_hessian_entries(idx, wt, full_r.ravel(), full_c.ravel())
         ex = exact.sparsity_out(0)

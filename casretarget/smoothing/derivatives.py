@@ -90,8 +90,9 @@ class SparseAssembler:
             np.arange(len(rows)) if source is None else np.asarray(source, np.int64).ravel()
         )
 
-    def matrix(self) -> ca.MX:
-        """The assembled sparse MX matrix: ``nz = S @ vertcat(values)``, S constant sparse."""
+    def _pattern(self):
+        """``(rows, indptr, scatter, parts)``: CSC pattern of the assembled matrix, the constant
+        sparse map from the stacked values to its nonzeros, and the values as MX columns."""
         r = np.concatenate(self.rows)
         c = np.concatenate(self.cols)
         wt = np.concatenate(self.weights)
@@ -105,14 +106,39 @@ class SparseAssembler:
         uniq, target = np.unique(lin, return_inverse=True)
         p_rows, p_cols = uniq % self.shape[0], uniq // self.shape[0]
         indptr = np.searchsorted(p_cols, np.arange(self.shape[1] + 1))
-        scatter = sp.csc_matrix((wt, (target, src)), shape=(len(uniq), int(offsets[-1])))
+        scatter = sp.csr_matrix((wt, (target, src)), shape=(len(uniq), int(offsets[-1])))
         parts = [
             v if isinstance(v, ca.MX) else ca.MX(ca.DM(np.asarray(v, float).reshape(-1, 1)))
             for v in self.values
         ]
-        nz = ca.mtimes(sparse_dm(scatter), ca.vertcat(*parts))
+        return p_rows, indptr, scatter, parts
+
+    def matrix(self) -> ca.MX:
+        """The assembled sparse MX matrix: ``nz = S @ vertcat(values)``, S constant sparse."""
+        p_rows, indptr, scatter, parts = self._pattern()
+        nz = ca.mtimes(sparse_dm(scatter.tocsc()), ca.vertcat(*parts))
         sparsity = ca.Sparsity(*self.shape, indptr.tolist(), p_rows.tolist())
         return ca.MX(sparsity, nz)
+
+    def numeric(self, inputs: list) -> NumericAssembly:
+        """The same matrix evaluated numerically: CasADi gives the stacked block values, scipy
+        applies the scatter (measured on the G1 squat, 485 samples: the MX ``jac_g`` costs
+        0.16 s per evaluation, nearly all in the scatter product inside CasADi)."""
+        p_rows, indptr, scatter, parts = self._pattern()
+        fn = ca.Function("block_values", inputs, [ca.vertcat(*parts)])
+        return NumericAssembly(fn, scatter, p_rows, indptr, self.shape)
+
+
+class NumericAssembly:
+    """``evaluate(*inputs) -> scipy CSC`` of a :class:`SparseAssembler` (see ``numeric``)."""
+
+    def __init__(self, fn: ca.Function, scatter: sp.csr_matrix, rows, indptr, shape) -> None:
+        self.fn, self.scatter, self.shape = fn, scatter, shape
+        self.rows, self.indptr = np.asarray(rows, np.int32), np.asarray(indptr, np.int32)
+
+    def evaluate(self, *args) -> sp.csc_matrix:
+        vals = np.asarray(self.fn(*args)).ravel()
+        return sp.csc_matrix((self.scatter @ vals, self.rows, self.indptr), shape=self.shape)
 
 
 def _numel(v) -> int:

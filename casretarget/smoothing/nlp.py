@@ -43,6 +43,7 @@ second; the sparse basis matrix enters only linearly.
 
 from __future__ import annotations
 
+import functools
 import time
 from dataclasses import dataclass, field
 from typing import Any, cast
@@ -153,6 +154,10 @@ class RetargetingNLP:
     build_time_s: float = 0.0
     layout: Any = None  # Layout
     formulation: str = "lifted"
+    # () -> derivatives.NumericAssembly of jac_g / of the exact hess_lag (numeric, scipy),
+    # built on demand (the interior-point solver) so that Ipopt's builds pay nothing for it.
+    jacobian_assembly: Any = None
+    hessian_assembly: Any = None
 
     @property
     def n_frames(self) -> int:
@@ -705,6 +710,7 @@ def _hessian(
         hs, sr, sc = block_function([fsx], [lam_s], ca.dot(lam_s, gfe), "feet_hess")
         asm.add(hs(feet, lam_g[b.start : b.stop]), lay.feet0 + sr, lay.feet0 + sc)
     exact = asm.build(w, lam_f, lam_g)
+    nlp.hessian_assembly = functools.partial(asm.numeric, [w, lam_f, lam_g])
     if hessian == "exact":
         return exact
     from casretarget.smoothing.convexify import ConvexifiedHessian
@@ -771,6 +777,7 @@ def _jacobian(nlp: RetargetingNLP, fn, wfn, terms, smap, q_frames, const_rows):
     for start, expr in const_rows:  # linear rows: constant Jacobian, evaluated once
         jl = ca.Function("jl", [w], [ca.jacobian(expr, w)])(nlp.w0).sparse().tocoo()
         asm.add(jl.data, start + jl.row, jl.col)
+    nlp.jacobian_assembly = functools.partial(asm.numeric, [w])
     return jacobian_function(w, nlp.g, asm)
 
 

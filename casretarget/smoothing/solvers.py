@@ -15,6 +15,10 @@ and the CLI) and ``solve(nlp) -> SolveResult`` holding the decoded
   Default weights: each term's ``penalty_weight``.
 * ``penalty-gn`` (:class:`PenaltyGN`): the penalty problem with Gauss-Newton steps
   (``casretarget.smoothing.penalty.solve_penalty_gn`` when that module is present).
+* ``interior-point`` (:class:`InteriorPoint`): casretarget's own primal-dual interior point
+  (:mod:`casretarget.smoothing.interior`) on the reduced formulation, its condensed Newton
+  matrix factorised in time order (issue #14: fewer, cheaper iterations than Ipopt + MUMPS on
+  the same rows).
 * ``unconstrained`` (:class:`Unconstrained`): the least-squares spline fit alone; the base
   follows :attr:`Solver.reference_base` (the measured pelvis scaled to the robot) or is held
   at the standing pose.
@@ -38,6 +42,7 @@ from casretarget.base import progress
 from casretarget.base.errors import SolverError, unknown_name
 from casretarget.config.solver_options import (
     SOLVER_OPTIONS,
+    InteriorPointOptions,
     IpoptOptions,
     PenaltyGNOptions,
     PenaltyOptions,
@@ -51,6 +56,7 @@ from casretarget.smoothing.result import Solution, SolveResult
 __all__ = [
     "DEFAULT_LAMBDA",
     "SOLVERS",
+    "InteriorPoint",
     "Ipopt",
     "Penalty",
     "PenaltyGN",
@@ -121,6 +127,9 @@ class Solver:
     Options: ClassVar[type[SolverOptions]] = SolverOptions
     constrained: ClassVar[bool] = True  # meets the constraint rows (failure report, exit code)
     uses_reference_base: ClassVar[bool] = False  # follows reference_base instead of optimising
+    # NLP formulation the solver needs, when it needs one (``solver.options.formulation``
+    # otherwise; see casretarget.smoothing.nlp)
+    formulation: ClassVar[str | None] = None
 
     def __init__(self, options: SolverOptions | Mapping | None = None) -> None:
         if isinstance(options, self.Options):
@@ -230,6 +239,30 @@ class PenaltyGN(Penalty):
         return solve_penalty_gn(nlp, self.options.to_dict()).decoded(nlp)
 
 
+class InteriorPoint(Solver):
+    """casretarget's primal-dual interior point on the time-ordered condensed Newton matrix of
+    the reduced formulation (:mod:`casretarget.smoothing.interior`)."""
+
+    name = InteriorPointOptions.name
+    Options = InteriorPointOptions
+    formulation = "reduced"
+
+    def solve(self, nlp: RetargetingNLP) -> SolveResult:
+        from casretarget.smoothing.interior import InteriorPointSettings, solve_interior_point
+
+        opts = self.options.to_dict()
+        if opts["mu_strategy"] not in ("adaptive", "monotone"):
+            raise SolverError(
+                unknown_name("solver.options.mu_strategy", opts["mu_strategy"],
+                             ["adaptive", "monotone"])
+            )  # fmt: skip
+        known = set(InteriorPointSettings.__dataclass_fields__)
+        unknown = sorted(set(opts) - known)
+        if unknown:
+            raise SolverError(unknown_name("interior-point option", unknown[0], sorted(known)))
+        return solve_interior_point(nlp, InteriorPointSettings(**opts)).decoded(nlp)
+
+
 class Unconstrained(Solver):
     """The least-squares spline fit alone (:func:`solve_unconstrained`)."""
 
@@ -283,7 +316,9 @@ def solve_unconstrained(nlp: RetargetingNLP, options: dict | None = None) -> Sol
     )
 
 
-SOLVERS: dict[str, type[Solver]] = {c.name: c for c in (Ipopt, Penalty, PenaltyGN, Unconstrained)}
+SOLVERS: dict[str, type[Solver]] = {
+    c.name: c for c in (Ipopt, Penalty, PenaltyGN, InteriorPoint, Unconstrained)
+}
 if set(SOLVERS) != set(SOLVER_OPTIONS):  # a solver registered in one registry only
     raise ImportError(f"solver registries differ: {sorted(SOLVERS)} vs {sorted(SOLVER_OPTIONS)}")
 

@@ -1,0 +1,636 @@
+"""A primal-dual interior-point solver that exploits the retargeting NLP's time structure.
+
+Why a solver of our own: Ipopt spends ~82 % of its ~0.5 s per iteration in MUMPS on the
+~50k-row lifted KKT (issue #14, ``results/bench/levers.md``), and no MUMPS ordering finds the
+structure. Here the slacks, slack duals and bound duals are eliminated analytically, which
+leaves the *condensed* Newton matrix of the reduced variables ``[vec(C), x_1 .. x_NT, feet]``
+
+    K = W + J^T S J + S_x (+ delta I),
+
+(W the Lagrangian Hessian, S and S_x the barrier weights of the rows and bounds), and ``K``
+is factorised in a *time order* that keeps the fill local: the per-sample variables of the
+samples whose first active basis function is k, then the coefficient block c_k (all joints),
+k = 0 .. N_B - 1, then the feet. A sample's variables are eliminated before the coefficients
+they touch, a coefficient block once no later sample touches it, so the front never holds
+more than the 4 active coefficient blocks and two neighbouring samples. Measured at the start
+point of ``g1_squat_opencap`` (5,241 variables, 1.26 M nonzeros): SuperLU in this order with
+diagonal pivots 0.083 s; its own minimum-degree ordering 0.24 s; COLAMD 0.59 s; qdldl 0.73 s;
+CHOLMOD (cholespy, analysis included) 0.22 s.
+
+With diagonal pivots, ``K = L D L^T`` and the signs of D give the inertia, so the Hessian
+is corrected like Ipopt's (``delta I`` until K is positive definite). Equality rows (the CoM
+tie of the lifted CoM) enter with a regularisation ``S = 1 / delta_c`` (the quasi-definite
+form of the augmented system). Globalisation: an l1 merit function with backtracking, and
+Ipopt's monotone barrier update (Wachter & Biegler 2006, sec. 2-3).
+
+The problem's derivatives come from the NLP built with ``formulation="reduced"``
+(:func:`casretarget.smoothing.nlp.build_nlp`): the same constraint rows, objective and bounds
+as Ipopt's.
+"""
+
+from __future__ import annotations
+
+import time
+from dataclasses import dataclass, field
+
+import numpy as np
+import pandas as pd
+import scipy.sparse as sp
+import scipy.sparse.linalg as spla
+
+from casretarget.base import progress
+from casretarget.base.errors import SolverError
+from casretarget.smoothing.result import SolveResult
+
+__all__ = ["InteriorPointSettings", "solve_interior_point", "time_order"]
+
+
+@dataclass(frozen=True)
+class InteriorPointSettings:
+    """Settings of :func:`solve_interior_point` (Ipopt's names and defaults where they exist).
+
+    Attributes:
+        tol: Convergence tolerance of the scaled optimality error.
+        max_iter: Iteration limit.
+        mu_init: Initial barrier parameter.
+        kappa_eps: Barrier subproblem solved when its error <= kappa_eps * mu.
+        kappa_mu, theta_mu: mu <- max(tol / 10, min(kappa_mu mu, mu^theta_mu)).
+        tau_min: Fraction-to-the-boundary, tau = max(tau_min, 1 - mu).
+        bound_push: Initial relative distance of x and s from their bounds.
+        delta_c: Regularisation of the equality rows.
+        obj_scaling_max_gradient: Rows without a two-sided tolerance band scaled so that their
+            gradient at the start is at most this (Ipopt's gradient-based scaling).
+        mu_strategy: ``adaptive`` (Mehrotra's predictor, the barrier parameter from an
+            affine-scaling step on the same factorisation) or ``monotone`` (Fiacco-McCormick,
+            Ipopt's update).
+    """
+
+    tol: float = 1e-6
+    max_iter: int = 300
+    mu_init: float = 0.1
+    kappa_eps: float = 10.0
+    kappa_mu: float = 0.2
+    theta_mu: float = 1.5
+    tau_min: float = 0.99
+    bound_push: float = 1e-2
+    delta_c: float = 1e-9
+    obj_scaling_max_gradient: float = 100.0
+    mu_strategy: str = "adaptive"
+
+
+def time_order(nlp) -> np.ndarray:
+    """Elimination order of the reduced variables (see the module docstring).
+
+    Args:
+        nlp: A :class:`~casretarget.smoothing.nlp.RetargetingNLP` (reduced formulation).
+
+    Returns:
+        Permutation ``p`` of ``range(n)``: variable ``p[i]`` is eliminated i-th.
+    """
+    lay = nlp.layout
+    basis = sp.csr_matrix(nlp.spline.basis(nlp.time))
+    first = np.array(
+        [basis.indices[basis.indptr[s] : basis.indptr[s + 1]].min() for s in range(lay.n_frames)]
+    )
+    order = []
+    for k in range(lay.n_basis):
+        for s in np.flatnonzero(first == k):
+            order.append(lay.sample_index(s, np.arange(lay.nx)))
+        order.append(lay.coef_index(k, np.arange(lay.n_joints)))
+    order.append(lay.feet0 + np.arange(6))
+    p = np.concatenate(order)
+    if len(p) != lay.n or len(np.unique(p)) != lay.n:
+        raise SolverError("interior point: the time order does not cover every variable")
+    return p
+
+
+class CondensedFactor:
+    """``K = W + J^T S J + diag(d)`` in the time order: LDL^T by SuperLU with diagonal
+    pivots, the inertia from D, iterative refinement on the solve."""
+
+    def __init__(self, perm: np.ndarray) -> None:
+        self.perm = perm
+        self.matrix: sp.csc_matrix | None = None
+        self.lu = None
+
+    def factor(self, k: sp.csc_matrix) -> bool:
+        """Factorise; False when K is not positive definite."""
+        kp = k[self.perm][:, self.perm].tocsc()
+        try:
+            lu = spla.splu(
+                kp, permc_spec="NATURAL", diag_pivot_thresh=0.0, options={"SymmetricMode": True}
+            )
+        except RuntimeError:  # exactly singular
+            return False
+        if np.any(lu.U.diagonal() <= 0) or np.any(lu.perm_r != np.arange(k.shape[0])):
+            return False
+        self.matrix, self.lu = k, lu
+        return True
+
+    def solve(self, rhs: np.ndarray, refine: int = 1) -> np.ndarray:
+        """``K^{-1} rhs`` (with ``refine`` steps of iterative refinement)."""
+        assert self.lu is not None and self.matrix is not None
+        x = np.empty_like(rhs)
+        x[self.perm] = self.lu.solve(rhs[self.perm])
+        for _ in range(refine):
+            r = rhs - self.matrix @ x
+            dx = np.empty_like(rhs)
+            dx[self.perm] = self.lu.solve(r[self.perm])
+            x += dx
+        return x
+
+
+class Evaluator:
+    """f, grad f, g, J and W of the reduced NLP, scaled: objective by ``sf``, rows by ``sg``
+    (Ipopt's gradient-based scaling at the start point). The objective is quadratic
+    (:func:`casretarget.smoothing.nlp.objective_hessian`), so ``grad f = H_f x + grad f(0)``."""
+
+    def __init__(self, nlp, x0: np.ndarray, max_gradient: float) -> None:
+        import casadi as ca
+
+        self.nlp = nlp
+        self.jac = nlp.jacobian_assembly()
+        self.hess = nlp.hessian_assembly()
+        self._g = ca.Function("rows", [nlp.w], [nlp.g])
+        self.hf = sp.csr_matrix(sp.coo_matrix(nlp.objective_hessian))
+        self._f = ca.Function("objective", [nlp.w], [nlp.f])
+        grad = ca.Function("grad0", [nlp.w], [ca.gradient(nlp.f, nlp.w)])
+        self.gf0 = np.array(grad(np.zeros_like(x0))).ravel()
+        self.sf = 1.0
+        self.sg = np.ones(int(nlp.g.numel()))
+        # Objective in units of its value at the start (the least-squares fit), rows in units
+        # of their tolerance band where it is two-sided and finite, otherwise Ipopt's
+        # gradient-based scaling (measured: unscaled, the barrier mu = 0.1 dwarfs an objective
+        # of ~0.002 and the multipliers reach 1e3).
+        self.sf = 1.0 / max(abs(self.f(x0)), 1e-12)
+        _, jac = self.g_jac(x0)
+        rowmax = np.asarray(abs(jac).max(axis=1).todense()).ravel()
+        lb, ub = np.asarray(nlp.lbg, float), np.asarray(nlp.ubg, float)
+        band = np.isfinite(lb) & np.isfinite(ub) & (ub > lb)
+        by_grad = np.minimum(1.0, max_gradient / np.maximum(rowmax, 1e-300))
+        self.sg = np.where(band, 2.0 / np.where(band, ub - lb, 1.0), by_grad)
+
+    def f(self, x: np.ndarray) -> float:
+        """Scaled objective."""
+        return self.sf * float(self._f(x))
+
+    def grad(self, x: np.ndarray) -> np.ndarray:
+        """Scaled objective gradient."""
+        return self.sf * (self.hf @ x + self.gf0)
+
+    def g_jac(self, x: np.ndarray) -> tuple[np.ndarray, sp.csr_matrix]:
+        """Scaled rows and their Jacobian (CSR)."""
+        jac = sp.csr_matrix(self.jac.evaluate(x))
+        return self.g(x), sp.diags(self.sg) @ jac
+
+    def g(self, x: np.ndarray) -> np.ndarray:
+        """Scaled rows."""
+        return self.sg * np.asarray(self._g(x)).ravel()
+
+    def hessian(self, x: np.ndarray, y: np.ndarray) -> sp.csc_matrix:
+        """Hessian of ``sf f + (sg y)^T g`` (full symmetric, CSC)."""
+        h = self.hess.evaluate(x, self.sf, self.sg * y)
+        return (h + sp.triu(h, 1).T).tocsc()
+
+
+@dataclass
+class _Rows:
+    """Row and bound classification of the scaled problem."""
+
+    eq: np.ndarray  # equality rows (l == u)
+    lo: np.ndarray  # inequality rows with a finite lower bound
+    up: np.ndarray  # inequality rows with a finite upper bound
+    l: np.ndarray
+    u: np.ndarray
+    xlo: np.ndarray  # variables with a finite lower bound
+    xup: np.ndarray
+    xl: np.ndarray
+    xu: np.ndarray
+
+
+def _rows(lbg, ubg, lbw, ubw, sg) -> _Rows:
+    l, u = sg * np.asarray(lbg, float), sg * np.asarray(ubg, float)
+    eq = np.isfinite(l) & (l == u)
+    return _Rows(
+        eq, np.isfinite(l) & ~eq, np.isfinite(u) & ~eq, np.where(np.isfinite(l), l, 0.0),
+        np.where(np.isfinite(u), u, 0.0), np.isfinite(lbw), np.isfinite(ubw),
+        np.where(np.isfinite(lbw), lbw, 0.0), np.where(np.isfinite(ubw), ubw, 0.0),
+    )  # fmt: skip
+
+
+def _push(v, lo, up, l, u, push: float, frac: float):
+    """Move ``v`` strictly inside its bounds (Ipopt's bound_push / bound_frac)."""
+    v = v.copy()
+    both = lo & up
+    pl = np.where(lo, push * np.maximum(1.0, np.abs(l)), 0.0)
+    pu = np.where(up, push * np.maximum(1.0, np.abs(u)), 0.0)
+    pl[both] = np.minimum(pl[both], frac * (u - l)[both])
+    pu[both] = np.minimum(pu[both], frac * (u - l)[both])
+    v = np.where(lo, np.maximum(v, l + pl), v)
+    return np.where(up, np.minimum(v, u - pu), v)
+
+
+@dataclass
+class _Iterate:
+    x: np.ndarray
+    s: np.ndarray  # slacks of all rows (equality rows: unused)
+    y: np.ndarray
+    vl: np.ndarray
+    vu: np.ndarray
+    zl: np.ndarray
+    zu: np.ndarray
+
+
+def _gaps(it: _Iterate, r: _Rows):
+    """Distances to the bounds (1 where there is no bound)."""
+    return (
+        np.where(r.lo, it.s - r.l, 1.0), np.where(r.up, r.u - it.s, 1.0),
+        np.where(r.xlo, it.x - r.xl, 1.0), np.where(r.xup, r.xu - it.x, 1.0),
+    )  # fmt: skip
+
+
+def _barrier(f: float, it: _Iterate, r: _Rows, mu: float) -> float:
+    gl, gu, xl, xu = _gaps(it, r)
+    return f - mu * (
+        np.log(gl[r.lo]).sum() + np.log(gu[r.up]).sum()
+        + np.log(xl[r.xlo]).sum() + np.log(xu[r.xup]).sum()
+    )  # fmt: skip
+
+
+def _infeasibility(g: np.ndarray, it: _Iterate, r: _Rows) -> np.ndarray:
+    """Row residuals: ``g - s`` (inequality rows), ``g - l`` (equality rows)."""
+    return np.where(r.eq, g - r.l, g - it.s)
+
+
+def _error(grad, jac, g, it: _Iterate, r: _Rows, mu: float) -> float:
+    """Ipopt's scaled optimality error E_mu."""
+    gl, gu, xl, xu = _gaps(it, r)
+    dual = grad + jac.T @ it.y - it.zl + it.zu
+    dual_s = np.where(r.eq, 0.0, -it.y - it.vl + it.vu)
+    compl = np.concatenate(
+        [(gl * it.vl - mu)[r.lo], (gu * it.vu - mu)[r.up],
+         (xl * it.zl - mu)[r.xlo], (xu * it.zu - mu)[r.xup]]
+    )  # fmt: skip
+    n_mult = len(it.y) + r.lo.sum() + r.up.sum() + r.xlo.sum() + r.xup.sum()
+    s_max = 100.0
+    s_d = (
+        max(
+            s_max,
+            (
+                np.abs(it.y).sum()
+                + np.abs(it.vl).sum()
+                + np.abs(it.vu).sum()
+                + np.abs(it.zl).sum()
+                + np.abs(it.zu).sum()
+            )
+            / max(n_mult, 1),
+        )
+        / s_max
+    )
+    n_z = r.lo.sum() + r.up.sum() + r.xlo.sum() + r.xup.sum()
+    s_c = (
+        max(
+            s_max,
+            (np.abs(it.vl).sum() + np.abs(it.vu).sum() + np.abs(it.zl).sum() + np.abs(it.zu).sum())
+            / max(n_z, 1),
+        )
+        / s_max
+    )
+    primal = np.abs(_infeasibility(g, it, r)).max() if len(g) else 0.0
+    return float(max(
+        max(np.abs(dual).max(), np.abs(dual_s).max() if len(dual_s) else 0.0) / s_d, primal,
+        (np.abs(compl).max() if len(compl) else 0.0) / s_c,
+    ))  # fmt: skip
+
+
+def _fraction_to_boundary(v, dv, mask, tau: float) -> float:
+    """Largest alpha in (0, 1] with ``v + alpha dv >= (1 - tau) v`` where ``mask``."""
+    neg = mask & (dv < 0)
+    if not neg.any():
+        return 1.0
+    return float(min(1.0, np.min(-tau * v[neg] / dv[neg])))
+
+
+@dataclass
+class _Step:
+    dx: np.ndarray
+    ds: np.ndarray
+    y: np.ndarray  # full new multipliers (not a difference)
+    vl: np.ndarray
+    vu: np.ndarray
+    zl: np.ndarray
+    zu: np.ndarray
+    quad: float  # dx^T K dx
+
+
+class _Newton:
+    """The condensed primal-dual Newton step with Ipopt's inertia correction."""
+
+    def __init__(self, perm: np.ndarray, delta_c: float) -> None:
+        self.factor = CondensedFactor(perm)
+        self.delta_c = delta_c
+        self.delta_w_last = 0.0
+        self.n_factor = 0
+        self.t_factor = 0.0
+
+    def weights(self, it: _Iterate, r: _Rows):
+        gl, gu, xl, xu = _gaps(it, r)
+        sig = np.where(r.lo, it.vl / gl, 0.0) + np.where(r.up, it.vu / gu, 0.0)
+        sig = np.where(r.eq, 1.0 / self.delta_c, sig)
+        sig_x = np.where(r.xlo, it.zl / xl, 0.0) + np.where(r.xup, it.zu / xu, 0.0)
+        return sig, sig_x
+
+    def matrix(self, hess, jac, sig, sig_x) -> sp.csc_matrix:
+        return (hess + (jac.T @ sp.diags(sig) @ jac) + sp.diags(sig_x)).tocsc()
+
+    def factorise(self, k: sp.csc_matrix) -> float:
+        """Factorise ``k + delta_w I`` for the smallest tried delta_w making it PD."""
+        n = k.shape[0]
+        eye = sp.identity(n, format="csc")
+        delta = 0.0
+        while True:
+            t0 = time.perf_counter()
+            ok = self.factor.factor(k + delta * eye if delta else k)
+            self.t_factor += time.perf_counter() - t0
+            self.n_factor += 1
+            if ok:
+                if delta:
+                    self.delta_w_last = delta
+                return delta
+            if delta == 0.0:
+                delta = 1e-4 if self.delta_w_last == 0 else max(1e-20, self.delta_w_last / 3)
+            else:
+                delta *= 100.0 if self.delta_w_last == 0 else 8.0
+            if delta > 1e20:
+                raise SolverError("interior point: the Hessian could not be made positive definite")
+
+    def step(
+        self,
+        it: _Iterate,
+        r: _Rows,
+        grad,
+        jac,
+        g,
+        mu: float,
+        sig,
+        sig_x,
+        res: np.ndarray | None = None,
+    ) -> _Step:
+        """Newton step at barrier ``mu`` (``res``: the row residual to close, default the
+        current one; a second-order correction passes its own)."""
+        gl, gu, xl, xu = _gaps(it, r)
+        res = _infeasibility(g, it, r) if res is None else res
+        b = np.where(r.up, mu / gu, 0.0) - np.where(r.lo, mu / gl, 0.0)
+        b = np.where(r.eq, it.y, b)
+        b_x = np.where(r.xup, mu / xu, 0.0) - np.where(r.xlo, mu / xl, 0.0)
+        rhs = -(grad + jac.T @ (sig * res + b) + b_x)
+        dx = self.factor.solve(rhs)
+        jdx = jac @ dx
+        ds = np.where(r.eq, 0.0, res + jdx)
+        y = np.where(r.eq, it.y + (res + jdx) / self.delta_c, b + sig * ds)
+        vl = np.where(r.lo, (mu - it.vl * ds) / gl, 0.0)
+        vu = np.where(r.up, (mu + it.vu * ds) / gu, 0.0)
+        zl = np.where(r.xlo, (mu - it.zl * dx) / xl, 0.0)
+        zu = np.where(r.xup, (mu + it.zu * dx) / xu, 0.0)
+        assert self.factor.matrix is not None
+        return _Step(dx, ds, y, vl, vu, zl, zu, float(dx @ (self.factor.matrix @ dx)))
+
+
+def _trial(it: _Iterate, st: _Step, a_p: float, a_d: float) -> _Iterate:
+    return _Iterate(
+        it.x + a_p * st.dx, it.s + a_p * st.ds, it.y + a_p * (st.y - it.y),
+        it.vl + a_d * (st.vl - it.vl), it.vu + a_d * (st.vu - it.vu),
+        it.zl + a_d * (st.zl - it.zl), it.zu + a_d * (st.zu - it.zu),
+    )  # fmt: skip
+
+
+def _max_steps(it: _Iterate, st: _Step, r: _Rows, tau: float) -> tuple[float, float]:
+    gl, gu, xl, xu = _gaps(it, r)
+    a_p = min(
+        _fraction_to_boundary(gl, st.ds, r.lo, tau),
+        _fraction_to_boundary(gu, -st.ds, r.up, tau),
+        _fraction_to_boundary(xl, st.dx, r.xlo, tau),
+        _fraction_to_boundary(xu, -st.dx, r.xup, tau),
+    )
+    a_d = min(
+        _fraction_to_boundary(it.vl, st.vl - it.vl, r.lo, tau),
+        _fraction_to_boundary(it.vu, st.vu - it.vu, r.up, tau),
+        _fraction_to_boundary(it.zl, st.zl - it.zl, r.xlo, tau),
+        _fraction_to_boundary(it.zu, st.zu - it.zu, r.xup, tau),
+    )
+    return a_p, a_d
+
+
+def _barrier_slope(grad, it: _Iterate, st: _Step, r: _Rows, mu: float) -> float:
+    gl, gu, xl, xu = _gaps(it, r)
+    return float(
+        grad @ st.dx
+        - mu * (np.where(r.lo, st.ds / gl, 0.0).sum() - np.where(r.up, st.ds / gu, 0.0).sum())
+        - mu * (np.where(r.xlo, st.dx / xl, 0.0).sum() - np.where(r.xup, st.dx / xu, 0.0).sum())
+    )
+
+
+@dataclass
+class _State:
+    """What the line search needs at the current iterate."""
+
+    it: _Iterate
+    f: float
+    g: np.ndarray
+    grad: np.ndarray
+    jac: sp.csr_matrix
+
+
+@dataclass
+class _Filter:
+    """Ipopt's filter (Wachter & Biegler 2006, sec. 2.3) on (theta, phi): theta = ||c||_1 of
+    the scaled rows, phi the barrier objective at the current mu (entries dropped when mu
+    changes)."""
+
+    theta_min: float
+    theta_max: float
+    entries: list = field(default_factory=list)
+    mu: float = -1.0
+
+    def acceptable(self, theta: float, phi: float) -> bool:
+        return theta <= self.theta_max and all(theta < t or phi < p for t, p in self.entries)
+
+    def add(self, theta: float, phi: float) -> None:
+        self.entries = [(t, p) for t, p in self.entries if t < theta or p < phi]
+        self.entries.append((theta, phi))
+
+
+SAFEGUARD = 0.1
+MU_MIN = 1e-11  # Ipopt's mu_min: the duality gap is ~ mu x (number of bounds), so mu = tol / 10
+# left the G1 demo objective 4.5e-4 (relative) above Ipopt's
+GAMMA_THETA, GAMMA_PHI, ETA_PHI, S_THETA, S_PHI = 1e-5, 1e-8, 1e-8, 1.1, 2.3
+
+
+def _evaluate_trial(ev: Evaluator, trial: _Iterate, r: _Rows, mu: float):
+    f_t, g_t = ev.f(trial.x), ev.g(trial.x)
+    theta = float(np.abs(_infeasibility(g_t, trial, r)).sum())
+    return f_t, g_t, theta, _barrier(f_t, trial, r, mu)
+
+
+def _line_search(
+    ev: Evaluator,
+    newton: _Newton,
+    cur: _State,
+    st: _Step,
+    r: _Rows,
+    mu: float,
+    filt: _Filter,
+    tau: float,
+    args,
+) -> tuple[_State, float, int]:
+    """Filter line search with one second-order correction; returns (state, alpha, trials).
+
+    When no trial is acceptable within 12 halvings, the step to the boundary fraction is taken
+    anyway and the filter cleared (a watchdog in place of Ipopt's restoration phase)."""
+    if filt.mu != mu:
+        filt.entries, filt.mu = [], mu
+    theta0 = float(np.abs(_infeasibility(cur.g, cur.it, r)).sum())
+    phi0 = _barrier(cur.f, cur.it, r, mu)
+    dphi = _barrier_slope(cur.grad, cur.it, st, r, mu)
+    a_p, a_d = _max_steps(cur.it, st, r, tau)
+    alpha, accepted, k = a_p, None, 0
+    for k in range(12):
+        trial = _trial(cur.it, st, alpha, a_d)
+        f_t, g_t, theta, phi = _evaluate_trial(ev, trial, r, mu)
+        f_type = (
+            theta0 <= filt.theta_min and dphi < 0 and alpha * (-dphi) ** S_PHI > theta0**S_THETA
+        )
+        if np.isfinite(phi) and filt.acceptable(theta, phi):
+            if f_type:
+                ok = phi <= phi0 + ETA_PHI * alpha * dphi
+            else:
+                ok = theta <= (1 - GAMMA_THETA) * theta0 or phi <= phi0 - GAMMA_PHI * theta0
+            if ok:
+                accepted = (trial, f_t, f_type)
+                break
+        if k == 0 and theta >= theta0:  # second-order correction (Maratos effect)
+            res = alpha * _infeasibility(cur.g, cur.it, r) + _infeasibility(g_t, trial, r)
+            soc = newton.step(cur.it, r, cur.grad, cur.jac, cur.g, mu, args[0], args[1], res)
+            a_s, _ = _max_steps(cur.it, soc, r, tau)
+            t_soc = _trial(cur.it, soc, a_s, a_d)
+            f_s, _, th_s, ph_s = _evaluate_trial(ev, t_soc, r, mu)
+            if (
+                np.isfinite(ph_s)
+                and filt.acceptable(th_s, ph_s)
+                and (th_s <= (1 - GAMMA_THETA) * theta0 or ph_s <= phi0 - GAMMA_PHI * theta0)
+            ):
+                accepted = (t_soc, f_s, False)
+                break
+        alpha *= 0.5
+    if accepted is None:
+        accepted, filt.entries = (_trial(cur.it, st, a_p, a_d), None, False), []
+        alpha = a_p
+    trial, f_t, f_type = accepted
+    if not f_type:
+        filt.add((1 - GAMMA_THETA) * theta0, phi0 - GAMMA_PHI * theta0)
+    g_t, jac_t = ev.g_jac(trial.x)
+    f_t = ev.f(trial.x) if f_t is None else f_t
+    return _State(trial, f_t, g_t, ev.grad(trial.x), jac_t), alpha, k + 1
+
+
+def _complementarity(it: _Iterate, r: _Rows) -> np.ndarray:
+    gl, gu, xl, xu = _gaps(it, r)
+    return np.concatenate(
+        [(gl * it.vl)[r.lo], (gu * it.vu)[r.up], (xl * it.zl)[r.xlo], (xu * it.zu)[r.xup]]
+    )
+
+
+def _mehrotra_mu(newton: _Newton, cur: _State, r: _Rows, sig, sig_x, tol: float) -> float:
+    """Mehrotra's barrier parameter: ``sigma mu_avg`` with ``sigma = (mu_aff / mu_avg)^3``
+    from the affine-scaling step (mu = 0), on the same factorisation."""
+    it = cur.it
+    mu_avg = float(_complementarity(it, r).mean())
+    aff = newton.step(it, r, cur.grad, cur.jac, cur.g, 0.0, sig, sig_x)
+    a_p, a_d = _max_steps(it, aff, r, 1.0)
+    mu_aff = float(_complementarity(_trial(it, aff, a_p, a_d), r).mean())
+    sigma = min(1.0, (mu_aff / max(mu_avg, 1e-300)) ** 3)
+    # Safeguard: while the rows are far from feasible, keep the iterates off the bounds
+    # (measured on g1_squat_opencap: without it mu reaches 1e-7 at an infeasibility of 0.5
+    # tolerance bands and the fraction-to-the-boundary rule cuts every step to 2-10 %).
+    theta = float(np.abs(_infeasibility(cur.g, it, r)).max()) if len(cur.g) else 0.0
+    return max(sigma * mu_avg, SAFEGUARD * min(1.0, theta) * mu_avg, MU_MIN)
+
+
+HISTORY = ["iter", "objective", "inf_pr", "error", "mu", "alpha", "delta_w", "trials"]
+
+
+def _start(nlp, ev: Evaluator, r: _Rows, cfg: InteriorPointSettings) -> _State:
+    """Ipopt's start: x and the slacks pushed inside their bounds, bound duals 1, y = 0."""
+    x0 = _push(np.asarray(nlp.w0, float), r.xlo, r.xup, r.xl, r.xu, cfg.bound_push,
+               cfg.bound_push)  # fmt: skip
+    g0, jac0 = ev.g_jac(x0)
+    s0 = _push(g0, r.lo, r.up, r.l, r.u, cfg.bound_push, cfg.bound_push)
+    m, n = np.ones(len(g0)), np.ones(len(x0))
+    it = _Iterate(x0, s0, 0 * m, np.where(r.lo, m, 0.0), np.where(r.up, m, 0.0),
+                  np.where(r.xlo, n, 0.0), np.where(r.xup, n, 0.0))  # fmt: skip
+    return _State(it, ev.f(x0), g0, ev.grad(x0), jac0)
+
+
+def _monotone_mu(cur: _State, r: _Rows, mu: float, cfg: InteriorPointSettings) -> float:
+    """Ipopt's Fiacco-McCormick update, as often as the barrier subproblem is solved."""
+    while _error(cur.grad, cur.jac, cur.g, cur.it, r, mu) <= cfg.kappa_eps * mu:
+        mu_new = max(cfg.tol / 10, min(cfg.kappa_mu * mu, mu**cfg.theta_mu))
+        if mu_new >= mu:
+            break
+        mu = mu_new
+    return mu
+
+
+def solve_interior_point(nlp, settings: InteriorPointSettings | None = None) -> SolveResult:
+    """Solve a reduced-formulation NLP (see the module docstring).
+
+    Args:
+        nlp: :class:`~casretarget.smoothing.nlp.RetargetingNLP` built with
+            ``formulation="reduced"``.
+        settings: Algorithm settings (defaults: :class:`InteriorPointSettings`).
+
+    Returns:
+        A :class:`~casretarget.smoothing.result.SolveResult` (not yet decoded); its
+        ``options["stats"]`` holds factorisations, factorisation and Hessian seconds.
+    """
+    cfg = settings or InteriorPointSettings()
+    if nlp.formulation != "reduced":
+        raise SolverError("solver 'interior-point' needs the reduced formulation")
+    t0 = time.perf_counter()
+    ev = Evaluator(nlp, np.asarray(nlp.w0, float), cfg.obj_scaling_max_gradient)
+    r = _rows(nlp.lbg, nlp.ubg, nlp.lbw, nlp.ubw, ev.sg)
+    cur = _start(nlp, ev, r, cfg)
+    newton = _Newton(time_order(nlp), cfg.delta_c)
+    theta0 = float(np.abs(_infeasibility(cur.g, cur.it, r)).sum())
+    filt = _Filter(1e-4 * max(1.0, theta0), 1e4 * max(1.0, theta0))
+    mu, history, status = cfg.mu_init, [], "Maximum_Iterations_Exceeded"
+    t_hess, alpha, delta_w, trials = 0.0, 0.0, 0.0, 0
+    for k in range(cfg.max_iter + 1):
+        err0 = _error(cur.grad, cur.jac, cur.g, cur.it, r, 0.0)
+        inf_pr = float(np.abs(_infeasibility(cur.g, cur.it, r)).max())
+        history.append((k, cur.f / ev.sf, inf_pr, err0, mu, alpha, delta_w, trials))
+        progress.advance(f"iteration {k}, objective {cur.f / ev.sf:.5g}")
+        if err0 <= cfg.tol:
+            status = "Solve_Succeeded"
+            break
+        if k == cfg.max_iter:
+            break
+        if cfg.mu_strategy == "monotone":
+            mu = _monotone_mu(cur, r, mu, cfg)
+        te = time.perf_counter()
+        hess = ev.hessian(cur.it.x, cur.it.y)
+        t_hess += time.perf_counter() - te
+        sig, sig_x = newton.weights(cur.it, r)
+        delta_w = newton.factorise(newton.matrix(hess, cur.jac, sig, sig_x))
+        if cfg.mu_strategy == "adaptive":
+            mu = _mehrotra_mu(newton, cur, r, sig, sig_x, cfg.tol)
+        st = newton.step(cur.it, r, cur.grad, cur.jac, cur.g, mu, sig, sig_x)
+        tau = max(cfg.tau_min, 1 - mu)
+        cur, alpha, trials = _line_search(ev, newton, cur, st, r, mu, filt, tau, (sig, sig_x))
+    stats = {"factorisations": newton.n_factor, "factor_s": newton.t_factor,
+             "hessian_s": t_hess}  # fmt: skip
+    return SolveResult(
+        "interior-point", cur.it.x, status, status == "Solve_Succeeded", len(history) - 1,
+        time.perf_counter() - t0, pd.DataFrame(history, columns=HISTORY),
+        {**cfg.__dict__, "stats": stats},
+    )  # fmt: skip

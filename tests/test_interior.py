@@ -1,0 +1,135 @@
+"""casretarget's interior-point solver (issue #14): its linear algebra, its numeric derivative
+assembly, and its answer against Ipopt on the same small problem."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+import scipy.sparse as sp
+
+from casretarget.base.bspline import UniformCubicBSpline
+from casretarget.base.errors import ConfigError, SolverError
+from casretarget.config.problem import TOLERANCE_DEFAULTS
+from casretarget.robots.model import load_robot
+from casretarget.smoothing.constraints import default_terms
+from casretarget.smoothing.interior import CondensedFactor, Evaluator, time_order
+from casretarget.smoothing.nlp import build_nlp
+from casretarget.smoothing.solvers import SOLVERS, solve
+
+
+def _problem(robot, n=40, zmp=True, formulation="reduced"):
+    t = np.arange(n) * 0.02
+    q = np.tile(robot.standing[7:], (n, 1)) + 0.15 * np.sin(4 * t)[:, None]
+    tol = {**TOLERANCE_DEFAULTS, "zmp_margin_m": 0.0 if zmp else -1.0}
+    return build_nlp(
+        robot, UniformCubicBSpline(t[0], t[-1], 8), t, q,
+        np.random.default_rng(2).uniform(0.5, 2.0, q.shape), default_terms(robot, tol),
+        formulation=formulation,
+    )  # fmt: skip
+
+
+@pytest.fixture(scope="module")
+def g1():
+    return load_robot("g1")
+
+
+@pytest.fixture(scope="module")
+def nlp(g1):
+    return _problem(g1)
+
+
+def test_time_order_is_a_permutation_that_puts_samples_before_their_coefficients(nlp):
+    """Every variable once; a sample's variables come before the last coefficient block it
+    touches, and the feet last."""
+    p = time_order(nlp)
+    lay = nlp.layout
+    assert sorted(p) == list(range(lay.n))
+    pos = np.empty(lay.n, int)
+    pos[p] = np.arange(lay.n)
+    basis = sp.csr_matrix(nlp.spline.basis(nlp.time))
+    for s in range(lay.n_frames):
+        ks = basis.indices[basis.indptr[s] : basis.indptr[s + 1]]
+        first_coef = pos[lay.coef_index(ks.min(), np.arange(lay.n_joints))].min()
+        assert pos[lay.sample_index(s, np.arange(lay.nx))].max() < first_coef
+    assert (pos[lay.feet0 :] >= lay.n - 6).all()
+
+
+def test_condensed_factor_solves_and_detects_indefinite_matrices(nlp):
+    """On the problem's own pattern (J^T J + I): the solve is exact to 1e-9 relative; a
+    matrix with a negative eigenvalue is refused (the inertia check of the Hessian correction)."""
+    jac = sp.csr_matrix(nlp.jacobian_assembly().evaluate(nlp.w0))
+    n = jac.shape[1]
+    k = (jac.T @ jac + sp.identity(n)).tocsc()
+    f = CondensedFactor(time_order(nlp))
+    assert f.factor(k)
+    b = np.random.default_rng(0).normal(size=n)
+    x = f.solve(b)
+    assert np.abs(k @ x - b).max() <= 1e-9 * np.abs(b).max()
+    bad = k - 2.0 * sp.diags(np.r_[1.0, np.zeros(n - 1)]) * k[0, 0]
+    assert not f.factor(bad.tocsc())
+
+
+def test_numeric_assembly_equals_casadi_jacobian_and_hessian(nlp):
+    """The scipy scatter of the block values is the MX ``jac_g`` / ``hess_lag`` bit for bit."""
+    rng = np.random.default_rng(1)
+    x = nlp.w0 + 0.01 * rng.normal(size=nlp.w0.size)
+    j_ref = nlp.jac_g(x, [])[1].sparse()
+    assert abs(nlp.jacobian_assembly().evaluate(x) - j_ref).max() == 0.0
+    lam = rng.normal(size=nlp.g.numel())
+    h_ref = nlp.hess_lag(x, [], 0.3, lam).sparse()
+    assert abs(nlp.hessian_assembly().evaluate(x, 0.3, lam) - h_ref).max() == 0.0
+
+
+def test_evaluator_gradient_matches_finite_differences(nlp):
+    """grad f = H_f x + grad f(0) (quadratic objective) against central differences."""
+    ev = Evaluator(nlp, nlp.w0, 100.0)
+    rng = np.random.default_rng(3)
+    x, d = nlp.w0 + 0.01 * rng.normal(size=nlp.w0.size), rng.normal(size=nlp.w0.size)
+    eps = 1e-6
+    fd = (ev.f(x + eps * d) - ev.f(x - eps * d)) / (2 * eps)
+    assert abs(ev.grad(x) @ d - fd) <= 1e-6 * max(1.0, abs(fd))
+
+
+def test_interior_point_reaches_ipopts_optimum(nlp):
+    """Same rows, same objective: converged, every row within its bounds, objective within
+    1e-3 relative of Ipopt's (the issue's "same answer"; iteration counts and times are for
+    ``tools/bench_speed.py``)."""
+    ri = solve(nlp, "ipopt", {})
+    rp = solve(nlp, "interior-point", {})
+    assert rp.success and rp.status == "Solve_Succeeded"
+    f = lambda w: float(nlp.reduced(nlp.reduce(w))[0])  # noqa: E731
+    assert abs(f(rp.w) - f(ri.w)) <= 1e-3 * f(ri.w)
+    g = np.array(nlp.jac_g(rp.w, [])[0]).ravel()
+    width = np.where(np.isfinite(nlp.ubg - nlp.lbg), nlp.ubg - nlp.lbg, 1.0)
+    excess = np.maximum(g - nlp.ubg, 0) + np.maximum(nlp.lbg - g, 0)
+    assert (excess <= 1e-6 * np.maximum(width, 1e-3)).all()
+    assert {"factorisations", "factor_s", "hessian_s"} <= set(rp.options["stats"])
+    assert list(rp.history.columns[:3]) == ["iter", "objective", "inf_pr"]
+
+
+def test_interior_point_is_registered_and_needs_the_reduced_formulation(g1):
+    """Listed by name; the lifted NLP and bad options are refused with the valid choices."""
+    assert SOLVERS["interior-point"].formulation == "reduced"
+    lifted = _problem(g1, n=12, formulation="lifted")
+    with pytest.raises(SolverError, match="reduced formulation"):
+        solve(lifted, "interior-point", {})
+    red = _problem(g1, n=12)
+    with pytest.raises(SolverError, match="adaptive"):
+        solve(red, "interior-point", {"mu_strategy": "fast"})
+    with pytest.raises(ConfigError, match="max_iter"):
+        solve(red, "interior-point", {"max_iterations": 3})
+
+
+def test_pipeline_refuses_a_lifted_formulation_for_interior_point(tmp_path):
+    """``solver.options.formulation: lifted`` with ``interior-point``: a one-line ConfigError
+    naming the field and the valid options."""
+    from casretarget.config.problem import load_problem
+    from casretarget.pipeline import smooth
+
+    text = (
+        "name: ip\nrobot: g1\ninput: {file: 'synthetic:squat'}\ndt: 0.04\nn_basis: 8\n"
+        "solver: {name: interior-point, options: {formulation: lifted}}\n"
+    )
+    (tmp_path / "p.yaml").write_text(text)
+    with pytest.raises(ConfigError, match="solver.options.formulation"):
+        smooth(load_problem(tmp_path / "p.yaml"))
