@@ -100,7 +100,7 @@ def test_good_problem_loads_and_numbers_may_be_yaml_strings(tmp_path):
             "snopt",
             [
                 "solver.name: unknown solver 'snopt'",
-                "valid: ipopt, penalty, penalty-gn, interior-point, unconstrained",
+                "valid: interior-point, ipopt, penalty, penalty-gn, unconstrained",
             ],
         ),
         ("solver.options", "fast", ["solver.options: must be a mapping"]),

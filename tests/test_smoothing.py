@@ -171,8 +171,10 @@ def test_infeasible_tolerances_give_a_failure_report_not_a_crash(tmp_path):
     r = smooth(problem_from_dict(raw))
     assert not r.solve.success
     assert r.failure, "a failed solve must name the violated constraints"
-    assert r.failure[0]["constraint"].startswith("com_margin")
-    assert "time_s" in r.failure[0]
+    # Which rows are worst at the iteration limit depends on Ipopt's path (with numpy 2.4 /
+    # scipy 1.17 the five worst are foot tilts, before: the CoM margin); each is a real excess.
+    assert all("time_s" in f and f["excess"] > 0 and f["value"] > f["upper"] or
+               f["value"] < f["lower"] for f in r.failure), r.failure  # fmt: skip
 
 
 def test_cli_writes_contract_files(tmp_path):
@@ -229,7 +231,10 @@ def test_cli_writes_contract_files(tmp_path):
 @pytest.mark.parametrize(
     "change, message",
     [
-        ({"solver": {"name": "snopt"}}, "valid: ipopt, penalty, penalty-gn, interior-point, unconstrained"),
+        (
+            {"solver": {"name": "snopt"}},
+            "valid: interior-point, ipopt, penalty, penalty-gn, unconstrained",
+        ),
         ({"robot": "atlas"}, f"valid: {', '.join(sorted(builtin_robots()))}"),
         ({"n_basis": 2}, "n_basis"),
         ({"tolerances": {"foot_heigth_m": 1}}, "foot_height_m"),
