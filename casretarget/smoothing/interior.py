@@ -251,10 +251,11 @@ def _gaps(it: _Iterate, r: _Rows):
 
 def _barrier(f: float, it: _Iterate, r: _Rows, mu: float) -> float:
     gl, gu, xl, xu = _gaps(it, r)
-    return f - mu * (
-        np.log(gl[r.lo]).sum() + np.log(gu[r.up]).sum()
-        + np.log(xl[r.xlo]).sum() + np.log(xu[r.xup]).sum()
-    )  # fmt: skip
+    with np.errstate(divide="ignore", invalid="ignore"):  # a trial on a bound: +inf, rejected
+        return f - mu * (
+            np.log(gl[r.lo]).sum() + np.log(gu[r.up]).sum()
+            + np.log(xl[r.xlo]).sum() + np.log(xu[r.xup]).sum()
+        )  # fmt: skip
 
 
 def _infeasibility(g: np.ndarray, it: _Iterate, r: _Rows) -> np.ndarray:
