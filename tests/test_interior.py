@@ -60,13 +60,14 @@ def test_condensed_factor_solves_and_detects_indefinite_matrices(nlp):
     jac = sp.csr_matrix(nlp.jacobian_assembly().evaluate(nlp.w0))
     n = jac.shape[1]
     k = (jac.T @ jac + sp.identity(n)).tocsc()
-    f = CondensedFactor(time_order(nlp))
-    assert f.factor(k)
+    perm = time_order(nlp)
+    f = CondensedFactor(perm)
+    assert f.factor(k[perm][:, perm].tocsc())
     b = np.random.default_rng(0).normal(size=n)
     x = f.solve(b)
     assert np.abs(k @ x - b).max() <= 1e-9 * np.abs(b).max()
     bad = k - 2.0 * sp.diags(np.r_[1.0, np.zeros(n - 1)]) * k[0, 0]
-    assert not f.factor(bad.tocsc())
+    assert not f.factor(bad.tocsc()[perm][:, perm].tocsc())
 
 
 def test_numeric_assembly_equals_casadi_jacobian_and_hessian(nlp):
@@ -103,7 +104,7 @@ def test_interior_point_reaches_ipopts_optimum(nlp):
     width = np.where(np.isfinite(nlp.ubg - nlp.lbg), nlp.ubg - nlp.lbg, 1.0)
     excess = np.maximum(g - nlp.ubg, 0) + np.maximum(nlp.lbg - g, 0)
     assert (excess <= 1e-6 * np.maximum(width, 1e-3)).all()
-    assert {"factorisations", "factor_s", "hessian_s"} <= set(rp.options["stats"])
+    assert {"factorisations", "factor_s", "assembly_s"} <= set(rp.options["stats"])
     assert list(rp.history.columns[:3]) == ["iter", "objective", "inf_pr"]
 
 
@@ -116,6 +117,10 @@ def test_interior_point_is_registered_and_needs_the_reduced_formulation(g1):
     red = _problem(g1, n=12)
     with pytest.raises(SolverError, match="adaptive"):
         solve(red, "interior-point", {"mu_strategy": "fast"})
+    with pytest.raises(SolverError, match="fronts, superlu"):
+        solve(red, "interior-point", {"factorisation": "mumps"})
+    with pytest.raises(SolverError, match="no, yes"):
+        solve(red, "interior-point", {"compile": "maybe"})
     with pytest.raises(ConfigError, match="max_iter"):
         solve(red, "interior-point", {"max_iterations": 3})
 
@@ -133,3 +138,101 @@ def test_pipeline_refuses_a_lifted_formulation_for_interior_point(tmp_path):
     (tmp_path / "p.yaml").write_text(text)
     with pytest.raises(ConfigError, match="solver.options.formulation"):
         smooth(load_problem(tmp_path / "p.yaml"))
+
+
+@pytest.mark.parametrize("zmp", [True, False])
+def test_condensed_assembly_equals_the_sparse_product(g1, zmp):
+    """K from the per-sample z-space blocks (Kronecker map to the coefficients) is
+    ``W + J^T S J + diag`` formed with scipy, in the elimination order, to round-off; also
+    when some weights are exactly zero (a fixed pattern, second call values only)."""
+    from casretarget.smoothing.condensed import CondensedAssembly
+
+    nlp = _problem(g1, n=30, zmp=zmp)
+    rng = np.random.default_rng(7)
+    x = nlp.w0 + 0.01 * rng.normal(size=nlp.w0.size)
+    ev = Evaluator(nlp, nlp.w0, 100.0)
+    _, jac = ev.g_jac(x)
+    perm = time_order(nlp)
+    asm = CondensedAssembly(nlp, perm, ev.sf, ev.sg, compile_blocks=False)
+    for zero_share in (0.0, 0.3):
+        y = rng.normal(size=jac.shape[0])
+        sig = np.where(rng.uniform(size=jac.shape[0]) < zero_share, 0.0, rng.uniform(0.1, 10))
+        d = rng.uniform(0, 1, jac.shape[1])
+        ref = (ev.hessian(x, y) + jac.T @ sp.diags(sig) @ jac + sp.diags(d)).tocsc()
+        k = asm.matrix(x, y, jac, sig, d)
+        assert abs(k - ref[perm][:, perm]).max() <= 1e-12 * abs(ref).max()
+
+
+def test_frontal_cholesky_solves_and_refuses_indefinite(nlp):
+    """Dense fronts per knot interval: the solve matches the matrix to 1e-10 relative; a
+    negative pivot anywhere is reported (False), as LAPACK's potrf does."""
+    from casretarget.smoothing.frontal import FrontalCholesky
+    from casretarget.smoothing.interior import time_groups
+
+    jac = sp.csr_matrix(nlp.jacobian_assembly().evaluate(nlp.w0))
+    perm, groups = time_groups(nlp)
+    n = jac.shape[1]
+    k = (jac.T @ jac + sp.identity(n)).tocsc()[perm][:, perm].tocsc()
+    k.sort_indices()
+    fc = FrontalCholesky.from_matrix(k, groups)
+    assert fc.factor(k.data)
+    b = np.random.default_rng(2).normal(size=n)
+    assert np.abs(k @ fc.solve(b) - b).max() <= 1e-10 * np.abs(b).max()
+    assert fc.factor(k.data, delta=1.0)
+    assert np.allclose((k + sp.identity(n)) @ fc.solve(b), b, atol=1e-10 * np.abs(b).max())
+    bad = k.copy()
+    bad.data = bad.data.copy()
+    diag = np.flatnonzero(np.repeat(np.arange(n), np.diff(k.indptr)) == k.indices)
+    bad.data[diag[n // 2]] = -1.0
+    assert not fc.factor(bad.data)
+
+
+def test_compiled_blocks_match_and_are_cached(tmp_path, monkeypatch):
+    """A block compiled to C gives the interpreted values; the second request loads the
+    cached library (no compiler call)."""
+    import casadi as ca
+
+    from casretarget.smoothing import derivatives as dv
+
+    if dv.compiler() is None:
+        pytest.skip("no C compiler on this machine (compiled blocks fall back to interpreted)")
+    monkeypatch.setenv("CASRETARGET_CACHE", str(tmp_path))
+    x = ca.SX.sym("x", 3)
+    fn = ca.Function("blk", [x], [ca.vertcat(ca.sin(x[0]) * x[1], x[2] ** 3)])
+    fc = dv.compiled(fn)
+    v = np.array([0.3, -1.2, 2.0])
+    assert np.allclose(np.array(fc(v)).ravel(), np.array(fn(v)).ravel(), rtol=1e-14)
+    assert len(list((tmp_path / "compiled").glob("blk_*.so"))) == 1
+    monkeypatch.setattr(dv, "COMPILE_FLAGS", dv.COMPILE_FLAGS)
+    import subprocess
+
+    def no_compiler(*a, **k):
+        raise AssertionError("compiled again instead of loading the cache")
+
+    monkeypatch.setattr(subprocess, "run", no_compiler)
+    assert np.allclose(np.array(dv.compiled(fn)(v)).ravel(), np.array(fn(v)).ravel())
+
+
+def test_buffered_function_equals_a_plain_call():
+    """The buffer path returns what the plain call returns (column-major nonzeros)."""
+    import casadi as ca
+
+    from casretarget.smoothing.derivatives import BufferedFunction
+
+    x, p = ca.SX.sym("x", 2), ca.SX.sym("p", 3)
+    fn = ca.Function("f", [x, p], [ca.vertcat(x[0] * p, x[1] ** 2)]).map(5)
+    a, b = (
+        np.random.default_rng(0).normal(size=(2, 5)),
+        np.random.default_rng(1).normal(size=(3, 5)),
+    )
+    ref = np.array(fn(a, b))
+    out = BufferedFunction(fn)(a, b)[0]
+    assert np.allclose(out, ref.ravel(order="F"))
+
+
+def test_superlu_and_fronts_reach_the_same_point(nlp):
+    """Both factorisations of the same Newton matrices: the same iterates (to round-off)."""
+    a = solve(nlp, "interior-point", {"factorisation": "fronts", "compile": "no"})
+    b = solve(nlp, "interior-point", {"factorisation": "superlu", "compile": "no"})
+    assert a.iterations == b.iterations
+    assert np.abs(a.w - b.w).max() <= 1e-6 * max(1.0, np.abs(a.w).max())

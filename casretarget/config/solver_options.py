@@ -191,6 +191,9 @@ class InteriorPointOptions(SolverOptions):
         tol: Convergence tolerance of the scaled optimality error (as Ipopt's ``tol``).
         mu_strategy: adaptive (Mehrotra's predictor) | monotone (Ipopt's Fiacco-McCormick).
         mu_init: Initial barrier parameter.
+        factorisation: fronts (dense fronts per knot interval) | superlu (same order).
+        compile: yes (per-sample blocks compiled to C once, kept in ``~/.cache/casretarget``
+            or ``$CASRETARGET_CACHE``; interpreted when no C compiler is found) | no.
     """
 
     name: ClassVar[str] = "interior-point"
@@ -199,6 +202,8 @@ class InteriorPointOptions(SolverOptions):
     tol: float = option(1e-6, "number")
     mu_strategy: str = option("adaptive", "string")
     mu_init: float = option(0.1, "number")
+    factorisation: str = option("fronts", "string")
+    compile: str = option("yes", "string")
 
 
 @dataclass(frozen=True)

@@ -15,7 +15,7 @@ rows (lifting ties, spline terms), computed once.
 
 from __future__ import annotations
 
-from typing import cast
+from typing import Any, cast
 
 import casadi as ca
 import numpy as np
@@ -133,11 +133,11 @@ class NumericAssembly:
     """``evaluate(*inputs) -> scipy CSC`` of a :class:`SparseAssembler` (see ``numeric``)."""
 
     def __init__(self, fn: ca.Function, scatter: sp.csr_matrix, rows, indptr, shape) -> None:
-        self.fn, self.scatter, self.shape = fn, scatter, shape
+        self.fn, self.scatter, self.shape = BufferedFunction(fn), scatter, shape
         self.rows, self.indptr = np.asarray(rows, np.int32), np.asarray(indptr, np.int32)
 
     def evaluate(self, *args) -> sp.csc_matrix:
-        vals = np.asarray(self.fn(*args)).ravel()
+        vals = self.fn(*args)[0]
         return sp.csc_matrix((self.scatter @ vals, self.rows, self.indptr), shape=self.shape)
 
 
@@ -168,3 +168,95 @@ def jacobian_function(w: ca.MX, g: ca.MX, asm: SparseAssembler) -> ca.Function:
     """``jac_g(x, p) -> (g, jac_g_x)`` for ``nlpsol`` from an assembled Jacobian."""
     p = ca.MX.sym("p", 0, 1)
     return ca.Function("jac_g", [w, p], [g, asm.matrix()], ["x", "p"], ["g", "jac_g_x"])
+
+
+class BufferedFunction:
+    """A CasADi function evaluated through :meth:`casadi.Function.buffer` into preallocated
+    numpy arrays.
+
+    Why: converting outputs to numpy costs more than evaluating them (measured: 35 ms for a
+    mapped function with 461k output values through ``np.asarray(f(x))``, 5 ms through the
+    buffer). Inputs are copied column-major into the buffers; outputs are returned as 1-D
+    views of the nonzeros (column-major), valid until the next call.
+    """
+
+    def __init__(self, fn: ca.Function) -> None:
+        self.fn = fn
+        self.ins = [np.zeros(fn.nnz_in(i)) for i in range(fn.n_in())]
+        self.outs = [np.zeros(fn.nnz_out(i)) for i in range(fn.n_out())]
+        for i in range(fn.n_in()):
+            if fn.nnz_in(i) != fn.numel_in(i):
+                raise ValueError(f"{fn.name()}: input {i} is sparse")
+        self.buf, self.eval = fn.buffer()
+        buf: Any = self.buf  # the stubs ask for a size the Python binding does not take
+        for i, a in enumerate(self.ins):
+            buf.set_arg(i, memoryview(a))  # type: ignore[arg-type]
+        for i, a in enumerate(self.outs):
+            buf.set_res(i, memoryview(a))  # type: ignore[arg-type]
+
+    def __call__(self, *args) -> list[np.ndarray]:
+        for dst, a in zip(self.ins, args, strict=True):
+            dst[:] = np.asarray(a, float).ravel(order="F")
+        self.eval()
+        return self.outs
+
+
+COMPILE_FLAGS = ("-O1", "-fPIC", "-shared")  # -O1: 4 s gcc, 3.0 ms; -O0: 0.9 s, 7.4 ms;
+# -O2: 13 s, 2.7 ms; interpreted 47 ms (G1 frame Hessian block mapped over 485 samples)
+
+
+def compiler() -> str | None:
+    """The C compiler used for compiled blocks (``$CC``, else gcc or cc on the PATH)."""
+    import os
+    import shutil
+
+    for name in (os.environ.get("CC"), "gcc", "cc"):
+        if name and shutil.which(name):
+            return name
+    return None
+
+
+def cache_dir():
+    """Where compiled blocks are kept: ``$CASRETARGET_CACHE`` or ``~/.cache/casretarget``."""
+    import os
+    from pathlib import Path
+
+    root = os.environ.get("CASRETARGET_CACHE") or Path.home() / ".cache" / "casretarget"
+    return Path(root) / "compiled"
+
+
+def compiled(fn: ca.Function) -> ca.Function:
+    """``fn`` as C code compiled once with the machine's compiler and kept on disk under a
+    digest of the function (its serialised form), the flags and the CasADi version; later runs
+    with the same robot and terms load it. Falls back to ``fn`` itself (interpreted) when no
+    compiler is found or compiling fails."""
+    import hashlib
+    import os
+    import subprocess
+    import tempfile
+
+    cc = compiler()
+    if cc is None:
+        return fn
+    key = hashlib.sha1(
+        f"{getattr(ca, '__version__', '?')}|{' '.join(COMPILE_FLAGS)}|{fn.serialize()}".encode()
+    ).hexdigest()[:20]
+    d = cache_dir()
+    so = d / f"{fn.name()}_{key}.so"
+    if not so.exists():
+        try:
+            d.mkdir(parents=True, exist_ok=True)
+            with tempfile.TemporaryDirectory(dir=d) as tmp:
+                src = f"{fn.name()}_{key}.c"
+                cg = ca.CodeGenerator(src, {"with_header": False})
+                cg.add(fn)
+                cg.generate(tmp + os.sep)
+                out = os.path.join(tmp, "lib.so")
+                subprocess.run(
+                    [cc, *COMPILE_FLAGS, os.path.join(tmp, src), "-o", out, "-lm"],
+                    check=True, capture_output=True,
+                )  # fmt: skip
+                os.replace(out, so)  # atomic: a concurrent run sees all of it or nothing
+        except (OSError, subprocess.CalledProcessError):
+            return fn
+    return ca.external(fn.name(), str(so))

@@ -32,6 +32,7 @@ from __future__ import annotations
 
 import time
 from dataclasses import dataclass, field
+from typing import Any
 
 import numpy as np
 import pandas as pd
@@ -42,7 +43,7 @@ from casretarget.base import progress
 from casretarget.base.errors import SolverError
 from casretarget.smoothing.result import SolveResult
 
-__all__ = ["InteriorPointSettings", "solve_interior_point", "time_order"]
+__all__ = ["InteriorPointSettings", "solve_interior_point", "time_groups", "time_order"]
 
 
 @dataclass(frozen=True)
@@ -63,6 +64,12 @@ class InteriorPointSettings:
         mu_strategy: ``adaptive`` (Mehrotra's predictor, the barrier parameter from an
             affine-scaling step on the same factorisation) or ``monotone`` (Fiacco-McCormick,
             Ipopt's update).
+        hessian: ``exact`` or ``convexified`` (each sample's Lagrangian Hessian block
+            projected onto the PSD cone: one factorisation per iteration).
+        factorisation: ``fronts`` (dense fronts per knot interval,
+            :mod:`casretarget.smoothing.frontal`) or ``superlu`` (same order).
+        compile: ``yes`` (the per-sample blocks as C, compiled once per robot and terms and
+            kept on disk; interpreted when no C compiler is found) or ``no``.
     """
 
     tol: float = 1e-6
@@ -76,6 +83,9 @@ class InteriorPointSettings:
     delta_c: float = 1e-9
     obj_scaling_max_gradient: float = 100.0
     mu_strategy: str = "adaptive"
+    hessian: str = "exact"
+    factorisation: str = "fronts"
+    compile: str = "yes"
 
 
 def time_order(nlp) -> np.ndarray:
@@ -87,57 +97,108 @@ def time_order(nlp) -> np.ndarray:
     Returns:
         Permutation ``p`` of ``range(n)``: variable ``p[i]`` is eliminated i-th.
     """
+    return time_groups(nlp)[0]
+
+
+def time_groups(nlp) -> tuple[np.ndarray, list[tuple[int, int]]]:
+    """:func:`time_order` and its groups ``(start, stop)`` in that order: per knot k, the
+    samples whose first active basis function is k with the coefficient block c_k; the feet."""
     lay = nlp.layout
     basis = sp.csr_matrix(nlp.spline.basis(nlp.time))
     first = np.array(
         [basis.indices[basis.indptr[s] : basis.indptr[s + 1]].min() for s in range(lay.n_frames)]
     )
-    order = []
+    order, groups, start = [], [], 0
     for k in range(lay.n_basis):
         for s in np.flatnonzero(first == k):
             order.append(lay.sample_index(s, np.arange(lay.nx)))
         order.append(lay.coef_index(k, np.arange(lay.n_joints)))
+        stop = sum(len(o) for o in order)
+        groups.append((start, stop))
+        start = stop
     order.append(lay.feet0 + np.arange(6))
+    groups.append((start, start + 6))
     p = np.concatenate(order)
-    if len(p) != lay.n or len(np.unique(p)) != lay.n:
+    if len(p) != lay.n or len(np.unique(p)) != lay.n or groups[-1][1] != lay.n:
         raise SolverError("interior point: the time order does not cover every variable")
-    return p
+    return p, groups
 
 
 class CondensedFactor:
-    """``K = W + J^T S J + diag(d)`` in the time order: LDL^T by SuperLU with diagonal
-    pivots, the inertia from D, iterative refinement on the solve."""
+    """``K + delta I`` factorised in the time order: by dense fronts per knot interval
+    (:class:`~casretarget.smoothing.frontal.FrontalCholesky`, when the groups are given) or by
+    SuperLU with natural ordering and diagonal pivots; K positive definite or refused; one
+    step of iterative refinement on each solve.
 
-    def __init__(self, perm: np.ndarray) -> None:
-        self.perm = perm
+    Measured on the G1 squat's K (5,241 variables, 1.26 M nonzeros): fronts 0.018 s, SuperLU
+    0.097 s (same order), SuperLU minimum degree 0.24 s, CHOLMOD via cholespy 0.22 s, qdldl
+    0.73 s.
+
+    Args:
+        perm: Elimination order; :meth:`factor` takes K already in that order
+            (``K[perm][:, perm]``), :meth:`solve` right-hand sides in the variables' order.
+        groups: ``(start, stop)`` groups of that order (:func:`time_groups`); None: SuperLU.
+    """
+
+    def __init__(self, perm: np.ndarray, groups: list[tuple[int, int]] | None = None) -> None:
+        self.perm, self.groups = perm, groups
         self.matrix: sp.csc_matrix | None = None
+        self.delta = 0.0
         self.lu = None
+        self.frontal: Any = None
+        self.frontal_nnz = -1
 
-    def factor(self, k: sp.csc_matrix) -> bool:
-        """Factorise; False when K is not positive definite."""
-        kp = k[self.perm][:, self.perm].tocsc()
+    def factor(self, kp: sp.csc_matrix, delta: float = 0.0) -> bool:
+        """Factorise the permuted ``K + delta I``; False when it is not positive definite."""
+        kp.sort_indices()
+        if self.groups is not None:
+            from casretarget.smoothing.frontal import FrontalCholesky
+
+            if self.frontal is None or self.frontal_nnz != kp.nnz:
+                self.frontal = FrontalCholesky.from_matrix(kp, self.groups)
+                self.frontal_nnz = kp.nnz
+            if not self.frontal.factor(kp.data, delta):
+                return False
+            self.matrix, self.delta = kp, delta
+            return True
+        shifted = (kp + delta * sp.identity(kp.shape[0], format="csc")).tocsc() if delta else kp
         try:
             lu = spla.splu(
-                kp, permc_spec="NATURAL", diag_pivot_thresh=0.0, options={"SymmetricMode": True}
-            )
+                shifted, permc_spec="NATURAL", diag_pivot_thresh=0.0,
+                options={"SymmetricMode": True},
+            )  # fmt: skip
         except RuntimeError:  # exactly singular
             return False
-        if np.any(lu.U.diagonal() <= 0) or np.any(lu.perm_r != np.arange(k.shape[0])):
+        if np.any(lu.U.diagonal() <= 0) or np.any(lu.perm_r != np.arange(kp.shape[0])):
             return False
-        self.matrix, self.lu = k, lu
+        self.matrix, self.delta, self.lu = kp, delta, lu
         return True
 
+    def _solve(self, bp: np.ndarray) -> np.ndarray:
+        if self.groups is not None:
+            assert self.frontal is not None
+            return self.frontal.solve(bp)
+        assert self.lu is not None
+        return self.lu.solve(bp)
+
+    def _apply(self, vp: np.ndarray) -> np.ndarray:
+        assert self.matrix is not None
+        return self.matrix @ vp + self.delta * vp
+
     def solve(self, rhs: np.ndarray, refine: int = 1) -> np.ndarray:
-        """``K^{-1} rhs`` (with ``refine`` steps of iterative refinement)."""
-        assert self.lu is not None and self.matrix is not None
-        x = np.empty_like(rhs)
-        x[self.perm] = self.lu.solve(rhs[self.perm])
+        """``(K + delta I)^{-1} rhs`` (with ``refine`` steps of iterative refinement)."""
+        bp = rhs[self.perm]
+        xp = self._solve(bp)
         for _ in range(refine):
-            r = rhs - self.matrix @ x
-            dx = np.empty_like(rhs)
-            dx[self.perm] = self.lu.solve(r[self.perm])
-            x += dx
+            xp += self._solve(bp - self._apply(xp))
+        x = np.empty_like(rhs)
+        x[self.perm] = xp
         return x
+
+    def quad(self, v: np.ndarray) -> float:
+        """``v^T (K + delta I) v``."""
+        vp = v[self.perm]
+        return float(vp @ self._apply(vp))
 
 
 class Evaluator:
@@ -151,7 +212,9 @@ class Evaluator:
         self.nlp = nlp
         self.jac = nlp.jacobian_assembly()
         self.hess = nlp.hessian_assembly()
-        self._g = ca.Function("rows", [nlp.w], [nlp.g])
+        from casretarget.smoothing.derivatives import BufferedFunction
+
+        self._g = BufferedFunction(ca.Function("rows", [nlp.w], [nlp.g]))
         self.hf = sp.csr_matrix(sp.coo_matrix(nlp.objective_hessian))
         self._f = ca.Function("objective", [nlp.w], [nlp.f])
         grad = ca.Function("grad0", [nlp.w], [ca.gradient(nlp.f, nlp.w)])
@@ -180,12 +243,13 @@ class Evaluator:
 
     def g_jac(self, x: np.ndarray) -> tuple[np.ndarray, sp.csr_matrix]:
         """Scaled rows and their Jacobian (CSR)."""
-        jac = sp.csr_matrix(self.jac.evaluate(x))
-        return self.g(x), sp.diags(self.sg) @ jac
+        jac = sp.csr_matrix(self.jac.evaluate(x))  # keeps its pattern (explicit zeros too)
+        jac.data *= np.repeat(self.sg, np.diff(jac.indptr))
+        return self.g(x), jac
 
     def g(self, x: np.ndarray) -> np.ndarray:
         """Scaled rows."""
-        return self.sg * np.asarray(self._g(x)).ravel()
+        return self.sg * self._g(x)[0]
 
     def hessian(self, x: np.ndarray, y: np.ndarray) -> sp.csc_matrix:
         """Hessian of ``sf f + (sg y)^T g`` (full symmetric, CSC)."""
@@ -327,10 +391,15 @@ class _Step:
 class _Newton:
     """The condensed primal-dual Newton step with Ipopt's inertia correction."""
 
-    def __init__(self, perm: np.ndarray, delta_c: float) -> None:
-        self.factor = CondensedFactor(perm)
+    def __init__(self, assembly, perm: np.ndarray, groups, delta_c: float) -> None:
+        self.assembly = assembly
+        self.factor = CondensedFactor(perm, groups)
         self.delta_c = delta_c
         self.delta_w_last = 0.0
+        self.perturbed = False
+        # A perturbed iteration's successor starts at a third of its delta instead of 0 (Ipopt
+        # tries 0 first): G1 squat 110 -> 89 factorisations, 62 -> 61 iterations.
+        self.keep = True
         self.n_factor = 0
         self.t_factor = 0.0
 
@@ -341,22 +410,26 @@ class _Newton:
         sig_x = np.where(r.xlo, it.zl / xl, 0.0) + np.where(r.xup, it.zu / xu, 0.0)
         return sig, sig_x
 
-    def matrix(self, hess, jac, sig, sig_x) -> sp.csc_matrix:
-        return (hess + (jac.T @ sp.diags(sig) @ jac) + sp.diags(sig_x)).tocsc()
+    def matrix(self, x, y, jac, sig, sig_x) -> sp.csc_matrix:
+        """K in the elimination order (:class:`~.condensed.CondensedAssembly`)."""
+        return self.assembly.matrix(x, y, jac, sig, sig_x)
 
     def factorise(self, k: sp.csc_matrix) -> float:
         """Factorise ``k + delta_w I`` for the smallest tried delta_w making it PD."""
-        n = k.shape[0]
-        eye = sp.identity(n, format="csc")
-        delta = 0.0
+        # Ipopt's order: 0 first, then first_hessian_perturbation 1e-4; with ``keep`` a
+        # perturbed iteration's successor starts at a third of it
+        delta = self.delta_w_last / 3 if self.keep and self.perturbed else 0.0
+        if delta < 1e-8:
+            delta = 0.0
         while True:
             t0 = time.perf_counter()
-            ok = self.factor.factor(k + delta * eye if delta else k)
+            ok = self.factor.factor(k, delta)
             self.t_factor += time.perf_counter() - t0
             self.n_factor += 1
             if ok:
                 if delta:
                     self.delta_w_last = delta
+                self.perturbed = delta > 0
                 return delta
             if delta == 0.0:
                 delta = 1e-4 if self.delta_w_last == 0 else max(1e-20, self.delta_w_last / 3)
@@ -393,8 +466,7 @@ class _Newton:
         vu = np.where(r.up, (mu + it.vu * ds) / gu, 0.0)
         zl = np.where(r.xlo, (mu - it.zl * dx) / xl, 0.0)
         zu = np.where(r.xup, (mu + it.zu * dx) / xu, 0.0)
-        assert self.factor.matrix is not None
-        return _Step(dx, ds, y, vl, vu, zl, zu, float(dx @ (self.factor.matrix @ dx)))
+        return _Step(dx, ds, y, vl, vu, zl, zu, self.factor.quad(dx))
 
 
 def _trial(it: _Iterate, st: _Step, a_p: float, a_d: float) -> _Iterate:
@@ -462,6 +534,7 @@ class _Filter:
 
 
 SAFEGUARD = 0.1
+SAFEGUARD_ON = "primal"
 MU_MIN = 1e-11  # Ipopt's mu_min: the duality gap is ~ mu x (number of bounds), so mu = tol / 10
 # left the G1 demo objective 4.5e-4 (relative) above Ipopt's
 GAMMA_THETA, GAMMA_PHI, ETA_PHI, S_THETA, S_PHI = 1e-5, 1e-8, 1e-8, 1.1, 2.3
@@ -541,7 +614,9 @@ def _complementarity(it: _Iterate, r: _Rows) -> np.ndarray:
     )
 
 
-def _mehrotra_mu(newton: _Newton, cur: _State, r: _Rows, sig, sig_x, tol: float) -> float:
+def _mehrotra_mu(
+    newton: _Newton, cur: _State, r: _Rows, sig, sig_x, tol: float, err0: float
+) -> float:
     """Mehrotra's barrier parameter: ``sigma mu_avg`` with ``sigma = (mu_aff / mu_avg)^3``
     from the affine-scaling step (mu = 0), on the same factorisation."""
     it = cur.it
@@ -554,6 +629,8 @@ def _mehrotra_mu(newton: _Newton, cur: _State, r: _Rows, sig, sig_x, tol: float)
     # (measured on g1_squat_opencap: without it mu reaches 1e-7 at an infeasibility of 0.5
     # tolerance bands and the fraction-to-the-boundary rule cuts every step to 2-10 %).
     theta = float(np.abs(_infeasibility(cur.g, it, r)).max()) if len(cur.g) else 0.0
+    if SAFEGUARD_ON == "kkt":
+        theta = max(theta, err0)
     return max(sigma * mu_avg, SAFEGUARD * min(1.0, theta) * mu_avg, MU_MIN)
 
 
@@ -601,7 +678,14 @@ def solve_interior_point(nlp, settings: InteriorPointSettings | None = None) -> 
     ev = Evaluator(nlp, np.asarray(nlp.w0, float), cfg.obj_scaling_max_gradient)
     r = _rows(nlp.lbg, nlp.ubg, nlp.lbw, nlp.ubw, ev.sg)
     cur = _start(nlp, ev, r, cfg)
-    newton = _Newton(time_order(nlp), cfg.delta_c)
+    from casretarget.smoothing.condensed import CondensedAssembly
+
+    perm, groups = time_groups(nlp)
+    assembly = CondensedAssembly(
+        nlp, perm, ev.sf, ev.sg, cfg.hessian == "convexified", cfg.compile == "yes"
+    )
+    newton = _Newton(assembly, perm, groups if cfg.factorisation == "fronts" else None,
+                     cfg.delta_c)  # fmt: skip
     theta0 = float(np.abs(_infeasibility(cur.g, cur.it, r)).sum())
     filt = _Filter(1e-4 * max(1.0, theta0), 1e4 * max(1.0, theta0))
     mu, history, status = cfg.mu_init, [], "Maximum_Iterations_Exceeded"
@@ -619,17 +703,17 @@ def solve_interior_point(nlp, settings: InteriorPointSettings | None = None) -> 
         if cfg.mu_strategy == "monotone":
             mu = _monotone_mu(cur, r, mu, cfg)
         te = time.perf_counter()
-        hess = ev.hessian(cur.it.x, cur.it.y)
-        t_hess += time.perf_counter() - te
         sig, sig_x = newton.weights(cur.it, r)
-        delta_w = newton.factorise(newton.matrix(hess, cur.jac, sig, sig_x))
+        k_mat = newton.matrix(cur.it.x, cur.it.y, cur.jac, sig, sig_x)
+        t_hess += time.perf_counter() - te
+        delta_w = newton.factorise(k_mat)
         if cfg.mu_strategy == "adaptive":
-            mu = _mehrotra_mu(newton, cur, r, sig, sig_x, cfg.tol)
+            mu = _mehrotra_mu(newton, cur, r, sig, sig_x, cfg.tol, err0)
         st = newton.step(cur.it, r, cur.grad, cur.jac, cur.g, mu, sig, sig_x)
         tau = max(cfg.tau_min, 1 - mu)
         cur, alpha, trials = _line_search(ev, newton, cur, st, r, mu, filt, tau, (sig, sig_x))
     stats = {"factorisations": newton.n_factor, "factor_s": newton.t_factor,
-             "hessian_s": t_hess}  # fmt: skip
+             "assembly_s": t_hess}  # fmt: skip
     return SolveResult(
         "interior-point", cur.it.x, status, status == "Solve_Succeeded", len(history) - 1,
         time.perf_counter() - t0, pd.DataFrame(history, columns=HISTORY),

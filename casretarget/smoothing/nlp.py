@@ -781,6 +781,34 @@ def _jacobian(nlp: RetargetingNLP, fn, wfn, terms, smap, q_frames, const_rows):
     return jacobian_function(w, nlp.g, asm)
 
 
+def sample_blocks(nlp: RetargetingNLP) -> dict:
+    """The per-sample symbolic pieces a structure-exploiting solver evaluates itself
+    (:mod:`casretarget.smoothing.condensed`), from this process' cache of the build.
+
+    Returns:
+        ``frame_jac``/``frame_hess`` (and ``window_jac``/``window_hess`` when the NLP has
+        window rows): ``(function, rows, cols)`` of the block nonzeros; ``window`` the window
+        function or None; ``feet_rows``: ``(block, residuals SX, feet SX)`` of the foot-pose
+        rows; ``window_cols``: local window column -> global column map.
+
+    Raises:
+        SolverError: The blocks are no longer cached (more than 256 builds since): rebuild.
+    """
+    from casretarget.base.errors import SolverError
+
+    fn, _, wfn, _, _ = _symbolic_parts(nlp.robot, nlp.terms, nlp.time)
+    keys = {"frame_jac": id(fn), "frame_hess": id(fn)}
+    if wfn is not None:
+        keys.update({"window_jac": id(wfn), "window_hess": id(wfn)})
+    out: dict = {"window": wfn, "feet_rows": list(_feet_term_rows(nlp, nlp.terms))}
+    for name, ident in keys.items():
+        if (name, ident) not in _SYMBOLIC_CACHE:
+            raise SolverError("the NLP's per-sample blocks are no longer cached; rebuild it")
+        out[name] = _SYMBOLIC_CACHE[(name, ident)]
+    out["window_cols"] = functools.partial(_window_cols, nlp.layout)
+    return out
+
+
 def violations(nlp: RetargetingNLP, g: np.ndarray, top: int = 5) -> list[dict]:
     """The worst bound violations of ``g``: term, label, sample time, amount."""
     g = np.asarray(g, float).ravel()
@@ -824,4 +852,4 @@ def violations(nlp: RetargetingNLP, g: np.ndarray, top: int = 5) -> list[dict]:
     return out
 
 
-__all__ = ["RetargetingNLP", "build_nlp", "violations"]
+__all__ = ["RetargetingNLP", "build_nlp", "sample_blocks", "violations"]

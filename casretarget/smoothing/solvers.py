@@ -251,11 +251,13 @@ class InteriorPoint(Solver):
         from casretarget.smoothing.interior import InteriorPointSettings, solve_interior_point
 
         opts = self.options.to_dict()
-        if opts["mu_strategy"] not in ("adaptive", "monotone"):
-            raise SolverError(
-                unknown_name("solver.options.mu_strategy", opts["mu_strategy"],
-                             ["adaptive", "monotone"])
-            )  # fmt: skip
+        for key, valid in (
+            ("mu_strategy", ["adaptive", "monotone"]),
+            ("factorisation", ["fronts", "superlu"]),
+            ("compile", ["yes", "no"]),
+        ):
+            if opts[key] not in valid:
+                raise SolverError(unknown_name(f"solver.options.{key}", opts[key], valid))
         known = set(InteriorPointSettings.__dataclass_fields__)
         unknown = sorted(set(opts) - known)
         if unknown:

@@ -1,0 +1,312 @@
+"""The condensed Newton matrix ``K = W + J^T S J`` of the reduced NLP, assembled per sample.
+
+Why: forming ``J^T S J`` with scipy from the assembled Jacobian (0.91 M nonzeros on the G1
+squat) and the sparse Hessian cost 0.11 s + 0.07 s per interior-point iteration, more than the
+factorisation. Every frame row of sample t depends only on ``z_t = [base_t, q_t, feet, c_t]``
+(6 + N_J + 6 + 3 variables), so its part of K is the small dense matrix
+
+    M_t = H_t + J_t^T S_t J_t     (z-space, 44 x 44 on G1),
+
+carried to the coefficients by ``q_t = B_t C``: the q-q part of K on the 4 coefficient blocks
+active in knot interval k is ``sum_{t in k} (b_t b_t^T) (x) M_t,qq``, one small matrix product
+per interval. Window rows (the ZMP term over three samples' CoM) are handled the same way
+over ``[c_{t-1}, c_t, c_{t+1}, feet]``; the remaining rows (linear spline rows, foot-pose rows)
+are few and go through scipy. The pattern of K is fixed, so each evaluation scatters values
+into the slots found at the first one, already in the factorisation's order.
+"""
+
+from __future__ import annotations
+
+import casadi as ca
+import numpy as np
+import scipy.sparse as sp
+
+from casretarget.base.errors import SolverError
+from casretarget.smoothing.derivatives import BufferedFunction, compiled
+
+__all__ = ["CondensedAssembly"]
+
+
+def _dense(vals: np.ndarray, rows: np.ndarray, cols: np.ndarray, shape) -> np.ndarray:
+    """Mapped block nonzeros ``(nnz, N)`` (column-major per sample) -> dense ``(N, *shape)``."""
+    vals = np.asarray(vals).reshape(len(rows), -1, order="F")
+    out = np.zeros((vals.shape[1], *shape))
+    out[:, rows, cols] = vals.T
+    return out
+
+
+class CondensedAssembly:
+    """Evaluates ``K`` (time-ordered CSC, lower and upper triangles) for the interior point.
+
+    Args:
+        nlp: The reduced-formulation :class:`~casretarget.smoothing.nlp.RetargetingNLP`.
+        perm: Elimination order (``perm[i]`` is the variable eliminated i-th).
+        sf: Objective scale.
+        sg: Row scales.
+        convexify: Project each sample's Hessian block onto the PSD cone (K is then positive
+            semidefinite by construction: no inertia correction).
+        compile_blocks: Evaluate the per-sample blocks as compiled C
+            (:func:`~casretarget.smoothing.derivatives.compiled`).
+    """
+
+    def __init__(
+        self,
+        nlp,
+        perm: np.ndarray,
+        sf: float,
+        sg: np.ndarray,
+        convexify: bool = False,
+        compile_blocks: bool = False,
+    ) -> None:
+        from casretarget.smoothing.nlp import sample_blocks
+
+        lay = nlp.layout
+        blocks = sample_blocks(nlp)
+        self.nlp, self.lay, self.sf, self.sg = nlp, lay, sf, sg
+        self.convexify = convexify
+        self.nt, self.nj = lay.n_frames, lay.n_joints
+        wfn = blocks["window"]
+        self.jfn, self.jr, self.jc = blocks["frame_jac"]
+        self.hfn, self.hr, self.hc = blocks["frame_hess"]
+        self.n_gf = int(nlp.frame_function.size1_out(0))
+        self.feet_rows, self.window_cols = blocks["feet_rows"], blocks["window_cols"]
+        cc = compiled if compile_blocks else (lambda f: f)
+        self.jmap = BufferedFunction(cc(self.jfn).map(self.nt))
+        self.hmap = BufferedFunction(cc(self.hfn).map(self.nt))
+        self.wfn = wfn if lay.lifted_com else None
+        if self.wfn is not None:
+            self.jw, self.wr, self.wc = blocks["window_jac"]
+            self.hw, self.hwr, self.hwc = blocks["window_hess"]
+            self.jwmap = BufferedFunction(cc(self.jw).map(self.nt - 2))
+            self.hwmap = BufferedFunction(cc(self.hw).map(self.nt - 2))
+        self._rows()
+        self._basis()
+        self._feet_terms()
+        self.inv = np.empty_like(perm)
+        self.inv[perm] = np.arange(len(perm))
+        self.slots: np.ndarray | None = None
+
+    # --- set-up ---------------------------------------------------------------------------
+
+    def _rows(self) -> None:
+        """Global row of every per-sample and per-window residual; the rest."""
+        nlp, lay, nt, n_gf = self.nlp, self.lay, self.nt, self.n_gf
+        t = np.arange(nt)[:, None]
+        rows = [np.arange(n_gf)[None, :] * nt + t]
+        if lay.lifted_com:
+            c0 = min(b.start for b in nlp.blocks if b.kind == "com_lift")
+            rows.append(c0 + 3 * t + np.arange(3)[None, :])
+        self.frame_rows = np.hstack(rows)  # (N_T, n_gf [+ 3])
+        used = [self.frame_rows.ravel()]
+        if self.wfn is not None:
+            nw = nt - 2
+            w0 = min(b.start for b in nlp.blocks if b.per_frame and b.first_sample == 1)
+            nwr = self.wfn.size1_out(0)
+            self.window_rows = w0 + np.arange(nwr)[None, :] * nw + np.arange(nw)[:, None]
+            used.append(self.window_rows.ravel())
+        mask = np.ones(int(nlp.g.numel()), bool)
+        mask[np.concatenate(used)] = False
+        self.rest_rows = np.flatnonzero(mask)
+
+    def _basis(self) -> None:
+        """First active basis index and the 4 basis values of every sample."""
+        b = sp.csr_matrix(self.nlp.spline.basis(self.nlp.time))
+        b.sort_indices()
+        self.k0 = np.zeros(self.nt, np.int64)
+        self.bv = np.zeros((self.nt, 4))
+        for s in range(self.nt):
+            ks = b.indices[b.indptr[s] : b.indptr[s + 1]]
+            self.k0[s] = ks.min()
+            self.bv[s, ks - ks.min()] = b.data[b.indptr[s] : b.indptr[s + 1]]
+        self.intervals = [np.flatnonzero(self.k0 == k) for k in np.unique(self.k0)]
+
+    def _feet_terms(self) -> None:
+        """Hessian functions of the rows on the foot poses alone (``foot_stance``)."""
+        from casretarget.smoothing.derivatives import block_function
+
+        self.feet_terms = []
+        for b, gfe, fsx in self.feet_rows:
+            lam = ca.SX.sym("ls", gfe.numel())
+            fh, r, c = block_function([fsx], [lam], ca.dot(lam, gfe), "feet_hess")
+            self.feet_terms.append((b.start, b.stop, fh, r, c))
+
+    # --- evaluation ---------------------------------------------------------------------
+
+    def _inputs(self, x: np.ndarray):
+        c, base, feet = self.nlp.unpack(x)
+        q = self.nlp.spline.evaluate(c, self.nlp.time)
+        feet_t = np.tile(feet.ravel()[:, None], (1, self.nt))
+        return base.T, q.T, feet_t, feet.ravel()
+
+    def _sample_blocks(self, x, y_s: np.ndarray, sig: np.ndarray) -> np.ndarray:
+        """``M_t`` (N_T, nz, nz) over ``z_t = [base, q, feet, (c_t)]``."""
+        nj, nt, n_gf = self.nj, self.nt, self.n_gf
+        base, q, feet_t, _ = self._inputs(x)
+        nz0 = 12 + nj
+        nz = nz0 + (3 if self.lay.lifted_com else 0)
+        m_rows = self.frame_rows.shape[1]
+        jac = _dense(self.jmap(base, q, feet_t)[0], self.jr, self.jc, (n_gf + 3, nz))[:, :m_rows]
+        if self.lay.lifted_com:
+            jac[:, n_gf:, nz0:] = -np.eye(3)[None]
+        jac *= self.sg[self.frame_rows][:, :, None]
+        lam = y_s[self.frame_rows]
+        lam_c = lam[:, n_gf:].T if self.lay.lifted_com else np.zeros((3, nt))
+        hv = self.hmap(base, q, feet_t, lam[:, :n_gf].T, lam_c)[0]
+        hess = np.zeros((nt, nz, nz))
+        hess[:, :nz0, :nz0] = _dense(hv, self.hr, self.hc, (nz0, nz0))
+        if self.convexify:  # each sample's curvature projected onto the PSD cone
+            lam_h, vec = np.linalg.eigh(hess)
+            hess = np.matmul(vec * np.maximum(lam_h, 0.0)[:, None, :], vec.transpose(0, 2, 1))
+        sj = sig[self.frame_rows][:, :, None] * jac
+        return hess + np.matmul(jac.transpose(0, 2, 1), sj)
+
+    def _sample_entries(self, m: np.ndarray):
+        """(rows, cols, values) of the frame blocks carried to w (both triangles)."""
+        lay, nj, nt = self.lay, self.nj, self.nt
+        nz0 = 12 + nj
+        xi = np.r_[np.arange(6), np.arange(nz0, m.shape[1])]  # base, lifted CoM
+        xcols = lay.sample_index(
+            np.arange(nt)[:, None],
+            np.r_[np.arange(6), lay.com_offset + np.arange(len(xi) - 6)][None, :],
+        )
+        qi, fi = np.arange(6, 6 + nj), np.arange(6 + nj, nz0)
+        fcols = lay.feet0 + np.arange(6)
+        out_r, out_c, out_v = [], [], []
+
+        values_only = self.slots is not None
+
+        def add(r, c, v):  # v has the full broadcast shape
+            out_v.append(v.ravel())
+            if not values_only:
+                r, c, _ = np.broadcast_arrays(r, c, v)
+                out_r.append(r.ravel())
+                out_c.append(c.ravel())
+
+        mxx = m[:, xi][:, :, xi]
+        add(xcols[:, :, None], xcols[:, None, :], mxx)
+        mxf = m[:, xi][:, :, fi]
+        add(xcols[:, :, None], fcols[None, None, :], mxf)
+        add(fcols[None, None, :], xcols[:, :, None], mxf)
+        add(fcols[:, None], fcols[None, :], m[:, fi][:, :, fi].sum(0))
+        # q-x: coefficient (k0 + a, j) with weight b_t[a]
+        mqx = m[:, qi][:, :, xi]  # (N_T, nj, nx)
+        coef = lay.coef_index(self.k0[:, None, None] + np.arange(4)[None, :, None],
+                              np.arange(nj)[None, None, :])  # (N_T, 4, nj)  # fmt: skip
+        vqx = self.bv[:, :, None, None] * mqx[:, None]  # (N_T, 4, nj, nx)
+        add(coef[..., None], xcols[:, None, None, :], vqx)
+        add(xcols[:, None, None, :], coef[..., None], vqx)
+        for idx in self.intervals:  # q-q and q-feet: one product per knot interval
+            b = self.bv[idx]
+            k = self.k0[idx[0]]
+            cf = lay.coef_index(k + np.arange(4)[:, None], np.arange(nj)[None, :])  # (4, nj)
+            bb = (b[:, :, None] * b[:, None, :]).reshape(len(idx), 16)
+            qq = (bb.T @ m[idx][:, qi][:, :, qi].reshape(len(idx), -1)).reshape(4, 4, nj, nj)
+            add(cf[:, None, :, None], cf[None, :, None, :], qq)
+            qf = (b.T @ m[idx][:, qi][:, :, fi].reshape(len(idx), -1)).reshape(4, nj, 6)
+            add(cf[:, :, None], fcols[None, None, :], qf)
+            add(fcols[None, None, :], cf[:, :, None], qf)
+        return out_r, out_c, out_v
+
+    def _window_entries(self, y_s: np.ndarray, sig: np.ndarray, x: np.ndarray):
+        """(rows, cols, values) of the window blocks over ``[c_{t-1}, c_t, c_{t+1}, feet]``."""
+        lay, nw = self.lay, self.nt - 2
+        xs = x[lay.samples].reshape(lay.n_frames, lay.nx)
+        cw = xs[:, lay.com_offset : lay.com_offset + 3].T  # lifted CoM
+        feet = np.tile(x[lay.feet0 :][:, None], (1, nw))
+        ins = (cw[:, :-2], cw[:, 1:-1], cw[:, 2:], feet)
+        nwr = self.window_rows.shape[1]
+        jac = _dense(self.jwmap(*ins)[0], self.wr, self.wc, (nwr, 15))
+        jac *= self.sg[self.window_rows][:, :, None]
+        hess = _dense(self.hwmap(*ins, y_s[self.window_rows].T)[0], self.hwr, self.hwc, (15, 15))
+        m = hess + np.matmul(jac.transpose(0, 2, 1), sig[self.window_rows][:, :, None] * jac)
+        if self.slots is not None:
+            return [], [], [m.ravel()]
+        cols = self.window_cols(np.arange(15))  # (nw, 15)
+        return [np.broadcast_to(cols[:, :, None], m.shape).ravel()], \
+            [np.broadcast_to(cols[:, None, :], m.shape).ravel()], [m.ravel()]  # fmt: skip
+
+    def _rest_pairs(self, jac: sp.csr_matrix) -> None:
+        """Entry pairs (same row) of the remaining rows' Jacobian: ``J^T S J`` on a fixed
+        pattern (scipy's product drops zeros, which would move every later slot)."""
+        jr = jac[self.rest_rows]
+        pr, pi, pj, ki, kj = [], [], [], [], []
+        for r in range(jr.shape[0]):
+            k = np.arange(jr.indptr[r], jr.indptr[r + 1])
+            a, b = np.meshgrid(k, k, indexing="ij")
+            pr.append(np.full(a.size, r))
+            ki.append(a.ravel())
+            kj.append(b.ravel())
+            pi.append(jr.indices[a.ravel()])
+            pj.append(jr.indices[b.ravel()])
+        cat = [np.concatenate(v) if v else np.zeros(0, np.int64) for v in (pr, pi, pj, ki, kj)]
+        self.rest = tuple(cat)
+        self.rest_nnz = jr.nnz
+
+    def _rest_entries(self, jac: sp.csr_matrix, y_s: np.ndarray, sig: np.ndarray, x):
+        """Objective Hessian, foot-pose rows' Hessian and ``J^T S J`` of the remaining rows."""
+        hf = sp.coo_matrix(self.nlp.objective_hessian)
+        jr = jac[self.rest_rows]
+        if jr.nnz != self.rest_nnz:
+            raise SolverError("interior point: the Jacobian's pattern changed")
+        pr, pi, pj, ki, kj = self.rest
+        jsj = jr.data[ki] * sig[self.rest_rows][pr] * jr.data[kj]
+        rows, cols, vals = [hf.row, pi], [hf.col, pj], [self.sf * hf.data, jsj]
+        feet = x[self.lay.feet0 :]
+        for start, stop, fh, r, c in self.feet_terms:
+            rows.append(self.lay.feet0 + r)
+            cols.append(self.lay.feet0 + c)
+            vals.append(np.asarray(fh(feet, y_s[start:stop])).ravel())
+        return rows, cols, vals
+
+    def matrix(
+        self, x: np.ndarray, y: np.ndarray, jac: sp.csr_matrix, sig: np.ndarray, diag: np.ndarray
+    ) -> sp.csc_matrix:
+        """K at ``x`` with row multipliers ``y`` and barrier weights ``sig`` (scaled rows),
+        plus ``diag`` on the diagonal, in the elimination order.
+
+        Args:
+            x: Reduced variables.
+            y: Multipliers of the scaled rows.
+            jac: Scaled Jacobian (for the remaining rows).
+            sig: Weight of each row in ``J^T S J``.
+            diag: Added to the diagonal (bound weights, Hessian correction).
+        """
+        if self.slots is None:
+            self._rest_pairs(jac)
+            self._pattern(x, jac)
+        vals = self._entries(x, y, jac, sig, diag)[2]
+        assert self.slots is not None
+        data = np.bincount(self.slots, weights=vals, minlength=self.n_slots)[self.keep]
+        return sp.csc_matrix((data, *self.pattern), shape=(self.lay.n, self.lay.n))
+
+    def _entries(self, x, y, jac, sig, diag):
+        """All (rows, cols, values) contributions, concatenated (fixed order and length)."""
+        y_s = self.sg * y  # multipliers of the unscaled rows
+        parts = [self._sample_entries(self._sample_blocks(x, y_s, sig))]
+        if self.wfn is not None:
+            parts.append(self._window_entries(y_s, sig, x))
+        parts.append(self._rest_entries(jac, y_s, sig, x))
+        n = self.lay.n
+        vals = np.concatenate([e for p in parts for e in p[2]] + [diag])
+        if self.slots is not None:  # the pattern is known: values only
+            return None, None, vals
+        rows, cols = (np.concatenate([e for p in parts for e in p[i]] + [np.arange(n)])
+                      for i in (0, 1))  # fmt: skip
+        return rows, cols, vals
+
+    def _pattern(self, x: np.ndarray, jac: sp.csr_matrix) -> None:
+        """Slots of the entries in the time-ordered CSC pattern of K, structural zeros of the
+        dense sample blocks dropped (found at a random point near ``x`` with random multipliers
+        and weights: at the start itself, yaw = 0 zeroes some second derivatives; measured on
+        the G1 squat: 1.30 M slots, 1.26 M structurally nonzero, SuperLU 0.12 -> 0.08 s)."""
+        rng = np.random.default_rng(0)
+        m, n = len(self.sg), self.lay.n
+        xp = x + 1e-2 * rng.uniform(0.5, 1.0, n)
+        rows, cols, probe = self._entries(xp, rng.normal(size=m), jac, rng.uniform(1, 2, m),
+                                          rng.uniform(1, 2, n))  # fmt: skip
+        lin = self.inv[cols].astype(np.int64) * n + self.inv[rows]
+        uniq, self.slots = np.unique(lin, return_inverse=True)
+        self.n_slots = len(uniq)
+        self.keep = np.bincount(self.slots, weights=np.abs(probe), minlength=len(uniq)) > 0
+        kept = uniq[self.keep]
+        self.pattern = (kept % n, np.searchsorted(kept // n, np.arange(n + 1)))

@@ -1,0 +1,105 @@
+"""Cholesky factorisation of the condensed Newton matrix with one dense front per knot interval.
+
+In the time order of :func:`casretarget.smoothing.interior.time_order` the variables come in
+groups: the per-sample variables of the samples whose first active basis function is k, then
+the coefficient block c_k. Eliminating a group only couples variables that are still to come
+and already coupled to it: the next three coefficient blocks, the first samples of the next
+group (base smoothing, window rows) and the feet. So each group is eliminated with dense
+LAPACK on a *front* of ~300 variables on G1 (its own ~180 plus those), and the Schur
+complement of the rest is carried to the next front. Measured on the G1 squat (5,241
+variables, 1.26 M nonzeros): SuperLU in the same order 0.083 s; see
+``results/bench/speed.md`` for this one.
+
+A failed dense Cholesky (LAPACK ``potrf``, ``info > 0``) means K is not positive definite:
+the caller's inertia correction then adds ``delta I``.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+import scipy.sparse as sp
+from scipy.linalg import lapack, solve_triangular
+
+__all__ = ["FrontalCholesky"]
+
+
+class FrontalCholesky:
+    """Symbolic set-up on a fixed CSC pattern and group boundaries; numeric factorisations.
+
+    Args:
+        indptr, indices: CSC pattern of the full symmetric matrix, in elimination order.
+        groups: ``(start, stop)`` of each group, consecutive and covering ``range(n)``.
+    """
+
+    def __init__(self, indptr: np.ndarray, indices: np.ndarray, groups) -> None:
+        n = len(indptr) - 1
+        self.n = n
+        cols = np.repeat(np.arange(n), np.diff(indptr))
+        rows = np.asarray(indices)
+        owner_var = np.empty(n, np.int64)
+        for g, (a, b) in enumerate(groups):
+            owner_var[a:b] = g
+        owner = owner_var[np.minimum(rows, cols)]  # the group eliminating the earlier variable
+        self.groups = list(groups)
+        self.fronts: list[np.ndarray] = []
+        self.fill: list[tuple[np.ndarray, np.ndarray]] = []  # (dst flat index, src slot)
+        self.carry: list[np.ndarray | None] = []  # positions of the carried rest in this front
+        rest = np.zeros(0, np.int64)
+        for g, (a, b) in enumerate(groups):
+            mine = np.flatnonzero(owner == g)
+            later = np.union1d(rest[rest >= b], np.unique(np.r_[rows[mine], cols[mine]]))
+            later = later[later >= b]
+            front = np.r_[np.arange(a, b), later]
+            pos = np.full(n, -1, np.int64)
+            pos[front] = np.arange(len(front))
+            self.fronts.append(front)
+            self.fill.append((pos[rows[mine]] * len(front) + pos[cols[mine]], mine))
+            self.carry.append(pos[rest] if len(rest) else None)
+            rest = later
+        self.factors: list[tuple[np.ndarray, np.ndarray]] = []
+
+    @classmethod
+    def from_matrix(cls, k: sp.csc_matrix, groups) -> FrontalCholesky:
+        """Set up on the pattern of ``k`` (CSC, full symmetric, elimination order)."""
+        k = sp.csc_matrix(k)
+        k.sort_indices()
+        return cls(k.indptr, k.indices, groups)
+
+    def factor(self, data: np.ndarray, delta: float = 0.0) -> bool:
+        """Factorise the matrix with nonzeros ``data`` (the set-up pattern) plus ``delta I``;
+        False when it is not positive definite."""
+        factors = []
+        carried = None
+        for (a, b), front, (dst, src), cpos in zip(
+            self.groups, self.fronts, self.fill, self.carry, strict=True
+        ):
+            nf, no = len(front), b - a
+            flat = np.zeros(nf * nf)
+            flat[dst] = data[src]
+            f = flat.reshape(nf, nf)
+            if delta:
+                f[np.arange(no), np.arange(no)] += delta
+            if carried is not None and cpos is not None:
+                f[np.ix_(cpos, cpos)] += carried
+            l11, info = lapack.dpotrf(f[:no, :no], lower=1, clean=1)
+            if info != 0:
+                return False
+            l21 = solve_triangular(l11, f[no:, :no].T, lower=True, check_finite=False).T
+            carried = f[no:, no:] - l21 @ l21.T
+            factors.append((l11, l21))
+        self.factors = factors
+        return True
+
+    def solve(self, rhs: np.ndarray) -> np.ndarray:
+        """Solve with the last factorisation (vectors in elimination order; LAPACK ``trtrs``
+        directly: scipy's ``solve_triangular`` wrapper cost 40 us per call, 62 calls per solve)."""
+        z = np.array(rhs, float)
+        for (a, b), front, (l11, l21) in zip(self.groups, self.fronts, self.factors, strict=True):
+            zo = lapack.dtrtrs(l11, z[a:b], lower=1)[0]
+            z[a:b] = zo
+            z[front[b - a :]] -= l21 @ zo
+        for (a, b), front, (l11, l21) in zip(
+            reversed(self.groups), reversed(self.fronts), reversed(self.factors), strict=True
+        ):
+            z[a:b] = lapack.dtrtrs(l11, z[a:b] - l21.T @ z[front[b - a :]], lower=1, trans=1)[0]
+        return z
