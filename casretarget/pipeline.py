@@ -243,7 +243,8 @@ def smooth(
         raise ConfigError(
             f"solver.options.formulation: solver {name!r} needs {needed!r}, got {formulation!r}"
         )
-    hessian = str(opts.pop("hessian", HESSIAN_DEFAULT))
+    hessian = str(opts.pop("hessian", (SOLVERS[name].hessian if name in SOLVERS else None)
+                           or HESSIAN_DEFAULT))  # fmt: skip
     with progress.stage("build the NLP"):
         nlp = build_nlp(
             robot,

@@ -17,14 +17,14 @@ from casretarget.smoothing.nlp import build_nlp
 from casretarget.smoothing.solvers import SOLVERS, solve
 
 
-def _problem(robot, n=40, zmp=True, formulation="reduced"):
+def _problem(robot, n=40, zmp=True, formulation="reduced", hessian="exact"):
     t = np.arange(n) * 0.02
     q = np.tile(robot.standing[7:], (n, 1)) + 0.15 * np.sin(4 * t)[:, None]
     tol = {**TOLERANCE_DEFAULTS, "zmp_margin_m": 0.0 if zmp else -1.0}
     return build_nlp(
         robot, UniformCubicBSpline(t[0], t[-1], 8), t, q,
         np.random.default_rng(2).uniform(0.5, 2.0, q.shape), default_terms(robot, tol),
-        formulation=formulation,
+        formulation=formulation, hessian=hessian,
     )  # fmt: skip
 
 
@@ -236,3 +236,14 @@ def test_superlu_and_fronts_reach_the_same_point(nlp):
     b = solve(nlp, "interior-point", {"factorisation": "superlu", "compile": "no"})
     assert a.iterations == b.iterations
     assert np.abs(a.w - b.w).max() <= 1e-6 * max(1.0, np.abs(a.w).max())
+
+
+def test_blocks_only_build_gives_the_same_solve(g1, nlp):
+    """``hessian="blocks"`` (what the pipeline builds for interior-point) skips the assembled
+    Hessian (no ``hess_lag``) and reaches the same iterates."""
+    blocks = _problem(g1, hessian="blocks")
+    assert blocks.hess_lag is None
+    a = solve(nlp, "interior-point", {"compile": "no"})
+    b = solve(blocks, "interior-point", {"compile": "no"})
+    assert a.iterations == b.iterations
+    assert np.abs(a.w - b.w).max() <= 1e-9 * max(1.0, np.abs(a.w).max())

@@ -107,7 +107,8 @@ def run_config(problem, robot, mapped, config: str, fps_ik: float) -> dict:
     else:
         from casretarget.smoothing.solvers import SOLVERS
 
-        name, form, hessian = config, SOLVERS[config].formulation or "lifted", "exact"
+        cls = SOLVERS[config]
+        name, form, hessian = config, cls.formulation or "lifted", cls.hessian or "exact"
     _, build_first = build(problem, robot, mapped, form, hessian)
     nlp, build_cached = build(problem, robot, mapped, form, hessian)
     opts = {k: v for k, v in problem.solver_options.get(name, {}).items()}

@@ -11,17 +11,23 @@ leaves the *condensed* Newton matrix of the reduced variables ``[vec(C), x_1 .. 
 is factorised in a *time order* that keeps the fill local: the per-sample variables of the
 samples whose first active basis function is k, then the coefficient block c_k (all joints),
 k = 0 .. N_B - 1, then the feet. A sample's variables are eliminated before the coefficients
-they touch, a coefficient block once no later sample touches it, so the front never holds
-more than the 4 active coefficient blocks and two neighbouring samples. Measured at the start
-point of ``g1_squat_opencap`` (5,241 variables, 1.26 M nonzeros): SuperLU in this order with
-diagonal pivots 0.083 s; its own minimum-degree ordering 0.24 s; COLAMD 0.59 s; qdldl 0.73 s;
-CHOLMOD (cholespy, analysis included) 0.22 s.
+they touch, a coefficient block once no later sample touches it, so a front never holds more
+than one knot interval's variables, the next three coefficient blocks, two neighbouring
+samples and the feet. Per iteration on ``g1_squat_opencap`` (5,241 variables, 1.26 M
+nonzeros in K), measured one at a time:
 
-With diagonal pivots, ``K = L D L^T`` and the signs of D give the inertia, so the Hessian
-is corrected like Ipopt's (``delta I`` until K is positive definite). Equality rows (the CoM
-tie of the lifted CoM) enter with a regularisation ``S = 1 / delta_c`` (the quasi-definite
-form of the augmented system). Globalisation: an l1 merit function with backtracking, and
-Ipopt's monotone barrier update (Wachter & Biegler 2006, sec. 2-3).
+* K from per-sample blocks (:mod:`casretarget.smoothing.condensed`) 0.03 s, against 0.18 s
+  for scipy's ``J^T S J`` plus the assembled Hessian;
+* its factorisation by dense fronts (:mod:`casretarget.smoothing.frontal`) 0.018 s; SuperLU
+  in the same order with diagonal pivots 0.083-0.097 s, with its own minimum-degree ordering
+  0.24 s, COLAMD 0.59 s; qdldl 0.73 s; CHOLMOD (cholespy, analysis included) 0.22 s.
+
+A failed Cholesky (or a negative SuperLU pivot) means K is not positive definite: the
+Hessian is then shifted like Ipopt's (``delta I``). Equality rows (the tie of the lifted CoM)
+enter with ``S = 1 / delta_c`` (the quasi-definite form of the augmented system).
+Globalisation: Ipopt's filter line search with a second-order correction; barrier update:
+Mehrotra's predictor (safeguarded while the rows are infeasible) or Ipopt's monotone rule
+(Wachter & Biegler 2006, sec. 2-3).
 
 The problem's derivatives come from the NLP built with ``formulation="reduced"``
 (:func:`casretarget.smoothing.nlp.build_nlp`): the same constraint rows, objective and bounds
@@ -211,7 +217,7 @@ class Evaluator:
 
         self.nlp = nlp
         self.jac = nlp.jacobian_assembly()
-        self.hess = nlp.hessian_assembly()
+        self.hess: Any = None  # the assembled Hessian, only for checks (tests): on demand
         from casretarget.smoothing.derivatives import BufferedFunction
 
         self._g = BufferedFunction(ca.Function("rows", [nlp.w], [nlp.g]))
@@ -253,6 +259,10 @@ class Evaluator:
 
     def hessian(self, x: np.ndarray, y: np.ndarray) -> sp.csc_matrix:
         """Hessian of ``sf f + (sg y)^T g`` (full symmetric, CSC)."""
+        if self.hess is None:
+            if self.nlp.hessian_assembly is None:
+                raise SolverError("the NLP was built with hessian='blocks': no assembled Hessian")
+            self.hess = self.nlp.hessian_assembly()
         h = self.hess.evaluate(x, self.sf, self.sg * y)
         return (h + sp.triu(h, 1).T).tocsc()
 
@@ -445,27 +455,30 @@ class _Newton:
         grad,
         jac,
         g,
-        mu: float,
+        mu,
         sig,
         sig_x,
         res: np.ndarray | None = None,
     ) -> _Step:
         """Newton step at barrier ``mu`` (``res``: the row residual to close, default the
-        current one; a second-order correction passes its own)."""
+        current one; a second-order correction passes its own). ``mu`` is a number or, for
+        Mehrotra's corrector, the complementarity targets ``(lower rows, upper rows, lower
+        bounds, upper bounds)``."""
         gl, gu, xl, xu = _gaps(it, r)
         res = _infeasibility(g, it, r) if res is None else res
-        b = np.where(r.up, mu / gu, 0.0) - np.where(r.lo, mu / gl, 0.0)
+        ml, mu_u, mxl, mxu = (mu, mu, mu, mu) if np.isscalar(mu) else mu
+        b = np.where(r.up, mu_u / gu, 0.0) - np.where(r.lo, ml / gl, 0.0)
         b = np.where(r.eq, it.y, b)
-        b_x = np.where(r.xup, mu / xu, 0.0) - np.where(r.xlo, mu / xl, 0.0)
+        b_x = np.where(r.xup, mxu / xu, 0.0) - np.where(r.xlo, mxl / xl, 0.0)
         rhs = -(grad + jac.T @ (sig * res + b) + b_x)
         dx = self.factor.solve(rhs)
         jdx = jac @ dx
         ds = np.where(r.eq, 0.0, res + jdx)
         y = np.where(r.eq, it.y + (res + jdx) / self.delta_c, b + sig * ds)
-        vl = np.where(r.lo, (mu - it.vl * ds) / gl, 0.0)
-        vu = np.where(r.up, (mu + it.vu * ds) / gu, 0.0)
-        zl = np.where(r.xlo, (mu - it.zl * dx) / xl, 0.0)
-        zu = np.where(r.xup, (mu + it.zu * dx) / xu, 0.0)
+        vl = np.where(r.lo, (ml - it.vl * ds) / gl, 0.0)
+        vu = np.where(r.up, (mu_u + it.vu * ds) / gu, 0.0)
+        zl = np.where(r.xlo, (mxl - it.zl * dx) / xl, 0.0)
+        zu = np.where(r.xup, (mxu + it.zu * dx) / xu, 0.0)
         return _Step(dx, ds, y, vl, vu, zl, zu, self.factor.quad(dx))
 
 
@@ -475,6 +488,20 @@ def _trial(it: _Iterate, st: _Step, a_p: float, a_d: float) -> _Iterate:
         it.vl + a_d * (st.vl - it.vl), it.vu + a_d * (st.vu - it.vu),
         it.zl + a_d * (st.zl - it.zl), it.zu + a_d * (st.zu - it.zu),
     )  # fmt: skip
+
+
+def _inside(it: _Iterate, r: _Rows, eps: float = 1e-14) -> _Iterate:
+    """Slacks and variables kept at least ``eps max(1, |bound|)`` inside their bounds: with
+    tau = 1 - mu -> 1 the step to the boundary fraction can round onto a bound (measured: a
+    zero gap, then a division by zero, on the demo with a tight filter)."""
+
+    def clamp(v, lo, up, lb, ub):
+        v = np.where(lo, np.maximum(v, lb + eps * np.maximum(1.0, np.abs(lb))), v)
+        return np.where(up, np.minimum(v, ub - eps * np.maximum(1.0, np.abs(ub))), v)
+
+    it.s = clamp(it.s, r.lo, r.up, r.l, r.u)
+    it.x = clamp(it.x, r.xlo, r.xup, r.xl, r.xu)
+    return it
 
 
 def _max_steps(it: _Iterate, st: _Step, r: _Rows, tau: float) -> tuple[float, float]:
@@ -535,6 +562,15 @@ class _Filter:
 
 SAFEGUARD = 0.1
 SAFEGUARD_ON = "primal"
+# Mehrotra's corrector term in the complementarity targets: measured G1 squat 60 -> 73
+# iterations, so off.
+CORRECTOR = False
+# The filter's upper bound on the infeasibility, in units of the start's (Ipopt: 1e4). The
+# first Newton step from the least-squares start (multipliers 0: no constraint curvature)
+# multiplied the infeasibility by 8.5 on the G1 squat and the next 12 iterations recovered
+# from it; with 2 (measured, one run each): G1 60 -> 49 iterations, TALOS 162 -> 57, demo
+# 51 -> 45, same objectives.
+THETA_MAX_FACT = 2.0
 MU_MIN = 1e-11  # Ipopt's mu_min: the duality gap is ~ mu x (number of bounds), so mu = tol / 10
 # left the G1 demo objective 4.5e-4 (relative) above Ipopt's
 GAMMA_THETA, GAMMA_PHI, ETA_PHI, S_THETA, S_PHI = 1e-5, 1e-8, 1e-8, 1.1, 2.3
@@ -599,11 +635,12 @@ def _line_search(
     if accepted is None:
         accepted, filt.entries = (_trial(cur.it, st, a_p, a_d), None, False), []
         alpha = a_p
-    trial, f_t, f_type = accepted
+    trial, _, f_type = accepted
+    trial = _inside(trial, r)
+    f_t = ev.f(trial.x)
     if not f_type:
         filt.add((1 - GAMMA_THETA) * theta0, phi0 - GAMMA_PHI * theta0)
     g_t, jac_t = ev.g_jac(trial.x)
-    f_t = ev.f(trial.x) if f_t is None else f_t
     return _State(trial, f_t, g_t, ev.grad(trial.x), jac_t), alpha, k + 1
 
 
@@ -616,7 +653,7 @@ def _complementarity(it: _Iterate, r: _Rows) -> np.ndarray:
 
 def _mehrotra_mu(
     newton: _Newton, cur: _State, r: _Rows, sig, sig_x, tol: float, err0: float
-) -> float:
+) -> float | tuple[float, tuple]:
     """Mehrotra's barrier parameter: ``sigma mu_avg`` with ``sigma = (mu_aff / mu_avg)^3``
     from the affine-scaling step (mu = 0), on the same factorisation."""
     it = cur.it
@@ -631,7 +668,14 @@ def _mehrotra_mu(
     theta = float(np.abs(_infeasibility(cur.g, it, r)).max()) if len(cur.g) else 0.0
     if SAFEGUARD_ON == "kkt":
         theta = max(theta, err0)
-    return max(sigma * mu_avg, SAFEGUARD * min(1.0, theta) * mu_avg, MU_MIN)
+    mu = max(sigma * mu_avg, SAFEGUARD * min(1.0, theta) * mu_avg, MU_MIN)
+    if not CORRECTOR:
+        return mu
+    ds, dx = aff.ds, aff.dx  # Mehrotra's corrector: targets mu - (second-order term)
+    return mu, (
+        mu - ds * (aff.vl - it.vl), mu + ds * (aff.vu - it.vu),
+        mu - dx * (aff.zl - it.zl), mu + dx * (aff.zu - it.zu),
+    )  # fmt: skip
 
 
 HISTORY = ["iter", "objective", "inf_pr", "error", "mu", "alpha", "delta_w", "trials"]
@@ -687,7 +731,7 @@ def solve_interior_point(nlp, settings: InteriorPointSettings | None = None) -> 
     newton = _Newton(assembly, perm, groups if cfg.factorisation == "fronts" else None,
                      cfg.delta_c)  # fmt: skip
     theta0 = float(np.abs(_infeasibility(cur.g, cur.it, r)).sum())
-    filt = _Filter(1e-4 * max(1.0, theta0), 1e4 * max(1.0, theta0))
+    filt = _Filter(1e-4 * max(1.0, theta0), THETA_MAX_FACT * max(1.0, theta0))
     mu, history, status = cfg.mu_init, [], "Maximum_Iterations_Exceeded"
     t_hess, alpha, delta_w, trials = 0.0, 0.0, 0.0, 0
     for k in range(cfg.max_iter + 1):
@@ -706,10 +750,17 @@ def solve_interior_point(nlp, settings: InteriorPointSettings | None = None) -> 
         sig, sig_x = newton.weights(cur.it, r)
         k_mat = newton.matrix(cur.it.x, cur.it.y, cur.jac, sig, sig_x)
         t_hess += time.perf_counter() - te
-        delta_w = newton.factorise(k_mat)
+        try:
+            delta_w = newton.factorise(k_mat)
+        except SolverError:  # diverged: report it as a failed solve, not a crash
+            status = "Hessian_Correction_Failed"
+            break
         if cfg.mu_strategy == "adaptive":
-            mu = _mehrotra_mu(newton, cur, r, sig, sig_x, cfg.tol, err0)
-        st = newton.step(cur.it, r, cur.grad, cur.jac, cur.g, mu, sig, sig_x)
+            out = _mehrotra_mu(newton, cur, r, sig, sig_x, cfg.tol, err0)
+            mu, targets = out if isinstance(out, tuple) else (out, out)
+        else:
+            targets = mu
+        st = newton.step(cur.it, r, cur.grad, cur.jac, cur.g, targets, sig, sig_x)
         tau = max(cfg.tau_min, 1 - mu)
         cur, alpha, trials = _line_search(ev, newton, cur, st, r, mu, filt, tau, (sig, sig_x))
     stats = {"factorisations": newton.n_factor, "factor_s": newton.t_factor,

@@ -72,7 +72,9 @@ from casretarget.smoothing.layout import FORMULATIONS, Layout
 # flattened every squat, knee 1.45 rad vs 1.83 measured.) 5.5e-4 reproduces the former
 # weight 1e-6 on a 4.84 s motion (the single-squat problems).
 ROUGHNESS = 5.5e-4
-HESSIANS = ("exact", "convexified", "shifted")
+# "blocks": only the per-sample Hessian blocks are prepared, no hess_lag (a solver that
+# assembles its own Newton matrix: the interior point; G1 squat build 1.2 -> 0.6 s)
+HESSIANS = ("exact", "convexified", "shifted", "blocks")
 FORMULATION_DEFAULT = "lifted"
 HESSIAN_DEFAULT = "exact"
 FOOT_ANCHOR = 1e-2  # left sole's pull to its standing (x, y, yaw) [1/m^2, 1/rad^2]
@@ -678,6 +680,18 @@ def _hessian(
         return block_function([xb, qs, fs], [lam_fr, lam_c], lagr, "frame_hess")
 
     hfn, lr, lc = _cached(("frame_hess", id(fn)), frame_hess)
+    if hessian == "blocks":  # the solver assembles its own (interior point): blocks only
+        if wfn is not None:
+            parts = (("cp", 3), ("c", 3), ("cn", 3), ("f", 6))
+            cp, cm, cn, fw = (ca.SX.sym(n, k) for n, k in parts)
+            lam_w = ca.SX.sym("lw", wfn.size1_out(0))
+            _cached(
+                ("window_hess", id(wfn)),
+                lambda: block_function(
+                    [cp, cm, cn, fw], [lam_w], ca.dot(lam_w, wfn(cp, cm, cn, fw)), "window_hess"
+                ),
+            )
+        return None
     lam_frames = ca.reshape(lam_g[: n_gf * nt], nt, n_gf).T
     if lay.lifted_com:
         c0 = _block_start(nlp, lambda b: b.kind == "com_lift")

@@ -130,6 +130,7 @@ class Solver:
     # NLP formulation the solver needs, when it needs one (``solver.options.formulation``
     # otherwise; see casretarget.smoothing.nlp)
     formulation: ClassVar[str | None] = None
+    hessian: ClassVar[str | None] = None  # likewise ``solver.options.hessian``
 
     def __init__(self, options: SolverOptions | Mapping | None = None) -> None:
         if isinstance(options, self.Options):
@@ -246,6 +247,7 @@ class InteriorPoint(Solver):
     name = InteriorPointOptions.name
     Options = InteriorPointOptions
     formulation = "reduced"
+    hessian = "blocks"  # it assembles its own Newton matrix from the per-sample blocks
 
     def solve(self, nlp: RetargetingNLP) -> SolveResult:
         from casretarget.smoothing.interior import InteriorPointSettings, solve_interior_point
