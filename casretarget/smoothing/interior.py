@@ -504,6 +504,29 @@ def _inside(it: _Iterate, r: _Rows, eps: float = 1e-14) -> _Iterate:
     return it
 
 
+KAPPA_SIGMA = 1e10  # Ipopt's kappa_sigma
+# After each step the multipliers of inequality rows are set to vu - vl (the slack's own
+# stationarity), which Newton's step only meets to first order. Measured: with it the two
+# FPCA motions that failed (one at the iteration cap, one by a runaway Hessian shift) solve
+# in 43 and 52 iterations; G1 squat 50 -> 52, TALOS 56 -> 46, demo 42 -> 38.
+CONSISTENT_Y = True
+
+
+def _reset_duals(it: _Iterate, r: _Rows, mu: float) -> _Iterate:
+    """Ipopt's safeguard (Wachter & Biegler 2006, eq. 16): each bound dual stays within a
+    factor kappa_sigma of its central value mu / gap, so that the primal-dual Hessian cannot
+    drift from the barrier Hessian (measured: without it, one FPCA motion's duals ran away,
+    the Hessian shift reached 6e12 and the solve failed at iteration 7)."""
+    gl, gu, xl, xu = _gaps(it, r)
+
+    def clip(v, gap, mask):
+        return np.where(mask, np.clip(v, mu / (KAPPA_SIGMA * gap), KAPPA_SIGMA * mu / gap), v)
+
+    it.vl, it.vu = clip(it.vl, gl, r.lo), clip(it.vu, gu, r.up)
+    it.zl, it.zu = clip(it.zl, xl, r.xlo), clip(it.zu, xu, r.xup)
+    return it
+
+
 def _max_steps(it: _Iterate, st: _Step, r: _Rows, tau: float) -> tuple[float, float]:
     gl, gu, xl, xu = _gaps(it, r)
     a_p = min(
@@ -636,7 +659,9 @@ def _line_search(
         accepted, filt.entries = (_trial(cur.it, st, a_p, a_d), None, False), []
         alpha = a_p
     trial, _, f_type = accepted
-    trial = _inside(trial, r)
+    trial = _reset_duals(_inside(trial, r), r, mu)
+    if CONSISTENT_Y:  # inequality rows: y = vu - vl (the slack's stationarity) after the step
+        trial.y = np.where(r.eq, trial.y, trial.vu - trial.vl)
     f_t = ev.f(trial.x)
     if not f_type:
         filt.add((1 - GAMMA_THETA) * theta0, phi0 - GAMMA_PHI * theta0)
