@@ -1,5 +1,6 @@
 """The squared-hinge penalty solvers: derivatives, continuation, agreement with Ipopt."""
 
+import casadi as ca
 import numpy as np
 import pytest
 
@@ -32,14 +33,22 @@ TINY = {
 }
 
 
-def _nlp(tol: dict | None = None):
+def _nlp(tol: dict | None = None, com_acceleration: float = 0.0):
     problem = problem_from_dict({**TINY, "tolerances": tol or TOL})
     robot = load_robot(problem.robot)
     mapped, _ = prepare_input(problem, robot)
     t = mapped.time
     spline = UniformCubicBSpline(float(t[0]), float(t[-1]), problem.n_basis)
     terms = default_terms(robot, problem.tolerances)
-    return build_nlp(robot, spline, t, mapped.joints, mapped.weights, terms)
+    return build_nlp(
+        robot, spline, t, mapped.joints, mapped.weights, terms, formulation="reduced",
+        hessian="blocks", com_acceleration=com_acceleration,
+    )  # fmt: skip
+
+
+def _rows(nlp, w):
+    """The constraint rows at w, independently of the module under test."""
+    return np.array(ca.Function("g", [nlp.w], [nlp.g])(w)).ravel()
 
 
 @pytest.fixture(scope="module")
@@ -47,12 +56,13 @@ def nlp():
     return _nlp()
 
 
-def test_gradient_matches_finite_differences(nlp):
-    prob = P.PenaltyProblem(nlp)
+@pytest.mark.parametrize("smoothing", [0.0, 0.5])
+def test_gradient_matches_finite_differences(nlp, smoothing):
+    prob = P.PenaltyProblem(nlp, smoothing=smoothing)
     prob.set_lambda({k: 3.0 for k in prob.kinds})
-    z = P._start(nlp, prob)
+    z = prob.start()
     st = prob.evaluate(z)
-    assert st.h.any()  # the start violates some rows, so the hinge terms are exercised
+    assert (np.abs(st.h) > 0.1).any()  # the start violates some rows: the hinges are exercised
     rng = np.random.default_rng(0)
     for _ in range(3):
         d = rng.standard_normal(len(z)) * 1e-2
@@ -65,30 +75,38 @@ def test_gradient_matches_finite_differences(nlp):
 
 def test_objective_matches_nlp_and_violation_is_in_tolerance_units(nlp):
     prob = P.PenaltyProblem(nlp)
-    z = P._start(nlp, prob)
-    w = nlp.unreduce(z)
+    z = prob.start()
     st = prob.evaluate(z, derivatives=False)
-    assert st.f == pytest.approx(float(prob.f_fun(w)[0]))
+    assert st.f == pytest.approx(float(prob.f_fun(z)))
     # independent: foot height rows, |z_sole| - tol divided by tol
-    g = np.array(nlp.jac_g(w, [])[0]).ravel()
+    g = _rows(nlp, z)
     for b in nlp.blocks:
         if b.kind == "foot_height":
             expect = np.maximum(np.abs(g[b.start : b.stop]) - TOL["foot_height_m"], 0) / 1e-3
             assert np.allclose(st.viol[b.start : b.stop], expect)
 
 
-def test_gauss_newton_matrix_is_the_hessian_where_residuals_are_linear(nlp):
-    """With every hinge inactive phi = f, a quadratic in the lifted variables: the
-    Gauss-Newton matrix must reproduce gradient differences exactly (up to the CoM map)."""
-    prob = P.PenaltyProblem(nlp)
-    prob.set_lambda({k: 0.0 for k in prob.kinds})
-    z = P._start(nlp, prob)
+@pytest.mark.parametrize("smoothing", [0.0, 0.5])
+def test_newton_matrix_is_the_hessian_of_phi(nlp, smoothing):
+    """The condensed matrix (objective, row curvature times d phi / d g, J^T S J with the
+    hinge's and the smoothing's second derivatives) against differences of the gradient."""
+    prob = P.PenaltyProblem(nlp, smoothing=smoothing)
+    prob.set_lambda({k: 2.0 for k in prob.kinds})
+    steps = P.NewtonSteps(prob, compile_blocks=False)
+    z = prob.start()
     st = prob.evaluate(z)
-    n = prob.gn_matrix(st)
-    d = np.zeros(len(z))
-    d[: prob.n_c] = np.random.default_rng(1).standard_normal(prob.n_c) * 1e-4
-    st2 = prob.evaluate(z + d)
-    assert np.allclose(st2.grad - st.grad, n @ d, rtol=1e-3, atol=1e-9 * np.abs(st.grad).max())
+    k = steps.matrix(z, st, np.zeros(len(z), bool))
+    inv = np.empty_like(steps.perm)
+    inv[steps.perm] = np.arange(len(z))
+    k = k[inv][:, inv]
+    rng = np.random.default_rng(1)
+    for _ in range(3):
+        d = rng.standard_normal(len(z))
+        d /= np.linalg.norm(d)
+        eps = 1e-6
+        fd = (prob.evaluate(z + eps * d).grad - prob.evaluate(z - eps * d).grad) / (2 * eps)
+        assert d @ (k @ d) == pytest.approx(d @ fd, rel=1e-4)
+        assert np.linalg.norm(k @ d - fd) <= 1e-3 * np.linalg.norm(fd)
 
 
 @pytest.fixture(scope="module")
@@ -107,22 +125,27 @@ def test_continuation_stops_when_within_tolerance(nlp, results, name):
     if info["rounds"] > 1:
         assert info["lambda_final"] != {k: P.DEFAULTS["lambda0"] for k in info["lambda_final"]}
     # independent check of the constraints at the returned point
-    g = np.array(nlp.jac_g(r.w, [])[0]).ravel()
-    n_r = min(b.start for b in nlp.blocks if b.kind in P.LIFT_KINDS)
-    assert np.all(g[:n_r] <= nlp.ubg[:n_r] + 1e-12) and np.all(g[:n_r] >= nlp.lbg[:n_r] - 1e-12)
+    g = _rows(nlp, r.w)
+    tie = np.zeros(len(g), bool)
+    for b in nlp.blocks:
+        tie[b.start : b.stop] = b.kind == "com_lift"
+    lb, ub = nlp.lbg + np.where(tie, -P.TIE_BAND, 0), nlp.ubg + np.where(tie, P.TIE_BAND, 0)
+    assert np.all(g <= ub + 1e-12) and np.all(g >= lb - 1e-12)
     c = r.w[: nlp.n_coef]
     assert np.all(c >= nlp.lbw[: nlp.n_coef]) and np.all(c <= nlp.ubw[: nlp.n_coef])
     assert {"iter", "objective", "inf_pr", "round"} <= set(r.history.columns)
 
 
-def test_fixed_lambda_stays_outside_and_continuation_ends_inside(nlp, results):
-    fixed = solve(nlp, "penalty-gn", {"max_rounds": 1})  # lambda0 held: one round
+def test_fixed_lambda_stays_outside_and_continuation_ends_inside(nlp):
+    weak = {"lambda0": 1e-5}  # one tolerance unit squared weighs 1e-5 of the start's fit
+    fixed = solve(nlp, "penalty-gn", {**weak, "max_rounds": 1})  # lambda0 held: one round
     info = fixed.options["penalty"]
     assert not info["within_tolerance"] and not fixed.success
     assert max(info["max_violation"].values()) > 0
-    cont = results["penalty-gn"]  # same start and lambda0, lambda raised where outside
+    cont = solve(nlp, "penalty-gn", weak)  # same start and lambda0, raised where outside
     assert cont.success and cont.options["penalty"]["within_tolerance"]
     assert cont.options["penalty"]["rounds"] > 1
+    assert max(cont.options["penalty"]["lambda_final"].values()) > weak["lambda0"]
 
 
 def test_penalty_gn_agrees_with_ipopt_when_constraints_are_inactive():
@@ -131,15 +154,17 @@ def test_penalty_gn_agrees_with_ipopt_when_constraints_are_inactive():
     loose = {**TOL, "foot_height_m": 1.0, "foot_slip_m": 1.0, "foot_tilt_deg": 60.0}
     loose.update({"foot_yaw_deg": 60.0, "com_margin_m": -1.0})
     nlp = _nlp(loose)
-    ip = solve(nlp, "ipopt")
-    gn = solve(nlp, "penalty-gn", {"gtol": 1e-12, "ftol": 1e-14})
-    assert ip.success and gn.success
+    # Ipopt's default tol 1e-6 stops 8.5e-4 (relative) above the optimum here: 8 coefficients
+    # sit on their joint limits, which its barrier approaches slowly
+    ip = solve(nlp, "ipopt", {"tol": 1e-12})
+    gn = solve(nlp, "penalty-gn", {"gtol": 1e-12, "ftol": 1e-14, "smoothing": 0.0})
+    assert ip.status.startswith("Solve") and gn.success
     assert gn.options["penalty"]["rounds"] == 1
     c_ip, c_gn = ip.w[: nlp.n_coef], gn.w[: nlp.n_coef]
     assert np.abs(c_ip - c_gn).max() < 1e-4
-    f_ip = float(P.PenaltyProblem(nlp).f_fun(ip.w)[0])
-    f_gn = float(P.PenaltyProblem(nlp).f_fun(gn.w)[0])
-    assert f_gn == pytest.approx(f_ip, rel=1e-4)
+    f_ip = float(P.PenaltyProblem(nlp).f_fun(ip.w))
+    f_gn = float(P.PenaltyProblem(nlp).f_fun(gn.w))
+    assert f_gn == pytest.approx(f_ip, rel=1e-7)
 
 
 def test_unknown_option_and_kind_are_named(nlp):
@@ -150,3 +175,25 @@ def test_unknown_option_and_kind_are_named(nlp):
         solve(nlp, "penalty-gn", {"lambda_zero": 1.0})
     with pytest.raises(SolverError, match="foot_height"):
         solve(nlp, "penalty-gn", {"lambda": {"foot_heigth": 1.0}})
+
+
+def test_projection_holds_the_tie_and_the_reduced_gradient_is_its_derivative():
+    """With a lifted CoM (the demo's CoM-acceleration cost), ``project`` sets c_t on the
+    kinematics and ``reduced_gradient`` is the derivative of ``phi(project(w))``."""
+    prob = P.PenaltyProblem(_nlp(com_acceleration=0.1), smoothing=0.5)
+    nlp = prob.nlp
+    assert nlp.layout.lifted_com and prob.eq.any()
+    prob.set_lambda({k: 2.0 for k in prob.kinds})
+    rng = np.random.default_rng(3)
+    z = prob.start() + 1e-3 * rng.standard_normal(prob.zlo.shape)
+    w = prob.project(np.clip(z, prob.zlo, prob.zhi))
+    assert np.abs(_rows(nlp, w)[prob.eq]).max() < 1e-12
+    grad = prob.reduced_gradient(prob.evaluate(w))
+    assert np.abs(grad[prob._com_idx]).max() == 0.0
+    for _ in range(3):
+        d = rng.standard_normal(len(w))
+        d[prob._com_idx] = 0.0
+        eps = 1e-6
+        fd = (prob.evaluate(prob.project(w + eps * d), False).phi
+              - prob.evaluate(prob.project(w - eps * d), False).phi) / (2 * eps)  # fmt: skip
+        assert fd == pytest.approx(grad @ d, rel=1e-5)

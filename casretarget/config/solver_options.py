@@ -24,7 +24,8 @@ from casretarget.base.fields import Where
 
 
 def option(default: Any, kind: str) -> Any:
-    """A dataclass field of an options class: ``kind`` in integer | number | string | weights."""
+    """A dataclass field of an options class: ``kind`` in integer | number (> 0) |
+    nonnegative | string | weights."""
     if isinstance(default, dict):
         return field(default_factory=lambda: dict(default), metadata={"kind": kind})
     return field(default=default, metadata={"kind": kind})
@@ -35,6 +36,8 @@ def _value(d: dict, key: str, kind: str, where: Where) -> Any:
         return cf.integer(d, key, where, ge=0)
     if kind == "number":
         return cf.number(d, key, where, gt=0)
+    if kind == "nonnegative":
+        return cf.number(d, key, where, ge=0)
     if kind == "string":
         return cf.string(d, key, where)
     w = where.at(key)  # weights: a mapping of positive numbers
@@ -153,6 +156,8 @@ class PenaltyOptions(SolverOptions):
         growth: Factor on lambda per round for the kinds still outside tolerance.
         max_rounds: Continuation rounds at most.
         shrink: Band tightening [tolerance units].
+        smoothing: Width of the smoothed hinge ``(x + sqrt(x^2 + eps^2)) / 2`` [tolerance
+            units]; 0: the paper's ``max(x, 0)`` (``penalty-gn``: 0.5).
     """
 
     name: ClassVar[str] = "penalty"
@@ -168,6 +173,7 @@ class PenaltyOptions(SolverOptions):
     growth: float = option(10.0, "number")
     max_rounds: int = option(15, "integer")
     shrink: float = option(0.02, "number")
+    smoothing: float = option(0.0, "nonnegative")
 
 
 @dataclass(frozen=True)
@@ -177,6 +183,12 @@ class PenaltyGNOptions(PenaltyOptions):
     exactly, see :data:`casretarget.smoothing.penalty.DEFAULTS`)."""
 
     name: ClassVar[str] = "penalty-gn"
+
+    smoothing: float = option(0.5, "nonnegative")
+    # measured: TALOS squat with lambda0 1e-2 ended 8x above Ipopt's objective, not stationary
+    # after 15 rounds (its start is 85 tolerance units outside: the first rounds trade the
+    # fit for feasibility); 1e-4: 4 rounds, 122 iterations, within tolerance
+    lambda0: float = option(1e-4, "number")
 
     max_iter: int = option(40, "integer")
 

@@ -1,93 +1,125 @@
-"""The paper's penalty problem, solved to within tolerance: L-BFGS and Gauss-Newton.
+"""The paper's penalty problem, solved to within tolerance: L-BFGS and Levenberg-Marquardt.
 
-``phi(z) = f(z) + sum_k lambda_k sum_rows (h_r(z) / s_r)^2`` on the reduced variables
-``z = [vec(C), base_1 .. base_NT, feet]`` (lifted joints ``q_t = B_t C`` and CoM
-``c_t = com(base_t, q_t)`` substituted), over the same constraint rows as Ipopt (every row
-of the built :class:`~casretarget.smoothing.nlp.RetargetingNLP` except the lifting ties):
+``phi(w) = sf f(w) + sum_k lambda_k sum_rows h_r(w)^2`` on the variables of the reduced NLP
+``w = [vec(C), base_1 .. base_NT, (c_t,) feet]`` (``q_t = B_t C`` substituted, as for the
+interior point), over every constraint row of the built
+:class:`~casretarget.smoothing.nlp.RetargetingNLP`, the same rows as Ipopt's:
 
-* ``h_r = max(g_r - ub'_r, 0) - max(lb'_r - g_r, 0)``: the squared hinge against the band
-  tightened by ``shrink`` (default 2 %) of its tolerance, so that a penalty solution (whose
-  violation of the tightened band is ~ multiplier / lambda, never exactly zero) can end
-  strictly inside the problem's own band.
-* ``s_r``: the row's tolerance: half the band if both bounds are finite, else the finite
-  bound's magnitude (``sin^2`` of the tilt tolerance, the squared slip radius, the CoM
-  margin), so ``h_r / s_r`` is a violation in tolerance units and one lambda per kind means
-  the same for every kind.
+* ``h_r = psi(x_up) - psi(x_lo)``, ``x`` the excess of the row over its band tightened by
+  ``shrink`` (default 2 %) of its tolerance, in units of the row's tolerance ``s_r`` (half
+  the band if both bounds are finite, else the finite bound's magnitude: ``sin^2`` of the
+  tilt tolerance, the squared slip radius, the CoM margin), so one lambda per kind means the
+  same for every kind. ``psi = max(x, 0)`` (the paper's squared hinge; ``penalty``) or its
+  smoothing ``(x + sqrt(x^2 + eps^2)) / 2`` (``smoothing`` = eps; ``penalty-gn``: 0.5).
+  The tightening lets a penalty solution (violation ~ multiplier / lambda, never exactly
+  zero) end strictly inside the problem's own band.
+* Equality rows (the tie ``c_t = com(q_t)`` of a lifted CoM): ``(r / s)^2``, and
+  every accepted point projected onto them (:data:`TIE_SCALE`).
+* ``sf = 1 / f(w_0)``: the objective in units of its value at the start (the least-squares
+  fit), so that lambda = 1 weighs one tolerance unit squared like the whole fit.
 * Continuation: minimise, then multiply lambda by ``growth`` on every kind still outside its
-  (original) band, warm-start, repeat until every kind is inside, or ``max_rounds``
-  (reported in ``SolveResult.options['penalty']``).
-* Joint limits are box bounds on C (L-BFGS-B bounds; projected Gauss-Newton steps), so they
-  hold exactly at all times (convex hull of the B-spline).
+  (original) band, warm-start, repeat until every kind is inside and the last minimisation
+  is stationary, or ``max_rounds`` (reported in ``SolveResult.options['penalty']``).
+* Joint limits are box bounds on C (L-BFGS-B bounds; projected steps), so they hold exactly
+  at all times (convex hull of the B-spline).
 
-Derivatives come from the NLP's sparse constraint Jacobian ``jac_g`` (per-sample SX blocks)
-at the lifted point, chained through the sparse map ``T = dw/dz`` (``q_t = B_t C`` and the
-CoM rows of ``jac_g``), and from the objective's own small MX function (quadratic, no
-kinematics); no MX graph of the whole problem is differentiated.
+Derivatives: the rows and their Jacobian from the per-sample SX blocks
+(``nlp.jacobian_assembly``), the objective from its constant Hessian (it is quadratic).
 
 Solvers: :func:`solve_penalty` (``penalty``: scipy L-BFGS-B, the paper's quasi-Newton) and
-:func:`solve_penalty_gn` (``penalty-gn``: Levenberg-Marquardt on the sparse normal equations
-of the same sum of squares). The linear solver is SuperLU (``scipy.sparse.linalg.splu``,
-COLAMD ordering): ``scikit-sparse`` (CHOLMOD) does not build here (no ``cholmod.h``), and
-the six foot-pose columns couple every sample, which rules out a plain banded Cholesky.
+:func:`solve_penalty_gn` (``penalty-gn``: Levenberg-Marquardt on phi with the exact Hessian:
+each row's Gauss-Newton term ``2 lambda (dh/dg)^2 J^T J``, its second derivative and its
+curvature ``2 lambda h dh/dg Hess g``, in the interior point's condensed per-sample form,
+factorised by dense fronts in time order).
+
+Why not plain Gauss-Newton: measured on the demo with the earlier Gauss-Newton form
+(``T^T H_f T + 2 lambda J^T J`` on the lifted variables, SuperLU), 15 rounds x 40 iterations
+in 95 s ended 0.003 tolerance units outside: at lambda ~ 1e12 the dropped term
+``2 lambda h Hess g`` (multiplier x curvature) is as large as the kept ones, so the steps
+stall. Why fronts and not CHOLMOD: ``scikit-sparse`` does not build here (no
+``cholmod.h``); the time-ordered fronts factorise the G1 squat's matrix in 0.018 s against
+0.22 s for CHOLMOD via cholespy (:mod:`casretarget.smoothing.interior`).
 """
 
 from __future__ import annotations
 
 import time
-from dataclasses import dataclass, field
+from dataclasses import dataclass
 
 import casadi as ca
 import numpy as np
 import pandas as pd
 import scipy.sparse as sp
-import scipy.sparse.linalg as spla
 from scipy.optimize import minimize
 
+from casretarget.base import progress
 from casretarget.base.errors import SolverError, unknown_name
 from casretarget.smoothing.nlp import RetargetingNLP
-from casretarget.smoothing.solvers import SolveResult
+from casretarget.smoothing.result import SolveResult
 
-LIFT_KINDS = ("com_lift", "spline_lift")
 # Rows bounding a square from above (squared slip distance, sin^2 of the tilt): penalised
 # as the excess of its square root, i.e. of the distance itself, over the tolerance. The
 # constraint is the same; Gauss-Newton on the squared form only halves a distance excess per
 # iteration (Newton on x^2), measured on the demo: 25 iterations from a 3 cm slip to 2 mm.
-SQUARED_KINDS = ("foot_slip", "foot_tilt")
+SQUARED_KINDS: tuple = ()
+# (Once ("foot_slip", "foot_tilt"): for Gauss-Newton on the squared form, which only halved
+# a distance excess per iteration. With the exact curvature of the rows (penalty-gn) the
+# square root hurts instead: its curvature is unbounded where a slip is near zero, which no
+# quadratic model sees coming; measured on the demo with smoothing 0.5: 600 iterations not
+# stationary with it, 90 without.)
 # Scale of a row whose only finite bound is 0 (e.g. a ZMP margin of 0) [residual units].
 ZERO_BOUND_SCALE = {"com_support": 0.01, "zmp_support": 0.01}
+# Equality rows (the tie c_t = com(q_t) of a lifted CoM): every point the solvers accept is
+# projected onto them (PenaltyProblem.project), so they hold exactly; their penalty
+# lambda (r / TIE_SCALE)^2, with lambda = TIE_LAMBDA, only shapes the step so that it moves
+# c_t with the kinematics. Measured on the demo (lambda0 1e-2): a plain penalty on the tie
+# with scale 1e-5 m never became stationary (600 iterations); scale 1e-3 m, 90 iterations
+# but the tie met to 1 mm only (4e-3 rad from Ipopt's optimum with every other row
+# inactive); projected, tie lambda 0.01 / 1 / 100: 518 (not within tolerance) / 62 / 181.
+TIE_SCALE = 1e-3  # [m]
+TIE_LAMBDA = 1.0
+TIE_BAND = 1e-6  # half band of an equality row [m]
+HELD = 1e12  # diagonal weight that freezes a variable held at its box bound
 LBFGS_MAX_ITER = 500  # default inner cap per round of ``penalty`` (L-BFGS-B)
 DEFAULTS = {
-    # Initial weight of one tolerance unit squared, every kind. Small, so the first rounds
-    # keep the tracking fit while the violations shrink; on the demo lambda0 = 1 spent 139
-    # iterations in round 0 (still 1.2 units outside), 0.01 reached tolerance in 11 rounds.
+    # Initial weight of one tolerance unit squared (objective scaled to 1 at the start),
+    # every kind but the ties (TIE_LAMBDA); penalty-gn: 1e-4 (PenaltyGNOptions, measured).
     "lambda0": 0.01,
     "lambda": {},  # per-kind initial weights overriding lambda0
     "growth": 10.0,  # lambda factor per round on the kinds still outside tolerance
     "max_rounds": 15,
     "shrink": 0.02,  # band tightening [tolerance units]
-    # Cap on inner iterations per round (reported per round in ``converged``): the early
-    # rounds need not be solved exactly, raising lambda does more (demo: 40 per round, the
-    # last round stationary after 15). The result succeeds only if its last round is
-    # stationary.
+    # Width of the smoothed hinge [tolerance units]; 0: max(x, 0), the paper's. penalty-gn
+    # uses 0.5 (PenaltyGNOptions): measured on the demo (lambda0 0.01, growth 10), Newton on
+    # the exact hinge never became stationary (15 rounds x 40 iterations, 97 s: every step
+    # moves rows across their bound, where the curvature jumps by lambda / s^2); with 0.2,
+    # 0.5, 1.0: 102, 90, 104 iterations (13.5, 10.7, 13.2 s), stationary and within
+    # tolerance, objective 0.00274 (0.5) against the interior point's 0.00254.
+    "smoothing": 0.0,
+    # Cap on inner iterations per round (reported per round in ``converged``); the result
+    # succeeds only if its last round is stationary.
     "max_iter": 40,
     "memory": 20,  # L-BFGS pairs
-    "ftol": 1e-7,  # relative decrease of phi below which an inner solve is stationary
-    "gtol": 1e-8,  # projected-gradient norm (inf) below which it is stationary
+    # Stationary: relative decrease of phi (L-BFGS-B) or Newton decrement relative to phi
+    # (penalty-gn) below ftol, or projected-gradient norm (inf) below gtol.
+    "ftol": 1e-7,
+    "gtol": 1e-8,
 }
 
 
 @dataclass
 class PenaltyState:
-    """Everything evaluated at one point ``z``.
+    """Everything evaluated at one point ``w``.
 
     Attributes:
-        phi: Penalty objective.
-        f: Objective of the NLP.
-        grad: Gradient of phi w.r.t. z.
+        phi: Penalty objective (scaled objective plus penalties).
+        f: Objective of the NLP (unscaled).
+        grad: Gradient of phi w.r.t. w, or None.
         viol: Per-row violation of the original band [tolerance units] (>= 0).
         h: Per-row hinge of the tightened band divided by the scale (signed).
-        jr: Constraint Jacobian w.r.t. z (rows of the penalised constraints), or None.
-        t: ``dw/dz`` (sparse), or None.
+        jac: Constraint Jacobian (CSR, fixed pattern), or None.
+        d1: dh/dg per row.
+        d2: d^2h/dg^2 per row.
     """
 
     phi: float
@@ -95,207 +127,194 @@ class PenaltyState:
     grad: np.ndarray | None
     viol: np.ndarray
     h: np.ndarray
-    jr: sp.csr_matrix | None = None
-    t: sp.csr_matrix | None = None
+    jac: sp.csr_matrix | None = None
+    d1: np.ndarray | None = None
+    d2: np.ndarray | None = None
 
 
-@dataclass
 class PenaltyProblem:
-    """The squared-hinge problem of a built NLP on the reduced variables."""
+    """The squared-hinge problem of a reduced-formulation NLP.
 
-    nlp: RetargetingNLP
-    shrink: float = 0.02
-    kinds: list[str] = field(default_factory=list)
-    row_kind: np.ndarray = field(init=False)  # index into kinds per penalised row
-    scale: np.ndarray = field(init=False)
-    lb: np.ndarray = field(init=False)  # tightened
-    ub: np.ndarray = field(init=False)
-    lb0: np.ndarray = field(init=False)  # original
-    ub0: np.ndarray = field(init=False)
-    lam_row: np.ndarray = field(init=False)
+    Args:
+        nlp: Built with ``formulation="reduced"``.
+        shrink: Band tightening [tolerance units].
+    """
 
-    def __post_init__(self) -> None:
+    def __init__(self, nlp: RetargetingNLP, shrink: float = 0.02, smoothing: float = 0.0) -> None:
+        from casretarget.smoothing.derivatives import BufferedFunction
+
+        if nlp.formulation != "reduced":
+            raise SolverError("the penalty solvers need solver.options.formulation: reduced")
+        self.nlp, self.shrink, self.smoothing = nlp, shrink, smoothing
+        self.jac_assembly = nlp.jacobian_assembly()
+        self._g = BufferedFunction(ca.Function("rows", [nlp.w], [nlp.g]))
+        self.f_fun = ca.Function("objective", [nlp.w], [nlp.f])
+        n = int(nlp.w.numel())
+        self.hf = sp.csr_matrix(sp.coo_matrix(nlp.objective_hessian))
+        grad0 = ca.Function("grad0", [nlp.w], [ca.gradient(nlp.f, nlp.w)])
+        self.gf0 = np.array(grad0(np.zeros(n))).ravel()
+        self.f0 = float(self.f_fun(np.zeros(n)))
+        self._rows()
+        lay = nlp.layout
+        self._com = None
+        self._tie_col: np.ndarray | None = None
+        if lay.lifted_com:
+            from casretarget.smoothing.derivatives import BufferedFunction as BF
+
+            self._com = BF(nlp.frame_function.map(nlp.n_frames))
+            self._com_idx = lay.sample_index(
+                np.arange(nlp.n_frames)[:, None], lay.com_offset + np.arange(3)[None, :]
+            ).ravel()
+        self.zlo, self.zhi = np.asarray(nlp.lbw, float), np.asarray(nlp.ubw, float)
+        self.sf = 1.0 / max(abs(self.objective(self.start())), 1e-12)
+        self.lam_row = np.ones(len(self.lb))
+        self.lam_first: np.ndarray | None = None
+        self.eps_row = np.full(len(self.lb), smoothing)
+
+    def _rows(self) -> None:
+        """Kinds, original and tightened bands, scales and square-root rows."""
         nlp = self.nlp
-        self.n_r = min(b.start for b in nlp.blocks if b.kind in LIFT_KINDS)
-        blocks = [b for b in nlp.blocks if b.kind not in LIFT_KINDS]
-        self.kinds = sorted({b.kind for b in blocks})
-        self.row_kind = np.zeros(self.n_r, int)
-        for b in blocks:
+        m = int(nlp.g.numel())
+        self.kinds = sorted({b.kind for b in nlp.blocks})
+        self.row_kind = np.zeros(m, int)
+        for b in nlp.blocks:
             self.row_kind[b.start : b.stop] = self.kinds.index(b.kind)
-        self.lb0, self.ub0 = nlp.lbg[: self.n_r].copy(), nlp.ubg[: self.n_r].copy()
+        lb0, ub0 = np.array(nlp.lbg, float), np.array(nlp.ubg, float)
+        eq = np.isfinite(lb0) & (lb0 == ub0)
+        self.eq, self.mid = eq, np.where(eq, lb0, 0.0)  # equality rows: see TIE_SCALE
+        self.equality_kinds = {self.kinds[k] for k in np.unique(self.row_kind[eq])}
+        lb0[eq] -= TIE_BAND
+        ub0[eq] += TIE_BAND
         kind_of = np.array(self.kinds)[self.row_kind]
-        self.sq = np.isin(kind_of, SQUARED_KINDS) & ~np.isfinite(self.lb0) & (self.ub0 > 0)
-        self.ub0[self.sq] = np.sqrt(self.ub0[self.sq])
-        self.scale = row_scales(self.lb0, self.ub0, [self.kinds[k] for k in self.row_kind])
-        self.lb = self.lb0 + self.shrink * self.scale
-        self.ub = self.ub0 - self.shrink * self.scale
-        self.lam_row = np.ones(self.n_r)
-        nb, nj, nt = nlp.spline.n_basis, nlp.robot.n_joints, nlp.n_frames
-        self.nb, self.nj, self.nt, self.nx = nb, nj, nt, 9 + nj
-        self.n_c = nb * nj
-        self.nz = self.n_c + 6 * nt + 6
-        self.c0 = next(b.start for b in nlp.blocks if b.kind == "com_lift")
-        self.f_fun = ca.Function("objective", [nlp.w], [nlp.f, ca.gradient(nlp.f, nlp.w)])
-        self.g_fun = ca.Function("g", [nlp.w], [nlp.g[: self.n_r]])
-        self.com_fun = nlp.frame_function.map(nt)
-        self.t0 = self._linear_map()
-        self.com_rows = sp.csr_matrix(
-            (
-                np.ones(3 * nt),
-                (
-                    self.n_c
-                    + np.repeat(np.arange(nt) * self.nx, 3)
-                    + 6
-                    + nj
-                    + np.tile([0, 1, 2], nt),
-                    np.arange(3 * nt),
-                ),
-            ),
-            shape=(nlp.w.numel(), 3 * nt),
-        )
-        keep = np.ones(nlp.w.numel())
-        keep[self.com_rows.nonzero()[0]] = 0.0
-        self.not_com = sp.diags(keep)
-        h = nlp.objective_hessian
-        self.hess_f = sp.csr_matrix(h) if h is not None else None
-        lo, hi = nlp.lbw[: self.n_c], nlp.ubw[: self.n_c]
-        self.zlo = np.r_[lo, -np.inf * np.ones(self.nz - self.n_c)]
-        self.zhi = np.r_[hi, np.inf * np.ones(self.nz - self.n_c)]
+        self.sq = np.isin(kind_of, SQUARED_KINDS) & ~np.isfinite(lb0) & (ub0 > 0)
+        ub0[self.sq] = np.sqrt(ub0[self.sq])
+        self.lb0, self.ub0 = lb0, ub0
+        self.scale = row_scales(lb0, ub0, list(kind_of))
+        self.scale[eq] = TIE_SCALE
+        self.lb = lb0 + self.shrink * self.scale
+        self.ub = ub0 - self.shrink * self.scale
 
-    def _linear_map(self) -> sp.csr_matrix:
-        """The part of ``dw/dz`` without the CoM: identity on C, base, feet; ``q_t = B_t C``."""
-        nlp, nb, nj, nt, nx, n_c = self.nlp, self.nb, self.nj, self.nt, self.nx, self.n_c
-        rows, cols, vals = [np.arange(n_c)], [np.arange(n_c)], [np.ones(n_c)]
-        t_idx = np.repeat(np.arange(nt), 6)
-        k_idx = np.tile(np.arange(6), nt)
-        rows.append(n_c + t_idx * nx + k_idx)
-        cols.append(n_c + t_idx * 6 + k_idx)
-        vals.append(np.ones(6 * nt))
-        basis = sp.coo_matrix(nlp.spline.basis(nlp.time))
-        for j in range(nj):
-            rows.append(n_c + basis.row * nx + 6 + j)
-            cols.append(j * nb + basis.col)
-            vals.append(basis.data)
-        n_feet0 = n_c + nx * nt
-        rows.append(n_feet0 + np.arange(6))
-        cols.append(n_c + 6 * nt + np.arange(6))
-        vals.append(np.ones(6))
-        return sp.csr_matrix(
-            (np.concatenate(vals), (np.concatenate(rows), np.concatenate(cols))),
-            shape=(nlp.w.numel(), self.nz),
-        )
+    def start(self) -> np.ndarray:
+        """The NLP's start point inside the box, its lifted CoM on the kinematics."""
+        return self.project(np.clip(np.asarray(self.nlp.w0, float), self.zlo, self.zhi))
 
-    def set_lambda(self, lam: dict) -> None:
-        """Per-kind weights [1 / tolerance unit^2] onto the rows."""
-        self.lam_row = np.array([lam[k] for k in self.kinds])[self.row_kind]
-
-    def lift(self, z: np.ndarray) -> np.ndarray:
-        """Reduced -> lifted variables (q_t from the spline, CoM from the kinematics)."""
-        nj, nt, nx, n_c = self.nj, self.nt, self.nx, self.n_c
-        w = self.t0 @ z
-        base = z[n_c : n_c + 6 * nt].reshape(nt, 6).T
-        q = w[n_c : n_c + nx * nt].reshape(nt, nx)[:, 6 : 6 + nj].T
-        feet = np.tile(z[-6:, None], (1, nt))
-        com = np.array(self.com_fun(base, q, feet)[1])
-        w[self.com_rows.nonzero()[0]] = com.T.ravel()
-        return w
-
-    def _jacobian_setup(self) -> None:
-        """Numeric buffers of ``jac_g`` and the fixed sparse layout of its row blocks.
-
-        Measured on the demo (401 samples): ``DM.sparse()`` of the lifted Jacobian took 0.3 s
-        per evaluation, three times the evaluation itself; writing the nonzeros into a numpy
-        buffer and reusing the pattern costs nothing.
-        """
-        fn = self.nlp.jac_g
-        self._buf, self._eval = fn.buffer()
-        self._w = np.zeros(fn.size1_in(0))
-        self._p = np.zeros(0)
-        self._g = np.zeros(fn.size1_out(0))
-        self._jnz = np.zeros(fn.nnz_out(1))
-        for i, a in enumerate((self._w, self._p)):
-            self._buf.set_arg(i, memoryview(a))  # type: ignore[call-arg, arg-type]
-        for i, a in enumerate((self._g, self._jnz)):
-            self._buf.set_res(i, memoryview(a))  # type: ignore[call-arg, arg-type]
-        sparsity = fn.sparsity_out(1)
-        indptr, indices = sparsity.get_ccs()
-        cols = np.repeat(np.arange(sparsity.size2()), np.diff(indptr))
-        rows = np.asarray(indices)
-        is_com_col = np.zeros(fn.size1_in(0), bool)
-        is_com_col[self.com_rows.nonzero()[0]] = True
-        self._pen = self._sub(rows, cols, rows < self.n_r, 0, self.n_r)
-        com_sel = (rows >= self.c0) & (rows < self.c0 + 3 * self.nt) & ~is_com_col[cols]
-        self._com = self._sub(rows, cols, com_sel, self.c0, 3 * self.nt)
-
-    def _sub(self, rows, cols, sel, first: int, n_rows: int):
-        """(CSR matrix with placeholder data, nonzero positions in the buffer) of a block."""
-        idx = np.flatnonzero(sel)
-        m = sp.csr_matrix(
-            (idx.astype(float) + 1.0, (rows[idx] - first, cols[idx])),
-            shape=(n_rows, len(self._w)),
-        )
-        m.sort_indices()
-        return m, m.data.astype(int) - 1
-
-    def _block(self, which) -> sp.csr_matrix:
-        m, pos = which
-        out = m.copy()
-        out.data = self._jnz[pos]
+    def project(self, w: np.ndarray) -> np.ndarray:
+        """``w`` with each lifted CoM ``c_t`` set to ``com(base_t, q_t)``: the tie rows hold
+        exactly at every point the solvers accept (a no-op without a lifted CoM)."""
+        if self._com is None:
+            return w
+        nlp = self.nlp
+        c, base, feet = nlp.unpack(w)
+        q = nlp.spline.evaluate(c, nlp.time)
+        nt = nlp.n_frames
+        com = self._com(base.T, q.T, np.tile(feet.ravel()[:, None], (1, nt)))[1]
+        out = w.copy()
+        out[self._com_idx] = np.asarray(com).reshape(3, nt, order="F").T.ravel()
         return out
 
-    def evaluate(self, z: np.ndarray, derivatives: bool = True) -> PenaltyState:
-        """phi and (optionally) its gradient and the Jacobians at z."""
-        w = self.lift(z)
-        if derivatives:
-            if not hasattr(self, "_buf"):
-                self._jacobian_setup()
-            self._w[:] = w
-            self._eval()
-            g = self._g[: self.n_r].copy()
-        else:
-            g = np.array(self.g_fun(w)).ravel()
-        root = np.sqrt(np.maximum(g[self.sq], 0.0))
-        g[self.sq] = root
-        hi = np.maximum(g - self.ub, 0.0) - np.maximum(self.lb - g, 0.0)
-        h = hi / self.scale
-        viol = (np.maximum(g - self.ub0, 0.0) + np.maximum(self.lb0 - g, 0.0)) / self.scale
-        fo, gf = self.f_fun(w)
-        f = float(fo)
-        phi = f + float(np.dot(self.lam_row, h**2))
+    def objective(self, w: np.ndarray) -> float:
+        """The NLP's objective (quadratic: ``f0 + gf0 . w + w H w / 2``)."""
+        return float(self.f0 + self.gf0 @ w + 0.5 * w @ (self.hf @ w))
+
+    def reduced_gradient(self, st: PenaltyState) -> np.ndarray:
+        """Gradient of ``phi(project(w))`` at a projected ``w``: the lifted CoM's part
+        carried to the variables it is a function of through the tie rows' Jacobian
+        ``[d com / dx, -I]`` (zero on the CoM itself)."""
+        assert st.grad is not None and st.jac is not None
+        if self._com is None:
+            return st.grad
+        if self._tie_col is None:
+            jt = st.jac[self.eq].tocoo()
+            neg = np.isin(jt.col, self._com_idx) & (jt.data < 0)
+            self._tie_col = np.empty(int(self.eq.sum()), int)
+            self._tie_col[jt.row[neg]] = jt.col[neg]
+        return st.grad + st.jac[self.eq].T @ st.grad[self._tie_col]
+
+    def set_lambda(self, lam: dict) -> None:
+        """Per-kind weights [1 / tolerance unit^2] onto the rows, and the smoothing width
+        per row: ``smoothing sqrt(lambda_first / lambda)``, so that the pull of a row inside
+        its band (``lambda psi^2 ~ lambda eps^4 / (16 x^2)``) fades as lambda grows.
+        Measured on g1_squat_opencap with a fixed width 0.5: the tilt ended at 0.02 deg of
+        its 0.5 deg tolerance and the tracking RMSE at 6.6 deg (Ipopt: 4.1 deg)."""
+        self.lam_row = np.array([lam[k] for k in self.kinds])[self.row_kind]
+        if self.lam_first is None:
+            self.lam_first = self.lam_row.copy()
+        self.eps_row = self.smoothing * np.sqrt(self.lam_first / np.maximum(self.lam_row, 1e-300))
+
+    def residuals(self, g: np.ndarray):
+        """(h, violation of the original band, dh/dg, d^2h/dg^2) from the rows.
+
+        ``h = psi(x_up) - psi(x_lo)`` with ``x`` the excess over the tightened band in
+        tolerance units and ``psi(x) = (x + sqrt(x^2 + eps^2)) / 2`` (``max(x, 0)`` for
+        eps = 0, the paper's hinge; smoothed over ``eps = self.smoothing`` units).
+        """
+        u = g.copy()
+        root = np.sqrt(np.maximum(g[self.sq], 1e-24))
+        u[self.sq] = root
+        eps2 = self.eps_row**2
+        x_up = np.where(np.isfinite(self.ub), (u - self.ub) / self.scale, -np.inf)
+        x_lo = np.where(np.isfinite(self.lb), (self.lb - u) / self.scale, -np.inf)
+        h = np.zeros(len(u))
+        d1 = np.zeros(len(u))
+        d2 = np.zeros(len(u))
+        for x, sign in ((x_up, 1.0), (x_lo, -1.0)):
+            fin = np.isfinite(x)
+            xf = np.where(fin, x, 0.0)
+            r = np.sqrt(xf**2 + eps2)
+            psi = np.where(fin, 0.5 * (xf + r), 0.0)
+            sharp = eps2 == 0.0  # the exact hinge (no division by r = 0)
+            r = np.where(sharp, 1.0, r)
+            psi = np.where(sharp, np.maximum(xf, 0.0) * fin, psi)
+            dpsi = np.where(fin, np.where(sharp, 1.0 * (xf > 0), 0.5 * (1.0 + xf / r)), 0.0)
+            ddpsi = np.where(fin & ~sharp, 0.5 * eps2 / r**3, 0.0)
+            h += sign * psi
+            d1 += dpsi / self.scale  # dh/du (both sides: d x_lo / du = -1/s)
+            d2 += sign * ddpsi / self.scale**2
+        eq = self.eq
+        h[eq] = (u[eq] - self.mid[eq]) / self.scale[eq]
+        d1[eq], d2[eq] = 1.0 / self.scale[eq], 0.0
+        du = 0.5 / root  # chain through u = sqrt(g) on square-root rows
+        d2[self.sq] = d2[self.sq] * du**2 - d1[self.sq] * 2.0 * du**3
+        d1[self.sq] = d1[self.sq] * du
+        viol = (np.maximum(u - self.ub0, 0.0) + np.maximum(self.lb0 - u, 0.0)) / self.scale
+        return h, viol, d1, d2
+
+    def evaluate(self, w: np.ndarray, derivatives: bool = True) -> PenaltyState:
+        """phi and (optionally) its gradient and the rows' Jacobian at w."""
+        h, viol, d1, d2 = self.residuals(self._g(w)[0])
+        f = self.objective(w)
+        phi = self.sf * f + float(np.dot(self.lam_row, h**2))
         if not derivatives:
             return PenaltyState(phi, f, None, viol, h)
-        jcom = self._block(self._com)  # d com(x_t) / d x_t
-        t = (self.t0 + self.com_rows @ (jcom @ self.t0)).tocsr()
-        dsq = np.ones(self.n_r)
-        dsq[self.sq] = 0.5 / np.maximum(root, 1e-12)  # d sqrt(g) / dg
-        jr = (sp.diags(dsq) @ (self._block(self._pen) @ t)).tocsr()
-        grad = t.T @ np.array(gf).ravel() + jr.T @ (2.0 * self.lam_row * h / self.scale)
-        return PenaltyState(phi, f, grad, viol, h, jr, t)
+        jac = sp.csr_matrix(self.jac_assembly.evaluate(w))  # keeps its pattern
+        grad = self.sf * (self.hf @ w + self.gf0) + jac.T @ self.row_weight(h, d1)
+        return PenaltyState(phi, f, grad, viol, h, jac, d1, d2)
+
+    def row_weight(self, h: np.ndarray, d1: np.ndarray) -> np.ndarray:
+        """d phi / d g_r: ``2 lambda h dh/dg`` (the rows' multipliers)."""
+        return 2.0 * self.lam_row * h * d1
+
+    def curvature_weight(self, st: PenaltyState) -> np.ndarray:
+        """Weight of each row in ``J^T S J``: ``2 lambda (dh/dg^2 + h d^2h/dg^2)``. The
+        second part (on square-root rows, and of the smoothing) is not small far from the
+        band: measured at the demo's start (slip 64 tolerance units outside), without it the
+        model's curvature along a random direction was 1.5x phi's."""
+        assert st.d1 is not None and st.d2 is not None
+        return 2.0 * self.lam_row * (st.d1**2 + st.h * st.d2)
 
     def kind_violation(self, viol: np.ndarray) -> dict:
         """Max violation of the original band per kind [tolerance units]."""
-        out = {k: 0.0 for k in self.kinds}
-        np.maximum.at(m := np.zeros(len(self.kinds)), self.row_kind, viol)
-        out.update({k: float(m[i]) for i, k in enumerate(self.kinds)})
-        return out
+        m = np.zeros(len(self.kinds))
+        np.maximum.at(m, self.row_kind, viol)
+        return {k: float(m[i]) for i, k in enumerate(self.kinds)}
 
-    def gn_matrix(self, st: PenaltyState) -> sp.csc_matrix:
-        """Gauss-Newton matrix ``T^T H_f T + 2 J^T diag(lambda active / s^2) J``."""
-        active = st.h != 0
-        wgt = 2.0 * self.lam_row * active / self.scale**2
-        jr = st.jr
-        assert jr is not None and st.t is not None, "evaluate(z, derivatives=True) first"
-        n = (jr.T @ sp.diags(wgt) @ jr).tocsc()
-        hf = self.hess_f
-        return (st.t.T @ hf @ st.t + n).tocsc()
-
-    def held(self, z: np.ndarray, grad: np.ndarray) -> np.ndarray:
+    def held(self, w: np.ndarray, grad: np.ndarray) -> np.ndarray:
         """Variables at a box bound whose gradient points out of the box."""
-        return ((z <= self.zlo) & (grad > 0)) | ((z >= self.zhi) & (grad < 0))
+        return ((w <= self.zlo) & (grad > 0)) | ((w >= self.zhi) & (grad < 0))
 
-    def projected_gradient(self, z: np.ndarray, grad: np.ndarray) -> np.ndarray:
+    def projected_gradient(self, w: np.ndarray, grad: np.ndarray) -> np.ndarray:
         """Gradient with the held components (:meth:`held`) zeroed."""
-        return np.where(self.held(z, grad), 0.0, grad)
+        return np.where(self.held(w, grad), 0.0, grad)
 
 
 def row_scales(lb: np.ndarray, ub: np.ndarray, kinds: list[str]) -> np.ndarray:
@@ -309,6 +328,11 @@ def row_scales(lb: np.ndarray, ub: np.ndarray, kinds: list[str]) -> np.ndarray:
     return s
 
 
+def _problem(nlp: RetargetingNLP, options: dict | None) -> PenaltyProblem:
+    o = {**DEFAULTS, **(options or {})}
+    return PenaltyProblem(nlp, float(o["shrink"]), float(o["smoothing"]))
+
+
 def _options(options: dict | None, kinds: list[str]) -> tuple[dict, dict]:
     opts = {**DEFAULTS, **(options or {})}
     bad = set(opts) - set(DEFAULTS)
@@ -320,6 +344,13 @@ def _options(options: dict | None, kinds: list[str]) -> tuple[dict, dict]:
         raise SolverError(unknown_name("penalty.lambda kind", sorted(unknown)[0], kinds))
     lam = {k: float(lam_cfg.get(k, opts["lambda0"])) for k in kinds}
     return opts, lam
+
+
+def _initial_lambda(prob: PenaltyProblem, opts: dict, lam: dict) -> dict:
+    """The equality kinds (ties) at :data:`TIE_LAMBDA` unless given."""
+    given = set(opts["lambda"] or {})
+    return {k: (TIE_LAMBDA if k in prob.equality_kinds and k not in given else v)
+            for k, v in lam.items()}  # fmt: skip
 
 
 def continuation(prob: PenaltyProblem, z0: np.ndarray, opts: dict, lam: dict, inner) -> tuple:
@@ -341,6 +372,7 @@ def continuation(prob: PenaltyProblem, z0: np.ndarray, opts: dict, lam: dict, in
         kv = prob.kind_violation(prob.evaluate(z, derivatives=False).viol)
         info["max_violation"] = kv
         outside = [k for k, v in kv.items() if v > 0]
+        progress.advance(f"round {rnd}: {len(outside)} kinds outside tolerance")
         if not outside and conv:
             break
         for k in outside:
@@ -350,6 +382,9 @@ def continuation(prob: PenaltyProblem, z0: np.ndarray, opts: dict, lam: dict, in
     return z, info
 
 
+HISTORY = ["iter", "objective", "inf_pr", "penalty", "round"]
+
+
 def _result(name, prob, z, info, hist, opts, setup, dt) -> SolveResult:
     ok = info["within_tolerance"] and info["converged"][-1]
     status = (
@@ -357,179 +392,186 @@ def _result(name, prob, z, info, hist, opts, setup, dt) -> SolveResult:
         if ok
         else ("max_rounds" if not info["within_tolerance"] else "not_stationary")
     )
-    history = pd.DataFrame(hist, columns=["iter", "objective", "inf_pr", "penalty", "round"])
     info = {k: v for k, v in info.items() if k != "lambda"}
     return SolveResult(
-        name,
-        prob.nlp.unreduce(z),
-        status,
-        bool(ok),
-        int(sum(info["iterations"])),
-        dt,
-        history,
-        {**opts, "penalty": info},
-        setup,
-    )
+        name, z, status, bool(ok), int(sum(info["iterations"])), dt,
+        pd.DataFrame(hist, columns=HISTORY), {**opts, "penalty": info}, setup,
+    )  # fmt: skip
 
 
-def _start(nlp: RetargetingNLP, prob: PenaltyProblem) -> np.ndarray:
-    return np.clip(nlp.reduce(nlp.w0), prob.zlo, prob.zhi)
+def _log(hist: list, st: PenaltyState, rnd: int) -> None:
+    hist.append((len(hist), st.f, float(st.viol.max(initial=0.0)), st.phi, rnd))
 
 
 def solve_penalty(nlp: RetargetingNLP, options: dict | None = None) -> SolveResult:
     """The paper's method: squared-hinge penalty minimised by L-BFGS-B, with continuation.
 
     Args:
-        nlp: The built problem.
+        nlp: The built problem (reduced formulation).
         options: See :data:`DEFAULTS` (``lambda0``, ``lambda`` per kind, ``growth``,
             ``max_rounds``, ``shrink``, ``max_iter`` per round, ``memory``, ``ftol``, ``gtol``).
     """
     t_setup = time.perf_counter()
-    prob = PenaltyProblem(nlp, shrink=float((options or {}).get("shrink", DEFAULTS["shrink"])))
-    # L-BFGS needs many more (cheap) iterations per round than Gauss-Newton.
+    prob = _problem(nlp, options)
+    # L-BFGS needs many more (cheap) iterations per round than Newton.
     opts, lam = _options({"max_iter": LBFGS_MAX_ITER, **(options or {})}, prob.kinds)
+    lam = _initial_lambda(prob, opts, lam)
     hist: list = []
     bounds = list(zip(prob.zlo, prob.zhi, strict=True))
 
     def inner(p: PenaltyProblem, z: np.ndarray, rnd: int):
         last: dict = {}
 
-        def fun(x):
-            st = p.evaluate(x)
-            last["st"] = st
-            return st.phi, st.grad
-
-        def callback(x):
-            st = last["st"]
-            hist.append((len(hist), st.f, float(st.viol.max(initial=0.0)), st.phi, rnd))
+        def fun(x):  # phi on the tie (lifted CoM projected)
+            last["st"] = st = p.evaluate(p.project(x))
+            return st.phi, p.reduced_gradient(st)
 
         res = minimize(
-            fun,
-            z,
-            jac=True,
-            method="L-BFGS-B",
-            bounds=bounds,
-            callback=callback,
-            options={
-                "maxiter": int(opts["max_iter"]),
-                "maxcor": int(opts["memory"]),
-                "ftol": opts["ftol"],
-                "gtol": opts["gtol"],
-                "maxfun": 5 * int(opts["max_iter"]),
-            },
-        )
-        return res.x, res.nit, res.nit < int(opts["max_iter"])
+            fun, z, jac=True, method="L-BFGS-B", bounds=bounds,
+            callback=lambda x: _log(hist, last["st"], rnd),
+            options={"maxiter": int(opts["max_iter"]), "maxcor": int(opts["memory"]),
+                     "ftol": opts["ftol"], "gtol": opts["gtol"],
+                     "maxfun": 5 * int(opts["max_iter"])},
+        )  # fmt: skip
+        return p.project(res.x), res.nit, res.nit < int(opts["max_iter"])
 
     t0 = time.perf_counter()
-    z, info = continuation(prob, _start(nlp, prob), opts, lam, inner)
+    z, info = continuation(prob, prob.start(), opts, lam, inner)
     return _result("penalty", prob, z, info, hist, opts, t0 - t_setup, time.perf_counter() - t0)
 
 
-def factorize(a: sp.spmatrix):
-    """Sparse factorisation of a symmetric positive definite matrix; returns its solve.
+class NewtonSteps:
+    """Damped Newton steps on phi in the interior point's condensed, time-ordered form.
 
-    SuperLU in symmetric mode (minimum degree on A + A^T, diagonal pivots): on the demo
-    (3282 variables) 2-5x less fill and time than the default COLAMD ordering.
+    The matrix is ``sf H_f + sum_r y_r Hess g_r + J^T diag(sig) J`` with ``y = d phi / d g``
+    (the exact curvature of the active hinges) and ``sig`` their Gauss-Newton weights, plus
+    :data:`HELD` on the variables held at a box bound; it is damped by Marquardt's
+    ``mu diag(K)`` (Levenberg-Marquardt) and shifted like Ipopt's Hessian (``delta I``) when
+    still not positive definite.
     """
-    lu = spla.splu(
-        sp.csc_matrix(a),
-        permc_spec="MMD_AT_PLUS_A",
-        diag_pivot_thresh=0.0,
-        options={"SymmetricMode": True},
-    )
-    return lu.solve
+
+    def __init__(self, prob: PenaltyProblem, compile_blocks: bool = True) -> None:
+        from casretarget.smoothing.condensed import CondensedAssembly
+        from casretarget.smoothing.interior import CondensedFactor, time_groups
+
+        nlp = prob.nlp
+        perm, groups = time_groups(nlp)
+        m = int(nlp.g.numel())
+        self.asm = CondensedAssembly(nlp, perm, prob.sf, np.ones(m), False, compile_blocks)
+        self.factor = CondensedFactor(perm, groups)
+        self.prob, self.perm = prob, perm
+        self.n_factor = 0
+        self.diag_pos: np.ndarray | None = None
+        self.mu = 1e-8  # Marquardt damping, carried from round to round
+
+    def matrix(self, w: np.ndarray, st: PenaltyState, held: np.ndarray) -> sp.csc_matrix:
+        """The undamped matrix in the elimination order."""
+        p = self.prob
+        assert st.d1 is not None and st.jac is not None
+        y = p.row_weight(st.h, st.d1)
+        sig = p.curvature_weight(st)
+        k = self.asm.matrix(w, y, st.jac, sig, HELD * held)
+        k.sort_indices()
+        if self.diag_pos is None:
+            cols = np.repeat(np.arange(k.shape[0]), np.diff(k.indptr))
+            self.diag_pos = np.flatnonzero(k.indices == cols)
+            if len(self.diag_pos) != k.shape[0]:
+                raise SolverError("penalty-gn: the Newton matrix lacks diagonal entries")
+        return k
+
+    def solve(self, k: sp.csc_matrix, mu: float, rhs: np.ndarray) -> np.ndarray | None:
+        """``(K + mu diag(K))^{-1} rhs``, or None when that is not positive definite."""
+        d = k.data[self.diag_pos].copy()
+        kd = k.copy()
+        kd.data[self.diag_pos] = d + mu * np.maximum(d, 1e-8 * max(d.max(), 1.0))
+        self.n_factor += 1
+        if not self.factor.factor(kd, 0.0):
+            return None
+        return self.factor.solve(rhs)
 
 
-def lm_round(prob: PenaltyProblem, z: np.ndarray, opts: dict, log) -> tuple:
-    """One damped Gauss-Newton minimisation of phi at fixed lambda (projected on the box).
+def newton_round(steps: NewtonSteps, z: np.ndarray, opts: dict, log) -> tuple:
+    """Levenberg-Marquardt minimisation of phi at fixed lambda, projected on the box.
 
-    Each iteration factorises ``N + mu diag(N)`` once (Marquardt damping; on the tiny test
-    problem 7 rounds / 17 s against 13 rounds / 30 s with Levenberg's ``mu mean(diag N) I``,
-    which freezes the low-curvature foot-pose variables. Before rows on squares were
-    penalised by their square root, Marquardt had stalled on the demo) and
-    backtracks along the projected step until phi decreases (Armijo); ``mu`` shrinks by 3
-    after a full step that the quadratic model predicted well and grows by 4 after a
-    shortened one. Variables at a box bound whose gradient points outwards are held
-    (projected Newton). One factorisation per iteration: measured on the demo, a factorisation
-    costs ~5 evaluations of phi, so backtracking is cheaper than LM's rejected steps.
+    Each iteration assembles the Newton matrix once; a trial whose decrease is below a
+    fraction of the quadratic model's prediction is rejected and ``mu`` grown (a
+    refactorisation only). Stationary when the Newton decrement ``-grad . dz`` (undamped
+    model) is below ``ftol phi`` or the projected gradient below ``gtol``.
 
     Returns:
         ``(z, iterations, stationary)``.
     """
+    prob = steps.prob
     st = prob.evaluate(z)
-    mu = float(opts.get("mu0", 1e-4))
+    mu = min(steps.mu, 1e-2)  # a new round (new lambda) is a new problem
     for it in range(1, int(opts["max_iter"]) + 1):
         assert st.grad is not None
-        pg = prob.projected_gradient(z, st.grad)
-        if np.abs(pg).max(initial=0.0) <= opts["gtol"]:
-            return z, it - 1, True
-        n = prob.gn_matrix(st)
-        free = ~prob.held(z, st.grad)
-        d = n.diagonal()
-        a_full = (n + sp.diags(mu * np.maximum(d, 1e-6 * d.mean()))).tocsc()
-        at_lo, at_hi = z <= prob.zlo, z >= prob.zhi
-        dz = np.zeros_like(z)
-        for _ in range(4):  # also hold bound variables the step would push out, re-solve
-            a = a_full[free][:, free] if not free.all() else a_full
-            dz[:] = 0.0
-            dz[free] = -factorize(a)(pg[free])
-            out = (at_lo & (dz < 0)) | (at_hi & (dz > 0))
-            if not out.any():
-                break
-            free &= ~out
-        slope = float(pg @ dz)
-        alpha, trial = 1.0, None
-        while alpha > 1e-8:
-            z_new = np.clip(z + alpha * dz, prob.zlo, prob.zhi)
+        held = prob.held(z, st.grad)
+        pg = np.where(held, 0.0, st.grad)
+        k = steps.matrix(z, st, held)
+        accepted = False
+        for _ in range(30):
+            dz = steps.solve(k, mu, -pg)
+            if dz is None:
+                mu = max(10 * mu, 1e-8)
+                continue
+            dz[held] = 0.0
+            z_new = np.clip(z + dz, prob.zlo, prob.zhi)
+            step = z_new - z
+            z_new = prob.project(z_new)
+            sp_ = step[steps.perm]
+            pred = -(pg @ step + 0.5 * sp_ @ (k @ sp_))
+            if pred <= opts["ftol"] * abs(st.phi) and mu <= 1e-6:  # the model: nothing left
+                steps.mu = mu
+                return z, it - 1, True
             trial = prob.evaluate(z_new, derivatives=False)
-            if trial.phi <= st.phi + 1e-4 * alpha * slope:
+            rho = (st.phi - trial.phi) / pred if pred > 0 else -1.0
+            if rho > 1e-4:
+                accepted = True
+                mu = mu / 3 if rho > 0.75 else (mu * 2 if rho < 0.25 else mu)
+                mu = max(mu, 1e-10)
                 break
-            alpha *= 0.5
-        if trial is None or alpha <= 1e-8:
-            return z, it, True  # no descent left along the Gauss-Newton step
-        step = z_new - z
-        pred = -(st.grad @ step + 0.5 * step @ (n @ step))
-        actual = st.phi - trial.phi
-        if alpha == 1.0 and pred > 0 and actual / pred > 0.75:
-            mu = max(mu / 3, 1e-10)
-        elif alpha < 1.0:
-            mu *= 4
-        rel = actual / max(abs(st.phi), 1e-300)
+            if abs(st.phi - trial.phi) <= 1e-14 * abs(st.phi):  # below rounding: stationary
+                steps.mu = mu
+                return z, it - 1, True
+            mu = max(4 * mu, 1e-8)
+        if not accepted:
+            steps.mu = mu
+            return z, it, np.abs(pg).max(initial=0.0) <= opts["gtol"]
+        decrease = st.phi - trial.phi
         z = z_new
         st = prob.evaluate(z)
         log(it, st)
-        if rel < opts["ftol"] and alpha == 1.0:
+        assert st.grad is not None
+        pgn = np.abs(prob.projected_gradient(z, st.grad)).max(initial=0.0)
+        if pgn <= opts["gtol"] or (rho > 0.75 and decrease <= opts["ftol"] * abs(st.phi)):
+            steps.mu = mu  # L-BFGS-B's rule: a good step that gained < ftol (relative)
             return z, it, True
+    steps.mu = mu
     return z, int(opts["max_iter"]), False
 
 
 def solve_penalty_gn(nlp: RetargetingNLP, options: dict | None = None) -> SolveResult:
-    """The same squared-hinge problem by Levenberg-Marquardt on its normal equations.
-
-    The objective is a sum of squares of residuals linear in the lifted variables (tracking,
-    roughness, base and CoM second differences, foot anchor: its Hessian is the NLP's constant
-    ``objective_hessian``) and each penalty row is the residual ``sqrt(lambda) h_r / s_r``, so
-    the Gauss-Newton matrix is ``T^T H_f T + 2 sum lambda J^T J`` over the active rows.
+    """The same penalty problem by projected Levenberg-Marquardt steps (:class:`NewtonSteps`,
+    :func:`newton_round`).
 
     Args:
-        nlp: The built problem.
+        nlp: The built problem (reduced formulation).
         options: As :func:`solve_penalty` (``memory`` unused).
     """
     t_setup = time.perf_counter()
-    prob = PenaltyProblem(nlp, shrink=float((options or {}).get("shrink", DEFAULTS["shrink"])))
-    if prob.hess_f is None:
-        raise SolverError("penalty-gn needs the NLP's objective_hessian (built by build_nlp)")
+    prob = _problem(nlp, options)
     opts, lam = _options(options, prob.kinds)
+    lam = _initial_lambda(prob, opts, lam)
+    steps = NewtonSteps(prob)
     hist: list = []
 
     def inner(p: PenaltyProblem, z: np.ndarray, rnd: int):
-        def log(it, st):
-            hist.append((len(hist), st.f, float(st.viol.max(initial=0.0)), st.phi, rnd))
-
-        return lm_round(p, z, opts, log)
+        return newton_round(steps, z, opts, lambda it, st: _log(hist, st, rnd))
 
     t0 = time.perf_counter()
-    z, info = continuation(prob, _start(nlp, prob), opts, lam, inner)
+    z, info = continuation(prob, prob.start(), opts, lam, inner)
+    info["factorisations"] = steps.n_factor
     return _result("penalty-gn", prob, z, info, hist, opts, t0 - t_setup, time.perf_counter() - t0)
 
 

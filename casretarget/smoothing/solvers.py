@@ -220,6 +220,8 @@ class Penalty(Solver):
 
     name = PenaltyOptions.name
     Options = PenaltyOptions
+    formulation = "reduced"  # rows and Jacobian of the reduced NLP (no lifting ties)
+    hessian = "blocks"  # penalty-gn assembles its Newton matrix from the per-sample blocks
 
     def solve(self, nlp: RetargetingNLP) -> SolveResult:
         from casretarget.smoothing.penalty import solve_penalty as solve_continuation
