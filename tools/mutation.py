@@ -53,6 +53,7 @@ MODULE_TESTS = {
     "smoothing/constraints.py": ["tests/test_terms.py", "tests/test_terms_measures.py"],
     "fpca/analysis.py": ["tests/test_fpca.py", "tests/test_fpca_analysis.py"],
     "check/evaluation.py": ["tests/test_evaluation.py"],
+    "check/metrics.py": ["tests/test_sim_metrics.py"],
 }
 DEFAULT_MODULES = list(MODULE_TESTS)
 #: mutmut mutant name -> why no test can tell it from the original (listed in mutation.md).

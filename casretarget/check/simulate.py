@@ -84,6 +84,7 @@ from casretarget.base.errors import ConfigError, DataError, unknown_name
 from casretarget.base.geometry import convex_hull, polygon_margin
 from casretarget.base.trajectory import Trajectory
 from casretarget.check.feedforward import check_mode, joint_columns, plan_feedforward
+from casretarget.check.metrics import outcome_metrics, prediction_metrics
 from casretarget.robots.model import SIDES, Robot
 
 METRIC_KEYS = (
@@ -665,20 +666,11 @@ def _result(robot: Robot, mr, tl: _Timeline, logger: _Logger, st: _Stepping) -> 
     counted = (t_log >= tl.t0 - 1e-9) & (t_log <= t_stop + 1e-9)
     if not counted.any():  # fell while settling
         counted = t_log <= t_stop + 1e-9
-    metrics = _metrics(
-        robot,
-        mr,
-        L,
-        counted,
-        t_log,
-        tl.q_ref_log[:n],
-        tl.base_ref_log[:n],
-        st.peak,
-        logger.fell_reason,
-        fell_time,
-        st.sim_time / st.wall if st.wall > 0 else float("inf"),
-    )
-    metrics.update(_prediction_metrics(L, counted, tl, n))
+    metrics = outcome_metrics(
+        L, counted, t_log, tl.q_ref_log[:n], tl.base_ref_log[:n], st.peak, mr.effort_max,
+        logger.fell_reason, fell_time, st.sim_time / st.wall if st.wall > 0 else float("inf"),
+    )  # fmt: skip
+    metrics.update(prediction_metrics(L, counted, tl.cop_plan_log[:n], tl.tau_plan_log[:n]))
     metrics["feedforward"] = tl.feedforward
     return SimulationResult(
         metrics=metrics,
@@ -693,81 +685,6 @@ def _result(robot: Robot, mr, tl: _Timeline, logger: _Logger, st: _Stepping) -> 
         _t0=tl.t0 - 1e-9,
         **L,
     )
-
-
-def _prediction_metrics(L: dict, counted: np.ndarray, tl: _Timeline, n: int) -> dict:
-    """How far the simulation departs from what the plan predicts (inverse dynamics).
-
-    ``cop_prediction_rmse_m``: RMS distance between the simulated and the planned centre of
-    pressure over the counted samples where both exist; ``torque_prediction_rmse_nm``: RMS of
-    simulated actuator torque minus planned joint torque (all joints);
-    ``min_foot_cop_margin_m``: smallest distance of a sole's own CoP inside its own sole
-    rectangle while that sole carries load (negative: outside, the foot rolls).
-    """
-    idx = np.nonzero(counted)[0]
-    cop_sim, cop_plan = L["cop_xy"][idx], tl.cop_plan_log[:n][idx]
-    ok = np.isfinite(cop_sim).all(1) & np.isfinite(cop_plan).all(1)
-    err = np.linalg.norm(cop_sim[ok] - cop_plan[ok], axis=1)
-    dtau = L["torques"][idx] - tl.tau_plan_log[:n][idx]
-    foot = L["foot_cop_margin"][idx]
-    foot = foot[np.isfinite(foot)]
-    return {
-        "cop_prediction_rmse_m": float(np.sqrt(np.mean(err**2))) if len(err) else None,
-        "torque_prediction_rmse_nm": float(np.sqrt(np.mean(dtau**2))) if dtau.size else None,
-        "min_foot_cop_margin_m": float(foot.min()) if len(foot) else None,
-    }
-
-
-def _metrics(
-    robot, mr, L, counted, t_log, q_ref, base_ref, peak, fell_reason, fell_time, rtf
-) -> dict:
-    idx = np.nonzero(counted)[0]
-    if len(idx) == 0:
-        nan = None
-        return {
-            "fell": fell_reason is not None,
-            "fell_reason": fell_reason,
-            "fell_time_s": fell_time,
-            "duration_s": 0.0,
-            "base_drift_m": nan,
-            "max_foot_slip_m": nan,
-            "max_foot_lift_m": nan,
-            "tracking_rmse_rad": nan,
-            "max_torque_ratio": float(np.max(peak / mr.effort_max)) if len(peak) else 0.0,
-            "min_cop_margin_m": nan,
-            "real_time_factor": float(rtf),
-        }
-    base_xy = L["base_pos"][idx, :2]
-    drift = float(np.linalg.norm(base_xy - base_ref[idx, :2], axis=1).max())
-    sole = L["sole_pos"][idx]
-    contact = L["in_contact"][idx]
-    slip = 0.0
-    for k in range(2):
-        anchor = None
-        for j in range(len(idx)):
-            if contact[j, k]:
-                if anchor is None:
-                    anchor = sole[j, k, :2]
-                slip = max(slip, float(np.linalg.norm(sole[j, k, :2] - anchor)))
-            else:
-                anchor = None
-    lift = float((sole[:, :, 2] - sole[0, :, 2]).max())
-    rmse = float(np.sqrt(np.mean((L["joints"][idx] - q_ref[idx]) ** 2)))
-    margins = L["cop_margin"][idx]
-    margins = margins[np.isfinite(margins)]
-    return {
-        "fell": fell_reason is not None,
-        "fell_reason": fell_reason,
-        "fell_time_s": None if fell_time is None else float(fell_time),
-        "duration_s": float(t_log[idx[-1]] - t_log[idx[0]]),
-        "base_drift_m": drift,
-        "max_foot_slip_m": float(slip),
-        "max_foot_lift_m": max(lift, 0.0),
-        "tracking_rmse_rad": rmse,
-        "max_torque_ratio": float(np.max(peak / mr.effort_max)),
-        "min_cop_margin_m": float(margins.min()) if len(margins) else None,
-        "real_time_factor": float(rtf),
-    }
 
 
 def simulate_result_dir(

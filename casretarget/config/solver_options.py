@@ -178,9 +178,9 @@ class PenaltyOptions(SolverOptions):
 
 @dataclass(frozen=True)
 class PenaltyGNOptions(PenaltyOptions):
-    """The penalty problem with Gauss-Newton steps (same keys as ``penalty``; 40 damped
-    Gauss-Newton steps per round: raising lambda does more than solving early rounds
-    exactly, see :data:`casretarget.smoothing.penalty.DEFAULTS`)."""
+    """The penalty problem with Levenberg-Marquardt steps on its exact Hessian (same keys as
+    ``penalty``; at most 40 steps per round: raising lambda does more than solving early
+    rounds exactly, see :data:`casretarget.smoothing.penalty.DEFAULTS`)."""
 
     name: ClassVar[str] = "penalty-gn"
 

@@ -9,12 +9,13 @@ and the CLI) and ``solve(nlp) -> SolveResult`` holding the decoded
   (``linear_solver: mumps`` default; ``spral`` also ships in the casadi wheel), warm-started
   from the unconstrained least-squares fit.
 * ``penalty`` (:class:`Penalty`): the reference paper's method. ``cost + sum_k lambda_k
-  sum(max(g - ub, 0)^2 + max(lb - g, 0)^2)`` over the same constraint terms (equalities as
-  ``g^2``), minimised by scipy's L-BFGS-B with CasADi reverse-mode gradients on the reduced
-  variables ``[C, base, feet]`` (q_t = B_t C substituted); joint limits are the box bounds.
-  Default weights: each term's ``penalty_weight``.
-* ``penalty-gn`` (:class:`PenaltyGN`): the penalty problem with Gauss-Newton steps
-  (``casretarget.smoothing.penalty.solve_penalty_gn`` when that module is present).
+  sum(max(g - ub', 0)^2 + max(lb' - g, 0)^2)`` over the same constraint rows, in tolerance
+  units, minimised by scipy's L-BFGS-B on the reduced formulation (q_t = B_t C substituted;
+  a lifted CoM projected onto its tie) with a lambda continuation; joint limits are box
+  bounds (:mod:`casretarget.smoothing.penalty`).
+* ``penalty-gn`` (:class:`PenaltyGN`): the same penalty problem (hinge smoothed) by
+  Levenberg-Marquardt with its exact Hessian, assembled and factorised like the interior
+  point's Newton matrix (:func:`casretarget.smoothing.penalty.solve_penalty_gn`).
 * ``interior-point`` (:class:`InteriorPoint`): casretarget's own primal-dual interior point
   (:mod:`casretarget.smoothing.interior`) on the reduced formulation, its condensed Newton
   matrix factorised in time order (issue #14: fewer, cheaper iterations than Ipopt + MUMPS on
@@ -230,7 +231,7 @@ class Penalty(Solver):
 
 
 class PenaltyGN(Penalty):
-    """The same penalty problem by damped Gauss-Newton on the sparse normal equations
+    """The same penalty problem by Levenberg-Marquardt on its exact, condensed Hessian
     (:func:`casretarget.smoothing.penalty.solve_penalty_gn`)."""
 
     name = PenaltyGNOptions.name
