@@ -35,21 +35,30 @@ def test_anchored_slip_restarts_with_each_contact():
     assert max_anchored_slip(sole, contact) == pytest.approx(0.002)  # 0.002 and 0.001
     sole[:, 1, :] = [[0, 0], [0.003, 0.004], [0, 0], [0, 0], [0, 0], [0, 0]]
     assert max_anchored_slip(sole, contact) == pytest.approx(0.005)  # the right sole's norm
+    three = np.zeros((6, 3, 2))  # any number of soles: the third slides 7 mm
+    three[:, 2, 1] = [0.0, 0.0, 0.0, 0.0, 0.0, 0.007]
+    assert max_anchored_slip(three, np.ones((6, 3), bool)) == pytest.approx(0.007)
 
 
 def test_outcome_metrics_by_hand():
     t, s = _series()
     counted = np.array([True, True, True, True, False])
     q_ref = np.zeros((5, 2))
+    q_ref[1] = [0.05, 0.2]  # errors 0.05 and -0.2 at sample 1
     base_ref = np.zeros((5, 3))
+    base_ref[:, 0] = 0.01  # the base follows x = 0.01 on samples 1 and 4 only
+    base_ref[3, 1] = 0.01  # sample 3: y is 0.02 off
+    s["base_pos"][3, 0] = 0.01
     peak, effort = np.array([10.0, 30.0]), np.array([20.0, 40.0])
     m = outcome_metrics(s, counted, t, q_ref, base_ref, peak, effort, None, None, 25.0)
     assert m["fell"] is False and m["fell_reason"] is None and m["fell_time_s"] is None
     assert m["duration_s"] == pytest.approx(0.3)
-    assert m["base_drift_m"] == pytest.approx(0.03)  # sample 3, y
+    assert m["base_drift_m"] == pytest.approx(0.02)  # samples 2 (x) and 3 (y)
     assert m["max_foot_slip_m"] == pytest.approx(0.003)  # left sole at sample 2
     assert m["max_foot_lift_m"] == pytest.approx(0.003)
-    assert m["tracking_rmse_rad"] == pytest.approx(np.sqrt(0.01 / 8))
+    assert m["tracking_rmse_rad"] == pytest.approx(np.sqrt(0.0425 / 8))
+    no_peak = outcome_metrics(s, counted, t, q_ref, base_ref, peak[:0], effort[:0], None, None, 1)
+    assert no_peak["max_torque_ratio"] == 0.0
     assert m["max_torque_ratio"] == pytest.approx(0.75)
     assert m["min_cop_margin_m"] == pytest.approx(0.02)  # NaN skipped, sample 4 not counted
     assert m["real_time_factor"] == 25.0
@@ -79,13 +88,13 @@ def test_prediction_metrics_by_hand():
         "torques": np.array([[1.0, 2.0], [0.0, 0.0], [0.0, 0.0], [9.0, 9.0]]),
         "foot_cop_margin": np.array([0.01, -0.002, np.nan, -0.5]),
     }
-    cop_plan = np.zeros((n, 2))
+    cop_plan = np.full((n, 2), 0.01)
     cop_plan[0] = [np.nan, 0.0]
-    tau_plan = np.zeros((n, 2))
+    tau_plan = np.ones((n, 2))
     counted = np.array([True, True, True, False])
     m = prediction_metrics(series, counted, cop_plan, tau_plan)
-    assert m["cop_prediction_rmse_m"] == pytest.approx(0.05)  # only sample 1 has both
-    assert m["torque_prediction_rmse_nm"] == pytest.approx(np.sqrt(5.0 / 6.0))
+    assert m["cop_prediction_rmse_m"] == pytest.approx(np.hypot(0.02, 0.03))  # sample 1 only
+    assert m["torque_prediction_rmse_nm"] == pytest.approx(np.sqrt(5.0 / 6.0))  # 0 1 1 1 1 1
     assert m["min_foot_cop_margin_m"] == pytest.approx(-0.002)  # sample 3 not counted
     empty = prediction_metrics(series, np.zeros(n, bool), cop_plan, tau_plan)
     assert empty == {"cop_prediction_rmse_m": None, "torque_prediction_rmse_nm": None,
