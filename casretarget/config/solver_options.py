@@ -146,7 +146,7 @@ class PenaltyOptions(SolverOptions):
     whose ``DEFAULTS`` give the measured reasons for these values).
 
     Attributes:
-        max_iter: Inner iterations per round (L-BFGS-B 500; ``penalty-gn``: 40).
+        max_iter: Inner iterations per round (L-BFGS-B 500; ``penalty-gn``: 80).
         memory: L-BFGS pairs kept.
         ftol: Relative decrease below which an inner solve is stationary.
         gtol: Projected-gradient norm below which an inner solve is stationary.
@@ -179,8 +179,7 @@ class PenaltyOptions(SolverOptions):
 @dataclass(frozen=True)
 class PenaltyGNOptions(PenaltyOptions):
     """The penalty problem with Levenberg-Marquardt steps on its exact Hessian (same keys as
-    ``penalty``; at most 40 steps per round: raising lambda does more than solving early
-    rounds exactly, see :data:`casretarget.smoothing.penalty.DEFAULTS`)."""
+    ``penalty``; at most 80 steps per round)."""
 
     name: ClassVar[str] = "penalty-gn"
 
@@ -190,7 +189,9 @@ class PenaltyGNOptions(PenaltyOptions):
     # fit for feasibility); 1e-4: 4 rounds, 122 iterations, within tolerance
     lambda0: float = option(1e-4, "number")
 
-    max_iter: int = option(40, "integer")
+    # measured (lambda0 1e-4, one run each): 40 -> 80 per round, full G1 trial 247 -> 137
+    # iterations (6 rounds at the cap -> 1), TALOS 122 -> 101, G1 112 -> 118, demo 65 -> 78
+    max_iter: int = option(80, "integer")
 
 
 @dataclass(frozen=True)

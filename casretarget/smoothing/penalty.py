@@ -97,8 +97,8 @@ DEFAULTS = {
     # tolerance, objective 0.00274 (0.5) against the interior point's 0.00254.
     "smoothing": 0.0,
     # Cap on inner iterations per round (reported per round in ``converged``); the result
-    # succeeds only if its last round is stationary.
-    "max_iter": 40,
+    # succeeds only if its last round is stationary. penalty-gn: 80 (PenaltyGNOptions).
+    "max_iter": 80,
     "memory": 20,  # L-BFGS pairs
     # Stationary: relative decrease of phi (L-BFGS-B) or Newton decrement relative to phi
     # (penalty-gn) below ftol, or projected-gradient norm (inf) below gtol.
