@@ -93,7 +93,7 @@ def test_bench_writes_provenance_and_no_hard_coded_timing(tmp_path):
         assert meta["command"] == "python tools/bench_solvers.py " + " ".join(argv)
         assert meta["date_utc"].endswith("Z") and meta["date_utc"][:4].isdigit()
         assert meta["machine"]["nproc"] == len(os.sched_getaffinity(0))
-        assert meta["penalty_max_iter"] == 3000
+        assert meta["penalty_max_iter"] == 500  # per round, as the CLI
         assert bench.provenance.check(out / name) is None
     (out / "solvers.csv").write_text("edited by hand\n")
     assert "changed since it was stamped" in bench.provenance.check(out / "solvers.csv")
