@@ -57,16 +57,10 @@ from casretarget.base.errors import SolverError, unknown_name
 from casretarget.smoothing.nlp import RetargetingNLP
 from casretarget.smoothing.result import SolveResult
 
-# Rows bounding a square from above (squared slip distance, sin^2 of the tilt): penalised
-# as the excess of its square root, i.e. of the distance itself, over the tolerance. The
-# constraint is the same; Gauss-Newton on the squared form only halves a distance excess per
-# iteration (Newton on x^2), measured on the demo: 25 iterations from a 3 cm slip to 2 mm.
-SQUARED_KINDS: tuple = ()
-# (Once ("foot_slip", "foot_tilt"): for Gauss-Newton on the squared form, which only halved
-# a distance excess per iteration. With the exact curvature of the rows (penalty-gn) the
-# square root hurts instead: its curvature is unbounded where a slip is near zero, which no
-# quadratic model sees coming; measured on the demo with smoothing 0.5: 600 iterations not
-# stationary with it, 90 without.)
+# Rows bounding a square (squared slip, sin^2 of the tilt) are penalised as they are. Their
+# square root (the distance itself) was tried: its curvature is unbounded where a slip is near
+# zero, which no quadratic model sees coming; measured on the demo with smoothing 0.5: 600
+# iterations not stationary with it, 90 without.
 # Scale of a row whose only finite bound is 0 (e.g. a ZMP margin of 0) [residual units].
 ZERO_BOUND_SCALE = {"com_support": 0.01, "zmp_support": 0.01}
 # Equality rows (the tie c_t = com(q_t) of a lifted CoM): every point the solvers accept is
@@ -172,7 +166,7 @@ class PenaltyProblem:
         self.eps_row = np.full(len(self.lb), smoothing)
 
     def _rows(self) -> None:
-        """Kinds, original and tightened bands, scales and square-root rows."""
+        """Kinds, original and tightened bands, scales."""
         nlp = self.nlp
         m = int(nlp.g.numel())
         self.kinds = sorted({b.kind for b in nlp.blocks})
@@ -182,12 +176,11 @@ class PenaltyProblem:
         lb0, ub0 = np.array(nlp.lbg, float), np.array(nlp.ubg, float)
         eq = np.isfinite(lb0) & (lb0 == ub0)
         self.eq, self.mid = eq, np.where(eq, lb0, 0.0)  # equality rows: see TIE_SCALE
+        self._eq_rows = np.flatnonzero(eq)
         self.equality_kinds = {self.kinds[k] for k in np.unique(self.row_kind[eq])}
         lb0[eq] -= TIE_BAND
         ub0[eq] += TIE_BAND
         kind_of = np.array(self.kinds)[self.row_kind]
-        self.sq = np.isin(kind_of, SQUARED_KINDS) & ~np.isfinite(lb0) & (ub0 > 0)
-        ub0[self.sq] = np.sqrt(ub0[self.sq])
         self.lb0, self.ub0 = lb0, ub0
         self.scale = row_scales(lb0, ub0, list(kind_of))
         self.scale[eq] = TIE_SCALE
@@ -223,12 +216,13 @@ class PenaltyProblem:
         assert st.grad is not None and st.jac is not None
         if self._com is None:
             return st.grad
+        jeq = st.jac[self._eq_rows]
         if self._tie_col is None:
-            jt = st.jac[self.eq].tocoo()
+            jt = jeq.tocoo()
             neg = np.isin(jt.col, self._com_idx) & (jt.data < 0)
-            self._tie_col = np.empty(int(self.eq.sum()), int)
+            self._tie_col = np.empty(len(self._eq_rows), int)
             self._tie_col[jt.row[neg]] = jt.col[neg]
-        return st.grad + st.jac[self.eq].T @ st.grad[self._tie_col]
+        return st.grad + jeq.T @ st.grad[self._tie_col]
 
     def set_lambda(self, lam: dict) -> None:
         """Per-kind weights [1 / tolerance unit^2] onto the rows, and the smoothing width
@@ -248,9 +242,7 @@ class PenaltyProblem:
         tolerance units and ``psi(x) = (x + sqrt(x^2 + eps^2)) / 2`` (``max(x, 0)`` for
         eps = 0, the paper's hinge; smoothed over ``eps = self.smoothing`` units).
         """
-        u = g.copy()
-        root = np.sqrt(np.maximum(g[self.sq], 1e-24))
-        u[self.sq] = root
+        u = g
         eps2 = self.eps_row**2
         x_up = np.where(np.isfinite(self.ub), (u - self.ub) / self.scale, -np.inf)
         x_lo = np.where(np.isfinite(self.lb), (self.lb - u) / self.scale, -np.inf)
@@ -273,9 +265,6 @@ class PenaltyProblem:
         eq = self.eq
         h[eq] = (u[eq] - self.mid[eq]) / self.scale[eq]
         d1[eq], d2[eq] = 1.0 / self.scale[eq], 0.0
-        du = 0.5 / root  # chain through u = sqrt(g) on square-root rows
-        d2[self.sq] = d2[self.sq] * du**2 - d1[self.sq] * 2.0 * du**3
-        d1[self.sq] = d1[self.sq] * du
         viol = (np.maximum(u - self.ub0, 0.0) + np.maximum(self.lb0 - u, 0.0)) / self.scale
         return h, viol, d1, d2
 
