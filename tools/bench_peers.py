@@ -7,8 +7,8 @@ Methods (one row each per problem):
 * ``unconstrained``: unconstrained B-spline smoothing alone (step 1 of the two-step);
 * ``twostep1``, ``twostep5``: unconstrained smoothing, then per-frame IK (1 / 5 iterations)
   to the smoothed angles (:func:`casretarget.peers.two_step`);
-* ``ipopt``, ``penalty``: casretarget constrained smoothing
-  (``casretarget.pipeline.smooth(problem, solver=...)``).
+* ``ipopt``, ``interior-point``, ``penalty``, ``penalty-gn``: casretarget constrained
+  smoothing (``casretarget.pipeline.smooth(problem, solver=...)``).
 
 Every output is scored by :func:`casretarget.peers.evaluate` (the ``report.json`` checker,
 tracking RMSE vs the measured angles, velocity/acceleration RMS, MuJoCo check). Wall time is
@@ -24,7 +24,7 @@ Usage::
 
     python tools/bench_peers.py                       # both problems, all methods
     python tools/bench_peers.py --quick               # first 120 frames, N_B scaled (dev)
-    python tools/bench_peers.py --reuse results       # ipopt/penalty from run folders
+    python tools/bench_peers.py --reuse results       # solver rows from run folders
     python tools/bench_peers.py --plot-only           # redraw peers.png from peers.csv
 
 ``--reuse DIR`` takes Ipopt / penalty results from folders written by ``casretarget run``
@@ -60,7 +60,18 @@ sys.path.insert(0, str(Path(__file__).resolve().parent))  # tools/provenance.py
 import provenance  # noqa: E402
 
 PROBLEMS = ["problems/demo_squat.yaml", "problems/g1_squat_opencap.yaml"]
-METHODS = ["ik1", "ik5", "unconstrained", "twostep1", "twostep5", "ipopt", "penalty"]
+METHODS = [
+    "ik1",
+    "ik5",
+    "unconstrained",
+    "twostep1",
+    "twostep5",
+    "ipopt",
+    "interior-point",
+    "penalty",
+    "penalty-gn",
+]
+SOLVED = ("ipopt", "interior-point", "penalty", "penalty-gn")  # reusable from run folders
 LABELS = {
     "ik1": "mink IK, 1 it/frame",
     "ik5": "mink IK, 5 it/frame",
@@ -68,7 +79,9 @@ LABELS = {
     "twostep1": "two-step (spline + IK 1 it)",
     "twostep5": "two-step (spline + IK 5 it)",
     "ipopt": "casretarget Ipopt",
+    "interior-point": "casretarget interior point",
     "penalty": "casretarget penalty L-BFGS",
+    "penalty-gn": "casretarget penalty Gauss-Newton",
 }
 QUICK_FRAMES = 120
 
@@ -130,7 +143,7 @@ def run_method(method, problem, robot, mapped, motion, reuse):
             status=sm.solve.status,
         )
         return r.trajectory, info
-    if method in ("ipopt", "penalty") and reuse is not None:
+    if method in SOLVED and reuse is not None:
         found = find_reusable(reuse, problem, method, mapped)
         if found is not None:
             d, rep = found
@@ -313,7 +326,7 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--out", default="results/bench", help="output folder")
     ap.add_argument("--quick", action="store_true", help=f"first {QUICK_FRAMES} frames only")
     ap.add_argument("--quick-frames", type=int, default=QUICK_FRAMES)
-    ap.add_argument("--reuse", type=Path, help="take ipopt/penalty from casretarget run folders")
+    ap.add_argument("--reuse", type=Path, help="take the solver rows from casretarget run folders")
     ap.add_argument("--no-sim", action="store_true", help="skip the MuJoCo check")
     ap.add_argument("--plot-only", action="store_true", help="redraw peers.png from peers.csv")
     args = ap.parse_args(argv)
