@@ -375,7 +375,9 @@ def _add_robot_parsers(sub, common) -> None:
         help="write a robot YAML for a humanoid URDF (feet, soles, standing posture, gains, "
         "keypoint links), every guess marked for review",
     )
-    i.add_argument("urdf", help="the robot's URDF file")
+    i.add_argument(
+        "urdf", help="the robot's URDF file, or example-robot-data://... / python://<package>/..."
+    )
     i.add_argument("--out", help="robot YAML to write (default ./<robot name>.yaml)")
     i.add_argument("--name", help="robot name (default: the URDF's)")
     i.add_argument("--force", action="store_true", help="replace an existing --out file")

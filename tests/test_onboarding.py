@@ -129,6 +129,18 @@ def test_cli_robot_init_writes_a_loadable_file_and_refuses_to_overwrite(tmp_path
     assert "--force" in capsys.readouterr().err
 
 
+def test_robot_init_takes_the_uris_robot_yamls_use(tmp_path):
+    """``example-robot-data://`` (as g1.yaml writes it) names the same URDF as its path; an
+    unknown package is a one-line error naming it."""
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")
+        ob = guess_robot("example-robot-data://g1_description/urdf/g1_29dof_rev_1_0.urdf")
+    ref = _guess("g1")
+    assert ob.urdf == ref.urdf and ob.feet == ref.feet and ob.soles == ref.soles
+    with pytest.raises(RobotError, match="'no_such_pkg' is not installed"):
+        guess_robot("python://no_such_pkg/robot.urdf")
+
+
 def test_sole_of_point_contacts_is_inside_their_hull():
     """G1 stands on four spheres (a trapezoid): the guessed sole is the hand-written one
     (full length, the narrow end's width), not the bounding box that overstates support."""

@@ -13,13 +13,20 @@ Usage::
     python tools/bench_keypoints.py                    # run everything (minutes per problem)
     python tools/bench_keypoints.py --reuse            # tables from existing RUNS/<name>/
     python tools/bench_keypoints.py --runs DIR problems/g1_squat_markers.yaml
+    python tools/bench_keypoints.py --onboard g1=example-robot-data://g1_description/urdf/g1_29dof_rev_1_0.urdf
+
+``--onboard NAME=URDF`` (repeatable) writes ``RUNS/robots/NAME_onboarded.yaml`` with
+``casretarget robot init`` (no review by hand) and adds a row of ``--onboard-problem``
+(default ``problems/g1_squat_markers.yaml``) run on that robot.
 """
 
 from __future__ import annotations
 
 import argparse
 import csv
+import dataclasses
 import json
+import subprocess
 import sys
 from pathlib import Path
 
@@ -42,6 +49,7 @@ PROBLEMS = sorted(str(p) for p in (ROOT / "problems").glob("*_markers*.yaml"))
 KNEES = {
     "g1": ("left_knee_joint", "right_knee_joint"),
     "talos": ("leg_left_4_joint", "leg_right_4_joint"),
+    "jvrc1": ("L_KNEE", "R_KNEE"),
 }
 LEG_KEYPOINTS = ("hip_l", "hip_r", "knee_l", "knee_r", "ankle_l", "ankle_r")
 
@@ -67,15 +75,38 @@ def mot_peak_knees(problem) -> tuple[float, float] | None:
     )
 
 
-def row(path: str, runs: Path, reuse: bool) -> dict:
-    problem = load_problem(path)
+def knee_joints(robot: str, joints: list[str]) -> tuple[str, str] | None:
+    """The (left, right) knee joints: by robot name, else the joints named ``*knee*``."""
+    if robot in KNEES:
+        return KNEES[robot]
+    knees = [j for j in joints if "knee" in j.lower()]
+    left = [j for j in knees if j.lower().startswith(("l", "left"))]
+    right = [j for j in knees if j.lower().startswith(("r", "right"))]
+    return (left[0], right[0]) if len(left) == 1 and len(right) == 1 else None
+
+
+def onboard(spec: str, runs: Path, template: str):
+    """``NAME=URDF``: robot YAML by ``casretarget robot init``, and the template problem on it."""
+    name, _, urdf = spec.partition("=")
+    if not urdf:
+        raise SystemExit(f"--onboard {spec!r}: expected NAME=URDF")
+    out = runs / "robots" / f"{name}_onboarded.yaml"
+    out.parent.mkdir(parents=True, exist_ok=True)
+    cmd = [sys.executable, "-m", "casretarget.cli", "robot", "init", urdf, "--out", str(out)]
+    subprocess.run([*cmd, "--name", f"{name}_onboarded", "--force"], check=True)
+    problem = load_problem(template)
+    return dataclasses.replace(problem, robot=str(out), name=f"{name}_onboarded_squat_markers")
+
+
+def row(path, runs: Path, reuse: bool) -> dict:
+    problem = path if not isinstance(path, (str, Path)) else load_problem(path)
     folder = runs / problem.name
     if not (reuse and (folder / "report.json").is_file()):
         run(problem, folder, record=False)
     rep = json.loads((folder / "report.json").read_text())
     traj = pd.read_csv(folder / "trajectory.csv")
     kp = rep["input"].get("keypoints", {})
-    knees = KNEES.get(rep["robot"])
+    knees = knee_joints(rep["robot"], list(traj.columns))
     peak = [float(traj[j].max()) for j in knees] if knees else [np.nan, np.nan]
     ref = mot_peak_knees(problem)
     sim = rep.get("simulation", {})
@@ -106,9 +137,12 @@ def main(argv=None) -> None:
     ap.add_argument("--out", type=Path, default=ROOT / "results" / "bench")
     ap.add_argument("--runs", type=Path, default=ROOT / "results" / "keypoints")
     ap.add_argument("--reuse", action="store_true", help="use existing RUNS/<name>/report.json")
+    ap.add_argument("--onboard", action="append", default=[], metavar="NAME=URDF")
+    ap.add_argument("--onboard-problem", default=str(ROOT / "problems" / "g1_squat_markers.yaml"))
     args = ap.parse_args(argv)
     args.out.mkdir(parents=True, exist_ok=True)
-    rows = [row(p, args.runs, args.reuse) for p in args.problems]
+    todo = [*args.problems, *(onboard(s, args.runs, args.onboard_problem) for s in args.onboard)]
+    rows = [row(p, args.runs, args.reuse) for p in todo]
     with open(args.out / "keypoints.csv", "w", newline="") as f:
         w = csv.DictWriter(f, fieldnames=list(rows[0]))
         w.writeheader()

@@ -69,6 +69,12 @@ def python_package_roots(path: Path) -> list[tuple[str, Path]]:
     return out
 
 
+def resolve_uri(uri: str, base: Path) -> Path:
+    """The file a ``python://``, ``example-robot-data://`` or ``package://`` URI names
+    (``base``: the folder relative paths and package searches start from)."""
+    return _resolve_uri(uri, base)
+
+
 def _resolve_uri(uri: str, base: Path) -> Path:
     if uri.startswith("python://"):
         # python://<package>/rest: a file inside an installed Python package (a wheel)

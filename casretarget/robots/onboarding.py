@@ -455,7 +455,8 @@ def guess_robot(urdf: str | Path, name: str | None = None) -> Onboarding:
     """Guess a robot configuration from a humanoid URDF (see the module docstring).
 
     Args:
-        urdf: The URDF file.
+        urdf: The URDF file, or a URI as robot YAMLs write them (``example-robot-data://``,
+            ``python://<package>/...``).
         name: Robot name (default: the URDF's ``<robot name>``).
 
     Returns:
@@ -464,6 +465,10 @@ def guess_robot(urdf: str | Path, name: str | None = None) -> Onboarding:
     Raises:
         RobotError: A guess is impossible (the message says what to write by hand).
     """
+    if isinstance(urdf, str) and "://" in urdf:
+        from casretarget.robots.model import resolve_uri
+
+        urdf = resolve_uri(urdf, Path.cwd())
     urdf = Path(urdf)
     if not urdf.is_file():
         raise RobotError(f"robot init: URDF {urdf} does not exist")

@@ -1,0 +1,19 @@
+# One repetition of OpenCap expert1 `squats1` on JVRC-1 (robots/jvrc1.yaml, written by
+# `casretarget robot init` and reviewed by hand) from the optical markers only
+# (no OpenSim joint angles, no joint map): markers -> keypoints (marker set recognised
+# automatically) -> scaled per-frame keypoint IK (robot YAML `keypoints`) -> smoothing.
+# Same trial and repetition as g1_squat_markers.yaml.
+name: jvrc1_squat_markers
+description: expert1 squats1 markers, repetition 1, on JVRC-1 through keypoint IK (real data)
+robot: jvrc1
+input:
+  file: mocap:opencap_lab_expert1/squats1.trc
+  keypoints: auto
+  repetition: 1
+  slowdown: 2.0
+dt: 0.01
+n_basis: 30
+tolerances: {foot_height_m: 0.001, foot_tilt_deg: 0.5, foot_slip_m: 0.001, foot_yaw_deg: 0.5,
+             com_margin_m: 0.02}
+solver: {name: interior-point}
+simulation: {feedforward: inverse_dynamics}
