@@ -81,6 +81,33 @@ def test_numeric_assembly_equals_casadi_jacobian_and_hessian(nlp):
     assert abs(nlp.hessian_assembly().evaluate(x, 0.3, lam) - h_ref).max() == 0.0
 
 
+@pytest.mark.parametrize("zmp", [True, False])
+@pytest.mark.parametrize("compile_blocks", [True, False])
+def test_numeric_rows_equal_the_mx_rows_jacobian_and_objective(g1, nlp, zmp, compile_blocks):
+    """``NumericRows`` (compiled per-sample blocks, no MX graph) gives the MX ``g``, ``jac_g``
+    (same CSR pattern) and ``f`` at a random point, with and without window (ZMP) rows; its
+    Jacobian is also the central difference of its own rows."""
+    import casadi as ca
+
+    from casretarget.smoothing.numeric import NumericRows
+
+    p = nlp if zmp else _problem(g1, zmp=False)
+    nr = NumericRows(p, compile_blocks)
+    rng = np.random.default_rng(4)
+    x = p.w0 + 0.01 * rng.normal(size=p.w0.size)
+    g_ref = np.array(ca.Function("g", [p.w], [p.g])(x)).ravel()
+    assert np.abs(nr.g(x) - g_ref).max() <= 1e-12 * max(1.0, np.abs(g_ref).max())
+    j_ref = sp.csr_matrix(p.jac_g(x, [])[1].sparse())
+    j = nr.jacobian(x)
+    assert abs(j - j_ref).max() <= 1e-12 * max(1.0, abs(j_ref).max())
+    assert j.nnz >= j_ref.nnz and j.shape == j_ref.shape
+    f_ref = float(ca.Function("f", [p.w], [p.f])(x))
+    assert abs(nr.f(x) - f_ref) <= 1e-12 * max(1.0, abs(f_ref))
+    d, eps = rng.normal(size=x.size), 1e-6
+    fd = (nr.g(x + eps * d) - nr.g(x - eps * d)) / (2 * eps)
+    assert (np.abs(j @ d - fd) <= 1e-4 * (1.0 + np.abs(fd))).all()
+
+
 def test_evaluator_gradient_matches_finite_differences(nlp):
     """grad f = H_f x + grad f(0) (quadratic objective) against central differences."""
     ev = Evaluator(nlp, nlp.w0, 100.0)

@@ -47,6 +47,8 @@ class CondensedAssembly:
             semidefinite by construction: no inertia correction).
         compile_blocks: Evaluate the per-sample blocks as compiled C
             (:func:`~casretarget.smoothing.derivatives.compiled`).
+        rows: The solver's :class:`~casretarget.smoothing.numeric.NumericRows`, whose frame
+            Jacobian at the same point is reused (else evaluated here).
     """
 
     def __init__(
@@ -57,6 +59,7 @@ class CondensedAssembly:
         sg: np.ndarray,
         convexify: bool = False,
         compile_blocks: bool = False,
+        rows=None,
     ) -> None:
         from casretarget.smoothing.nlp import sample_blocks
 
@@ -71,7 +74,8 @@ class CondensedAssembly:
         self.n_gf = int(nlp.frame_function.size1_out(0))
         self.feet_rows, self.window_cols = blocks["feet_rows"], blocks["window_cols"]
         cc = compiled if compile_blocks else (lambda f: f)
-        self.jmap = BufferedFunction(cc(self.jfn).map(self.nt))
+        self.rows = rows
+        self.jmap = BufferedFunction(cc(self.jfn).map(self.nt)) if rows is None else None
         self.hmap = BufferedFunction(cc(self.hfn).map(self.nt))
         self.wfn = wfn if lay.lifted_com else None
         if self.wfn is not None:
@@ -145,7 +149,8 @@ class CondensedAssembly:
         nz0 = 12 + nj
         nz = nz0 + (3 if self.lay.lifted_com else 0)
         m_rows = self.frame_rows.shape[1]
-        jac = _dense(self.jmap(base, q, feet_t)[0], self.jr, self.jc, (n_gf + 3, nz))[:, :m_rows]
+        jv = self.jmap(base, q, feet_t)[0] if self.jmap else self.rows.frame_jacobian(x)
+        jac = _dense(jv, self.jr, self.jc, (n_gf + 3, nz))[:, :m_rows]
         if self.lay.lifted_com:
             jac[:, n_gf:, nz0:] = -np.eye(3)[None]
         jac *= self.sg[self.frame_rows][:, :, None]

@@ -63,6 +63,7 @@ class SparseAssembler:
         self.cols: list[np.ndarray] = []
         self.weights: list[np.ndarray] = []
         self.sources: list[np.ndarray] = []
+        self.numerics: list = []
 
     def add(
         self,
@@ -71,12 +72,16 @@ class SparseAssembler:
         cols: np.ndarray,
         weights: np.ndarray | None = None,
         source: np.ndarray | None = None,
+        numeric=None,
     ) -> None:
         """Entry e of the matrix gets ``weights[e] * values[source[e]]`` at (rows[e], cols[e]).
 
         Without ``weights``/``source``: ``values`` has one entry per position. Weighted,
         repeated sources carry the chain rule through a linear map (the reduced formulation:
         ``q_t = B_t C`` sends one q-entry of a sample block to the 4 active coefficients).
+        ``numeric``: how a numeric evaluator gets the same values without CasADi's MX graph
+        (a key it knows, see :mod:`casretarget.smoothing.numeric`); numeric ``values`` are
+        their own.
         """
         rows = np.asarray(rows, np.int64).ravel()
         cols = np.asarray(cols, np.int64).ravel()
@@ -89,6 +94,9 @@ class SparseAssembler:
         self.sources.append(
             np.arange(len(rows)) if source is None else np.asarray(source, np.int64).ravel()
         )
+        if numeric is None and not isinstance(values, ca.MX):
+            numeric = np.asarray(values, float).ravel()
+        self.numerics.append(numeric)
 
     def _pattern(self):
         """``(rows, indptr, scatter, parts)``: CSC pattern of the assembled matrix, the constant
@@ -119,6 +127,18 @@ class SparseAssembler:
         nz = ca.mtimes(sparse_dm(scatter.tocsc()), ca.vertcat(*parts))
         sparsity = ca.Sparsity(*self.shape, indptr.tolist(), p_rows.tolist())
         return ca.MX(sparsity, nz)
+
+    def csr_scatter(self):
+        """``(scatter, indices, indptr, numerics)``: the assembled matrix in CSR order,
+        ``data = scatter @ concatenate(values)``, and each part's numeric source (see
+        :meth:`add`)."""
+        p_rows, indptr, scatter, _ = self._pattern()
+        nnz = len(p_rows)
+        order = sp.csc_matrix(
+            (np.arange(1, nnz + 1, dtype=float), p_rows, indptr), shape=self.shape
+        ).tocsr()  # every slot kept: data holds the CSC position + 1 of each CSR slot
+        perm = order.data.astype(np.int64) - 1
+        return sp.csr_matrix(scatter[perm]), order.indices, order.indptr, list(self.numerics)
 
     def numeric(self, inputs: list) -> NumericAssembly:
         """The same matrix evaluated numerically: CasADi gives the stacked block values, scipy

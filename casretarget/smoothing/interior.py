@@ -209,24 +209,20 @@ class CondensedFactor:
 
 class Evaluator:
     """f, grad f, g, J and W of the reduced NLP, scaled: objective by ``sf``, rows by ``sg``
-    (Ipopt's gradient-based scaling at the start point). The objective is quadratic
-    (:func:`casretarget.smoothing.nlp.objective_hessian`), so ``grad f = H_f x + grad f(0)``."""
+    (Ipopt's gradient-based scaling at the start point). f, g and J come from the compiled
+    per-sample blocks (:class:`~casretarget.smoothing.numeric.NumericRows`; the objective is
+    quadratic, so ``grad f = H_f x + grad f(0)``)."""
 
-    def __init__(self, nlp, x0: np.ndarray, max_gradient: float) -> None:
-        import casadi as ca
+    def __init__(
+        self, nlp, x0: np.ndarray, max_gradient: float, compile_blocks: bool = True
+    ) -> None:
+        from casretarget.smoothing.numeric import NumericRows
 
         self.nlp = nlp
-        self.jac = nlp.jacobian_assembly()
+        self.rows = NumericRows(nlp, compile_blocks)
         self.hess: Any = None  # the assembled Hessian, only for checks (tests): on demand
-        from casretarget.smoothing.derivatives import BufferedFunction
-
-        self._g = BufferedFunction(ca.Function("rows", [nlp.w], [nlp.g]))
-        self.hf = sp.csr_matrix(sp.coo_matrix(nlp.objective_hessian))
-        self._f = ca.Function("objective", [nlp.w], [nlp.f])
-        grad = ca.Function("grad0", [nlp.w], [ca.gradient(nlp.f, nlp.w)])
-        self.gf0 = np.array(grad(np.zeros_like(x0))).ravel()
         self.sf = 1.0
-        self.sg = np.ones(int(nlp.g.numel()))
+        self.sg = np.ones(self.rows.m)
         # Objective in units of its value at the start (the least-squares fit), rows in units
         # of their tolerance band where it is two-sided and finite, otherwise Ipopt's
         # gradient-based scaling (measured: unscaled, the barrier mu = 0.1 dwarfs an objective
@@ -241,21 +237,21 @@ class Evaluator:
 
     def f(self, x: np.ndarray) -> float:
         """Scaled objective."""
-        return self.sf * float(self._f(x))
+        return self.sf * self.rows.f(x)
 
     def grad(self, x: np.ndarray) -> np.ndarray:
         """Scaled objective gradient."""
-        return self.sf * (self.hf @ x + self.gf0)
+        return self.sf * self.rows.grad(x)
 
     def g_jac(self, x: np.ndarray) -> tuple[np.ndarray, sp.csr_matrix]:
-        """Scaled rows and their Jacobian (CSR)."""
-        jac = sp.csr_matrix(self.jac.evaluate(x))  # keeps its pattern (explicit zeros too)
+        """Scaled rows and their Jacobian (CSR, a fixed pattern: explicit zeros kept)."""
+        jac = self.rows.jacobian(x)
         jac.data *= np.repeat(self.sg, np.diff(jac.indptr))
         return self.g(x), jac
 
     def g(self, x: np.ndarray) -> np.ndarray:
         """Scaled rows."""
-        return self.sg * self._g(x)[0]
+        return self.sg * self.rows.g(x)
 
     def hessian(self, x: np.ndarray, y: np.ndarray) -> sp.csc_matrix:
         """Hessian of ``sf f + (sg y)^T g`` (full symmetric, CSC)."""
@@ -744,14 +740,16 @@ def solve_interior_point(nlp, settings: InteriorPointSettings | None = None) -> 
     if nlp.formulation != "reduced":
         raise SolverError("solver 'interior-point' needs the reduced formulation")
     t0 = time.perf_counter()
-    ev = Evaluator(nlp, np.asarray(nlp.w0, float), cfg.obj_scaling_max_gradient)
+    ev = Evaluator(
+        nlp, np.asarray(nlp.w0, float), cfg.obj_scaling_max_gradient, cfg.compile == "yes"
+    )
     r = _rows(nlp.lbg, nlp.ubg, nlp.lbw, nlp.ubw, ev.sg)
     cur = _start(nlp, ev, r, cfg)
     from casretarget.smoothing.condensed import CondensedAssembly
 
     perm, groups = time_groups(nlp)
     assembly = CondensedAssembly(
-        nlp, perm, ev.sf, ev.sg, cfg.hessian == "convexified", cfg.compile == "yes"
+        nlp, perm, ev.sf, ev.sg, cfg.hessian == "convexified", cfg.compile == "yes", ev.rows
     )
     newton = _Newton(assembly, perm, groups if cfg.factorisation == "fronts" else None,
                      cfg.delta_c)  # fmt: skip

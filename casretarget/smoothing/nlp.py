@@ -160,6 +160,12 @@ class RetargetingNLP:
     # built on demand (the interior-point solver) so that Ipopt's builds pay nothing for it.
     jacobian_assembly: Any = None
     hessian_assembly: Any = None
+    # () -> (scatter, indices, indptr, numeric sources) of jac_g in CSR order
+    # (:meth:`derivatives.SparseAssembler.csr_scatter`), for :mod:`smoothing.numeric`.
+    jacobian_scatter: Any = None
+    # (first row, MX) of the rows after the frame and window rows and before the ties: the
+    # spline rows (linear in C) and the foot-pose rows.
+    linear_rows: Any = None
 
     @property
     def n_frames(self) -> int:
@@ -543,6 +549,9 @@ def build_nlp(
     q_frames = q_lift if lifted else ca.mtimes(d.basis, c).T
     f, tracking, rows, q, com_res, linear = _assemble(d, c, base, q_frames, feet, com_lift)
     lbg, ubg, const_rows, start = _row_bounds(nlp, fn, wfn, blocks, wblocks, linear)
+    n_fw = 1 + (wfn is not None)
+    first_linear = sum(int(r.numel()) for r in rows[:n_fw])
+    nlp.linear_rows = (first_linear, ca.vertcat(*rows[n_fw:]) if len(rows) > n_fw else None)
     nlp.reduced = _reduced_function(d, lay)
     nlp.reduced_lbg, nlp.reduced_ubg = np.concatenate(lbg), np.concatenate(ubg)
     lift = ca.vec(q_lift - q.T) if lifted else None
@@ -773,7 +782,7 @@ def _jacobian(nlp: RetargetingNLP, fn, wfn, terms, smap, q_frames, const_rows):
         rows = np.where(jr[None, :] < n_gf, jr[None, :] * nt + t_idx, 0)
         wt = wt * (jr < n_gf)[None, :, None]
     rows = np.broadcast_to(rows[:, :, None], cols.shape)
-    asm.add(ca.vec(vals), rows, cols, wt, src)
+    asm.add(ca.vec(vals), rows, cols, wt, src, numeric="frame_jac")
     if wfn is not None:
         nw = nt - 2
         w0 = _block_start(nlp, lambda b: b.per_frame and b.first_sample == 1)
@@ -784,14 +793,16 @@ def _jacobian(nlp: RetargetingNLP, fn, wfn, terms, smap, q_frames, const_rows):
         )
         vals = jw.map(nw)(*_window_inputs(lay, x, feet))
         k_idx = np.arange(nw)[:, None]
-        asm.add(ca.vec(vals), w0 + wr_[None, :] * nw + k_idx, _window_cols(lay, wc_))
+        asm.add(ca.vec(vals), w0 + wr_[None, :] * nw + k_idx, _window_cols(lay, wc_),
+                numeric="window_jac")  # fmt: skip
     for b, gfe, fsx in _feet_term_rows(nlp, terms):
         jf, fr_, fc_ = jacobian_block([fsx], gfe, "feet_jac")
-        asm.add(jf(feet), b.start + fr_, lay.feet0 + fc_)
+        asm.add(jf(feet), b.start + fr_, lay.feet0 + fc_, numeric=("feet", jf))
     for start, expr in const_rows:  # linear rows: constant Jacobian, evaluated once
         jl = ca.Function("jl", [w], [ca.jacobian(expr, w)])(nlp.w0).sparse().tocoo()
         asm.add(jl.data, start + jl.row, jl.col)
     nlp.jacobian_assembly = functools.partial(asm.numeric, [w])
+    nlp.jacobian_scatter = asm.csr_scatter
     return jacobian_function(w, nlp.g, asm)
 
 

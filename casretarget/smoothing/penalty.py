@@ -24,7 +24,8 @@ interior point), over every constraint row of the built
   at all times (convex hull of the B-spline).
 
 Derivatives: the rows and their Jacobian from the per-sample SX blocks
-(``nlp.jacobian_assembly``), the objective from its constant Hessian (it is quadratic).
+(:class:`~casretarget.smoothing.numeric.NumericRows`), the objective from its constant
+Hessian (it is quadratic).
 
 Solvers: :func:`solve_penalty` (``penalty``: scipy L-BFGS-B, the paper's quasi-Newton) and
 :func:`solve_penalty_gn` (``penalty-gn``: Levenberg-Marquardt on phi with the exact Hessian:
@@ -132,30 +133,31 @@ class PenaltyProblem:
     Args:
         nlp: Built with ``formulation="reduced"``.
         shrink: Band tightening [tolerance units].
+        smoothing: Hinge smoothing width [tolerance units] (0: the paper's hinge).
+        compile_blocks: Evaluate the per-sample blocks as compiled C.
     """
 
-    def __init__(self, nlp: RetargetingNLP, shrink: float = 0.02, smoothing: float = 0.0) -> None:
-        from casretarget.smoothing.derivatives import BufferedFunction
+    def __init__(
+        self,
+        nlp: RetargetingNLP,
+        shrink: float = 0.02,
+        smoothing: float = 0.0,
+        compile_blocks: bool = True,
+    ) -> None:
+        from casretarget.smoothing.numeric import NumericRows
 
         if nlp.formulation != "reduced":
             raise SolverError("the penalty solvers need solver.options.formulation: reduced")
         self.nlp, self.shrink, self.smoothing = nlp, shrink, smoothing
-        self.jac_assembly = nlp.jacobian_assembly()
-        self._g = BufferedFunction(ca.Function("rows", [nlp.w], [nlp.g]))
+        self.rows = NumericRows(nlp, compile_blocks)  # f, g, J from the compiled blocks
         self.f_fun = ca.Function("objective", [nlp.w], [nlp.f])
-        n = int(nlp.w.numel())
-        self.hf = sp.csr_matrix(sp.coo_matrix(nlp.objective_hessian))
-        grad0 = ca.Function("grad0", [nlp.w], [ca.gradient(nlp.f, nlp.w)])
-        self.gf0 = np.array(grad0(np.zeros(n))).ravel()
-        self.f0 = float(self.f_fun(np.zeros(n)))
+        self.hf, self.gf0, self.f0 = self.rows.hf, self.rows.gf0, self.rows.f0
         self._rows()
         lay = nlp.layout
         self._com = None
         self._tie_col: np.ndarray | None = None
         if lay.lifted_com:
-            from casretarget.smoothing.derivatives import BufferedFunction as BF
-
-            self._com = BF(nlp.frame_function.map(nlp.n_frames))
+            self._com = self.rows.fmap
             self._com_idx = lay.sample_index(
                 np.arange(nlp.n_frames)[:, None], lay.com_offset + np.arange(3)[None, :]
             ).ravel()
@@ -270,12 +272,12 @@ class PenaltyProblem:
 
     def evaluate(self, w: np.ndarray, derivatives: bool = True) -> PenaltyState:
         """phi and (optionally) its gradient and the rows' Jacobian at w."""
-        h, viol, d1, d2 = self.residuals(self._g(w)[0])
+        h, viol, d1, d2 = self.residuals(self.rows.g(w))
         f = self.objective(w)
         phi = self.sf * f + float(np.dot(self.lam_row, h**2))
         if not derivatives:
             return PenaltyState(phi, f, None, viol, h)
-        jac = sp.csr_matrix(self.jac_assembly.evaluate(w))  # keeps its pattern
+        jac = self.rows.jacobian(w)  # a fixed pattern (explicit zeros kept)
         grad = self.sf * (self.hf @ w + self.gf0) + jac.T @ self.row_weight(h, d1)
         return PenaltyState(phi, f, grad, viol, h, jac, d1, d2)
 
@@ -446,7 +448,9 @@ class NewtonSteps:
         nlp = prob.nlp
         perm, groups = time_groups(nlp)
         m = int(nlp.g.numel())
-        self.asm = CondensedAssembly(nlp, perm, prob.sf, np.ones(m), False, compile_blocks)
+        self.asm = CondensedAssembly(
+            nlp, perm, prob.sf, np.ones(m), False, compile_blocks, prob.rows
+        )
         self.factor = CondensedFactor(perm, groups)
         self.prob, self.perm = prob, perm
         self.n_factor = 0
