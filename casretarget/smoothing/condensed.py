@@ -123,6 +123,10 @@ class CondensedAssembly:
             self.k0[s] = ks.min()
             self.bv[s, ks - ks.min()] = b.data[b.indptr[s] : b.indptr[s + 1]]
         self.intervals = [np.flatnonzero(self.k0 == k) for k in np.unique(self.k0)]
+        # Samples are in time order, so each interval's samples are a contiguous range.
+        self.ranges = [(int(i[0]), int(i[-1]) + 1) for i in self.intervals]
+        if any(b - a != len(i) for (a, b), i in zip(self.ranges, self.intervals, strict=True)):
+            raise SolverError("condensed assembly: samples are not in time order")
 
     def _feet_terms(self) -> None:
         """Hessian functions of the rows on the foot poses alone (``foot_stance``)."""
@@ -143,27 +147,52 @@ class CondensedAssembly:
         return base.T, q.T, feet_t, feet.ravel()
 
     def _sample_blocks(self, x, y_s: np.ndarray, sig: np.ndarray) -> np.ndarray:
-        """``M_t`` (N_T, nz, nz) over ``z_t = [base, q, feet, (c_t)]``."""
+        """``M_t`` (N_T, nz, nz) over ``z_t = [base, q, feet, (c_t)]``, in a buffer reused by
+        the next call.
+
+        Why the buffers: the dense blocks are ~1 M values each (G1: 485 x 44 x 44); allocating
+        and zeroing them every iteration cost about as much as the arithmetic (measured on the
+        G1 squat: 17 -> ~8 ms CPU per iteration)."""
         nj, nt, n_gf = self.nj, self.nt, self.n_gf
         base, q, feet_t, _ = self._inputs(x)
         nz0 = 12 + nj
         nz = nz0 + (3 if self.lay.lifted_com else 0)
         m_rows = self.frame_rows.shape[1]
+        if getattr(self, "_jbuf", None) is None:
+            self._buffers(m_rows, nz, nz0)
         jv = self.jmap(base, q, feet_t)[0] if self.jmap else self.rows.frame_jacobian(x)
-        jac = _dense(jv, self.jr, self.jc, (n_gf + 3, nz))[:, :m_rows]
-        if self.lay.lifted_com:
-            jac[:, n_gf:, nz0:] = -np.eye(3)[None]
-        jac *= self.sg[self.frame_rows][:, :, None]
+        jac = self._jbuf
+        jac.reshape(-1)[self._jdst] = jv[self._jsrc]
         lam = y_s[self.frame_rows]
         lam_c = lam[:, n_gf:].T if self.lay.lifted_com else np.zeros((3, nt))
         hv = self.hmap(base, q, feet_t, lam[:, :n_gf].T, lam_c)[0]
-        hess = np.zeros((nt, nz, nz))
-        hess[:, :nz0, :nz0] = _dense(hv, self.hr, self.hc, (nz0, nz0))
+        out = self._mbuf
         if self.convexify:  # each sample's curvature projected onto the PSD cone
+            hess = np.zeros((nt, nz, nz))
+            hess[:, :nz0, :nz0] = _dense(hv, self.hr, self.hc, (nz0, nz0))
             lam_h, vec = np.linalg.eigh(hess)
             hess = np.matmul(vec * np.maximum(lam_h, 0.0)[:, None, :], vec.transpose(0, 2, 1))
-        sj = sig[self.frame_rows][:, :, None] * jac
-        return hess + np.matmul(jac.transpose(0, 2, 1), sj)
+        weights = (sig * self.sg**2)[self.frame_rows][:, :, None]  # rows scaled by sg
+        np.matmul(jac.transpose(0, 2, 1), weights * jac, out=out)
+        if self.convexify:
+            out += hess
+        else:
+            out.reshape(-1)[self._hdst] += hv
+        return out
+
+    def _buffers(self, m_rows: int, nz: int, nz0: int) -> None:
+        """The dense per-sample buffers and the flat positions of the block nonzeros in them
+        (flat fancy indexing: 1.5x faster than ``a[:, rows, cols]`` on the G1 blocks)."""
+        nt, n_gf = self.nt, self.n_gf
+        self._jbuf = np.zeros((nt, m_rows, nz))
+        if self.lay.lifted_com:
+            self._jbuf[:, n_gf:, nz0:] = -np.eye(3)[None]
+        keep = np.flatnonzero(self.jr < m_rows)
+        t = np.arange(nt)[:, None]
+        self._jdst = (t * m_rows * nz + (self.jr[keep] * nz + self.jc[keep])[None, :]).ravel()
+        self._jsrc = (t * len(self.jr) + keep[None, :]).ravel()
+        self._hdst = (t * nz * nz + (self.hr * nz + self.hc)[None, :]).ravel()
+        self._mbuf = np.empty((nt, nz, nz))
 
     def _sample_entries(self, m: np.ndarray):
         """(rows, cols, values) of the frame blocks carried to w (both triangles)."""
@@ -174,7 +203,7 @@ class CondensedAssembly:
             np.arange(nt)[:, None],
             np.r_[np.arange(6), lay.com_offset + np.arange(len(xi) - 6)][None, :],
         )
-        qi, fi = np.arange(6, 6 + nj), np.arange(6 + nj, nz0)
+        qs, fs = slice(6, 6 + nj), slice(6 + nj, nz0)  # q and feet: contiguous in z_t
         fcols = lay.feet0 + np.arange(6)
         out_r, out_c, out_v = [], [], []
 
@@ -189,25 +218,25 @@ class CondensedAssembly:
 
         mxx = m[:, xi][:, :, xi]
         add(xcols[:, :, None], xcols[:, None, :], mxx)
-        mxf = m[:, xi][:, :, fi]
+        mxf = m[:, xi, fs]
         add(xcols[:, :, None], fcols[None, None, :], mxf)
         add(fcols[None, None, :], xcols[:, :, None], mxf)
-        add(fcols[:, None], fcols[None, :], m[:, fi][:, :, fi].sum(0))
+        add(fcols[:, None], fcols[None, :], m[:, fs, fs].sum(0))
         # q-x: coefficient (k0 + a, j) with weight b_t[a]
-        mqx = m[:, qi][:, :, xi]  # (N_T, nj, nx)
+        mqx = m[:, qs][:, :, xi]  # (N_T, nj, nx)
         coef = lay.coef_index(self.k0[:, None, None] + np.arange(4)[None, :, None],
                               np.arange(nj)[None, None, :])  # (N_T, 4, nj)  # fmt: skip
         vqx = self.bv[:, :, None, None] * mqx[:, None]  # (N_T, 4, nj, nx)
         add(coef[..., None], xcols[:, None, None, :], vqx)
         add(xcols[:, None, None, :], coef[..., None], vqx)
-        for idx in self.intervals:  # q-q and q-feet: one product per knot interval
-            b = self.bv[idx]
-            k = self.k0[idx[0]]
+        for a, e in self.ranges:  # q-q and q-feet: one product per knot interval
+            b = self.bv[a:e]
+            k = self.k0[a]
             cf = lay.coef_index(k + np.arange(4)[:, None], np.arange(nj)[None, :])  # (4, nj)
-            bb = (b[:, :, None] * b[:, None, :]).reshape(len(idx), 16)
-            qq = (bb.T @ m[idx][:, qi][:, :, qi].reshape(len(idx), -1)).reshape(4, 4, nj, nj)
+            bb = (b[:, :, None] * b[:, None, :]).reshape(e - a, 16)
+            qq = (bb.T @ m[a:e, qs, qs].reshape(e - a, -1)).reshape(4, 4, nj, nj)
             add(cf[:, None, :, None], cf[None, :, None, :], qq)
-            qf = (b.T @ m[idx][:, qi][:, :, fi].reshape(len(idx), -1)).reshape(4, nj, 6)
+            qf = (b.T @ m[a:e, qs, fs].reshape(e - a, -1)).reshape(4, nj, 6)
             add(cf[:, :, None], fcols[None, None, :], qf)
             add(fcols[None, None, :], cf[:, :, None], qf)
         return out_r, out_c, out_v
@@ -281,7 +310,7 @@ class CondensedAssembly:
             self._pattern(x, jac)
         vals = self._entries(x, y, jac, sig, diag)[2]
         assert self.slots is not None
-        data = np.bincount(self.slots, weights=vals, minlength=self.n_slots)[self.keep]
+        data = self.summing @ vals
         return sp.csc_matrix((data, *self.pattern), shape=(self.lay.n, self.lay.n))
 
     def _entries(self, x, y, jac, sig, diag):
@@ -314,4 +343,10 @@ class CondensedAssembly:
         self.n_slots = len(uniq)
         self.keep = np.bincount(self.slots, weights=np.abs(probe), minlength=len(uniq)) > 0
         kept = uniq[self.keep]
+        # data = summing @ values: each kept slot the sum of its entries (a CSR product:
+        # 5.5 ms against 8.0 ms for bincount + mask on the G1 squat's 1.56 M entries).
+        nv = len(self.slots)
+        self.summing = sp.csr_matrix(
+            (np.ones(nv), (self.slots, np.arange(nv))), shape=(self.n_slots, nv)
+        )[self.keep]
         self.pattern = (kept % n, np.searchsorted(kept // n, np.arange(n + 1)))

@@ -130,6 +130,9 @@ def time_groups(nlp) -> tuple[np.ndarray, list[tuple[int, int]]]:
     return p, groups
 
 
+REFINE_RTOL = 1e-10  # residual (max norm, relative to the right-hand side) left unrefined
+
+
 class CondensedFactor:
     """``K + delta I`` factorised in the time order: by dense fronts per knot interval
     (:class:`~casretarget.smoothing.frontal.FrontalCholesky`, when the groups are given) or by
@@ -192,11 +195,18 @@ class CondensedFactor:
         return self.matrix @ vp + self.delta * vp
 
     def solve(self, rhs: np.ndarray, refine: int = 1) -> np.ndarray:
-        """``(K + delta I)^{-1} rhs`` (with ``refine`` steps of iterative refinement)."""
+        """``(K + delta I)^{-1} rhs`` (with up to ``refine`` steps of iterative refinement,
+        each only while the residual exceeds :data:`REFINE_RTOL` of ``rhs``: measured on the
+        three shipped squats, refining every solve changed no iterate and cost a quarter of
+        the linear algebra)."""
         bp = rhs[self.perm]
         xp = self._solve(bp)
+        scale = float(np.abs(bp).max())
         for _ in range(refine):
-            xp += self._solve(bp - self._apply(xp))
+            res = bp - self._apply(xp)
+            if float(np.abs(res).max()) <= REFINE_RTOL * scale:
+                break
+            xp += self._solve(res)
         x = np.empty_like(rhs)
         x[self.perm] = xp
         return x
