@@ -83,6 +83,7 @@ class SparseAssembler:
         (a key it knows, see :mod:`casretarget.smoothing.numeric`); numeric ``values`` are
         their own.
         """
+        self._cached_pattern = None
         rows = np.asarray(rows, np.int64).ravel()
         cols = np.asarray(cols, np.int64).ravel()
         self.values.append(values)
@@ -100,7 +101,27 @@ class SparseAssembler:
 
     def _pattern(self):
         """``(rows, indptr, scatter, parts)``: CSC pattern of the assembled matrix, the constant
-        sparse map from the stacked values to its nonzeros, and the values as MX columns."""
+        sparse map from the stacked values to its nonzeros, and the values as MX columns
+        (computed once: no contribution is added after the first call)."""
+        if getattr(self, "_cached_pattern", None) is None:
+            self._cached_pattern = self._make_pattern()
+        return self._cached_pattern
+
+    def _make_pattern(self):
+        rr, cc, wt, src, n_values = self._entries()
+        # Pattern and slot of each entry in the CSC nonzeros, by one sort of the linear index.
+        uniq, target = np.unique(cc * self.shape[0] + rr, return_inverse=True)
+        p_rows, p_cols = uniq % self.shape[0], uniq // self.shape[0]
+        indptr = np.searchsorted(p_cols, np.arange(self.shape[1] + 1))
+        scatter = sp.csr_matrix((wt, (target, src)), shape=(len(uniq), n_values))
+        parts = [
+            v if isinstance(v, ca.MX) else ca.MX(ca.DM(np.asarray(v, float).reshape(-1, 1)))
+            for v in self.values
+        ]
+        return p_rows, indptr, scatter, parts
+
+    def _entries(self):
+        """``(rows, cols, weights, sources, number of values)`` of the kept entries."""
         r = np.concatenate(self.rows)
         c = np.concatenate(self.cols)
         wt = np.concatenate(self.weights)
@@ -108,18 +129,18 @@ class SparseAssembler:
         src = np.concatenate([s + o for s, o in zip(self.sources, offsets[:-1], strict=True)])
         keep = (r <= c) if self.upper else np.ones(len(r), bool)
         keep &= wt != 0
-        rr, cc, wt, src = r[keep], c[keep], wt[keep], src[keep]
-        # Pattern and slot of each entry in the CSC nonzeros, by one sort of the linear index.
-        lin = cc * self.shape[0] + rr
-        uniq, target = np.unique(lin, return_inverse=True)
-        p_rows, p_cols = uniq % self.shape[0], uniq // self.shape[0]
-        indptr = np.searchsorted(p_cols, np.arange(self.shape[1] + 1))
-        scatter = sp.csr_matrix((wt, (target, src)), shape=(len(uniq), int(offsets[-1])))
-        parts = [
-            v if isinstance(v, ca.MX) else ca.MX(ca.DM(np.asarray(v, float).reshape(-1, 1)))
-            for v in self.values
-        ]
-        return p_rows, indptr, scatter, parts
+        return r[keep], c[keep], wt[keep], src[keep], int(offsets[-1])
+
+    def csr_scatter(self):
+        """``(scatter, indices, indptr, numerics)``: the assembled matrix in CSR order,
+        ``data = scatter @ concatenate(values)``, and each part's numeric source (see
+        :meth:`add`). The same slots as :meth:`matrix`, sorted by row."""
+        rr, cc, wt, src, n_values = self._entries()
+        uniq, target = np.unique(rr * self.shape[1] + cc, return_inverse=True)
+        indices, p_rows = uniq % self.shape[1], uniq // self.shape[1]
+        indptr = np.searchsorted(p_rows, np.arange(self.shape[0] + 1))
+        scatter = sp.csr_matrix((wt, (target, src)), shape=(len(uniq), n_values))
+        return scatter, indices, indptr, list(self.numerics)
 
     def matrix(self) -> ca.MX:
         """The assembled sparse MX matrix: ``nz = S @ vertcat(values)``, S constant sparse."""
@@ -127,18 +148,6 @@ class SparseAssembler:
         nz = ca.mtimes(sparse_dm(scatter.tocsc()), ca.vertcat(*parts))
         sparsity = ca.Sparsity(*self.shape, indptr.tolist(), p_rows.tolist())
         return ca.MX(sparsity, nz)
-
-    def csr_scatter(self):
-        """``(scatter, indices, indptr, numerics)``: the assembled matrix in CSR order,
-        ``data = scatter @ concatenate(values)``, and each part's numeric source (see
-        :meth:`add`)."""
-        p_rows, indptr, scatter, _ = self._pattern()
-        nnz = len(p_rows)
-        order = sp.csc_matrix(
-            (np.arange(1, nnz + 1, dtype=float), p_rows, indptr), shape=self.shape
-        ).tocsr()  # every slot kept: data holds the CSC position + 1 of each CSR slot
-        perm = order.data.astype(np.int64) - 1
-        return sp.csr_matrix(scatter[perm]), order.indices, order.indptr, list(self.numerics)
 
     def numeric(self, inputs: list) -> NumericAssembly:
         """The same matrix evaluated numerically: CasADi gives the stacked block values, scipy

@@ -150,7 +150,11 @@ class RetargetingNLP:
     reduced: Any = None  # ca.Function
     hess_lag: Any = None  # ca.Function
     objective_hessian: Any = None  # object
-    jac_g: Any = None  # ca.Function
+    # () -> the ``jac_g`` ca.Function for Ipopt, built on first use of :attr:`jac_g`: its MX
+    # graph (the scatter of 0.9 M nonzeros) took 1.4 s of the G1 squat's 2.1 s build, which
+    # the solvers on :mod:`casretarget.smoothing.numeric` never use.
+    jac_g_builder: Any = None
+    _jac_g: Any = None
     reduced_lbg: Any = None  # np.ndarray
     reduced_ubg: Any = None  # np.ndarray
     build_time_s: float = 0.0
@@ -166,6 +170,13 @@ class RetargetingNLP:
     # (first row, MX) of the rows after the frame and window rows and before the ties: the
     # spline rows (linear in C) and the foot-pose rows.
     linear_rows: Any = None
+
+    @property
+    def jac_g(self):
+        """``jac_g(x, p) -> (g, jac_g_x)`` for ``nlpsol`` (built on first use), or None."""
+        if self._jac_g is None and self.jac_g_builder is not None:
+            self._jac_g = self.jac_g_builder()
+        return self._jac_g
 
     @property
     def n_frames(self) -> int:
@@ -324,6 +335,7 @@ def initial_guess(
     pin.framesForwardKinematics(model, data, robot.standing)
     target_l = data.oMf[fl].copy()
     base = np.zeros((len(t), 6))
+    rot = np.zeros((len(t), 3, 3))
     right = []
     for k in range(len(t)):
         qk = robot.standing.copy()
@@ -331,8 +343,10 @@ def initial_guess(
         qk[7:] = q[k]
         pin.framesForwardKinematics(model, data, qk)
         m_base = target_l * data.oMf[fl].inverse()
-        base[k] = np.r_[m_base.translation, Rotation.from_matrix(m_base.rotation).as_euler("xyz")]
+        base[k, :3], rot[k] = m_base.translation, m_base.rotation
         right.append(m_base * data.oMf[fr])
+    # one conversion for all samples: per sample it was 0.2 s of the G1 squat's build
+    base[:, 3:] = Rotation.from_matrix(rot).as_euler("xyz")
     yaw = lambda m: np.arctan2(m.rotation[1, 0], m.rotation[0, 0])  # noqa: E731
     feet = np.array(
         [
@@ -573,7 +587,7 @@ def build_nlp(
     )  # fmt: skip
     smap = lay.sample_map(basis)
     nlp.hess_lag = _hessian(nlp, fn, wfn, terms, smap, q_frames, hessian)
-    nlp.jac_g = _jacobian(nlp, fn, wfn, terms, smap, q_frames, const_rows)
+    nlp.jac_g_builder = _jacobian(nlp, fn, wfn, terms, smap, q_frames, const_rows)
     nlp.build_time_s = time.perf_counter() - t0
     return nlp
 
@@ -609,12 +623,10 @@ def objective_hessian(
     b = sps.csr_matrix(basis)
     nt, nj = w_track.shape
     total = max(float(w_track.sum()), 1e-12)
-    blocks = [
-        2.0 / total * (b.T @ sps.diags(w_track[:, j]) @ b)
-        + 2.0 * roughness / nj * sps.csr_matrix(gram2)
-        for j in range(nj)
-    ]
-    h_c = sps.block_diag(blocks)
+    bd = b.toarray()  # (N_T, N_B): all joints' B^T diag(w_j) B at once (was a loop, 0.1 s)
+    dense = 2.0 / total * np.einsum("ta,tj,tb->jab", bd, w_track, bd, optimize=True)
+    dense += 2.0 * roughness / nj * np.asarray(gram2)[None]
+    h_c = sps.block_diag([sps.csr_matrix(blk) for blk in dense])
     mask = np.zeros(nx)
     if nt > 2:
         mask[:6] = 2.0 * base_smoothing / nt
@@ -744,7 +756,8 @@ def _hessian(
 
 
 def _jacobian(nlp: RetargetingNLP, fn, wfn, terms, smap, q_frames, const_rows):
-    """``jac_g`` from per-sample SX Jacobian blocks plus the constant Jacobian of linear rows.
+    """A builder of ``jac_g`` from per-sample SX Jacobian blocks plus the constant Jacobian of
+    linear rows (its numeric forms: ``nlp.jacobian_assembly``, ``nlp.jacobian_scatter``).
 
     Row layout as built by :func:`build_nlp`: frame residual k of sample t at ``k N_T + t``,
     window residual k of window t at ``w0 + k (N_T - 2) + t``, foot-pose terms, the CoM tie
@@ -803,7 +816,7 @@ def _jacobian(nlp: RetargetingNLP, fn, wfn, terms, smap, q_frames, const_rows):
         asm.add(jl.data, start + jl.row, jl.col)
     nlp.jacobian_assembly = functools.partial(asm.numeric, [w])
     nlp.jacobian_scatter = asm.csr_scatter
-    return jacobian_function(w, nlp.g, asm)
+    return functools.partial(jacobian_function, w, nlp.g, asm)
 
 
 def sample_blocks(nlp: RetargetingNLP) -> dict:
