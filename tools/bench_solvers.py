@@ -1,5 +1,6 @@
-"""Solver benchmark: Ipopt (exact Hessian), Ipopt (limited-memory Hessian), penalty L-BFGS-B and
-unconstrained smoothing side by side, plus scaling in frames and N_B.
+"""Solver benchmark: Ipopt (exact Hessian), Ipopt (limited-memory Hessian), the interior point,
+penalty L-BFGS-B, penalty-gn and unconstrained smoothing side by side, plus scaling in frames
+and N_B.
 
 Writes to ``--out`` (default ``results/bench/``):
 
@@ -11,8 +12,9 @@ Writes to ``--out`` (default ``results/bench/``):
   solver's effective options, JSON). The unconstrained baseline has no iterative solve (its
   least-squares fit is part of the NLP build, in build_s): its solve_s and iterations are
   empty, not 0 / 1;
-* ``scaling.csv`` + ``scaling.png``: time vs frames (the full G1 trial cropped to 100 .. 1300
-  frames, N_B = 30 per 391 frames as the reference) and vs N_B (391 frames, N_B 10 .. 60);
+* ``scaling.csv`` + ``scaling.png``: time vs frames (the full G1 trial cropped to 100 .. 2603
+  frames, N_B = 30 per 391 frames as the reference) and vs N_B (391 frames, N_B 10 .. 60),
+  for ``--scaling-solvers`` (penalty L-BFGS-B only up to ``--penalty-max-frames``);
 * ``profile.txt``: where Ipopt's time goes on the paper-size problem (391 frames, N_B = 30):
   Ipopt's own timing statistics (KKT factorisation vs function evaluations).
 
@@ -67,6 +69,7 @@ DEFAULT_PROBLEMS = [
 VARIANTS = {
     "ipopt": ("ipopt", {}),
     "ipopt_lbfgs": ("ipopt", {"hessian_approximation": "limited-memory", "max_iter": 100}),
+    "interior-point": ("interior-point", {}),
     "penalty": ("penalty", {}),
     "penalty-gn": ("penalty-gn", {}),
     "unconstrained": ("unconstrained", {}),
@@ -260,9 +263,11 @@ def main(argv: list[str] | None = None) -> None:
     ap.add_argument("--solvers", default=",".join(VARIANTS), help=f"of {', '.join(VARIANTS)}")
     ap.add_argument("--repeat", type=int, default=3)
     ap.add_argument("--max-repeat-s", type=float, default=60.0)
-    ap.add_argument("--frames", default="100,200,391,800,1300")
+    ap.add_argument("--frames", default="100,200,391,800,1300,2603")
     ap.add_argument("--n-basis", default="10,20,30,45,60")
-    ap.add_argument("--scaling-solvers", default="ipopt,penalty,unconstrained")
+    ap.add_argument(
+        "--scaling-solvers", default="ipopt,interior-point,penalty,penalty-gn,unconstrained"
+    )
     ap.add_argument("--penalty-max-frames", type=int, default=391)
     # per continuation round, as the CLI (PenaltyOptions.max_iter; was 3000 in one solve)
     ap.add_argument("--penalty-max-iter", type=int, default=500)
