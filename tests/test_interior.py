@@ -123,7 +123,7 @@ def test_interior_point_reaches_ipopts_optimum(nlp):
     1e-3 relative of Ipopt's (the issue's "same answer"; iteration counts and times are for
     ``tools/bench_speed.py``)."""
     ri = solve(nlp, "ipopt", {})
-    rp = solve(nlp, "interior-point", {})
+    rp = solve(nlp, "interior-point", {"acceptable_iter": 0})
     assert rp.success and rp.status == "Solve_Succeeded"
     f = lambda w: float(nlp.reduced(nlp.reduce(w))[0])  # noqa: E731
     assert abs(f(rp.w) - f(ri.w)) <= 1e-3 * f(ri.w)
@@ -133,6 +133,23 @@ def test_interior_point_reaches_ipopts_optimum(nlp):
     assert (excess <= 1e-6 * np.maximum(width, 1e-3)).all()
     assert {"factorisations", "factor_s", "assembly_s"} <= set(rp.options["stats"])
     assert list(rp.history.columns[:3]) == ["iter", "objective", "inf_pr"]
+
+
+def test_acceptable_level_stops_early_on_the_same_answer(nlp):
+    """The acceptable-level stop (rows feasible, barrier at tol, objective settled) ends no
+    later than the full tolerance, on an objective within 1e-6 relative and rows within
+    1e-4 half bands of their bounds; ``acceptable_iter: 0`` turns it off."""
+    full = solve(nlp, "interior-point", {"acceptable_iter": 0})
+    acc = solve(nlp, "interior-point", {})
+    assert full.status == "Solve_Succeeded" and acc.success
+    assert acc.status in ("Solve_Succeeded", "Solved_To_Acceptable_Level")
+    assert acc.iterations <= full.iterations
+    f = lambda w: float(nlp.reduced(nlp.reduce(w))[0])  # noqa: E731
+    assert abs(f(acc.w) - f(full.w)) <= 1e-6 * f(full.w)
+    g = np.array(nlp.jac_g(acc.w, [])[0]).ravel()
+    half = np.where(np.isfinite(nlp.ubg - nlp.lbg), (nlp.ubg - nlp.lbg) / 2, 1.0)
+    excess = np.maximum(g - nlp.ubg, 0) + np.maximum(nlp.lbg - g, 0)
+    assert (excess <= 1e-4 * np.maximum(half, 1e-3)).all()
 
 
 def test_interior_point_is_registered_and_needs_the_reduced_formulation(g1):

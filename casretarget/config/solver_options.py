@@ -207,6 +207,12 @@ class InteriorPointOptions(SolverOptions):
         factorisation: fronts (dense fronts per knot interval) | superlu (same order).
         compile: yes (per-sample blocks compiled to C once, kept in ``~/.cache/casretarget``
             or ``$CASRETARGET_CACHE``; interpreted when no C compiler is found) | no.
+        acceptable_iter: Stop as ``Solved_To_Acceptable_Level`` after this many consecutive
+            iterations with the rows feasible to ``acceptable_constr_viol_tol``, the barrier
+            at ``tol`` and the objective changing by at most ``acceptable_obj_change_tol``
+            (relative); 0: off (see ``casretarget.smoothing.interior``).
+        acceptable_obj_change_tol: Relative objective change of an acceptable iteration.
+        acceptable_constr_viol_tol: Row violation of an acceptable iteration [half bands].
     """
 
     name: ClassVar[str] = "interior-point"
@@ -217,6 +223,9 @@ class InteriorPointOptions(SolverOptions):
     mu_init: float = option(0.1, "number")
     factorisation: str = option("fronts", "string")
     compile: str = option("yes", "string")
+    acceptable_iter: int = option(3, "integer")
+    acceptable_obj_change_tol: float = option(1e-6, "number")
+    acceptable_constr_viol_tol: float = option(1e-4, "number")
 
 
 @dataclass(frozen=True)

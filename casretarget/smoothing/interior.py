@@ -76,6 +76,16 @@ class InteriorPointSettings:
             :mod:`casretarget.smoothing.frontal`) or ``superlu`` (same order).
         compile: ``yes`` (the per-sample blocks as C, compiled once per robot and terms and
             kept on disk; interpreted when no C compiler is found) or ``no``.
+        acceptable_iter: Stop as ``Solved_To_Acceptable_Level`` (Ipopt's status) after this
+            many consecutive iterations with the rows feasible to
+            ``acceptable_constr_viol_tol`` [scaled rows: half tolerance bands], the barrier
+            at ``tol`` or below and the objective changing by at most
+            ``acceptable_obj_change_tol`` relative; 0: off. Measured on the three shipped
+            squats: the last 4-9 iterations (8-21 %) only reduced the dual infeasibility of
+            a few base variables (alpha cut by the fraction to the boundary), the objective
+            already within 5e-7 relative of its final value.
+        acceptable_obj_change_tol: See ``acceptable_iter``.
+        acceptable_constr_viol_tol: See ``acceptable_iter``.
     """
 
     tol: float = 1e-6
@@ -92,6 +102,22 @@ class InteriorPointSettings:
     hessian: str = "exact"
     factorisation: str = "fronts"
     compile: str = "yes"
+    acceptable_iter: int = 3
+    acceptable_obj_change_tol: float = 1e-6
+    acceptable_constr_viol_tol: float = 1e-4
+
+
+def _acceptable(history: list, mu: float, cfg: InteriorPointSettings) -> bool:
+    """The last ``acceptable_iter`` iterations met the acceptable level (see the settings)."""
+    n = cfg.acceptable_iter
+    if n <= 0 or len(history) <= n or mu > cfg.tol:
+        return False
+    recent = history[-n - 1 :]  # (k, f, inf_pr, ...) rows
+    return all(
+        cur[2] <= cfg.acceptable_constr_viol_tol
+        and abs(cur[1] - prev[1]) <= cfg.acceptable_obj_change_tol * abs(cur[1])
+        for prev, cur in zip(recent[:-1], recent[1:], strict=True)
+    )
 
 
 def time_order(nlp) -> np.ndarray:
@@ -710,6 +736,7 @@ def _mehrotra_mu(
 
 
 HISTORY = ["iter", "objective", "inf_pr", "error", "mu", "alpha", "delta_w", "trials"]
+SUCCESS = ("Solve_Succeeded", "Solved_To_Acceptable_Level")
 
 
 def _start(nlp, ev: Evaluator, r: _Rows, cfg: InteriorPointSettings) -> _State:
@@ -775,6 +802,9 @@ def solve_interior_point(nlp, settings: InteriorPointSettings | None = None) -> 
         if err0 <= cfg.tol:
             status = "Solve_Succeeded"
             break
+        if _acceptable(history, mu, cfg):
+            status = "Solved_To_Acceptable_Level"
+            break
         if k == cfg.max_iter:
             break
         if cfg.mu_strategy == "monotone":
@@ -799,7 +829,7 @@ def solve_interior_point(nlp, settings: InteriorPointSettings | None = None) -> 
     stats = {"factorisations": newton.n_factor, "factor_s": newton.t_factor,
              "assembly_s": t_hess}  # fmt: skip
     return SolveResult(
-        "interior-point", cur.it.x, status, status == "Solve_Succeeded", len(history) - 1,
+        "interior-point", cur.it.x, status, status in SUCCESS, len(history) - 1,
         time.perf_counter() - t0, pd.DataFrame(history, columns=HISTORY),
         {**cfg.__dict__, "stats": stats},
     )  # fmt: skip

@@ -99,6 +99,7 @@ DEFAULTS = {
     # (penalty-gn) below ftol, or projected-gradient norm (inf) below gtol.
     "ftol": 1e-7,
     "gtol": 1e-8,
+    "multipliers": False,
 }
 
 
@@ -166,6 +167,10 @@ class PenaltyProblem:
         self.lam_row = np.ones(len(self.lb))
         self.lam_first: np.ndarray | None = None
         self.eps_row = np.full(len(self.lb), smoothing)
+        # Multiplier shifts [tolerance units] of the upper and lower hinges (augmented
+        # Lagrangian, :meth:`update_shifts`); zero: the plain penalty.
+        self.shift_up = np.zeros(len(self.lb))
+        self.shift_lo = np.zeros(len(self.lb))
 
     def _rows(self) -> None:
         """Kinds, original and tightened bands, scales."""
@@ -226,6 +231,20 @@ class PenaltyProblem:
             self._tie_col[jt.row[neg]] = jt.col[neg]
         return st.grad + jeq.T @ st.grad[self._tie_col]
 
+    def update_shifts(self, w: np.ndarray, lam_next: np.ndarray) -> None:
+        """Powell-Hestenes-Rockafellar multiplier step at ``w``: each hinge's multiplier
+        ``y = 2 lambda max(x + shift, 0)`` kept as the shift ``y / (2 lambda_next)`` of the
+        next round (so the rows need not be pushed inside by an ever larger lambda)."""
+        u = self.rows.g(w)
+        for side, x in (
+            ("up", np.where(np.isfinite(self.ub), (u - self.ub) / self.scale, -np.inf)),
+            ("lo", np.where(np.isfinite(self.lb), (self.lb - u) / self.scale, -np.inf)),
+        ):
+            cur = getattr(self, f"shift_{side}")
+            y = 2.0 * self.lam_row * np.maximum(np.where(np.isfinite(x), x, -np.inf) + cur, 0.0)
+            new = np.where(self.eq, 0.0, y / (2.0 * np.maximum(lam_next, 1e-300)))
+            setattr(self, f"shift_{side}", new)
+
     def set_lambda(self, lam: dict) -> None:
         """Per-kind weights [1 / tolerance unit^2] onto the rows, and the smoothing width
         per row: ``smoothing sqrt(lambda_first / lambda)``, so that the pull of a row inside
@@ -246,8 +265,8 @@ class PenaltyProblem:
         """
         u = g
         eps2 = self.eps_row**2
-        x_up = np.where(np.isfinite(self.ub), (u - self.ub) / self.scale, -np.inf)
-        x_lo = np.where(np.isfinite(self.lb), (self.lb - u) / self.scale, -np.inf)
+        x_up = np.where(np.isfinite(self.ub), (u - self.ub) / self.scale + self.shift_up, -np.inf)
+        x_lo = np.where(np.isfinite(self.lb), (self.lb - u) / self.scale + self.shift_lo, -np.inf)
         h = np.zeros(len(u))
         d1 = np.zeros(len(u))
         d2 = np.zeros(len(u))
@@ -366,8 +385,13 @@ def continuation(prob: PenaltyProblem, z0: np.ndarray, opts: dict, lam: dict, in
         progress.advance(f"round {rnd}: {len(outside)} kinds outside tolerance")
         if not outside and conv:
             break
-        for k in outside:
-            lam[k] *= opts["growth"]
+        prev = info.get("_prev", {})
+        for k in outside:  # with multipliers: only where the violation fell too slowly
+            if not opts.get("multipliers") or kv[k] > 0.25 * prev.get(k, np.inf):
+                lam[k] *= opts["growth"]
+        info["_prev"] = kv
+        if opts.get("multipliers"):
+            prob.update_shifts(z, np.array([lam[k] for k in prob.kinds])[prob.row_kind])
     info["lambda_final"] = dict(lam)
     info["within_tolerance"] = all(v <= 0 for v in info["max_violation"].values())
     return z, info
@@ -383,7 +407,7 @@ def _result(name, prob, z, info, hist, opts, setup, dt) -> SolveResult:
         if ok
         else ("max_rounds" if not info["within_tolerance"] else "not_stationary")
     )
-    info = {k: v for k, v in info.items() if k != "lambda"}
+    info = {k: v for k, v in info.items() if k not in ("lambda", "_prev")}
     return SolveResult(
         name, z, status, bool(ok), int(sum(info["iterations"])), dt,
         pd.DataFrame(hist, columns=HISTORY), {**opts, "penalty": info}, setup,
