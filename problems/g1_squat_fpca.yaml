@@ -1,7 +1,8 @@
 # FPCA of symmetric vs asymmetric squats (OpenCap expert1 + subject4, real optical mocap +
 # OpenSim IK) retargeted on Unitree G1 at half speed; synthesis between the class means.
 # Run: casretarget fpca problems/g1_squat_fpca.yaml (reuses results/g1_squat_fpca/motions/ when
-# the smoothing settings and inputs are unchanged; --no-cache smooths all 20 again, ~30 min).
+# the smoothing settings and inputs are unchanged; --no-cache smooths all 20 again: ~2.5 min
+# with the interior point below, measured on 2 busy cores; ~13 min with Ipopt).
 name: g1_squat_fpca
 description: symmetric vs asymmetric squats (expert1 + subject4) on G1
 robot: g1
@@ -23,3 +24,6 @@ classes:
   asymmetric: [mocap:opencap_lab_expert1/squatsAsym1.mot,
                mocap:opencap_lab_subject4/squatsAsym1_ik.mot]
 synthesis: {pair: [symmetric, asymmetric], u: [0.3, 0.5, 0.7], variance: 0.99}
+# casretarget's interior point: the same objective as Ipopt within 1e-6 relative, ~5x faster
+# (results/bench/speed.md); LOO nearest-centroid accuracy 1.00 with 2 FPCs either way.
+solver: {name: interior-point}

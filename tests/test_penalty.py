@@ -5,6 +5,7 @@ import numpy as np
 import pytest
 
 from casretarget.base.bspline import UniformCubicBSpline
+from casretarget.base.errors import SolverError
 from casretarget.config.problem import problem_from_dict
 from casretarget.pipeline import prepare_input
 from casretarget.robots.model import load_robot
@@ -146,6 +147,20 @@ def test_fixed_lambda_stays_outside_and_continuation_ends_inside(nlp):
     assert cont.success and cont.options["penalty"]["within_tolerance"]
     assert cont.options["penalty"]["rounds"] > 1
     assert max(cont.options["penalty"]["lambda_final"].values()) > weak["lambda0"]
+
+
+def test_multiplier_shifts_shrink_the_violation_at_a_fixed_lambda(nlp):
+    """The augmented Lagrangian's point: with lambda held (growth 1), rounds of multiplier
+    shifts bring the rows closer to their bands than the plain penalty (measured: worst
+    violation 0.39 -> 0.05 tolerance units), and a bad value is refused by name."""
+    fixed = {"lambda0": 1e-5, "growth": 1.0}
+    plain = solve(nlp, "penalty", {**fixed, "multipliers": "no"}).options["penalty"]
+    shifted = solve(nlp, "penalty", {**fixed, "multipliers": "yes"}).options["penalty"]
+    assert set(plain["lambda_final"].values()) == set(shifted["lambda_final"].values()) == {1e-5}
+    worst = max(plain["max_violation"].values())
+    assert worst > 0.1 and max(shifted["max_violation"].values()) < worst / 5
+    with pytest.raises(SolverError, match="multipliers.*yes"):
+        solve(nlp, "penalty", {"multipliers": "maybe"})
 
 
 def test_penalty_gn_agrees_with_ipopt_when_constraints_are_inactive():

@@ -158,6 +158,9 @@ class PenaltyOptions(SolverOptions):
         shrink: Band tightening [tolerance units].
         smoothing: Width of the smoothed hinge ``(x + sqrt(x^2 + eps^2)) / 2`` [tolerance
             units]; 0: the paper's ``max(x, 0)`` (``penalty-gn``: 0.5).
+        multipliers: yes (each round shifts the hinges by the multiplier estimates of the
+            last: the Powell-Hestenes-Rockafellar augmented Lagrangian, lambda raised only
+            where a violation fell by less than 4x) | no (the plain penalty; ``penalty-gn``).
     """
 
     name: ClassVar[str] = "penalty"
@@ -174,6 +177,10 @@ class PenaltyOptions(SolverOptions):
     max_rounds: int = option(15, "integer")
     shrink: float = option(0.02, "number")
     smoothing: float = option(0.0, "nonnegative")
+    # measured (L-BFGS-B, 500 per round, 15 rounds): G1 squat without: max_rounds, foot tilt
+    # 0.52 deg of 0.5 (20 rounds: inside, objective 10.6 against Ipopt's 0.0090); with: inside,
+    # objective 0.0227; demo with 2000 per round: stationary and inside, objective 0.0034
+    multipliers: str = option("yes", "string")
 
 
 @dataclass(frozen=True)
@@ -192,6 +199,7 @@ class PenaltyGNOptions(PenaltyOptions):
     # measured (lambda0 1e-4, one run each): 40 -> 80 per round, full G1 trial 247 -> 137
     # iterations (6 rounds at the cap -> 1), TALOS 122 -> 101, G1 112 -> 118, demo 65 -> 78
     max_iter: int = option(80, "integer")
+    multipliers: str = option("no", "string")  # converges without (results/bench/solvers.md)
 
 
 @dataclass(frozen=True)

@@ -99,7 +99,8 @@ DEFAULTS = {
     # (penalty-gn) below ftol, or projected-gradient norm (inf) below gtol.
     "ftol": 1e-7,
     "gtol": 1e-8,
-    "multipliers": False,
+    # Augmented Lagrangian (see PenaltyOptions.multipliers): "yes" | "no".
+    "multipliers": "no",
 }
 
 
@@ -363,6 +364,14 @@ def _initial_lambda(prob: PenaltyProblem, opts: dict, lam: dict) -> dict:
             for k, v in lam.items()}  # fmt: skip
 
 
+def _yes_no(value, key: str) -> bool:
+    if value in (True, "yes"):
+        return True
+    if value in (False, "no"):
+        return False
+    raise SolverError(unknown_name(f"penalty option {key}", str(value), ["yes", "no"]))
+
+
 def continuation(prob: PenaltyProblem, z0: np.ndarray, opts: dict, lam: dict, inner) -> tuple:
     """Rounds of ``inner(prob, z, round) -> (z, iterations, converged)`` with growing lambda.
 
@@ -370,6 +379,7 @@ def continuation(prob: PenaltyProblem, z0: np.ndarray, opts: dict, lam: dict, in
         ``(z, info)`` with info ``rounds``, ``lambda_final``, ``iterations`` (per round),
         ``converged`` (per round), ``within_tolerance``, ``max_violation`` (per kind).
     """
+    multipliers = _yes_no(opts.get("multipliers", "no"), "multipliers")
     z = z0
     info: dict = {"rounds": 0, "iterations": [], "converged": [], "lambda": [], "max_violation": {}}
     for rnd in range(int(opts["max_rounds"])):
@@ -387,10 +397,10 @@ def continuation(prob: PenaltyProblem, z0: np.ndarray, opts: dict, lam: dict, in
             break
         prev = info.get("_prev", {})
         for k in outside:  # with multipliers: only where the violation fell too slowly
-            if not opts.get("multipliers") or kv[k] > 0.25 * prev.get(k, np.inf):
+            if not multipliers or kv[k] > 0.25 * prev.get(k, np.inf):
                 lam[k] *= opts["growth"]
         info["_prev"] = kv
-        if opts.get("multipliers"):
+        if multipliers:
             prob.update_shifts(z, np.array([lam[k] for k in prob.kinds])[prob.row_kind])
     info["lambda_final"] = dict(lam)
     info["within_tolerance"] = all(v <= 0 for v in info["max_violation"].values())
