@@ -623,10 +623,11 @@ def objective_hessian(
     b = sps.csr_matrix(basis)
     nt, nj = w_track.shape
     total = max(float(w_track.sum()), 1e-12)
-    bd = b.toarray()  # (N_T, N_B): all joints' B^T diag(w_j) B at once (was a loop, 0.1 s)
-    dense = 2.0 / total * np.einsum("ta,tj,tb->jab", bd, w_track, bd, optimize=True)
-    dense += 2.0 * roughness / nj * np.asarray(gram2)[None]
-    h_c = sps.block_diag([sps.csr_matrix(blk) for blk in dense])
+    # All joints' B^T diag(w_j) B as one sparse product with I (x) B (joint-major blocks): a
+    # loop over joints cost 0.1 s on the G1 squat, a dense einsum 5.3 s on the full trial.
+    bk = sps.kron(sps.identity(nj, format="csr"), b, format="csr")
+    h_c = 2.0 / total * (bk.T @ sps.diags(w_track.T.ravel()) @ bk)
+    h_c = h_c + sps.kron(sps.identity(nj), 2.0 * roughness / nj * sps.csr_matrix(gram2))
     mask = np.zeros(nx)
     if nt > 2:
         mask[:6] = 2.0 * base_smoothing / nt
