@@ -202,6 +202,8 @@ def plot_scaling(df: pd.DataFrame, path: Path) -> None:
     import matplotlib.pyplot as plt
 
     fig, axes = plt.subplots(1, 2, figsize=(11, 4.2))
+    # one colour per solver in both panels (solve: solid, build + solve: dashed)
+    colour = {s: plt.get_cmap("tab10")(i) for i, s in enumerate(sorted(df["solver"].unique()))}
     for ax, sweep, x, label in (
         (axes[0], "frames", "n_frames", "frames (N_B = 30 per 391 frames)"),
         (axes[1], "n_basis", "n_basis", "N_B (391 frames)"),
@@ -210,9 +212,10 @@ def plot_scaling(df: pd.DataFrame, path: Path) -> None:
         for solver, g in d.groupby("solver"):
             # the unconstrained fit has no iterative solve (empty solve_s): its time is build
             total = g["build_s"] + g["solve_s"].fillna(0.0)
+            c = colour[solver]
             if g["solve_s"].notna().any():
-                ax.plot(g[x], g["solve_s"], "o-", label=f"{solver} solve")
-            ax.plot(g[x], total, "x--", alpha=0.6, label=f"{solver} build+solve")
+                ax.plot(g[x], g["solve_s"], "o-", color=c, label=f"{solver} solve")
+            ax.plot(g[x], total, "x--", color=c, alpha=0.6, label=f"{solver} build+solve")
         ax.set_xlabel(label)
         ax.set_ylabel("time [s]")
         ax.set_yscale("log")
