@@ -89,6 +89,7 @@ class CondensedAssembly:
         self.inv = np.empty_like(perm)
         self.inv[perm] = np.arange(len(perm))
         self.slots: np.ndarray | None = None
+        self._jbuf: np.ndarray | None = None  # per-sample buffers (:meth:`_buffers`)
 
     # --- set-up ---------------------------------------------------------------------------
 
@@ -154,14 +155,15 @@ class CondensedAssembly:
         and zeroing them every iteration cost about as much as the arithmetic (measured on the
         G1 squat: 17 -> ~8 ms CPU per iteration)."""
         nj, nt, n_gf = self.nj, self.nt, self.n_gf
-        base, q, feet_t, _ = self._inputs(x)
+        base, q, feet_t = (self.rows.inputs(x) if self.rows else self._inputs(x))[:3]
         nz0 = 12 + nj
         nz = nz0 + (3 if self.lay.lifted_com else 0)
         m_rows = self.frame_rows.shape[1]
-        if getattr(self, "_jbuf", None) is None:
+        if self._jbuf is None:
             self._buffers(m_rows, nz, nz0)
         jv = self.jmap(base, q, feet_t)[0] if self.jmap else self.rows.frame_jacobian(x)
         jac = self._jbuf
+        assert jac is not None
         jac.reshape(-1)[self._jdst] = jv[self._jsrc]
         lam = y_s[self.frame_rows]
         lam_c = lam[:, n_gf:].T if self.lay.lifted_com else np.zeros((3, nt))

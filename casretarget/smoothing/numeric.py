@@ -66,6 +66,8 @@ class NumericRows:
         self.scatter, self.indices, self.indptr, self.sources = nlp.jacobian_scatter()
         self._objective(nlp)
         self._last_x: np.ndarray | None = None
+        self._frame_jac: np.ndarray | None = None
+        self._inputs: tuple = ()
 
     def _objective(self, nlp) -> None:
         """The objective is quadratic: ``f(x) = f(0) + grad f(0)^T x + x^T H_f x / 2``."""
@@ -79,8 +81,12 @@ class NumericRows:
 
     def inputs(self, x: np.ndarray):
         """``(base (6, N_T), q (N_J, N_T), feet tiled (6, N_T), feet (6,), CoM (3, N_T) or
-        None)`` at ``x`` (the CoM: the lifted variables)."""
+        None)`` at ``x`` (the CoM: the lifted variables), kept for the last ``x``: rows,
+        Jacobian and the condensed Newton matrix ask at the same point."""
+        if self._last_x is not None and np.array_equal(x, self._last_x):
+            return self._inputs
         lay, nlp = self.lay, self.nlp
+        x = np.array(x, float, copy=True)  # the kept views must not follow the caller's array
         c, base, feet = nlp.unpack(x)
         q = nlp.spline.evaluate(c, nlp.time)
         f = feet.ravel()
@@ -88,15 +94,17 @@ class NumericRows:
         if lay.lifted_com:
             xs = np.asarray(x, float)[lay.samples].reshape(self.nt, lay.nx)
             com = xs[:, lay.com_offset : lay.com_offset + 3].T
-        return base.T, q.T, np.tile(f[:, None], (1, self.nt)), f, com
+        self._inputs = (base.T, q.T, np.tile(f[:, None], (1, self.nt)), f, com)
+        self._frame_jac = None
+        self._last_x = x
+        return self._inputs
 
     def frame_jacobian(self, x: np.ndarray) -> np.ndarray:
-        """Nonzeros of every sample's frame Jacobian block (column-major per sample), cached
+        """Nonzeros of every sample's frame Jacobian block (column-major per sample), kept
         for the last ``x`` (the condensed Newton matrix asks at the same point)."""
-        if self._last_x is None or not np.array_equal(x, self._last_x):
-            base, q, feet_t, _, _ = self.inputs(x)
+        base, q, feet_t, _, _ = self.inputs(x)
+        if self._frame_jac is None:
             self._frame_jac = self.jmap(base, q, feet_t)[0]
-            self._last_x = np.array(x, float, copy=True)
         return self._frame_jac
 
     # --- evaluations --------------------------------------------------------------------
