@@ -152,6 +152,21 @@ def test_acceptable_level_stops_early_on_the_same_answer(nlp):
     assert (excess <= 1e-4 * np.maximum(half, 1e-3)).all()
 
 
+def test_centrality_correctors_reach_the_same_optimum(nlp):
+    """Gondzio's correctors only change the path: converged to the same objective (1e-6
+    relative) as without them, every row within its bounds, in no more iterations."""
+    plain = solve(nlp, "interior-point", {"acceptable_iter": 0, "correctors": 0})
+    corr = solve(nlp, "interior-point", {"acceptable_iter": 0, "correctors": 3})
+    assert plain.status == corr.status == "Solve_Succeeded"
+    f = lambda w: float(nlp.reduced(nlp.reduce(w))[0])  # noqa: E731
+    assert abs(f(corr.w) - f(plain.w)) <= 1e-6 * f(plain.w)
+    assert corr.iterations <= plain.iterations
+    g = np.array(nlp.jac_g(corr.w, [])[0]).ravel()
+    width = np.where(np.isfinite(nlp.ubg - nlp.lbg), nlp.ubg - nlp.lbg, 1.0)
+    excess = np.maximum(g - nlp.ubg, 0) + np.maximum(nlp.lbg - g, 0)
+    assert (excess <= 1e-6 * np.maximum(width, 1e-3)).all()
+
+
 def test_interior_point_is_registered_and_needs_the_reduced_formulation(g1):
     """Listed by name; the lifted NLP and bad options are refused with the valid choices."""
     assert SOLVERS["interior-point"].formulation == "reduced"
@@ -224,6 +239,14 @@ def test_frontal_cholesky_solves_and_refuses_indefinite(nlp):
     assert np.abs(k @ fc.solve(b) - b).max() <= 1e-10 * np.abs(b).max()
     assert fc.factor(k.data, delta=1.0)
     assert np.allclose((k + sp.identity(n)) @ fc.solve(b), b, atol=1e-10 * np.abs(b).max())
+    # only the lower triangles are read: garbage above the diagonal changes nothing
+    cols = np.repeat(np.arange(n), np.diff(k.indptr))
+    upper = k.indices < cols
+    assert upper.any()
+    assert fc.factor(k.data)
+    x_ref = fc.solve(b)
+    assert fc.factor(np.where(upper, 1e6 * np.random.default_rng(3).normal(size=k.nnz), k.data))
+    assert np.array_equal(fc.solve(b), x_ref)
     bad = k.copy()
     bad.data = bad.data.copy()
     diag = np.flatnonzero(np.repeat(np.arange(n), np.diff(k.indptr)) == k.indices)

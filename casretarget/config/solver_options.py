@@ -221,6 +221,8 @@ class InteriorPointOptions(SolverOptions):
             (relative); 0: off (see ``casretarget.smoothing.interior``).
         acceptable_obj_change_tol: Relative objective change of an acceptable iteration.
         acceptable_constr_viol_tol: Row violation of an acceptable iteration [half bands].
+        correctors: Gondzio's centrality correctors per iteration (on the same
+            factorisation); 0: off.
     """
 
     name: ClassVar[str] = "interior-point"
@@ -234,6 +236,7 @@ class InteriorPointOptions(SolverOptions):
     acceptable_iter: int = option(3, "integer")
     acceptable_obj_change_tol: float = option(1e-6, "number")
     acceptable_constr_viol_tol: float = option(1e-4, "number")
+    correctors: int = option(3, "integer")
 
 
 @dataclass(frozen=True)

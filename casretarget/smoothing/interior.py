@@ -105,6 +105,7 @@ class InteriorPointSettings:
     acceptable_iter: int = 3
     acceptable_obj_change_tol: float = 1e-6
     acceptable_constr_viol_tol: float = 1e-4
+    correctors: int = 3
 
 
 def _acceptable(history: list, mu: float, cfg: InteriorPointSettings) -> bool:
@@ -236,11 +237,6 @@ class CondensedFactor:
         x = np.empty_like(rhs)
         x[self.perm] = xp
         return x
-
-    def quad(self, v: np.ndarray) -> float:
-        """``v^T (K + delta I) v``."""
-        vp = v[self.perm]
-        return float(vp @ self._apply(vp))
 
 
 class Evaluator:
@@ -427,7 +423,6 @@ class _Step:
     vu: np.ndarray
     zl: np.ndarray
     zu: np.ndarray
-    quad: float  # dx^T K dx
 
 
 class _Newton:
@@ -491,11 +486,13 @@ class _Newton:
         sig,
         sig_x,
         res: np.ndarray | None = None,
+        refine: int = 1,
     ) -> _Step:
         """Newton step at barrier ``mu`` (``res``: the row residual to close, default the
         current one; a second-order correction passes its own). ``mu`` is a number or, for
         Mehrotra's corrector, the complementarity targets ``(lower rows, upper rows, lower
-        bounds, upper bounds)``."""
+        bounds, upper bounds)``; ``refine``: steps of iterative refinement (the affine
+        predictor, which only sets mu, takes none)."""
         gl, gu, xl, xu = _gaps(it, r)
         res = _infeasibility(g, it, r) if res is None else res
         ml, mu_u, mxl, mxu = (mu, mu, mu, mu) if np.isscalar(mu) else mu
@@ -503,7 +500,7 @@ class _Newton:
         b = np.where(r.eq, it.y, b)
         b_x = np.where(r.xup, mxu / xu, 0.0) - np.where(r.xlo, mxl / xl, 0.0)
         rhs = -(grad + jac.T @ (sig * res + b) + b_x)
-        dx = self.factor.solve(rhs)
+        dx = self.factor.solve(rhs, refine)
         jdx = jac @ dx
         ds = np.where(r.eq, 0.0, res + jdx)
         y = np.where(r.eq, it.y + (res + jdx) / self.delta_c, b + sig * ds)
@@ -511,7 +508,7 @@ class _Newton:
         vu = np.where(r.up, (mu_u + it.vu * ds) / gu, 0.0)
         zl = np.where(r.xlo, (mxl - it.zl * dx) / xl, 0.0)
         zu = np.where(r.xup, (mxu + it.zu * dx) / xu, 0.0)
-        return _Step(dx, ds, y, vl, vu, zl, zu, self.factor.quad(dx))
+        return _Step(dx, ds, y, vl, vu, zl, zu)
 
 
 def _trial(it: _Iterate, st: _Step, a_p: float, a_d: float) -> _Iterate:
@@ -715,7 +712,7 @@ def _mehrotra_mu(
     from the affine-scaling step (mu = 0), on the same factorisation."""
     it = cur.it
     mu_avg = float(_complementarity(it, r).mean())
-    aff = newton.step(it, r, cur.grad, cur.jac, cur.g, 0.0, sig, sig_x)
+    aff = newton.step(it, r, cur.grad, cur.jac, cur.g, 0.0, sig, sig_x, refine=0)
     a_p, a_d = _max_steps(it, aff, r, 1.0)
     mu_aff = float(_complementarity(_trial(it, aff, a_p, a_d), r).mean())
     sigma = min(1.0, (mu_aff / max(mu_avg, 1e-300)) ** 3)
@@ -733,6 +730,62 @@ def _mehrotra_mu(
         mu - ds * (aff.vl - it.vl), mu + ds * (aff.vu - it.vu),
         mu - dx * (aff.zl - it.zl), mu + dx * (aff.zu - it.zu),
     )  # fmt: skip
+
+
+# Gondzio's corrector parameters: enlarged step alpha + delta, complementarity box
+# [mu / beta, beta mu], required gain gamma delta. Why correctors: after the first ten
+# iterations the steps are cut to alpha 0.1-0.5 by the fraction to the boundary of a few
+# (3-50) row slacks. Measured (iterations, 1 BLAS thread, same run), 0 / 3 correctors with
+# delta 0.1 / 0.3 / 0.5 / 1.0: G1 squat 43 / 38 / 31 / 34 / 37, demo 30 / 27 / 22 / 26 / 23,
+# TALOS 43 / 36 / 35 / 37 / 37; 2 and 4 correctors (delta 0.3): 36 / 30, 23 / 20, 35 / 34;
+# beta 4: demo 33. Full trial (2603 frames) 46 -> 42. A corrector costs one solve with the
+# same factorisation (~5 ms on G1, an iteration ~90 ms). Objectives within 2e-7 relative.
+GONDZIO_DELTA, GONDZIO_BETA, GONDZIO_GAMMA = 0.3, 10.0, 0.1
+
+
+def _centrality_correctors(
+    newton: _Newton,
+    cur: _State,
+    r: _Rows,
+    st: _Step,
+    targets,
+    mu: float,
+    tau: float,
+    args,
+    cfg: InteriorPointSettings,
+) -> _Step:
+    """Gondzio's multiple centrality correctors (Gondzio 1996; Colombo & Gondzio 2008): on
+    the same factorisation, move the complementarity targets of the bounds that would block
+    a longer step (products outside ``[mu / beta, beta mu]`` at the enlarged trial step) into
+    that box; keep a corrected step while it lengthens the step by ``gamma delta``."""
+    if cfg.correctors <= 0:
+        return st
+    it = cur.it
+    gl, gu, xl, xu = _gaps(it, r)
+    tgt = [np.broadcast_to(np.asarray(t, float), m.shape).copy() for t, m in
+           zip(targets if isinstance(targets, tuple) else (targets,) * 4,
+               (r.lo, r.up, r.xlo, r.xup), strict=True)]  # fmt: skip
+    a_p, a_d = _max_steps(it, st, r, tau)
+    for _ in range(cfg.correctors):
+        if min(a_p, a_d) >= 1.0:
+            break
+        tp, td = min(1.0, a_p + GONDZIO_DELTA), min(1.0, a_d + GONDZIO_DELTA)
+        prods = (
+            (gl + tp * st.ds) * (it.vl + td * (st.vl - it.vl)),
+            (gu - tp * st.ds) * (it.vu + td * (st.vu - it.vu)),
+            (xl + tp * st.dx) * (it.zl + td * (st.zl - it.zl)),
+            (xu - tp * st.dx) * (it.zu + td * (st.zu - it.zu)),
+        )
+        new = []
+        for t, v, m in zip(tgt, prods, (r.lo, r.up, r.xlo, r.xup), strict=True):
+            corr = np.clip(v, mu / GONDZIO_BETA, GONDZIO_BETA * mu) - v
+            new.append(np.where(m, t + np.maximum(corr, -GONDZIO_BETA * mu), t))
+        st2 = newton.step(it, r, cur.grad, cur.jac, cur.g, tuple(new), args[0], args[1])
+        b_p, b_d = _max_steps(it, st2, r, tau)
+        if min(b_p, b_d) < min(a_p, a_d) + GONDZIO_GAMMA * GONDZIO_DELTA:
+            break
+        st, tgt, a_p, a_d = st2, new, b_p, b_d
+    return st
 
 
 HISTORY = ["iter", "objective", "inf_pr", "error", "mu", "alpha", "delta_w", "trials"]
@@ -825,6 +878,7 @@ def solve_interior_point(nlp, settings: InteriorPointSettings | None = None) -> 
             targets = mu
         st = newton.step(cur.it, r, cur.grad, cur.jac, cur.g, targets, sig, sig_x)
         tau = max(cfg.tau_min, 1 - mu)
+        st = _centrality_correctors(newton, cur, r, st, targets, mu, tau, (sig, sig_x), cfg)
         cur, alpha, trials = _line_search(ev, newton, cur, st, r, mu, filt, tau, (sig, sig_x))
     stats = {"factorisations": newton.n_factor, "factor_s": newton.t_factor,
              "assembly_s": t_hess}  # fmt: skip
