@@ -30,7 +30,6 @@ import json
 import math
 import os
 import shutil
-import signal
 import sys
 import time
 from collections.abc import Callable, Iterable, Iterator
@@ -43,6 +42,7 @@ import pandas as pd
 from casretarget.base.atomic import atomic_write_text
 from casretarget.base.data_paths import resolve_input_path
 from casretarget.base.errors import CasretargetError, ConfigError, unknown_name
+from casretarget.base.pool import cpu_count
 from casretarget.config.problem import Problem, load_problem
 
 STAMP = "batch.json"
@@ -341,49 +341,16 @@ def run_task(task: Task) -> dict:
         return error_row(task, f"{type(e).__name__}: {_one_line(e)}", time.perf_counter() - t0)
 
 
-def _init_worker() -> None:  # pragma: no cover - runs in worker processes
-    """Worker set-up: one thread per solve; Ctrl-C is the parent's to handle (it kills the
-    workers: a worker told to stop would let CasADi's Ipopt finish the solve as a failed
-    one and write it, so none is told)."""
-    os.environ["OMP_NUM_THREADS"] = "1"
-    signal.signal(signal.SIGINT, signal.SIG_IGN)
-
-
 def _run_serial(tasks: list[Task], on_row: Callable[[dict], None]) -> None:
     for t in tasks:
         on_row(run_task(t))
 
 
 def _run_local(tasks: list[Task], jobs: int, on_row: Callable[[dict], None]) -> None:
-    import multiprocessing as mp
-    from concurrent.futures import FIRST_COMPLETED, ProcessPoolExecutor, wait
+    """A spawned process pool (:func:`casretarget.base.pool.run_pool`)."""
+    from casretarget.base.pool import run_pool
 
-    os.environ["OMP_NUM_THREADS"] = "1"  # inherited by the spawned workers before any import
-    ex = ProcessPoolExecutor(
-        max_workers=jobs, mp_context=mp.get_context("spawn"), initializer=_init_worker
-    )
-    try:
-        pending = {ex.submit(run_task, t) for t in tasks}
-        while pending:
-            done, pending = wait(pending, return_when=FIRST_COMPLETED)
-            for f in done:
-                on_row(f.result())
-    except BaseException:
-        _stop_pool(ex)
-        raise
-    ex.shutdown(wait=True)
-
-
-def _stop_pool(ex) -> None:
-    """Cancel queued tasks and kill the running workers (SIGKILL: nothing more is written;
-    :func:`_remove_partial` then tidies their temporary folders)."""
-    procs = list(getattr(ex, "_processes", {}).values())
-    ex.shutdown(wait=False, cancel_futures=True)
-    for p in procs:
-        with contextlib.suppress(Exception):
-            p.kill()
-    for p in procs:
-        p.join(5.0)
+    run_pool(run_task, tasks, jobs, lambda _task, row: on_row(row))
 
 
 def _ray_module():
@@ -421,7 +388,7 @@ def _run_ray(
     except BaseException:
         for ref in pending:
             with contextlib.suppress(Exception):
-                ray.cancel(ref, force=True)  # kills the worker, as _stop_pool does
+                ray.cancel(ref, force=True)  # kills the worker, as the local pool does
         raise
     finally:
         if started:
@@ -521,7 +488,7 @@ def run_batch(
             elif (jobs or os.cpu_count() or 1) == 1 or len(todo) <= 1:
                 _run_serial(todo, on_row)
             else:
-                _run_local(todo, min(jobs or os.cpu_count() or 1, len(todo)), on_row)
+                _run_local(todo, min(jobs or cpu_count(), len(todo)), on_row)
         except BaseException:
             _remove_partial(todo)
             _finish(tasks, rows, out, t0)

@@ -152,6 +152,17 @@ def cmd_simulate(args) -> int:
     return 1 if res.metrics["fell"] else 0
 
 
+def _jobs(jobs: int | None) -> int:
+    """``--jobs``: the CPU count when not given; at least 1."""
+    if jobs is None:
+        from casretarget.base.pool import cpu_count
+
+        return cpu_count()
+    if jobs < 1:
+        raise ConfigError(f"--jobs {jobs}: give a number of worker processes >= 1")
+    return jobs
+
+
 def cmd_fpca(args) -> int:
     from casretarget.fpca.pipeline import run_fpca
 
@@ -162,6 +173,7 @@ def cmd_fpca(args) -> int:
         simulate=not args.no_sim,
         use_cache=not args.no_cache,
         adopt_motions=args.adopt_motions,
+        jobs=_jobs(args.jobs),
     )
     print(json.dumps(rep.get("summary", {}), indent=2))
     return 0 if rep.get("ok", True) else 1
@@ -335,6 +347,12 @@ def build_parser() -> argparse.ArgumentParser:
         metavar="DIR",
         help="reuse motion folders written before the cache existed (a results folder "
         "with motions/, or the motions folder) after checking them against the problem",
+    )
+    f.add_argument(
+        "--jobs",
+        type=int,
+        help="worker processes smoothing the input motions (default: the CPU count; "
+        "1 = in this process)",
     )
     f.set_defaults(func=cmd_fpca)
     w = sub.add_parser(parents=[common], name="sweep", help="final cost vs N_B for one problem")

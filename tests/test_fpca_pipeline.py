@@ -37,6 +37,9 @@ def _problem(tmp_path, **over) -> dict:
         "alignment": {"method": "landmark"},
         "classes": {"shallow": [_syn(40), _syn(50)], "deep": [_syn(65), _syn(75)]},
         "synthesis": {"pair": ["shallow", "deep"], "u": [0.5], "variance": 0.99},
+        # measured: 4 s for this whole test's first run against 98 s with Ipopt, whose MUMPS
+        # (automatic ordering) takes ~0.4 s per iteration on these 41-sample problems
+        "solver": {"name": "interior-point"},
     }
     raw.update(over)
     return raw
@@ -130,6 +133,28 @@ def test_run_fpca_synthetic(tmp_path, monkeypatch):
     assert rep2["fpca"]["centring"] == "group" and rep2["fpca"]["dof"] == 2
     assert rep2["separability"]["loo_nearest_centroid_accuracy_2"] is not None
     assert rep2["synthesis"]["motions"][0]["all_within_tolerance"] is True
+
+
+def test_worker_processes_smooth_the_same_motions(tmp_path):
+    """``jobs`` > 1 smooths the input motions in spawned worker processes: the same
+    coefficients (bit for bit: the same code on the same inputs) and report rows, in input
+    order, as in this process."""
+    p = _write(tmp_path, _problem(tmp_path))
+    quiet = {"record": False, "simulate": False, "log": lambda *a, **k: None}
+    one = run_fpca(p, out=tmp_path / "one", jobs=1, **quiet)
+    two = run_fpca(p, out=tmp_path / "two", jobs=2, **quiet)
+    assert two["jobs"] == 2
+    for mid in ("shallow_synthetic1", "deep_synthetic2"):
+        a = pd.read_csv(tmp_path / "one" / "motions" / mid / "coefficients.csv")
+        b = pd.read_csv(tmp_path / "two" / "motions" / mid / "coefficients.csv")
+        pd.testing.assert_frame_equal(a, b, check_exact=True)
+    strip = lambda rows: [{k: v for k, v in r.items() if "time" not in k} for r in rows]  # noqa: E731
+    assert strip(one["motions"]) == strip(two["motions"])
+    s1, s2 = (
+        pd.read_csv(tmp_path / "one" / "scores.csv"),
+        pd.read_csv(tmp_path / "two" / "scores.csv"),
+    )
+    pd.testing.assert_frame_equal(s1, s2, check_exact=True)
 
 
 @pytest.mark.parametrize(

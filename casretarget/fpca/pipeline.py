@@ -345,15 +345,15 @@ class _SmoothedMotion:
     why: str
 
 
-def _smooth_or_reuse(
+def _reuse(
     m: InputMotion,
     mm: MappedMotion,
     robot: Robot,
     d: Path,
     use_cache: bool,
     adopt_dir: Path | None,
-) -> _SmoothedMotion:
-    """The cached folder ``d`` if its key matches, else an adopted one, else smooth anew."""
+) -> tuple[_SmoothedMotion | None, str]:
+    """The cached folder ``d`` if its key matches, else an adopted one; else ``(None, why)``."""
     record = smoothing_cache.cache_record(m.problem, robot, mm)
     hit, why = None, "--no-cache"
     if use_cache:
@@ -362,21 +362,27 @@ def _smooth_or_reuse(
         src = _adopt_source(adopt_dir, m.motion_id)
         hit, why_adopt = smoothing_cache.adopt(src, d, m.problem, robot, mm, record, mm.source)
         why = why_adopt if hit is not None else f"{why}; not adopted: {why_adopt}"
-    if hit is not None:
-        rep, sol = hit.report, hit.report["solver"]
-        if hit.code_changed:
-            why += " (smoothing code changed since it was computed; --no-cache recomputes)"
-        return _SmoothedMotion(
-            hit.basis,
-            hit.coefficients,
-            sol["status"],
-            sol["success"],
-            sol["iterations"],
-            rep["tracking_rmse_rad"],
-            rep["max_violation"],
-            hit.status,
-            why,
-        )
+    if hit is None:
+        return None, why
+    rep, sol = hit.report, hit.report["solver"]
+    if hit.code_changed:
+        why += " (smoothing code changed since it was computed; --no-cache recomputes)"
+    return _SmoothedMotion(
+        hit.basis,
+        hit.coefficients,
+        sol["status"],
+        sol["success"],
+        sol["iterations"],
+        rep["tracking_rmse_rad"],
+        rep["max_violation"],
+        hit.status,
+        why,
+    ), why
+
+
+def _compute(m: InputMotion, mm: MappedMotion, robot: Robot, d: Path, why: str) -> _SmoothedMotion:
+    """Smooth one motion anew and write (then stamp) its folder ``d``."""
+    record = smoothing_cache.cache_record(m.problem, robot, mm)
     r = smooth(m.problem, mapped=mm, robot=robot)
     write_outputs(r, d, record=False, figures=False)
     smoothing_cache.stamp(d, record)
@@ -395,6 +401,30 @@ def _smooth_or_reuse(
     )
 
 
+def _compute_task(task: tuple) -> tuple[_SmoothedMotion, float]:
+    """:func:`_compute` in a pool worker (the robot loaded there, once per worker)."""
+    m, mm, d, why = task
+    t0 = time.perf_counter()
+    return _compute(m, mm, load_robot(m.problem.robot), d, why), time.perf_counter() - t0
+
+
+def _motion_row(m: InputMotion, s: _SmoothedMotion) -> dict:
+    within = all(within_tolerance(s.max_violation, m.problem.tolerances).values())
+    return {
+        "motion_id": m.motion_id,
+        "class": m.cls,
+        "subject": m.subject,
+        "source_file": m.source_file,
+        "repetition": m.repetition,
+        "solver_status": s.status,
+        "solver_success": s.success,
+        "tracking_rmse_rad": s.rmse,
+        "within_tolerance": within,
+        "cache": s.cache_state,
+        "cache_reason": s.why,
+    }
+
+
 def smooth_inputs(
     motions: list[InputMotion],
     aligned: list[MappedMotion],
@@ -403,53 +433,70 @@ def smooth_inputs(
     use_cache: bool = True,
     adopt_dir: Path | None = None,
     log=print,
+    jobs: int = 1,
 ) -> tuple[np.ndarray, UniformCubicBSpline, list[dict]]:
     """Constrained-smooth every aligned motion (or reuse its cached folder).
+
+    Args:
+        jobs: Worker processes for the motions to smooth anew
+            (:func:`casretarget.base.pool.run_pool`); 1: in this process. Measured on the
+            shipped FPCA problem (20 motions, 2 cores): see ``results/bench/speed.md``.
 
     Returns:
         ``(coefficients (N, N_B, N_J), basis, rows)`` with one report row per motion
         (``cache``: ``hit`` / ``adopted`` / ``computed`` and the reason).
     """
-    coefs, rows = [], []
-    basis: UniformCubicBSpline | None = None
-    with progress.stage("smooth the motions", total=len(motions)):
-        for i, (m, mm) in enumerate(zip(motions, aligned, strict=True)):
-            t0 = time.perf_counter()
-            s = _smooth_or_reuse(m, mm, robot, out / "motions" / m.motion_id, use_cache, adopt_dir)
-            if basis is None:
-                basis = s.basis
-            elif s.basis.to_dict() != basis.to_dict():
-                raise DataError(
-                    f"motion {m.motion_id}: basis {s.basis.to_dict()} differs from "
-                    f"{basis.to_dict()}"
-                )
-            within = all(within_tolerance(s.max_violation, m.problem.tolerances).values())
-            coefs.append(s.coefficients)
-            rows.append(
-                {
-                    "motion_id": m.motion_id,
-                    "class": m.cls,
-                    "subject": m.subject,
-                    "source_file": m.source_file,
-                    "repetition": m.repetition,
-                    "solver_status": s.status,
-                    "solver_success": s.success,
-                    "tracking_rmse_rad": s.rmse,
-                    "within_tolerance": within,
-                    "cache": s.cache_state,
-                    "cache_reason": s.why,
-                }
-            )
+    n = len(motions)
+    done: dict[int, _SmoothedMotion] = {}
+    todo: list[tuple[int, str]] = []
+    with progress.stage("smooth the motions", total=n):
+
+        def finish(i: int, s: _SmoothedMotion, dt: float) -> None:
+            done[i] = s
+            m = motions[i]
+            within = _motion_row(m, s)["within_tolerance"]
             note = "" if s.why == s.cache_state else f" ({s.why})"
             log(
-                f"  [{i + 1}/{len(motions)}] {m.motion_id}: {s.cache_state}{note}, {s.status}, "
-                f"{s.iterations} it, {time.perf_counter() - t0:.1f} s, rmse {s.rmse:.4f} rad, "
-                f"within tol {within}",
+                f"  [{i + 1}/{n}] {m.motion_id}: {s.cache_state}{note}, {s.status}, "
+                f"{s.iterations} it, {dt:.1f} s, rmse {s.rmse:.4f} rad, within tol {within}",
                 flush=True,
             )
             progress.advance(m.motion_id)
-    assert basis is not None  # collect_motions guarantees >= 3 motions
+
+        for i, (m, mm) in enumerate(zip(motions, aligned, strict=True)):
+            t0 = time.perf_counter()
+            hit, why = _reuse(m, mm, robot, out / "motions" / m.motion_id, use_cache, adopt_dir)
+            if hit is not None:
+                finish(i, hit, time.perf_counter() - t0)
+            else:
+                todo.append((i, why))
+        _smooth_todo(motions, aligned, robot, out, todo, jobs, finish)
+    coefs, rows, basis = [], [], done[0].basis  # collect_motions guarantees >= 3 motions
+    for i, m in enumerate(motions):
+        s = done[i]
+        if s.basis.to_dict() != basis.to_dict():
+            raise DataError(
+                f"motion {m.motion_id}: basis {s.basis.to_dict()} differs from {basis.to_dict()}"
+            )
+        coefs.append(s.coefficients)
+        rows.append(_motion_row(m, s))
     return np.stack(coefs), basis, rows
+
+
+def _smooth_todo(motions, aligned, robot: Robot, out: Path, todo, jobs: int, finish) -> None:
+    """Smooth the motions ``todo`` (``(index, why)``) here or in a process pool."""
+    tasks = [(motions[i], aligned[i], out / "motions" / motions[i].motion_id, why)
+             for i, why in todo]  # fmt: skip
+    if jobs <= 1 or len(todo) <= 1:
+        for (i, _), (m, mm, d, why) in zip(todo, tasks, strict=True):
+            t0 = time.perf_counter()
+            finish(i, _compute(m, mm, robot, d, why), time.perf_counter() - t0)
+        return
+    from casretarget.base.pool import run_pool
+
+    index = {id(t): i for (i, _), t in zip(todo, tasks, strict=True)}
+    run_pool(_compute_task, tasks, min(jobs, len(tasks)),
+             lambda t, res: finish(index[id(t)], *res))  # fmt: skip
 
 
 def _fpca_params(cfg: FpcaConfig, robot: Robot, centring: str, standardise: bool) -> dict:
@@ -656,6 +703,7 @@ def run_fpca(
     log=print,
     use_cache: bool = True,
     adopt_motions: str | Path | None = None,
+    jobs: int = 1,
 ) -> dict:
     """Run the FPCA experiment of an FPCA problem file and write its outputs.
 
@@ -675,6 +723,7 @@ def run_fpca(
         adopt_motions: Folder of motion folders written before the cache existed (a results
             folder with ``motions/``, or the ``motions`` folder itself): each one that passes
             :func:`~casretarget.fpca.cache.adopt`'s checks is reused and stamped.
+        jobs: Worker processes smoothing the input motions (1: in this process).
 
     Returns:
         The ``report.json`` content, with ``summary`` and ``ok``.
@@ -688,7 +737,7 @@ def run_fpca(
     inputs = collect_inputs(cfg, robot, log)
     aligned = align_inputs(inputs, cfg, log)
     adopt_dir = Path(adopt_motions) if adopt_motions else None
-    smoothed = smooth_input_set(inputs, aligned, robot, out, use_cache, adopt_dir, log)
+    smoothed = smooth_input_set(inputs, aligned, robot, out, use_cache, adopt_dir, log, jobs)
     space = fit_space(inputs, smoothed, params)
     write_space(space, out)
     sep = class_separability(cfg, robot, inputs, smoothed, space)
@@ -700,6 +749,7 @@ def run_fpca(
     cache = {"enabled": use_cache, "adopt_from": str(adopt_motions) if adopt_motions else None}
     report = build_report(cfg, robot, inputs, aligned, smoothed, space, sep, synth, cache)
     report["elapsed_s"] = time.perf_counter() - t_start
+    report["jobs"] = jobs
     report["summary"] = build_summary(cfg, inputs, aligned, smoothed, space, sep, synth, out)
     report["summary"]["elapsed_s"] = round(report["elapsed_s"], 1)
     report["ok"] = synth.ok
@@ -733,10 +783,11 @@ def smooth_input_set(
     use_cache: bool = True,
     adopt_dir: Path | None = None,
     log=print,
+    jobs: int = 1,
 ) -> SmoothedSet:
     """Stage 3: constrained smoothing of every aligned motion, same basis (or the cache)."""
     c, basis, rows = smooth_inputs(
-        inputs.motions, aligned.motions, robot, out, use_cache, adopt_dir, log
+        inputs.motions, aligned.motions, robot, out, use_cache, adopt_dir, log, jobs
     )
     return SmoothedSet(c, basis, rows)
 

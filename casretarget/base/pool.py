@@ -1,0 +1,84 @@
+"""A process pool for independent solves (``spawn``, one BLAS/OpenMP thread per worker).
+
+Used by :mod:`casretarget.batch` (one problem per task) and by the FPCA pipeline (one input
+motion per task). Why processes and not threads: a solve holds the GIL in Python between its
+linear-algebra calls, and CasADi's thread maps were measured slower than a serial map
+(``casretarget.smoothing.interior``). Why one thread per worker: two workers with two
+OpenBLAS threads each on two cores spin and inflate the CPU time.
+"""
+
+from __future__ import annotations
+
+import contextlib
+import os
+import signal
+from collections.abc import Callable, Iterable
+from typing import Any
+
+__all__ = ["cpu_count", "run_pool"]
+
+
+def cpu_count() -> int:
+    """CPUs this process may run on (the affinity mask where the OS has one)."""
+    try:
+        return max(1, len(os.sched_getaffinity(0)))
+    except AttributeError:  # pragma: no cover - macOS, Windows
+        return os.cpu_count() or 1
+
+
+def _init_worker() -> None:  # pragma: no cover - runs in worker processes
+    """Worker set-up: one thread per solve; Ctrl-C is the parent's to handle (it kills the
+    workers: a worker told to stop would let CasADi's Ipopt finish the solve as a failed
+    one and write it, so none is told)."""
+    os.environ["OMP_NUM_THREADS"] = "1"
+    os.environ["OPENBLAS_NUM_THREADS"] = "1"
+    signal.signal(signal.SIGINT, signal.SIG_IGN)
+
+
+def run_pool(
+    fn: Callable[[Any], Any], tasks: Iterable[Any], jobs: int, on_result: Callable[[Any, Any], None]
+) -> None:
+    """Run ``fn(task)`` for every task in ``jobs`` spawned worker processes.
+
+    Args:
+        fn: A module-level (picklable) function.
+        tasks: Its picklable arguments.
+        jobs: Worker processes.
+        on_result: Called in this process as ``on_result(task, result)`` in the order the
+            tasks finish; an exception raised by ``fn`` is raised here, after the pool is
+            stopped.
+
+    Raises:
+        Whatever ``fn`` or ``on_result`` raised, or KeyboardInterrupt: the queued tasks are
+        cancelled and the running workers killed first (nothing more is written).
+    """
+    import multiprocessing as mp
+    from concurrent.futures import FIRST_COMPLETED, ProcessPoolExecutor, wait
+
+    # inherited by the spawned workers before any import (numpy reads them when it loads)
+    os.environ["OMP_NUM_THREADS"] = "1"
+    os.environ.setdefault("OPENBLAS_NUM_THREADS", "1")
+    ex = ProcessPoolExecutor(
+        max_workers=jobs, mp_context=mp.get_context("spawn"), initializer=_init_worker
+    )
+    try:
+        pending = {ex.submit(fn, t): t for t in tasks}
+        while pending:
+            done, _ = wait(pending, return_when=FIRST_COMPLETED)
+            for f in done:
+                on_result(pending.pop(f), f.result())
+    except BaseException:
+        stop_pool(ex)
+        raise
+    ex.shutdown(wait=True)
+
+
+def stop_pool(ex) -> None:
+    """Cancel queued tasks and kill the running workers (SIGKILL: nothing more is written)."""
+    procs = list(getattr(ex, "_processes", {}).values())
+    ex.shutdown(wait=False, cancel_futures=True)
+    for p in procs:
+        with contextlib.suppress(Exception):
+            p.kill()
+    for p in procs:
+        p.join(5.0)
