@@ -62,12 +62,12 @@ def test_condensed_factor_solves_and_detects_indefinite_matrices(nlp):
     k = (jac.T @ jac + sp.identity(n)).tocsc()
     perm = time_order(nlp)
     f = CondensedFactor(perm)
-    assert f.factor(k[perm][:, perm].tocsc())
+    assert f.factor(sp.tril(k[perm][:, perm]).tocsc())  # it takes the lower triangle
     b = np.random.default_rng(0).normal(size=n)
     x = f.solve(b)
     assert np.abs(k @ x - b).max() <= 1e-9 * np.abs(b).max()
     bad = k - 2.0 * sp.diags(np.r_[1.0, np.zeros(n - 1)]) * k[0, 0]
-    assert not f.factor(bad.tocsc()[perm][:, perm].tocsc())
+    assert not f.factor(sp.tril(bad.tocsc()[perm][:, perm]).tocsc())
 
 
 def test_numeric_assembly_equals_casadi_jacobian_and_hessian(nlp):
@@ -204,7 +204,7 @@ def test_condensed_assembly_equals_the_sparse_product(g1, zmp):
     """K from the per-sample z-space blocks (Kronecker map to the coefficients) is
     ``W + J^T S J + diag`` formed with scipy, in the elimination order, to round-off; also
     when some weights are exactly zero (a fixed pattern, second call values only)."""
-    from casretarget.smoothing.condensed import CondensedAssembly
+    from casretarget.smoothing.condensed import CondensedAssembly, full
 
     nlp = _problem(g1, n=30, zmp=zmp)
     rng = np.random.default_rng(7)
@@ -219,7 +219,8 @@ def test_condensed_assembly_equals_the_sparse_product(g1, zmp):
         d = rng.uniform(0, 1, jac.shape[1])
         ref = (ev.hessian(x, y) + jac.T @ sp.diags(sig) @ jac + sp.diags(d)).tocsc()
         k = asm.matrix(x, y, jac, sig, d)
-        assert abs(k - ref[perm][:, perm]).max() <= 1e-12 * abs(ref).max()
+        assert sp.triu(k, 1).nnz == 0  # the lower triangle only
+        assert abs(full(k) - ref[perm][:, perm]).max() <= 1e-12 * abs(ref).max()
 
 
 def test_frontal_cholesky_solves_and_refuses_indefinite(nlp):

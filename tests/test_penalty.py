@@ -96,7 +96,9 @@ def test_newton_matrix_is_the_hessian_of_phi(nlp, smoothing):
     steps = P.NewtonSteps(prob, compile_blocks=False)
     z = prob.start()
     st = prob.evaluate(z)
-    k = steps.matrix(z, st, np.zeros(len(z), bool))
+    from casretarget.smoothing.condensed import full
+
+    k = full(steps.matrix(z, st, np.zeros(len(z), bool)))  # assembled as its lower triangle
     inv = np.empty_like(steps.perm)
     inv[steps.perm] = np.arange(len(z))
     k = k[inv][:, inv]

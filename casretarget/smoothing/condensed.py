@@ -35,8 +35,22 @@ def _dense(vals: np.ndarray, rows: np.ndarray, cols: np.ndarray, shape) -> np.nd
     return out
 
 
+def full(lower: sp.csc_matrix) -> sp.csc_matrix:
+    """The symmetric matrix whose lower triangle is ``lower``."""
+    return (lower + lower.T - sp.diags(lower.diagonal())).tocsc()
+
+
+def quadratic(lower: sp.csc_matrix, v: np.ndarray) -> float:
+    """``v^T K v`` of the symmetric K whose lower triangle is ``lower``."""
+    return float(2.0 * v @ (lower @ v) - (lower.diagonal() * v) @ v)
+
+
 class CondensedAssembly:
-    """Evaluates ``K`` (time-ordered CSC, lower and upper triangles) for the interior point.
+    """Evaluates ``K`` (time-ordered CSC, its lower triangle: :func:`full` gives the whole
+    matrix) for the interior point.
+
+    Why the lower triangle only: the fronts read no other, and the entries to sum and store
+    halve (measured on the G1 squat: summing 5.1 -> ms, CSC 1.7 -> ms per iteration).
 
     Args:
         nlp: The reduced-formulation :class:`~casretarget.smoothing.nlp.RetargetingNLP`.
@@ -220,8 +234,10 @@ class CondensedAssembly:
 
         mxx = m[:, xi][:, :, xi]
         add(xcols[:, :, None], xcols[:, None, :], mxx)
+        # Off-diagonal blocks: the lower triangle only (time order: a sample's variables,
+        # then the coefficients, the feet last); blocks on the diagonal go in whole and their
+        # upper halves are dropped by the summing matrix (:meth:`_pattern`).
         mxf = m[:, xi, fs]
-        add(xcols[:, :, None], fcols[None, None, :], mxf)
         add(fcols[None, None, :], xcols[:, :, None], mxf)
         add(fcols[:, None], fcols[None, :], m[:, fs, fs].sum(0))
         # q-x: coefficient (k0 + a, j) with weight b_t[a]
@@ -230,7 +246,6 @@ class CondensedAssembly:
                               np.arange(nj)[None, None, :])  # (N_T, 4, nj)  # fmt: skip
         vqx = self.bv[:, :, None, None] * mqx[:, None]  # (N_T, 4, nj, nx)
         add(coef[..., None], xcols[:, None, None, :], vqx)
-        add(xcols[:, None, None, :], coef[..., None], vqx)
         for a, e in self.ranges:  # q-q and q-feet: one product per knot interval
             b = self.bv[a:e]
             k = self.k0[a]
@@ -239,7 +254,6 @@ class CondensedAssembly:
             qq = (bb.T @ m[a:e, qs, qs].reshape(e - a, -1)).reshape(4, 4, nj, nj)
             add(cf[:, None, :, None], cf[None, :, None, :], qq)
             qf = (b.T @ m[a:e, qs, fs].reshape(e - a, -1)).reshape(4, nj, 6)
-            add(cf[:, :, None], fcols[None, None, :], qf)
             add(fcols[None, None, :], cf[:, :, None], qf)
         return out_r, out_c, out_v
 
@@ -313,7 +327,9 @@ class CondensedAssembly:
         vals = self._entries(x, y, jac, sig, diag)[2]
         assert self.slots is not None
         data = self.summing @ vals
-        return sp.csc_matrix((data, *self.pattern), shape=(self.lay.n, self.lay.n))
+        k = sp.csc_matrix((data, *self.pattern), shape=(self.lay.n, self.lay.n))
+        k.has_sorted_indices = True  # the pattern is sorted by construction
+        return k
 
     def _entries(self, x, y, jac, sig, diag):
         """All (rows, cols, values) contributions, concatenated (fixed order and length)."""
@@ -340,15 +356,17 @@ class CondensedAssembly:
         xp = x + 1e-2 * rng.uniform(0.5, 1.0, n)
         rows, cols, probe = self._entries(xp, rng.normal(size=m), jac, rng.uniform(1, 2, m),
                                           rng.uniform(1, 2, n))  # fmt: skip
-        lin = self.inv[cols].astype(np.int64) * n + self.inv[rows]
+        # the lower triangle in the time order: row eliminated no earlier than the column
+        low = np.flatnonzero(self.inv[rows] >= self.inv[cols])
+        lin = self.inv[cols[low]].astype(np.int64) * n + self.inv[rows[low]]
         uniq, self.slots = np.unique(lin, return_inverse=True)
         self.n_slots = len(uniq)
-        self.keep = np.bincount(self.slots, weights=np.abs(probe), minlength=len(uniq)) > 0
+        self.keep = np.bincount(self.slots, weights=np.abs(probe[low]), minlength=len(uniq)) > 0
         kept = uniq[self.keep]
         # data = summing @ values: each kept slot the sum of its entries (a CSR product:
-        # 5.5 ms against 8.0 ms for bincount + mask on the G1 squat's 1.56 M entries).
-        nv = len(self.slots)
+        # 5.5 ms against 8.0 ms for bincount + mask on the G1 squat's 1.56 M entries); the
+        # values of upper-triangle entries have no slot.
         self.summing = sp.csr_matrix(
-            (np.ones(nv), (self.slots, np.arange(nv))), shape=(self.n_slots, nv)
+            (np.ones(len(low)), (self.slots, low)), shape=(self.n_slots, len(probe))
         )[self.keep]
         self.pattern = (kept % n, np.searchsorted(kept // n, np.arange(n + 1)))

@@ -166,26 +166,32 @@ class CondensedFactor:
     SuperLU with natural ordering and diagonal pivots; K positive definite or refused; one
     step of iterative refinement on each solve.
 
+    K is given by its lower triangle (as :class:`~.condensed.CondensedAssembly` assembles it:
+    half the entries to sum, scatter and store; the fronts read no other).
+
     Measured on the G1 squat's K (5,241 variables, 1.26 M nonzeros): fronts 0.018 s, SuperLU
     0.097 s (same order), SuperLU minimum degree 0.24 s, CHOLMOD via cholespy 0.22 s, qdldl
     0.73 s.
 
     Args:
-        perm: Elimination order; :meth:`factor` takes K already in that order
-            (``K[perm][:, perm]``), :meth:`solve` right-hand sides in the variables' order.
+        perm: Elimination order; :meth:`factor` takes the lower triangle of K already in that
+            order (``tril(K[perm][:, perm])``), :meth:`solve` right-hand sides in the
+            variables' order.
         groups: ``(start, stop)`` groups of that order (:func:`time_groups`); None: SuperLU.
     """
 
     def __init__(self, perm: np.ndarray, groups: list[tuple[int, int]] | None = None) -> None:
         self.perm, self.groups = perm, groups
         self.matrix: sp.csc_matrix | None = None
+        self.diag = np.zeros(0)
         self.delta = 0.0
         self.lu = None
         self.frontal: Any = None
         self.frontal_nnz = -1
 
     def factor(self, kp: sp.csc_matrix, delta: float = 0.0) -> bool:
-        """Factorise the permuted ``K + delta I``; False when it is not positive definite."""
+        """Factorise ``K + delta I`` (``kp``: its permuted lower triangle, CSC); False when it
+        is not positive definite."""
         kp.sort_indices()
         if self.groups is not None:
             from casretarget.smoothing.frontal import FrontalCholesky
@@ -195,9 +201,11 @@ class CondensedFactor:
                 self.frontal_nnz = kp.nnz
             if not self.frontal.factor(kp.data, delta):
                 return False
-            self.matrix, self.delta = kp, delta
+            self.matrix, self.delta, self.diag = kp, delta, kp.diagonal()
             return True
-        shifted = (kp + delta * sp.identity(kp.shape[0], format="csc")).tocsc() if delta else kp
+        diag = kp.diagonal()
+        full = (kp + kp.T - sp.diags(diag)).tocsc()
+        shifted = (full + delta * sp.identity(kp.shape[0], format="csc")).tocsc() if delta else full
         try:
             lu = spla.splu(
                 shifted, permc_spec="NATURAL", diag_pivot_thresh=0.0,
@@ -207,7 +215,7 @@ class CondensedFactor:
             return False
         if np.any(lu.U.diagonal() <= 0) or np.any(lu.perm_r != np.arange(kp.shape[0])):
             return False
-        self.matrix, self.delta, self.lu = kp, delta, lu
+        self.matrix, self.delta, self.lu, self.diag = kp, delta, lu, diag
         return True
 
     def _solve(self, bp: np.ndarray) -> np.ndarray:
@@ -218,8 +226,10 @@ class CondensedFactor:
         return self.lu.solve(bp)
 
     def _apply(self, vp: np.ndarray) -> np.ndarray:
-        assert self.matrix is not None
-        return self.matrix @ vp + self.delta * vp
+        """``(K + delta I) vp`` from the lower triangle ``L``: ``L v + L^T v - diag(L) v``."""
+        lo = self.matrix
+        assert lo is not None
+        return lo @ vp + lo.T @ vp + (self.delta - self.diag) * vp
 
     def solve(self, rhs: np.ndarray, refine: int = 1) -> np.ndarray:
         """``(K + delta I)^{-1} rhs`` (with up to ``refine`` steps of iterative refinement,

@@ -55,6 +55,7 @@ from scipy.optimize import minimize
 
 from casretarget.base import progress
 from casretarget.base.errors import SolverError, unknown_name
+from casretarget.smoothing.condensed import quadratic
 from casretarget.smoothing.nlp import RetargetingNLP
 from casretarget.smoothing.result import SolveResult
 
@@ -547,7 +548,7 @@ def newton_round(steps: NewtonSteps, z: np.ndarray, opts: dict, log) -> tuple:
             step = z_new - z
             z_new = prob.project(z_new)
             sp_ = step[steps.perm]
-            pred = -(pg @ step + 0.5 * sp_ @ (k @ sp_))
+            pred = -(pg @ step + 0.5 * quadratic(k, sp_))  # k: the lower triangle
             if pred <= opts["ftol"] * abs(st.phi) and mu <= 1e-6:  # the model: nothing left
                 steps.mu = mu
                 return z, it - 1, True
