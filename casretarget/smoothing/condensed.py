@@ -279,16 +279,13 @@ class CondensedAssembly:
         """Entry pairs (same row) of the remaining rows' Jacobian: ``J^T S J`` on a fixed
         pattern (scipy's product drops zeros, which would move every later slot)."""
         jr = jac[self.rest_rows]
-        pr, pi, pj, ki, kj = [], [], [], [], []
-        for r in range(jr.shape[0]):
-            k = np.arange(jr.indptr[r], jr.indptr[r + 1])
-            a, b = np.meshgrid(k, k, indexing="ij")
-            pr.append(np.full(a.size, r))
-            ki.append(a.ravel())
-            kj.append(b.ravel())
-            pi.append(jr.indices[a.ravel()])
-            pj.append(jr.indices[b.ravel()])
-        cat = [np.concatenate(v) if v else np.zeros(0, np.int64) for v in (pr, pi, pj, ki, kj)]
+        lens = np.diff(jr.indptr).astype(np.int64)
+        sq = lens**2  # every ordered pair of a row's entries (a row-major meshgrid per row)
+        pr = np.repeat(np.arange(len(lens)), sq)
+        p = np.arange(int(sq.sum())) - np.repeat(np.cumsum(sq) - sq, sq)
+        start, length = np.repeat(jr.indptr[:-1].astype(np.int64), sq), np.repeat(lens, sq)
+        ki, kj = start + p // np.maximum(length, 1), start + p % np.maximum(length, 1)
+        cat = [pr, jr.indices[ki], jr.indices[kj], ki, kj]
         self.rest = tuple(cat)
         self.rest_nnz = jr.nnz
 
