@@ -245,26 +245,34 @@ def smooth(
         )
     hessian = str(opts.pop("hessian", (SOLVERS[name].hessian if name in SOLVERS else None)
                            or HESSIAN_DEFAULT))  # fmt: skip
-    with progress.stage("build the NLP"):
-        nlp = build_nlp(
-            robot,
-            spline,
-            t,
-            mapped.joints,
-            mapped.weights,
-            terms,
-            roughness=problem.regularisation.roughness,
-            base_smoothing=problem.regularisation.base_smoothing,
-            com_acceleration=problem.regularisation.com_acceleration,
-            formulation=formulation,
-            hessian=hessian,
-        )
+
+    def build(form: str, hess: str):
+        with progress.stage("build the NLP"):
+            return build_nlp(
+                robot,
+                spline,
+                t,
+                mapped.joints,
+                mapped.weights,
+                terms,
+                roughness=problem.regularisation.roughness,
+                base_smoothing=problem.regularisation.base_smoothing,
+                com_acceleration=problem.regularisation.com_acceleration,
+                formulation=form,
+                hessian=hess,
+            )
+
+    nlp = build(formulation, hessian)
     method = make_solver(name, opts)
     if method.uses_reference_base and problem.unconstrained_base == "pelvis":
         method.reference_base = pelvis_base(robot, mapped)
     # CasADi's Ipopt swallows Ctrl-C: never write a stopped solve
     with reraise_interrupt(), progress.stage(f"solve ({name})"):
         result = method.solve(nlp)
+    if not result.success and method.fallback == "ipopt":
+        formulation, hessian = FORMULATION_DEFAULT, HESSIAN_DEFAULT
+        nlp = build(formulation, hessian)
+        result = _ipopt_fallback(problem, nlp, result)
     sol = result.decoded(nlp).solution
     assert sol is not None  # decoded() fills it in
     pos, quat = base_to_pose(sol.base)
@@ -307,6 +315,34 @@ def smooth(
         formulation=nlp.formulation,
         hessian=hessian,
     )
+
+
+def _ipopt_fallback(problem: Problem, nlp, first: SolveResult) -> SolveResult:
+    """Solve ``nlp`` (the reference formulation) with Ipopt after the interior point ended
+    without success (``solver.options.fallback: ipopt``, its default). Why: the interior point
+    has no restoration phase; on toy problems with few basis functions per sample (tests: 160
+    samples, N_B 8) it can stall with a Hessian shift of 1e5+ where Ipopt converges."""
+    print(
+        f"casretarget: the interior point ended with {first.status} after {first.iterations} "
+        "iterations; solving again with Ipopt (solver.options.fallback: none turns this off)",
+        file=sys.stderr,
+        flush=True,
+    )
+    opts = dict(problem.solver_options.get("ipopt", {}))
+    for key in ("formulation", "hessian"):
+        opts.pop(key, None)
+    with reraise_interrupt(), progress.stage("solve (ipopt, fallback)"):
+        result = make_solver("ipopt", opts).solve(nlp)
+    result.options = {
+        **result.options,
+        "fallback_from": {
+            "solver": first.name,
+            "status": first.status,
+            "iterations": first.iterations,
+            "solve_time_s": first.solve_time_s,
+        },
+    }
+    return result
 
 
 def tolerance_lines(tol: Tolerances | Mapping) -> dict:
@@ -370,7 +406,11 @@ def report_dict(r: SmoothingResult) -> dict:
             "objective": r.objective,
             "formulation": r.formulation,
             "hessian": r.hessian,
-            "options": {k: v for k, v in r.solve.options.items() if k not in ("base", "penalty")},
+            "options": {
+                k: v
+                for k, v in r.solve.options.items()
+                if k not in ("base", "penalty", "fallback_from")
+            },
         },
         "tracking_rmse_rad": r.tracking_rmse_rad,
         "max_violation": r.max_violation,
@@ -396,6 +436,8 @@ def report_dict(r: SmoothingResult) -> dict:
             for k in ("rounds", "lambda_final", "iterations", "converged", "max_violation")
             if k in pen
         }
+    if "fallback_from" in r.solve.options:  # the interior point failed; Ipopt solved it
+        cast(dict, rep["solver"])["fallback_from"] = r.solve.options["fallback_from"]
     if not r.solve.success:
         rep["failure"] = failure_dict(r)
     if r.simulation is not None:

@@ -8,7 +8,7 @@ import numpy as np
 import pinocchio as pin
 import pytest
 
-from casretarget.base.errors import ConfigError
+from casretarget.base.errors import ConfigError, SolverError
 from casretarget.cli import main
 from casretarget.config.problem import problem_from_dict
 from casretarget.pipeline import smooth, within_tolerance
@@ -475,3 +475,27 @@ def test_unavailable_solver_and_bad_options_are_one_line_errors():
         make_solver("snopt")
     with pytest.raises(ConfigError, match="unknown field 'maxiter'"):
         make_solver("penalty", {"maxiter": 3})
+
+
+def test_interior_point_failure_falls_back_to_ipopt(ipopt_result, capsys):
+    """An interior point that ends without success (here: 2 iterations allowed) is followed
+    by Ipopt on the reference formulation: Ipopt's answer, both recorded in the report;
+    ``fallback: none`` keeps the failed result."""
+    from casretarget.pipeline import report_dict
+
+    raw = {**SMALL, "solver": {"name": "interior-point", "options": {"max_iter": 2}}}
+    r = smooth(problem_from_dict(raw))
+    assert "solving again with Ipopt" in capsys.readouterr().err
+    assert r.solve.name == "ipopt" and r.solve.success and r.formulation == "lifted"
+    assert r.objective == pytest.approx(ipopt_result.objective, rel=1e-9)
+    rep = report_dict(r)["solver"]
+    assert rep["fallback_from"]["solver"] == "interior-point"
+    assert rep["fallback_from"]["status"] == "Maximum_Iterations_Exceeded"
+    assert rep["fallback_from"]["iterations"] == 2
+    raw["solver"]["options"]["fallback"] = "none"
+    r2 = smooth(problem_from_dict(raw))
+    assert r2.solve.name == "interior-point" and not r2.solve.success
+    assert "fallback_from" not in report_dict(r2)["solver"]
+    raw["solver"]["options"]["fallback"] = "ma27"
+    with pytest.raises(SolverError, match="fallback"):
+        smooth(problem_from_dict(raw))

@@ -223,6 +223,9 @@ class InteriorPointOptions(SolverOptions):
         acceptable_constr_viol_tol: Row violation of an acceptable iteration [half bands].
         correctors: Gondzio's centrality correctors per iteration (on the same
             factorisation); 0: off.
+        fallback: ipopt (when the interior point ends without success, the pipeline solves
+            the problem again with Ipopt on the reference formulation and reports both:
+            ``report.json`` -> ``solver.fallback_from``) | none.
     """
 
     name: ClassVar[str] = "interior-point"
@@ -237,6 +240,7 @@ class InteriorPointOptions(SolverOptions):
     acceptable_obj_change_tol: float = option(1e-6, "number")
     acceptable_constr_viol_tol: float = option(1e-4, "number")
     correctors: int = option(3, "integer")
+    fallback: str = option("ipopt", "string")
 
 
 @dataclass(frozen=True)

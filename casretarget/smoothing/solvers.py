@@ -146,6 +146,12 @@ class Solver:
         """Solve a built problem."""
         raise NotImplementedError
 
+    @property
+    def fallback(self) -> str:
+        """What the pipeline does when this solver ends without success: ``ipopt`` (solve
+        again with Ipopt on the reference formulation) or ``none``."""
+        return str(getattr(self.options, "fallback", "none"))
+
 
 class Ipopt(Solver):
     """Ipopt with the exact Hessian (:class:`~casretarget.config.solver_options.IpoptOptions`)."""
@@ -260,9 +266,11 @@ class InteriorPoint(Solver):
             ("mu_strategy", ["adaptive", "monotone"]),
             ("factorisation", ["fronts", "superlu"]),
             ("compile", ["yes", "no"]),
+            ("fallback", ["ipopt", "none"]),
         ):
             if opts[key] not in valid:
                 raise SolverError(unknown_name(f"solver.options.{key}", opts[key], valid))
+        opts.pop("fallback")  # the pipeline's (casretarget.pipeline.smooth), not the solver's
         known = set(InteriorPointSettings.__dataclass_fields__)
         unknown = sorted(set(opts) - known)
         if unknown:
