@@ -315,3 +315,18 @@ def test_blocks_only_build_gives_the_same_solve(g1, nlp):
     b = solve(blocks, "interior-point", {"compile": "no"})
     assert a.iterations == b.iterations
     assert np.abs(a.w - b.w).max() <= 1e-9 * max(1.0, np.abs(a.w).max())
+
+
+def test_scaled_jacobian_equals_the_rows_times_their_scales(nlp):
+    """``NumericRows.jacobian(x, s)`` (the scale folded into the scatter) is ``diag(s) J``."""
+    from casretarget.smoothing.numeric import NumericRows
+
+    rows = NumericRows(nlp, compile_blocks=False)
+    x = nlp.w0 + 0.01 * np.random.default_rng(4).normal(size=nlp.w0.size)
+    s = np.random.default_rng(5).uniform(0.1, 10.0, rows.m)
+    ref = sp.diags(s) @ rows.jacobian(x)
+    jac = rows.jacobian(x, s)
+    assert jac.has_sorted_indices and np.array_equal(jac.indptr, rows.jacobian(x).indptr)
+    assert abs(jac - ref).max() <= 1e-14 * abs(ref).max()
+    s2 = 2.0 * s  # a new scale vector is folded in anew
+    assert abs(rows.jacobian(x, s2) - 2.0 * ref).max() <= 1e-14 * abs(ref).max()

@@ -64,6 +64,7 @@ class NumericRows:
             self.linear = BufferedFunction(ca.Function("linear_rows", [nlp.w], [lin]))
         self.com0 = min((b.start for b in nlp.blocks if b.kind == "com_lift"), default=None)
         self.scatter, self.indices, self.indptr, self.sources = nlp.jacobian_scatter()
+        self._scaled: tuple | None = None  # (row scale, its scaled scatter): see jacobian
         self._objective(nlp)
         self._last_x: np.ndarray | None = None
         self._frame_jac: np.ndarray | None = None
@@ -136,8 +137,10 @@ class NumericRows:
             out[self.com0 : self.com0 + 3 * nt] = com_fr - com.ravel(order="F")
         return out
 
-    def jacobian(self, x: np.ndarray) -> sp.csr_matrix:
-        """``dg/dx`` (CSR, the pattern of the MX ``jac_g``, explicit zeros kept)."""
+    def jacobian(self, x: np.ndarray, row_scale: np.ndarray | None = None) -> sp.csr_matrix:
+        """``dg/dx`` (CSR, the pattern of the MX ``jac_g``, explicit zeros kept), its rows
+        multiplied by ``row_scale`` if given (folded into the scatter matrix once per scale
+        vector: the interior point's scaled Jacobian without a pass over its 0.9 M values)."""
         parts = []
         feet = None
         for src in self.sources:
@@ -156,5 +159,13 @@ class NumericRows:
                 parts.append(np.asarray(src[1](feet), float).ravel())
             else:
                 raise SolverError(f"numeric rows: no numeric source for Jacobian part {src!r}")
-        data = self.scatter @ np.concatenate(parts)
-        return sp.csr_matrix((data, self.indices, self.indptr), shape=(self.m, self.lay.n))
+        scatter = self.scatter
+        if row_scale is not None:
+            if self._scaled is None or self._scaled[0] is not row_scale:
+                per_nnz = np.repeat(row_scale, np.diff(self.indptr))
+                self._scaled = (row_scale, sp.csr_matrix(sp.diags(per_nnz) @ self.scatter))
+            scatter = self._scaled[1]
+        data = scatter @ np.concatenate(parts)
+        jac = sp.csr_matrix((data, self.indices, self.indptr), shape=(self.m, self.lay.n))
+        jac.has_sorted_indices = True  # the pattern of the MX jac_g: sorted by construction
+        return jac
