@@ -29,7 +29,6 @@ import hashlib
 import json
 import math
 import os
-import shutil
 import sys
 import time
 from collections.abc import Callable, Iterable, Iterator
@@ -39,7 +38,7 @@ from pathlib import Path
 import numpy as np
 import pandas as pd
 
-from casretarget.base.atomic import atomic_write_text
+from casretarget.base.atomic import atomic_write_text, tidy_after_kill
 from casretarget.base.data_paths import resolve_input_path
 from casretarget.base.errors import CasretargetError, ConfigError, unknown_name
 from casretarget.base.pool import cpu_count
@@ -396,16 +395,9 @@ def _run_ray(
 
 
 def _remove_partial(tasks: Iterable[Task]) -> None:
-    """Tidy up after killed workers: remove temporary siblings of unfinished results, and
-    put a previous result back if a worker was killed between the two renames of
-    :func:`casretarget.base.atomic.replace_dir` (it is then the only ``.<name>.*.old``)."""
+    """Tidy up after killed workers (:func:`casretarget.base.atomic.tidy_after_kill`)."""
     for t in tasks:
-        d = Path(t.out_dir)
-        for tmp in d.parent.glob(f".{d.name}.*.tmp"):
-            shutil.rmtree(tmp, ignore_errors=True)
-        old = sorted(d.parent.glob(f".{d.name}.*.old"))
-        if not d.exists() and len(old) == 1:
-            os.rename(old[0], d)
+        tidy_after_kill(t.out_dir)
 
 
 @dataclass

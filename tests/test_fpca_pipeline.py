@@ -199,3 +199,22 @@ def test_fpca_options_and_subjects(tmp_path):
     assert subject_of({"file": "a/b/c.mot", "subject": "me"}) == "me"
     assert subject_of({"synthetic": {"kind": "squat"}}) == "synthetic"
     assert subject_of({"file": "c.mot"}) == "default"
+
+
+def test_interrupted_worker_pool_leaves_no_temporary_folders(tmp_path, monkeypatch):
+    """Ctrl-C while the workers smooth: the interruption propagates, and the temporary
+    sibling a killed worker leaves inside ``replace_dir`` is removed."""
+    import casretarget.base.pool as pool
+
+    def interrupted(fn, tasks, jobs, on_result):
+        d = tasks[0][2]  # (motion, mapped, folder, why)
+        d.parent.mkdir(parents=True, exist_ok=True)
+        (d.parent / f".{d.name}.killed.tmp").mkdir()
+        raise KeyboardInterrupt
+
+    monkeypatch.setattr(pool, "run_pool", interrupted)
+    p = _write(tmp_path, _problem(tmp_path))
+    with pytest.raises(KeyboardInterrupt):
+        run_fpca(p, out=tmp_path / "out", record=False, simulate=False,
+                 log=lambda *a, **k: None, jobs=2)  # fmt: skip
+    assert not list((tmp_path / "out" / "motions").glob(".*.tmp"))

@@ -121,6 +121,21 @@ def replace_dir(target: str | Path, marker: str = RUN_MARKER) -> Iterator[Path]:
         raise
 
 
+def tidy_after_kill(target: str | Path) -> None:
+    """Tidy up after a process killed inside :func:`replace_dir` (a pool worker stopped by
+    Ctrl-C): remove the temporary siblings of ``target``, and put a previous result back if
+    the kill fell between the two renames of the swap (it is then the only ``.<name>.*.old``).
+    """
+    d = Path(os.path.abspath(target))
+    if not d.parent.is_dir():
+        return
+    for tmp in d.parent.glob(f".{d.name}.*.tmp"):
+        shutil.rmtree(tmp, ignore_errors=True)
+    old = sorted(d.parent.glob(f".{d.name}.*.old"))
+    if not d.exists() and len(old) == 1:
+        os.rename(old[0], d)
+
+
 def jsonable(x):
     """``x`` with numpy scalars/arrays turned into plain Python for :func:`json.dumps`.
 

@@ -94,7 +94,7 @@ import numpy as np
 import pandas as pd
 
 from casretarget.base import progress
-from casretarget.base.atomic import atomic_write_text, jsonable
+from casretarget.base.atomic import atomic_write_text, jsonable, tidy_after_kill
 from casretarget.base.bspline import UniformCubicBSpline
 from casretarget.base.errors import ConfigError, DataError, unknown_name
 from casretarget.base.trajectory import Trajectory
@@ -495,8 +495,13 @@ def _smooth_todo(motions, aligned, robot: Robot, out: Path, todo, jobs: int, fin
     from casretarget.base.pool import run_pool
 
     index = {id(t): i for (i, _), t in zip(todo, tasks, strict=True)}
-    run_pool(_compute_task, tasks, min(jobs, len(tasks)),
-             lambda t, res: finish(index[id(t)], *res))  # fmt: skip
+    try:
+        run_pool(_compute_task, tasks, min(jobs, len(tasks)),
+                 lambda t, res: finish(index[id(t)], *res))  # fmt: skip
+    except BaseException:  # killed workers may leave temporary folders behind
+        for t in tasks:
+            tidy_after_kill(t[2])
+        raise
 
 
 def _fpca_params(cfg: FpcaConfig, robot: Robot, centring: str, standardise: bool) -> dict:
