@@ -256,8 +256,9 @@ def test_frontal_cholesky_solves_and_refuses_indefinite(nlp):
 
 
 def test_compiled_blocks_match_and_are_cached(tmp_path, monkeypatch):
-    """A block compiled to C gives the interpreted values; the second request loads the
-    cached library (no compiler call)."""
+    """A block compiled to C gives the interpreted values; a second request in the same
+    process returns the loaded function, one from a new process loads the cached library
+    (no compiler call)."""
     import casadi as ca
 
     from casretarget.smoothing import derivatives as dv
@@ -278,6 +279,8 @@ def test_compiled_blocks_match_and_are_cached(tmp_path, monkeypatch):
         raise AssertionError("compiled again instead of loading the cache")
 
     monkeypatch.setattr(subprocess, "run", no_compiler)
+    assert dv.compiled(fn) is fc  # in this process: the loaded function itself
+    monkeypatch.setattr(dv, "_LOADED", {})  # as a new process: loaded from the disk cache
     assert np.allclose(np.array(dv.compiled(fn)(v)).ravel(), np.array(fn(v)).ravel())
 
 

@@ -254,11 +254,27 @@ def cache_dir():
     return Path(root) / "compiled"
 
 
+_LOADED: dict[int, tuple[ca.Function, ca.Function]] = {}  # id(fn) -> (fn, compiled fn)
+
+
 def compiled(fn: ca.Function) -> ca.Function:
     """``fn`` as C code compiled once with the machine's compiler and kept on disk under a
     digest of the function (its serialised form), the flags and the CasADi version; later runs
     with the same robot and terms load it. Falls back to ``fn`` itself (interpreted) when no
-    compiler is found or compiling fails."""
+    compiler is found or compiling fails.
+
+    In one process a function already loaded is returned without its digest (serialising
+    the G1 blocks took 35 ms per solve; the blocks are cached per robot and terms, so an FPCA
+    worker or a batch meets the same function objects again)."""
+    hit = _LOADED.get(id(fn))
+    if hit is not None and hit[0] is fn:
+        return hit[1]
+    out = _compile(fn)
+    _LOADED[id(fn)] = (fn, out)  # fn kept alive with it: its id cannot be reused
+    return out
+
+
+def _compile(fn: ca.Function) -> ca.Function:
     import hashlib
     import os
     import subprocess
