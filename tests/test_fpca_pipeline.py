@@ -136,14 +136,21 @@ def test_run_fpca_synthetic(tmp_path, monkeypatch):
 
 
 def test_worker_processes_smooth_the_same_motions(tmp_path):
-    """``jobs`` > 1 smooths the input motions in spawned worker processes: the same
-    coefficients (bit for bit: the same code on the same inputs) and report rows, in input
-    order, as in this process."""
-    p = _write(tmp_path, _problem(tmp_path))
+    """``jobs`` > 1 smooths the input motions and the syntheses in spawned worker processes:
+    the same coefficients and trajectories (bit for bit: the same code on the same inputs)
+    and report rows, in input order, as in this process."""
+    raw = _problem(tmp_path)
+    raw["synthesis"]["u"] = [0.3, 0.7]  # two syntheses: they go to the workers too
+    p = _write(tmp_path, raw)
     quiet = {"record": False, "simulate": False, "log": lambda *a, **k: None}
     one = run_fpca(p, out=tmp_path / "one", jobs=1, **quiet)
     two = run_fpca(p, out=tmp_path / "two", jobs=2, **quiet)
     assert two["jobs"] == 2
+    assert one["synthesis"]["motions"] == two["synthesis"]["motions"]
+    for name in ("u0.3", "u0.7"):
+        a = pd.read_csv(tmp_path / "one" / f"synth_{name}" / "trajectory.csv")
+        b = pd.read_csv(tmp_path / "two" / f"synth_{name}" / "trajectory.csv")
+        pd.testing.assert_frame_equal(a, b, check_exact=True)
     for mid in ("shallow_synthetic1", "deep_synthetic2"):
         a = pd.read_csv(tmp_path / "one" / "motions" / mid / "coefficients.csv")
         b = pd.read_csv(tmp_path / "two" / "motions" / mid / "coefficients.csv")

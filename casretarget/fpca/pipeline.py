@@ -747,7 +747,9 @@ def run_fpca(
     write_space(space, out)
     sep = class_separability(cfg, robot, inputs, smoothed, space)
     _log_separability(cfg, space, sep, log)
-    synth = synthesise(cfg, robot, inputs, aligned, smoothed, space, out, record, simulate, log)
+    synth = synthesise(
+        cfg, robot, inputs, aligned, smoothed, space, out, record, simulate, log, jobs
+    )
     write_figures(cfg, robot, aligned.t, smoothed.basis, space, sep, synth, out)
     if record:
         write_recording(cfg, robot, aligned.t, smoothed.basis, space, synth, out)
@@ -913,8 +915,10 @@ def synthesise(
     record: bool,
     simulate: bool,
     log=print,
+    jobs: int = 1,
 ) -> SynthesisResult:
-    """Stage 6: blend the class representatives for each ``u``, re-smooth, simulate."""
+    """Stage 6: blend the class representatives for each ``u``, re-smooth, simulate (in
+    ``jobs`` worker processes when there are several)."""
     fpca, k_all = space.fpca, space.n_components
     reps_scores = {str(c): v for c, v in class_representatives(fpca.scores_, inputs.labels).items()}
     m_syn = min(cfg.n_components or fpca.components_for(cfg.variance), k_all)
@@ -922,9 +926,9 @@ def synthesise(
     weights = _synthesis_weights(robot, inputs, aligned)
     a, b = cfg.pair
     res = SynthesisResult(m_syn, reps_scores, {}, [], {}, True)
+    tasks = []
     for u in cfg.u:
         name = _u_name(u)
-        t0 = time.perf_counter()
         coef_hat = synthesize(fpca, reps_scores[a], reps_scores[b], u, m_syn)
         f_hat = np.zeros(k_all)
         f_hat[:m_syn] = (u * reps_scores[a] + (1 - u) * reps_scores[b])[:m_syn]
@@ -932,19 +936,15 @@ def synthesise(
         q_hat = smoothed.basis.evaluate(coef_hat, aligned.t)
         mm = _synthesized_motion(cfg, robot, aligned, q_hat, weights, u, m_syn)
         prob = motion_problem(cfg, f"{cfg.name}_synth_{name}", {"file": mm.source}, None)
-        r = smooth(prob, mapped=mm, robot=robot)
-        if simulate:
-            from casretarget.check.simulate import simulate as simulate_fn
+        tasks.append(_SynthesisTask(cfg, prob, mm, name, u, m_syn, f_hat, out, record, simulate))
+    done: dict[str, tuple[dict, Trajectory, float]] = {}
 
-            r.simulation = simulate_fn(robot, r.trajectory, hold_s=prob.simulation["hold_s"])
-        write_outputs(r, out / f"synth_{name}", record=record, figures=record)
-        row = _synthesis_row(cfg, r, prob, name, u, m_syn, f_hat)
-        res.ok = res.ok and row["ok"]
-        res.curves[name] = r.trajectory
-        res.reports.append(row)
+    def finish(task: _SynthesisTask, result: tuple[dict, Trajectory, float]) -> None:
+        done[task.name] = result
+        row, dt = result[0], result[2]
         sim = row["simulation"]
         log(
-            f"  synth {name}: {r.solve.status}, {time.perf_counter() - t0:.1f} s, within tol "
+            f"  synth {task.name}: {row['solver']['status']}, {dt:.1f} s, within tol "
             f"{row['all_within_tolerance']}"
             + (
                 f", fell {bool(sim['fell'])}, slip {sim['max_foot_slip_m']:.4f} m, "
@@ -954,7 +954,58 @@ def synthesise(
             ),
             flush=True,
         )
+
+    if jobs <= 1 or len(tasks) <= 1:
+        for t in tasks:
+            finish(t, _synthesis_task(t, robot))
+    else:
+        from casretarget.base.pool import run_pool
+
+        try:
+            run_pool(_synthesis_task, tasks, min(jobs, len(tasks)), finish)
+        except BaseException:  # killed workers may leave temporary folders behind
+            for t in tasks:
+                tidy_after_kill(out / f"synth_{t.name}")
+            raise
+    for t in tasks:  # in the order of cfg.u
+        row, traj, _ = done[t.name]
+        res.ok = res.ok and row["ok"]
+        res.curves[t.name] = traj
+        res.reports.append(row)
     return res
+
+
+@dataclass
+class _SynthesisTask:
+    """One synthesized motion to re-smooth, simulate and write (picklable: a pool task)."""
+
+    cfg: FpcaConfig
+    prob: Problem
+    mapped: MappedMotion
+    name: str
+    u: float
+    m_syn: int
+    f_hat: np.ndarray
+    out: Path
+    record: bool
+    simulate: bool
+
+
+def _synthesis_task(
+    t: _SynthesisTask, robot: Robot | None = None
+) -> tuple[dict, Trajectory, float]:
+    """Re-smooth (and simulate) one synthesized motion and write its folder; returns its
+    report row, trajectory and wall time [s] (the robot loaded here in a pool worker)."""
+    t0 = time.perf_counter()
+    robot = robot or load_robot(t.prob.robot)
+    r = smooth(t.prob, mapped=t.mapped, robot=robot)
+    if t.simulate:
+        from casretarget.check.simulate import simulate as simulate_fn
+
+        r.simulation = simulate_fn(robot, r.trajectory, hold_s=t.prob.simulation["hold_s"])
+    write_outputs(r, t.out / f"synth_{t.name}", record=t.record, figures=t.record)
+    row = _synthesis_row(t.cfg, r, t.prob, t.name, t.u, t.m_syn, t.f_hat)
+    return row, r.trajectory, time.perf_counter() - t0
 
 
 def _synthesis_weights(robot: Robot, inputs: InputSet, aligned: AlignedSet) -> np.ndarray:
