@@ -622,6 +622,15 @@ class _Filter:
 
 SAFEGUARD = 0.1
 SAFEGUARD_ON = "primal"
+# A floor of the barrier proportional to the row infeasibility (max norm, half bands): with
+# the relative safeguard alone mu reached 1e-8 while the rows were still 1-2 half bands
+# infeasible, and the fraction to the boundary cut the next ~50 steps to alpha 0.02-0.1
+# (TALOS squat, contact tolerances x 0.2). Measured (iterations; floor 0 / 1e-8 / 3e-8 /
+# 1e-7 / 3e-7 / 1e-6): TALOS x0.2 93 / 80 / 64 / 39 / - / 50, G1 x0.2 49 / 49 / 41 / 35 / - / 38,
+# TALOS x0.1 169 / 135 / 73 / 59 / 74, G1 x0.1 64 / 56 / 56 / 44 / 47; shipped tolerances:
+# G1 31 -> 34, demo 22 -> 22, TALOS 36 -> 35, full trial 42 -> 40 (1e-7; objectives within
+# 1.2e-7 relative). 1e-5 and above: 58-300 iterations.
+SAFEGUARD_ABS = 1e-7
 # Mehrotra's corrector term in the complementarity targets: measured G1 squat 60 -> 73
 # iterations, so off.
 CORRECTOR = False
@@ -730,7 +739,7 @@ def _mehrotra_mu(
     theta = float(np.abs(_infeasibility(cur.g, it, r)).max()) if len(cur.g) else 0.0
     if SAFEGUARD_ON == "kkt":
         theta = max(theta, err0)
-    mu = max(sigma * mu_avg, SAFEGUARD * min(1.0, theta) * mu_avg, MU_MIN)
+    mu = max(sigma * mu_avg, SAFEGUARD * min(1.0, theta) * mu_avg, SAFEGUARD_ABS * theta, MU_MIN)
     if not CORRECTOR:
         return mu
     ds, dx = aff.ds, aff.dx  # Mehrotra's corrector: targets mu - (second-order term)
