@@ -214,7 +214,7 @@ def test_interrupted_worker_pool_leaves_no_temporary_folders(tmp_path, monkeypat
     import casretarget.base.pool as pool
 
     def interrupted(fn, tasks, jobs, on_result):
-        d = tasks[0][2]  # (motion, mapped, folder, why)
+        d = tasks[0][3]  # (index, motion, mapped, folder, why, record)
         d.parent.mkdir(parents=True, exist_ok=True)
         (d.parent / f".{d.name}.killed.tmp").mkdir()
         raise KeyboardInterrupt
@@ -225,3 +225,4 @@ def test_interrupted_worker_pool_leaves_no_temporary_folders(tmp_path, monkeypat
         run_fpca(p, out=tmp_path / "out", record=False, simulate=False,
                  log=lambda *a, **k: None, jobs=2)  # fmt: skip
     assert not list((tmp_path / "out" / "motions").glob(".*.tmp"))
+

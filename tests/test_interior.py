@@ -333,3 +333,4 @@ def test_scaled_jacobian_equals_the_rows_times_their_scales(nlp):
     assert abs(jac - ref).max() <= 1e-14 * abs(ref).max()
     s2 = 2.0 * s  # a new scale vector is folded in anew
     assert abs(rows.jacobian(x, s2) - 2.0 * ref).max() <= 1e-14 * abs(ref).max()
+

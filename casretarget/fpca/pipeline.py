@@ -352,8 +352,9 @@ def _reuse(
     d: Path,
     use_cache: bool,
     adopt_dir: Path | None,
-) -> tuple[_SmoothedMotion | None, str]:
-    """The cached folder ``d`` if its key matches, else an adopted one; else ``(None, why)``."""
+) -> tuple[_SmoothedMotion | None, str, dict]:
+    """The cached folder ``d`` if its key matches, else an adopted one; else None; with the
+    reason and the motion's cache record (:func:`~casretarget.fpca.cache.cache_record`)."""
     record = smoothing_cache.cache_record(m.problem, robot, mm)
     hit, why = None, "--no-cache"
     if use_cache:
@@ -363,26 +364,31 @@ def _reuse(
         hit, why_adopt = smoothing_cache.adopt(src, d, m.problem, robot, mm, record, mm.source)
         why = why_adopt if hit is not None else f"{why}; not adopted: {why_adopt}"
     if hit is None:
-        return None, why
+        return None, why, record
     rep, sol = hit.report, hit.report["solver"]
     if hit.code_changed:
         why += " (smoothing code changed since it was computed; --no-cache recomputes)"
-    return _SmoothedMotion(
-        hit.basis,
-        hit.coefficients,
-        sol["status"],
-        sol["success"],
-        sol["iterations"],
-        rep["tracking_rmse_rad"],
-        rep["max_violation"],
-        hit.status,
+    return (
+        _SmoothedMotion(
+            hit.basis,
+            hit.coefficients,
+            sol["status"],
+            sol["success"],
+            sol["iterations"],
+            rep["tracking_rmse_rad"],
+            rep["max_violation"],
+            hit.status,
+            why,
+        ),
         why,
-    ), why
+        record,
+    )
 
 
-def _compute(m: InputMotion, mm: MappedMotion, robot: Robot, d: Path, why: str) -> _SmoothedMotion:
-    """Smooth one motion anew and write (then stamp) its folder ``d``."""
-    record = smoothing_cache.cache_record(m.problem, robot, mm)
+def _compute(
+    m: InputMotion, mm: MappedMotion, robot: Robot, d: Path, why: str, record: dict
+) -> _SmoothedMotion:
+    """Smooth one motion anew and write (then stamp with ``record``) its folder ``d``."""
     r = smooth(m.problem, mapped=mm, robot=robot)
     write_outputs(r, d, record=False, figures=False)
     smoothing_cache.stamp(d, record)
@@ -402,10 +408,12 @@ def _compute(m: InputMotion, mm: MappedMotion, robot: Robot, d: Path, why: str) 
 
 
 def _compute_task(task: tuple) -> tuple[_SmoothedMotion, float]:
-    """:func:`_compute` in a pool worker (the robot loaded there, once per worker)."""
-    m, mm, d, why = task
+    """:func:`_compute` of a task ``(index, motion, mapped, folder, why, record)`` in a pool
+    worker (the robot loaded there, once per worker); with its wall time [s]."""
+    _, m, mm, d, why, record = task
     t0 = time.perf_counter()
-    return _compute(m, mm, load_robot(m.problem.robot), d, why), time.perf_counter() - t0
+    robot = load_robot(m.problem.robot)
+    return _compute(m, mm, robot, d, why, record), time.perf_counter() - t0
 
 
 def _motion_row(m: InputMotion, s: _SmoothedMotion) -> dict:
@@ -448,7 +456,7 @@ def smooth_inputs(
     """
     n = len(motions)
     done: dict[int, _SmoothedMotion] = {}
-    todo: list[tuple[int, str]] = []
+    todo: list[tuple[int, str, dict]] = []
     with progress.stage("smooth the motions", total=n):
 
         def finish(i: int, s: _SmoothedMotion, dt: float) -> None:
@@ -465,11 +473,12 @@ def smooth_inputs(
 
         for i, (m, mm) in enumerate(zip(motions, aligned, strict=True)):
             t0 = time.perf_counter()
-            hit, why = _reuse(m, mm, robot, out / "motions" / m.motion_id, use_cache, adopt_dir)
+            d = out / "motions" / m.motion_id
+            hit, why, record = _reuse(m, mm, robot, d, use_cache, adopt_dir)
             if hit is not None:
                 finish(i, hit, time.perf_counter() - t0)
             else:
-                todo.append((i, why))
+                todo.append((i, why, record))
         _smooth_todo(motions, aligned, robot, out, todo, jobs, finish)
     coefs, rows, basis = [], [], done[0].basis  # collect_motions guarantees >= 3 motions
     for i, m in enumerate(motions):
@@ -484,23 +493,21 @@ def smooth_inputs(
 
 
 def _smooth_todo(motions, aligned, robot: Robot, out: Path, todo, jobs: int, finish) -> None:
-    """Smooth the motions ``todo`` (``(index, why)``) here or in a process pool."""
-    tasks = [(motions[i], aligned[i], out / "motions" / motions[i].motion_id, why)
-             for i, why in todo]  # fmt: skip
-    if jobs <= 1 or len(todo) <= 1:
-        for (i, _), (m, mm, d, why) in zip(todo, tasks, strict=True):
+    """Smooth the motions ``todo`` (``(index, why, record)``) here or in a process pool."""
+    tasks = [(i, motions[i], aligned[i], out / "motions" / motions[i].motion_id, why, record)
+             for i, why, record in todo]  # fmt: skip
+    if jobs <= 1 or len(tasks) <= 1:
+        for i, m, mm, d, why, record in tasks:
             t0 = time.perf_counter()
-            finish(i, _compute(m, mm, robot, d, why), time.perf_counter() - t0)
+            finish(i, _compute(m, mm, robot, d, why, record), time.perf_counter() - t0)
         return
     from casretarget.base.pool import run_pool
 
-    index = {id(t): i for (i, _), t in zip(todo, tasks, strict=True)}
     try:
-        run_pool(_compute_task, tasks, min(jobs, len(tasks)),
-                 lambda t, res: finish(index[id(t)], *res))  # fmt: skip
+        run_pool(_compute_task, tasks, min(jobs, len(tasks)), lambda t, res: finish(t[0], *res))
     except BaseException:  # killed workers may leave temporary folders behind
         for t in tasks:
-            tidy_after_kill(t[2])
+            tidy_after_kill(t[3])
         raise
 
 

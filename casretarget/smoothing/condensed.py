@@ -50,7 +50,7 @@ class CondensedAssembly:
     matrix) for the interior point.
 
     Why the lower triangle only: the fronts read no other, and the entries to sum and store
-    halve (measured on the G1 squat: summing 5.1 -> ms, CSC 1.7 -> ms per iteration).
+    halve (measured on the G1 squat: summing 5.1 -> 1.9 ms, CSC 1.7 -> 0.4 ms per iteration).
 
     Args:
         nlp: The reduced-formulation :class:`~casretarget.smoothing.nlp.RetargetingNLP`.

@@ -264,13 +264,12 @@ class Evaluator:
         self.rows = NumericRows(nlp, compile_blocks)
         self.hess: Any = None  # the assembled Hessian, only for checks (tests): on demand
         self.sf = 1.0
-        self.sg = np.ones(self.rows.m)
         # Objective in units of its value at the start (the least-squares fit), rows in units
         # of their tolerance band where it is two-sided and finite, otherwise Ipopt's
         # gradient-based scaling (measured: unscaled, the barrier mu = 0.1 dwarfs an objective
         # of ~0.002 and the multipliers reach 1e3).
         self.sf = 1.0 / max(abs(self.f(x0)), 1e-12)
-        _, jac = self.g_jac(x0)
+        jac = self.rows.jacobian(x0)  # unscaled: the scales are made from it
         rowmax = np.asarray(abs(jac).max(axis=1).todense()).ravel()
         lb, ub = np.asarray(nlp.lbg, float), np.asarray(nlp.ubg, float)
         band = np.isfinite(lb) & np.isfinite(ub) & (ub > lb)
