@@ -226,3 +226,12 @@ def test_interrupted_worker_pool_leaves_no_temporary_folders(tmp_path, monkeypat
                  log=lambda *a, **k: None, jobs=2)  # fmt: skip
     assert not list((tmp_path / "out" / "motions").glob(".*.tmp"))
 
+
+def test_fpca_jobs_below_one_is_a_one_line_error(tmp_path, capsys):
+    from casretarget.cli import main
+
+    p = _write(tmp_path, _problem(tmp_path))
+    code = main(["fpca", str(p), "--jobs", "0", "--out", str(tmp_path / "out")])
+    err = capsys.readouterr().err
+    assert code == 2 and "--jobs 0" in err and "Traceback" not in err
+    assert not (tmp_path / "out").exists()

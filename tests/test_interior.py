@@ -334,3 +334,15 @@ def test_scaled_jacobian_equals_the_rows_times_their_scales(nlp):
     s2 = 2.0 * s  # a new scale vector is folded in anew
     assert abs(rows.jacobian(x, s2) - 2.0 * ref).max() <= 1e-14 * abs(ref).max()
 
+
+@pytest.mark.parametrize("floor", [1e-2, 0.0])
+def test_barrier_floor_follows_the_row_infeasibility(nlp, monkeypatch, floor):
+    """Mehrotra's barrier never drops below ``SAFEGUARD_ABS`` x the row infeasibility of the
+    iterate it was chosen at (history row k holds the mu chosen at iterate k - 1); without
+    the floor it does on this problem."""
+    import casretarget.smoothing.interior as ip
+
+    monkeypatch.setattr(ip, "SAFEGUARD_ABS", floor)
+    h = solve(nlp, "interior-point", {"max_iter": 8}).history
+    floor_ok = h["mu"].to_numpy()[1:] >= 1e-2 * h["inf_pr"].to_numpy()[:-1] * (1 - 1e-12)
+    assert floor_ok.all() if floor else not floor_ok.all()
