@@ -45,6 +45,60 @@ def quadratic(lower: sp.csc_matrix, v: np.ndarray) -> float:
     return float(2.0 * v @ (lower @ v) - (lower.diagonal() * v) @ v)
 
 
+def _sx_block(n_rows: int, n_cols: int, rows: np.ndarray, cols: np.ndarray, nz) -> ca.SX:
+    """The SX matrix with nonzeros ``nz`` at ``(rows, cols)`` (column-major, as
+    ``get_triplet`` gives them)."""
+    sparsity = ca.Sparsity.triplet(n_rows, n_cols, rows.tolist(), cols.tolist())
+    r, c = sparsity.get_triplet()
+    if list(r) != rows.tolist() or list(c) != cols.tolist():
+        raise SolverError("condensed assembly: block nonzeros not in column-major order")
+    return ca.SX(sparsity, nz)
+
+
+_NEWTON_BLOCKS: dict = {}  # (id(jfn), id(hfn), ...) -> (jfn, hfn, function): kept alive
+
+
+def newton_block(jfn, jr, jc, hfn, hr, hc, m_rows: int, lifted: bool, hessian: bool):
+    """SX function ``(base, q, feet, lam, lam_c, w) -> M_t`` (dense, symmetric) of one
+    sample: ``H_t + J_t^T diag(w) J_t`` over ``z_t = [base, q, feet, (c_t)]``, ``J_t`` the
+    first ``m_rows`` rows of the frame Jacobian block (plus ``-I`` on the lifted CoM ``c_t``
+    of the CoM rows), ``H_t`` the frame Hessian block (left out when ``hessian`` is False).
+
+    Why one function: the product in numpy on the dense ``J_t`` (485 x 32 x 44 on G1) and
+    the scatter of the Jacobian and Hessian nonzeros into dense buffers cost 11 ms per
+    evaluation; here the product runs on the nonzeros of ``J_t``, its lower triangle only
+    (mirrored), with the common subexpressions of the Jacobian and the Hessian shared
+    (``ca.cse``): 40k instructions against 57k for the full product. Measured on the G1
+    squat (compiled, 1 BLAS thread, same process): 14.9 -> 8.1 ms per evaluation. Thread
+    maps (``map(n, "thread", 2)``, or two halves in Python threads) did not run in parallel on
+    the shared 2-core machine (12.3 and 10.4 ms): not used.
+
+    Cached per block functions (their digest for :func:`compiled` is computed once).
+    """
+    key = (id(jfn), id(hfn), m_rows, lifted, hessian)
+    hit = _NEWTON_BLOCKS.get(key)
+    if hit is not None and hit[0] is jfn and hit[1] is hfn:
+        return hit[2]
+    nz0 = int(jfn.nnz_in(0) + jfn.nnz_in(1) + jfn.nnz_in(2))
+    ins = [ca.SX.sym(n, jfn.nnz_in(i)) for i, n in enumerate(("b", "q", "f"))]
+    lam, lam_c = ca.SX.sym("lg", hfn.nnz_in(3)), ca.SX.sym("lc", hfn.nnz_in(4))
+    w = ca.SX.sym("w", m_rows)
+    keep = np.flatnonzero(jr < m_rows)
+    jnz = jfn(*ins)
+    jac = _sx_block(m_rows, nz0, jr[keep], jc[keep], jnz[keep.tolist()])
+    hess = _sx_block(nz0, nz0, hr, hc, hfn(*ins, lam, lam_c))
+    if lifted:
+        jac = ca.horzcat(jac, ca.vertcat(ca.SX(m_rows - 3, 3), -ca.SX.eye(3)))
+        hess = ca.diagcat(hess, ca.SX(3, 3))
+    m = ca.mtimes(jac.T, ca.mtimes(ca.diag(w), jac))
+    if hessian:
+        m = m + hess
+    m = ca.cse(ca.densify(ca.tril(m) + ca.tril(m, False).T))
+    out = ca.Function("frame_newton", [*ins, lam, lam_c, w], [m])
+    _NEWTON_BLOCKS[key] = (jfn, hfn, out)
+    return out
+
+
 class CondensedAssembly:
     """Evaluates ``K`` (time-ordered CSC, its lower triangle: :func:`full` gives the whole
     matrix) for the interior point.
@@ -89,8 +143,11 @@ class CondensedAssembly:
         self.feet_rows, self.window_cols = blocks["feet_rows"], blocks["window_cols"]
         cc = compiled if compile_blocks else (lambda f: f)
         self.rows = rows
-        self.jmap = BufferedFunction(cc(self.jfn).map(self.nt)) if rows is None else None
-        self.hmap = BufferedFunction(cc(self.hfn).map(self.nt))
+        self.m_rows = self.n_gf + (3 if lay.lifted_com else 0)
+        fused = newton_block(self.jfn, self.jr, self.jc, self.hfn, self.hr, self.hc,
+                             self.m_rows, lay.lifted_com, not convexify)  # fmt: skip
+        self.bmap = BufferedFunction(cc(fused).map(self.nt))
+        self.hmap = BufferedFunction(cc(self.hfn).map(self.nt)) if convexify else None
         self.wfn = wfn if lay.lifted_com else None
         if self.wfn is not None:
             self.jw, self.wr, self.wc = blocks["window_jac"]
@@ -103,7 +160,6 @@ class CondensedAssembly:
         self.inv = np.empty_like(perm)
         self.inv[perm] = np.arange(len(perm))
         self.slots: np.ndarray | None = None
-        self._jbuf: np.ndarray | None = None  # per-sample buffers (:meth:`_buffers`)
 
     # --- set-up ---------------------------------------------------------------------------
 
@@ -162,53 +218,25 @@ class CondensedAssembly:
         return base.T, q.T, feet_t, feet.ravel()
 
     def _sample_blocks(self, x, y_s: np.ndarray, sig: np.ndarray) -> np.ndarray:
-        """``M_t`` (N_T, nz, nz) over ``z_t = [base, q, feet, (c_t)]``, in a buffer reused by
-        the next call.
-
-        Why the buffers: the dense blocks are ~1 M values each (G1: 485 x 44 x 44); allocating
-        and zeroing them every iteration cost about as much as the arithmetic (measured on the
-        G1 squat: 17 -> ~8 ms CPU per iteration)."""
-        nj, nt, n_gf = self.nj, self.nt, self.n_gf
+        """``M_t`` (N_T, nz, nz) over ``z_t = [base, q, feet, (c_t)]``: one call of the
+        compiled :func:`newton_block` mapped over the samples (its output buffer, valid until
+        the next call)."""
+        nt, n_gf = self.nt, self.n_gf
+        nz = 12 + self.nj + (3 if self.lay.lifted_com else 0)
         base, q, feet_t = (self.rows.inputs(x) if self.rows else self._inputs(x))[:3]
-        nz0 = 12 + nj
-        nz = nz0 + (3 if self.lay.lifted_com else 0)
-        m_rows = self.frame_rows.shape[1]
-        if self._jbuf is None:
-            self._buffers(m_rows, nz, nz0)
-        jv = self.jmap(base, q, feet_t)[0] if self.jmap else self.rows.frame_jacobian(x)
-        jac = self._jbuf
-        assert jac is not None
-        jac.reshape(-1)[self._jdst] = jv[self._jsrc]
         lam = y_s[self.frame_rows]
         lam_c = lam[:, n_gf:].T if self.lay.lifted_com else np.zeros((3, nt))
-        hv = self.hmap(base, q, feet_t, lam[:, :n_gf].T, lam_c)[0]
-        out = self._mbuf
+        weights = (sig * self.sg**2)[self.frame_rows]  # rows scaled by sg
+        args = (base, q, feet_t, lam[:, :n_gf].T, lam_c)
+        out = self.bmap(*args, weights.T)[0].reshape(nt, nz, nz)  # symmetric: [t, col, row]
         if self.convexify:  # each sample's curvature projected onto the PSD cone
+            assert self.hmap is not None
+            nz0 = 12 + self.nj
             hess = np.zeros((nt, nz, nz))
-            hess[:, :nz0, :nz0] = _dense(hv, self.hr, self.hc, (nz0, nz0))
+            hess[:, :nz0, :nz0] = _dense(self.hmap(*args)[0], self.hr, self.hc, (nz0, nz0))
             lam_h, vec = np.linalg.eigh(hess)
-            hess = np.matmul(vec * np.maximum(lam_h, 0.0)[:, None, :], vec.transpose(0, 2, 1))
-        weights = (sig * self.sg**2)[self.frame_rows][:, :, None]  # rows scaled by sg
-        np.matmul(jac.transpose(0, 2, 1), weights * jac, out=out)
-        if self.convexify:
-            out += hess
-        else:
-            out.reshape(-1)[self._hdst] += hv
+            out += np.matmul(vec * np.maximum(lam_h, 0.0)[:, None, :], vec.transpose(0, 2, 1))
         return out
-
-    def _buffers(self, m_rows: int, nz: int, nz0: int) -> None:
-        """The dense per-sample buffers and the flat positions of the block nonzeros in them
-        (flat fancy indexing: 1.5x faster than ``a[:, rows, cols]`` on the G1 blocks)."""
-        nt, n_gf = self.nt, self.n_gf
-        self._jbuf = np.zeros((nt, m_rows, nz))
-        if self.lay.lifted_com:
-            self._jbuf[:, n_gf:, nz0:] = -np.eye(3)[None]
-        keep = np.flatnonzero(self.jr < m_rows)
-        t = np.arange(nt)[:, None]
-        self._jdst = (t * m_rows * nz + (self.jr[keep] * nz + self.jc[keep])[None, :]).ravel()
-        self._jsrc = (t * len(self.jr) + keep[None, :]).ravel()
-        self._hdst = (t * nz * nz + (self.hr * nz + self.hc)[None, :]).ravel()
-        self._mbuf = np.empty((nt, nz, nz))
 
     def _sample_entries(self, m: np.ndarray):
         """(rows, cols, values) of the frame blocks carried to w (both triangles)."""
