@@ -67,11 +67,12 @@ def newton_block(jfn, jr, jc, hfn, hr, hc, m_rows: int, lifted: bool, hessian: b
     Why one function: the product in numpy on the dense ``J_t`` (485 x 32 x 44 on G1) and
     the scatter of the Jacobian and Hessian nonzeros into dense buffers cost 11 ms per
     evaluation; here the product runs on the nonzeros of ``J_t``, its lower triangle only
-    (mirrored), with the common subexpressions of the Jacobian and the Hessian shared
-    (``ca.cse``): 40k instructions against 57k for the full product. Measured on the G1
-    squat (compiled, 1 BLAS thread, same process): 14.9 -> 8.1 ms per evaluation. Thread
-    maps (``map(n, "thread", 2)``, or two halves in Python threads) did not run in parallel on
-    the shared 2-core machine (12.3 and 10.4 ms): not used.
+    (mirrored): 45k instructions against 57k for the full product. Measured on the G1 squat
+    (compiled, 1 BLAS thread, same process): 14.9 -> 8.2 ms per evaluation. ``ca.cse`` (the
+    Jacobian's and the Hessian's common subexpressions shared: 40k instructions) gave
+    7.95 ms, gcc -O1 finds most of them, and cost 0.33 s of set-up per process: not used.
+    Thread maps (``map(n, "thread", 2)``, or two halves in Python threads) did not run in
+    parallel on the shared 2-core machine (12.3 and 10.4 ms): not used.
 
     Cached per block functions (their digest for :func:`compiled` is computed once).
     """
@@ -93,7 +94,7 @@ def newton_block(jfn, jr, jc, hfn, hr, hc, m_rows: int, lifted: bool, hessian: b
     m = ca.mtimes(jac.T, ca.mtimes(ca.diag(w), jac))
     if hessian:
         m = m + hess
-    m = ca.cse(ca.densify(ca.tril(m) + ca.tril(m, False).T))
+    m = ca.densify(ca.tril(m) + ca.tril(m, False).T)
     out = ca.Function("frame_newton", [*ins, lam, lam_c, w], [m])
     _NEWTON_BLOCKS[key] = (jfn, hfn, out)
     return out
@@ -156,6 +157,8 @@ class CondensedAssembly:
             self.hwmap = BufferedFunction(cc(self.hw).map(self.nt - 2))
         self._rows()
         self._basis()
+        self._sample_map()
+        self._interval_setup()
         self._feet_terms()
         self.inv = np.empty_like(perm)
         self.inv[perm] = np.arange(len(perm))
@@ -238,52 +241,93 @@ class CondensedAssembly:
             out += np.matmul(vec * np.maximum(lam_h, 0.0)[:, None, :], vec.transpose(0, 2, 1))
         return out
 
-    def _sample_entries(self, m: np.ndarray):
-        """(rows, cols, values) of the frame blocks carried to w (both triangles)."""
+    def _sample_map(self) -> None:
+        """Where the entries of the dense blocks ``M_t`` go in K, as ``(source, row, col,
+        weight)`` with ``source`` the flat position in the ``(N_T, nz, nz)`` buffer: x-x,
+        feet-x and feet-feet (summed over the samples) with weight 1, q-x to the coefficients
+        (k0 + a, j) with weight ``b_t[a]``; both triangles (the summing matrix keeps the
+        lower one). The q-q and q-feet parts go through :meth:`_interval_values`.
+
+        Why a map instead of values: the summing matrix reads the block buffer itself, so the
+        ~0.6 M values of these parts (G1) are neither sliced out, weighted nor concatenated
+        each iteration (measured, G1 squat: 4.2 ms of 19.5 ms per assembly)."""
         lay, nj, nt = self.lay, self.nj, self.nt
         nz0 = 12 + nj
-        xi = np.r_[np.arange(6), np.arange(nz0, m.shape[1])]  # base, lifted CoM
+        nz = nz0 + (3 if lay.lifted_com else 0)
+        xi = np.r_[np.arange(6), np.arange(nz0, nz)]  # base, lifted CoM
         xcols = lay.sample_index(
             np.arange(nt)[:, None],
             np.r_[np.arange(6), lay.com_offset + np.arange(len(xi) - 6)][None, :],
         )
-        qs, fs = slice(6, 6 + nj), slice(6 + nj, nz0)  # q and feet: contiguous in z_t
+        qi, fi = 6 + np.arange(nj), 6 + nj + np.arange(6)  # q and feet in z_t
         fcols = lay.feet0 + np.arange(6)
-        out_r, out_c, out_v = [], [], []
-
-        values_only = self.slots is not None
-
-        def add(r, c, v):  # v has the full broadcast shape
-            out_v.append(v.ravel())
-            if not values_only:
-                r, c, _ = np.broadcast_arrays(r, c, v)
-                out_r.append(r.ravel())
-                out_c.append(c.ravel())
-
-        mxx = m[:, xi][:, :, xi]
-        add(xcols[:, :, None], xcols[:, None, :], mxx)
-        # Off-diagonal blocks: the lower triangle only (time order: a sample's variables,
-        # then the coefficients, the feet last); blocks on the diagonal go in whole and their
-        # upper halves are dropped by the summing matrix (:meth:`_pattern`).
-        mxf = m[:, xi, fs]
-        add(fcols[None, None, :], xcols[:, :, None], mxf)
-        add(fcols[:, None], fcols[None, :], m[:, fs, fs].sum(0))
-        # q-x: coefficient (k0 + a, j) with weight b_t[a]
-        mqx = m[:, qs][:, :, xi]  # (N_T, nj, nx)
+        t = np.arange(nt)
         coef = lay.coef_index(self.k0[:, None, None] + np.arange(4)[None, :, None],
                               np.arange(nj)[None, None, :])  # (N_T, 4, nj)  # fmt: skip
-        vqx = self.bv[:, :, None, None] * mqx[:, None]  # (N_T, 4, nj, nx)
-        add(coef[..., None], xcols[:, None, None, :], vqx)
-        for a, e in self.ranges:  # q-q and q-feet: one product per knot interval
-            b = self.bv[a:e]
-            k = self.k0[a]
-            cf = lay.coef_index(k + np.arange(4)[:, None], np.arange(nj)[None, :])  # (4, nj)
-            bb = (b[:, :, None] * b[:, None, :]).reshape(e - a, 16)
-            qq = (bb.T @ m[a:e, qs, qs].reshape(e - a, -1)).reshape(4, 4, nj, nj)
-            add(cf[:, None, :, None], cf[None, :, None, :], qq)
-            qf = (b.T @ m[a:e, qs, fs].reshape(e - a, -1)).reshape(4, nj, 6)
-            add(fcols[None, None, :], cf[:, :, None], qf)
-        return out_r, out_c, out_v
+        parts = [  # (buffer [t, a, b], row, col, weight): a and b index z_t
+            ((t[:, None, None], xi[None, :, None], xi[None, None, :]),
+             xcols[:, :, None], xcols[:, None, :], 1.0),
+            ((t[:, None, None], fi[None, :, None], xi[None, None, :]),
+             fcols[None, :, None], xcols[:, None, :], 1.0),
+            ((t[:, None, None], fi[None, :, None], fi[None, None, :]),
+             fcols[None, :, None], fcols[None, None, :], 1.0),
+            ((t[:, None, None, None], qi[None, None, :, None], xi[None, None, None, :]),
+             coef[..., None], xcols[:, None, None, :], self.bv[:, :, None, None]),
+        ]  # fmt: skip
+        out = []
+        for (tt, a, b), r, c, w in parts:
+            src = (tt * nz + a) * nz + b
+            out.append([np.broadcast_to(v, np.broadcast_shapes(src.shape, np.shape(r),
+                        np.shape(c), np.shape(w))).ravel() for v in (src, r, c, w)])  # fmt: skip
+        self.direct = tuple(np.concatenate([o[i] for o in out]) for i in range(4))
+        self.n_block = nt * nz * nz
+
+    def _interval_setup(self) -> None:
+        """Padded per-interval sample indices and basis weights for :meth:`_interval_values`
+        (every interval as long as the longest; padding rows weighted 0)."""
+        lens = [e - a for a, e in self.ranges]
+        n_int, width = len(self.ranges), max(lens)
+        self.pad_idx = np.zeros((n_int, width), np.int64)
+        self.pad_b = np.zeros((n_int, 4, width))
+        self.combos = [(a, b) for a in range(4) for b in range(a + 1)]  # coefficient blocks
+        self.pad_bb = np.zeros((n_int, len(self.combos), width))
+        for i, (a, e) in enumerate(self.ranges):
+            self.pad_idx[i] = a
+            self.pad_idx[i, : e - a] = np.arange(a, e)
+            bv = self.bv[a:e]
+            self.pad_b[i, :, : e - a] = bv.T
+            for p, (ka, kb) in enumerate(self.combos):
+                self.pad_bb[i, p, : e - a] = bv[:, ka] * bv[:, kb]
+
+    def _interval_values(self, m: np.ndarray) -> list[np.ndarray]:
+        """q-q (the lower coefficient blocks ``a >= b`` only: the upper ones have no slot)
+        and q-feet parts of K, one batched product over the knot intervals: ``sum_t b_t[a]
+        b_t[b] M_t,qq`` and ``sum_t b_t[a] M_t,qf``.
+
+        Why batched and lower: 30 products per interval in a Python loop, all 16 block pairs,
+        cost 3.2 ms on the G1 squat, this 1.5 ms (same process)."""
+        nj, n_int = self.nj, len(self.ranges)
+        qs, fs = slice(6, 6 + nj), slice(6 + nj, 12 + nj)
+        width = self.pad_idx.shape[1]
+        mqq = m[:, qs, qs][self.pad_idx].reshape(n_int, width, nj * nj)
+        mqf = m[:, qs, fs][self.pad_idx].reshape(n_int, width, nj * 6)
+        return [np.matmul(self.pad_bb, mqq).ravel(), np.matmul(self.pad_b, mqf).ravel()]
+
+    def _interval_pattern(self) -> tuple[np.ndarray, np.ndarray]:
+        """(rows, cols) of :meth:`_interval_values`."""
+        lay, nj = self.lay, self.nj
+        fcols = lay.feet0 + np.arange(6)
+        rq, cq, rf, cf_ = [], [], [], []
+        for a, _ in self.ranges:
+            cf = lay.coef_index(self.k0[a] + np.arange(4)[:, None], np.arange(nj)[None, :])
+            for ka, kb in self.combos:
+                r, c = np.broadcast_arrays(cf[ka][:, None], cf[kb][None, :])
+                rq.append(r.ravel())
+                cq.append(c.ravel())
+            r, c = np.broadcast_arrays(fcols[None, None, :], cf[:, :, None])
+            rf.append(r.ravel())
+            cf_.append(c.ravel())
+        return np.concatenate(rq + rf), np.concatenate(cq + cf_)
 
     def _window_entries(self, y_s: np.ndarray, sig: np.ndarray, x: np.ndarray):
         """(rows, cols, values) of the window blocks over ``[c_{t-1}, c_t, c_{t+1}, feet]``."""
@@ -349,27 +393,35 @@ class CondensedAssembly:
         if self.slots is None:
             self._rest_pairs(jac)
             self._pattern(x, jac)
-        vals = self._entries(x, y, jac, sig, diag)[2]
-        assert self.slots is not None
-        data = self.summing @ vals
+        m, vals = self._entries(x, y, jac, sig, diag)
+        data = self.summing_block @ m.reshape(-1)
+        data[self.summing_rows] += self.summing @ vals
         k = sp.csc_matrix((data, *self.pattern), shape=(self.lay.n, self.lay.n))
         k.has_sorted_indices = True  # the pattern is sorted by construction
         return k
 
-    def _entries(self, x, y, jac, sig, diag):
-        """All (rows, cols, values) contributions, concatenated (fixed order and length)."""
+    def _entries(self, x, y, jac, sig, diag) -> tuple[np.ndarray, np.ndarray]:
+        """The blocks ``M_t`` (see :meth:`_sample_map`) and the other values, concatenated
+        (fixed order and length: :meth:`_rest_pattern` gives their rows and columns)."""
         y_s = self.sg * y  # multipliers of the unscaled rows
-        parts = [self._sample_entries(self._sample_blocks(x, y_s, sig))]
+        m = self._sample_blocks(x, y_s, sig)
+        parts = self._interval_values(m)
         if self.wfn is not None:
-            parts.append(self._window_entries(y_s, sig, x))
-        parts.append(self._rest_entries(jac, y_s, sig, x))
+            parts += self._window_entries(y_s, sig, x)[2]
+        parts += self._rest_entries(jac, y_s, sig, x)[2]
+        return m, np.concatenate([*parts, diag])
+
+    def _rest_pattern(self, x: np.ndarray, jac: sp.csr_matrix) -> tuple[np.ndarray, np.ndarray]:
+        """(rows, cols) of the values after the blocks (see :meth:`_entries`)."""
+        y0, sig0 = np.zeros(len(self.sg)), np.zeros(len(self.sg))
+        r_i, c_i = self._interval_pattern()
+        rows, cols = [r_i], [c_i]
+        if self.wfn is not None:
+            r, c, _ = self._window_entries(y0, sig0, x)
+            rows, cols = rows + r, cols + c
+        r, c, _ = self._rest_entries(jac, y0, sig0, x)
         n = self.lay.n
-        vals = np.concatenate([e for p in parts for e in p[2]] + [diag])
-        if self.slots is not None:  # the pattern is known: values only
-            return None, None, vals
-        rows, cols = (np.concatenate([e for p in parts for e in p[i]] + [np.arange(n)])
-                      for i in (0, 1))  # fmt: skip
-        return rows, cols, vals
+        return np.concatenate([*rows, *r, np.arange(n)]), np.concatenate([*cols, *c, np.arange(n)])
 
     def _pattern(self, x: np.ndarray, jac: sp.csr_matrix) -> None:
         """Slots of the entries in the time-ordered CSC pattern of K, structural zeros of the
@@ -379,19 +431,36 @@ class CondensedAssembly:
         rng = np.random.default_rng(0)
         m, n = len(self.sg), self.lay.n
         xp = x + 1e-2 * rng.uniform(0.5, 1.0, n)
-        rows, cols, probe = self._entries(xp, rng.normal(size=m), jac, rng.uniform(1, 2, m),
-                                          rng.uniform(1, 2, n))  # fmt: skip
+        mp, probe = self._entries(xp, rng.normal(size=m), jac, rng.uniform(1, 2, m),
+                                  rng.uniform(1, 2, n))  # fmt: skip
+        src, r_b, c_b, w_b = self.direct
+        r_r, c_r = self._rest_pattern(x, jac)
+        rows, cols = np.r_[r_b, r_r], np.r_[c_b, c_r]
+        nb = len(src)
+        values = np.r_[w_b * mp.reshape(-1)[src], probe]
         # the lower triangle in the time order: row eliminated no earlier than the column
         low = np.flatnonzero(self.inv[rows] >= self.inv[cols])
         lin = self.inv[cols[low]].astype(np.int64) * n + self.inv[rows[low]]
         uniq, self.slots = np.unique(lin, return_inverse=True)
         self.n_slots = len(uniq)
-        self.keep = np.bincount(self.slots, weights=np.abs(probe[low]), minlength=len(uniq)) > 0
+        self.keep = np.bincount(self.slots, weights=np.abs(values[low]), minlength=len(uniq)) > 0
         kept = uniq[self.keep]
-        # data = summing @ values: each kept slot the sum of its entries (a CSR product:
-        # 5.5 ms against 8.0 ms for bincount + mask on the G1 squat's 1.56 M entries); the
-        # values of upper-triangle entries have no slot.
-        self.summing = sp.csr_matrix(
-            (np.ones(len(low)), (self.slots, low)), shape=(self.n_slots, len(probe))
+        # data = summing_block @ M + summing @ values: each kept slot the weighted sum of its
+        # entries (CSR products: 5.5 ms against 8.0 ms for bincount + mask on the G1 squat's
+        # 1.56 M entries); upper-triangle entries have no slot.
+        lb, lr = low[low < nb], low[low >= nb]
+        sb, sr = self.slots[low < nb], self.slots[low >= nb]
+        self.summing_block = sp.csr_matrix(
+            (w_b[lb], (sb, src[lb])), shape=(self.n_slots, self.n_block)
         )[self.keep]
-        self.pattern = (kept % n, np.searchsorted(kept // n, np.arange(n + 1)))
+        summing = sp.csr_matrix(
+            (np.ones(len(lr)), (sr, lr - nb)), shape=(self.n_slots, len(probe))
+        )[self.keep]
+        # only the slots it reaches (G1: 0.1 M of 0.63 M): the product's cost was its rows
+        # (2.5 -> 0.6 ms)
+        self.summing_rows = np.flatnonzero(np.diff(summing.indptr))
+        self.summing = summing[self.summing_rows]
+        # int32 (the pattern fits): with int64 scipy scans the indices on every construction
+        # (0.53 -> 0.03 ms on the G1 squat)
+        self.pattern = ((kept % n).astype(np.int32),
+                        np.searchsorted(kept // n, np.arange(n + 1)).astype(np.int32))  # fmt: skip

@@ -160,6 +160,15 @@ def time_groups(nlp) -> tuple[np.ndarray, list[tuple[int, int]]]:
 REFINE_RTOL = 1e-10  # residual (max norm, relative to the right-hand side) left unrefined
 
 
+def _diagonal_positions(k: sp.csc_matrix) -> np.ndarray | None:
+    """Positions of the diagonal in ``k.data`` (sorted CSC), None unless every diagonal
+    entry is stored. Why: ``k.diagonal()`` searches every column, 0.65 ms per factorisation
+    on the G1 squat's K; a gather at these positions 0.01 ms."""
+    cols = np.repeat(np.arange(k.shape[1]), np.diff(k.indptr))
+    pos = np.flatnonzero(k.indices == cols)
+    return pos if len(pos) == k.shape[0] == k.shape[1] else None
+
+
 class CondensedFactor:
     """``K + delta I`` factorised in the time order: by dense fronts per knot interval
     (:class:`~casretarget.smoothing.frontal.FrontalCholesky`, when the groups are given) or by
@@ -188,6 +197,7 @@ class CondensedFactor:
         self.lu = None
         self.frontal: Any = None
         self.frontal_nnz = -1
+        self.diag_pos: np.ndarray | None = None
 
     def factor(self, kp: sp.csc_matrix, delta: float = 0.0) -> bool:
         """Factorise ``K + delta I`` (``kp``: its permuted lower triangle, CSC); False when it
@@ -199,9 +209,11 @@ class CondensedFactor:
             if self.frontal is None or self.frontal_nnz != kp.nnz:
                 self.frontal = FrontalCholesky.from_matrix(kp, self.groups)
                 self.frontal_nnz = kp.nnz
+                self.diag_pos = _diagonal_positions(kp)
             if not self.frontal.factor(kp.data, delta):
                 return False
-            self.matrix, self.delta, self.diag = kp, delta, kp.diagonal()
+            diag = kp.data[self.diag_pos] if self.diag_pos is not None else kp.diagonal()
+            self.matrix, self.delta, self.diag = kp, delta, diag
             return True
         diag = kp.diagonal()
         full = (kp + kp.T - sp.diags(diag)).tocsc()

@@ -63,7 +63,10 @@ class NumericRows:
         if lin is not None:
             self.linear = BufferedFunction(ca.Function("linear_rows", [nlp.w], [lin]))
         self.com0 = min((b.start for b in nlp.blocks if b.kind == "com_lift"), default=None)
-        self.scatter, self.indices, self.indptr, self.sources = nlp.jacobian_scatter()
+        self.scatter, indices, indptr, self.sources = nlp.jacobian_scatter()
+        # int32 (the pattern fits): with int64 scipy scans the 0.9 M indices on every
+        # construction of the CSR (G1 squat: ~0.5 ms per Jacobian)
+        self.indices, self.indptr = indices.astype(np.int32), indptr.astype(np.int32)
         self._scaled: tuple | None = None  # (row scale, its scaled scatter): see jacobian
         self._objective(nlp)
         self._last_x: np.ndarray | None = None
