@@ -335,6 +335,39 @@ def test_scaled_jacobian_equals_the_rows_times_their_scales(nlp):
     assert abs(rows.jacobian(x, s2) - 2.0 * ref).max() <= 1e-14 * abs(ref).max()
 
 
+@pytest.mark.parametrize("zmp", [True, False])
+def test_jacobian_operator_equals_the_scaled_csr(g1, zmp):
+    """``NumericRows.operator(x, s)`` (dense per-sample blocks, the rest as a CSR) applies
+    ``diag(s) J`` and its transpose like the CSR, gives the rest rows' CSR exactly, the
+    condensed matrix built from it equals the CSR's, and stays valid after the next call."""
+    from casretarget.smoothing.condensed import CondensedAssembly
+    from casretarget.smoothing.numeric import NumericRows
+
+    nlp = _problem(g1, n=30, zmp=zmp)
+    rows = NumericRows(nlp, compile_blocks=False)
+    rng = np.random.default_rng(8)
+    x = nlp.w0 + 0.01 * rng.normal(size=nlp.w0.size)
+    s = rng.uniform(0.1, 10.0, rows.m)
+    ref = rows.jacobian(x, s)
+    op = rows.operator(x, s)
+    rows.operator(x + 0.1, s)  # the next call: op keeps its own buffer
+    v, u = rng.normal(size=ref.shape[1]), rng.normal(size=ref.shape[0])
+    assert np.abs(op @ v - ref @ v).max() <= 1e-12 * np.abs(ref @ v).max()
+    assert np.abs(op.T @ u - ref.T @ u).max() <= 1e-12 * np.abs(ref.T @ u).max()
+    perm = time_order(nlp)
+    asm = CondensedAssembly(nlp, perm, 1.0, s, compile_blocks=False)
+    assert abs(op[asm.rest_rows] - ref[asm.rest_rows]).max() == 0.0
+    with pytest.raises(SolverError, match="rest rows"):
+        op[np.array([0])]  # a frame row
+    y, sig, d = (
+        rng.normal(size=rows.m),
+        rng.uniform(0.1, 10, rows.m),
+        rng.uniform(0, 1, op.shape[1]),
+    )
+    k_op, k_csr = asm.matrix(x, y, op, sig, d), asm.matrix(x, y, ref, sig, d)
+    assert abs(k_op - k_csr).max() <= 1e-14 * abs(k_csr).max()
+
+
 @pytest.mark.parametrize("floor", [1e-2, 0.0])
 def test_barrier_floor_follows_the_row_infeasibility(nlp, monkeypatch, floor):
     """Mehrotra's barrier never drops below ``SAFEGUARD_ABS`` x the row infeasibility of the

@@ -17,6 +17,8 @@ into the slots found at the first one, already in the factorisation's order.
 
 from __future__ import annotations
 
+from typing import Any
+
 import casadi as ca
 import numpy as np
 import scipy.sparse as sp
@@ -264,7 +266,7 @@ class CondensedAssembly:
         t = np.arange(nt)
         coef = lay.coef_index(self.k0[:, None, None] + np.arange(4)[None, :, None],
                               np.arange(nj)[None, None, :])  # (N_T, 4, nj)  # fmt: skip
-        parts = [  # (buffer [t, a, b], row, col, weight): a and b index z_t
+        parts: list[Any] = [  # (buffer [t, a, b], row, col, weight): a and b index z_t
             ((t[:, None, None], xi[None, :, None], xi[None, None, :]),
              xcols[:, :, None], xcols[:, None, :], 1.0),
             ((t[:, None, None], fi[None, :, None], xi[None, None, :]),
@@ -277,8 +279,8 @@ class CondensedAssembly:
         out = []
         for (tt, a, b), r, c, w in parts:
             src = (tt * nz + a) * nz + b
-            out.append([np.broadcast_to(v, np.broadcast_shapes(src.shape, np.shape(r),
-                        np.shape(c), np.shape(w))).ravel() for v in (src, r, c, w)])  # fmt: skip
+            arrays = np.broadcast_arrays(src, np.asarray(r), np.asarray(c), np.asarray(w, float))
+            out.append([v.ravel() for v in arrays])
         self.direct = tuple(np.concatenate([o[i] for o in out]) for i in range(4))
         self.n_block = nt * nz * nz
 

@@ -300,6 +300,12 @@ class Evaluator:
         """Scaled rows and their Jacobian (CSR, a fixed pattern: explicit zeros kept)."""
         return self.g(x), self.rows.jacobian(x, self.sg)
 
+    def g_jop(self, x: np.ndarray):
+        """Scaled rows and their Jacobian as a
+        :class:`~casretarget.smoothing.numeric.JacobianOperator` (what the iterations use:
+        ``J @ v``, ``J.T @ u`` and the CSR of the rows that are not frame rows)."""
+        return self.g(x), self.rows.operator(x, self.sg)
+
     def g(self, x: np.ndarray) -> np.ndarray:
         """Scaled rows."""
         return self.sg * self.rows.g(x)
@@ -609,7 +615,7 @@ class _State:
     f: float
     g: np.ndarray
     grad: np.ndarray
-    jac: sp.csr_matrix
+    jac: Any  # a JacobianOperator (J @ v, J.T @ u, J[rest rows])
 
 
 @dataclass
@@ -722,7 +728,7 @@ def _line_search(
     f_t = ev.f(trial.x)
     if not f_type:
         filt.add((1 - GAMMA_THETA) * theta0, phi0 - GAMMA_PHI * theta0)
-    g_t, jac_t = ev.g_jac(trial.x)
+    g_t, jac_t = ev.g_jop(trial.x)
     return _State(trial, f_t, g_t, ev.grad(trial.x), jac_t), alpha, k + 1
 
 
@@ -826,7 +832,7 @@ def _start(nlp, ev: Evaluator, r: _Rows, cfg: InteriorPointSettings) -> _State:
     """Ipopt's start: x and the slacks pushed inside their bounds, bound duals 1, y = 0."""
     x0 = _push(np.asarray(nlp.w0, float), r.xlo, r.xup, r.xl, r.xu, cfg.bound_push,
                cfg.bound_push)  # fmt: skip
-    g0, jac0 = ev.g_jac(x0)
+    g0, jac0 = ev.g_jop(x0)
     s0 = _push(g0, r.lo, r.up, r.l, r.u, cfg.bound_push, cfg.bound_push)
     m, n = np.ones(len(g0)), np.ones(len(x0))
     it = _Iterate(x0, s0, 0 * m, np.where(r.lo, m, 0.0), np.where(r.up, m, 0.0),

@@ -26,7 +26,7 @@ import scipy.sparse as sp
 from casretarget.base.errors import SolverError
 from casretarget.smoothing.derivatives import BufferedFunction, compiled
 
-__all__ = ["NumericRows"]
+__all__ = ["JacobianOperator", "NumericRows"]
 
 
 class NumericRows:
@@ -69,6 +69,9 @@ class NumericRows:
         self.indices, self.indptr = indices.astype(np.int32), indptr.astype(np.int32)
         self._scaled: tuple | None = None  # (row scale, its scaled scatter): see jacobian
         self._objective(nlp)
+        self.basis = nlp.spline.basis(nlp.time)
+        self._compile = cc
+        self._op: dict | None = None  # set-up of :meth:`operator`, on its first call
         self._last_x: np.ndarray | None = None
         self._frame_jac: np.ndarray | None = None
         self._inputs: tuple = ()
@@ -92,7 +95,7 @@ class NumericRows:
         lay, nlp = self.lay, self.nlp
         x = np.array(x, float, copy=True)  # the kept views must not follow the caller's array
         c, base, feet = nlp.unpack(x)
-        q = nlp.spline.evaluate(c, nlp.time)
+        q = self.basis @ c  # nlp.spline.evaluate(c, nlp.time), the basis kept (0.46 ms each)
         f = feet.ravel()
         com = None
         if lay.lifted_com:
@@ -172,3 +175,181 @@ class NumericRows:
         jac = sp.csr_matrix((data, self.indices, self.indptr), shape=(self.m, self.lay.n))
         jac.has_sorted_indices = True  # the pattern of the MX jac_g: sorted by construction
         return jac
+
+    # --- the Jacobian as an operator (the interior point) -------------------------------
+
+    def operator(self, x: np.ndarray, row_scale: np.ndarray) -> JacobianOperator:
+        """``diag(row_scale) dg/dx`` at ``x`` as a :class:`JacobianOperator` (no CSR of the
+        frame rows is assembled), valid until the next-but-one call (its dense blocks live in
+        one of two alternating buffers: a copy cost 0.48 ms on the G1 squat)."""
+        op = self._op if self._op is not None else self._operator_setup()
+        base, q, feet_t, feet, com = self.inputs(x)
+        op["turn"] = 1 - op["turn"]  # two buffers: an operator outlives the next call
+        jt = op["jdmaps"][op["turn"]](base, q, feet_t)[0].reshape(self.nt, op["nz"], -1)
+        parts = []
+        for src in self.sources:
+            if isinstance(src, np.ndarray):
+                parts.append(src)
+            elif src == "frame_jac":
+                continue  # frame rows only: not in the rest
+            elif src == "window_jac":
+                nw = self.nt - 2
+                assert self.jwmap is not None
+                parts.append(self.jwmap(com[:, :-2], com[:, 1:-1], com[:, 2:], feet_t[:, :nw])[0])
+            elif isinstance(src, tuple) and src[0] == "feet":
+                parts.append(np.asarray(src[1](feet), float).ravel())
+            else:
+                raise SolverError(f"numeric rows: no numeric source for Jacobian part {src!r}")
+        if op.get("scale") is not row_scale:
+            per_nnz = np.repeat(row_scale[op["rest_rows"]], np.diff(op["rest_indptr"]))
+            op["scatter"] = sp.csr_matrix(sp.diags(per_nnz) @ op["rest_scatter"])
+            op["frame_scale"], op["scale"] = row_scale[op["frame_rows"]], row_scale
+        rest = sp.csr_matrix(
+            (op["scatter"] @ np.concatenate(parts), op["rest_indices"], op["rest_indptr"]),
+            shape=(len(op["rest_rows"]), self.lay.n),
+        )
+        rest.has_sorted_indices = True
+        return JacobianOperator(self, jt, rest, op)
+
+    def _operator_setup(self) -> dict:
+        """Row map, dense frame-Jacobian function and the rest rows' scatter of
+        :meth:`operator`."""
+        from casretarget.smoothing.nlp import sample_blocks
+
+        lay, nt, n_gf = self.lay, self.nt, self.n_gf
+        if lay.nx != 6 + (3 if lay.lifted_com else 0):
+            raise SolverError("numeric rows: the Jacobian operator needs the reduced layout")
+        t = np.arange(nt)[:, None]
+        frame_rows = [np.arange(n_gf)[None, :] * nt + t]
+        if lay.lifted_com:
+            frame_rows.append(self.com0 + 3 * t + np.arange(3)[None, :])
+        fr = np.hstack(frame_rows)  # (N_T, rows of a sample's block)
+        mask = np.ones(self.m, bool)
+        mask[fr.ravel()] = False
+        rest_rows = np.flatnonzero(mask)
+        lens = np.diff(self.indptr)[rest_rows].astype(np.int64)
+        starts = np.repeat(self.indptr[rest_rows].astype(np.int64) - np.cumsum(lens) + lens, lens)
+        sel = starts + np.arange(int(lens.sum()))  # the rest rows' CSR slots
+        rest_scatter = self.scatter[sel]
+        offsets = np.cumsum([0] + [self._source_size(s) for s in self.sources])
+        k = next(
+            (i for i, v in enumerate(self.sources) if isinstance(v, str) and v == "frame_jac"), -1
+        )
+        n_frame = offsets[k + 1] - offsets[k] if k >= 0 else 0
+        if n_frame and rest_scatter[:, offsets[k] : offsets[k + 1]].nnz:
+            raise SolverError("numeric rows: a rest row depends on the frame Jacobian")
+        if n_frame:  # its columns dropped: the frame Jacobian's values are not needed
+            others = np.r_[0 : offsets[k], offsets[k + 1] : offsets[-1]]
+            rest_scatter = sp.csr_matrix(rest_scatter[:, others])
+        jfn, jr, jc = sample_blocks(self.nlp)["frame_jac"]
+        dense = dense_frame_jacobian(jfn, jr, jc, fr.shape[1], lay.lifted_com)
+        self._op = {
+            "frame_rows": fr, "rest_rows": rest_rows, "rest_scatter": rest_scatter,
+            "rest_indices": self.indices[sel], "turn": 0,
+            "rest_indptr": np.r_[0, np.cumsum(lens)].astype(np.int32),
+            "jdmaps": [BufferedFunction(self._compile(dense).map(nt)) for _ in range(2)],
+            "nz": 12 + lay.n_joints + (3 if lay.lifted_com else 0),
+        }  # fmt: skip
+        return self._op
+
+    def _source_size(self, src) -> int:
+        """Number of values a Jacobian source contributes (see :meth:`jacobian`)."""
+        if isinstance(src, np.ndarray):
+            return len(src)
+        if isinstance(src, tuple):
+            return int(src[1].nnz_out(0))
+        fn = self.jmap if src == "frame_jac" else self.jwmap
+        assert fn is not None
+        return len(fn.outs[0])
+
+
+_DENSE: dict = {}  # id(jfn), rows, lifted -> (jfn, function): kept alive
+
+
+def dense_frame_jacobian(jfn, jr, jc, m_rows: int, lifted: bool) -> ca.Function:
+    """SX function ``(base, q, feet) -> J_t`` (dense, ``m_rows x nz``) of one sample: the
+    first ``m_rows`` rows of the frame Jacobian block over ``z_t = [base, q, feet, (c_t)]``
+    (the CoM rows' ``-I`` on the lifted ``c_t`` included). Its output is column-major: the
+    mapped buffer reshapes to ``(N_T, nz, m_rows)``, i.e. ``J_t^T``."""
+    hit = _DENSE.get((id(jfn), m_rows, lifted))
+    if hit is not None and hit[0] is jfn:
+        return hit[1]
+    ins = [ca.SX.sym(n, jfn.nnz_in(i)) for i, n in enumerate(("b", "q", "f"))]
+    nz0 = sum(int(jfn.nnz_in(i)) for i in range(3))
+    keep = np.flatnonzero(jr < m_rows)
+    jac = ca.SX(m_rows, nz0)
+    jnz = jfn(*ins)
+    for e in keep:  # a few hundred entries, once per robot and terms
+        jac[int(jr[e]), int(jc[e])] = jnz[int(e)]
+    if lifted:
+        jac = ca.horzcat(jac, ca.vertcat(ca.SX(m_rows - 3, 3), -ca.SX.eye(3)))
+    out = ca.Function("frame_jac_dense", ins, [ca.densify(jac)])
+    _DENSE[(id(jfn), m_rows, lifted)] = (jfn, out)
+    return out
+
+
+class JacobianOperator:
+    """The scaled Jacobian ``diag(s) dg/dx`` at one point as an operator: ``J @ v``,
+    ``J.T @ u`` and the CSR of rows that are not frame rows (``J[rows]``).
+
+    The frame (and CoM) rows of sample t depend on ``z_t = [base_t, q_t = B_t C, feet,
+    c_t]`` only; their block is kept dense, ``J_t^T`` (N_T, nz, rows), and applied by one
+    batched product, the coefficients reached through the basis B. Why: the CSR of the whole
+    Jacobian (0.9 M nonzeros on G1, the q part repeated for the 4 active coefficients) cost
+    5 ms to scatter per iteration and 1.0 / 1.4 ms per product ``J v`` / ``J^T u``, measured
+    on the G1 squat; see :meth:`__matmul__` for the operator's.
+    """
+
+    def __init__(self, rows: NumericRows, jt: np.ndarray, rest: sp.csr_matrix, op: dict):
+        self.rows, self.jt, self.rest, self.op = rows, jt, rest, op
+        self.shape = (rows.m, rows.lay.n)
+
+    @property
+    def T(self) -> _Adjoint:  # noqa: N802 (scipy's name)
+        """The adjoint: ``J.T @ u``."""
+        return _Adjoint(self)
+
+    def __getitem__(self, rows: np.ndarray) -> sp.csr_matrix:
+        """CSR of ``rows`` (rows that are not frame rows only)."""
+        pos = np.searchsorted(self.op["rest_rows"], rows)
+        if np.any(pos >= len(self.op["rest_rows"])) or np.any(self.op["rest_rows"][pos] != rows):
+            raise SolverError("Jacobian operator: only the rest rows are kept as a CSR")
+        return self.rest[pos]
+
+    def __matmul__(self, v: np.ndarray) -> np.ndarray:
+        """``J v``."""
+        lay, nj = self.rows.lay, self.rows.lay.n_joints
+        xs = v[lay.samples].reshape(lay.n_frames, lay.nx)
+        z = np.empty((lay.n_frames, self.jt.shape[1]))
+        z[:, :6] = xs[:, :6]
+        z[:, 6 : 6 + nj] = self.rows.basis @ v[: lay.n_coef].reshape(nj, lay.n_basis).T
+        z[:, 6 + nj : 12 + nj] = v[lay.feet0 :]
+        z[:, 12 + nj :] = xs[:, 6:]
+        out = np.empty(self.shape[0])
+        jz = np.matmul(z[:, None, :], self.jt)[:, 0, :]  # (N_T, rows)
+        out[self.op["frame_rows"]] = jz * self.op["frame_scale"]
+        out[self.op["rest_rows"]] = self.rest @ v
+        return out
+
+    def rmatvec(self, u: np.ndarray) -> np.ndarray:
+        """``J^T u``."""
+        lay, nj = self.rows.lay, self.rows.lay.n_joints
+        ut = u[self.op["frame_rows"]] * self.op["frame_scale"]
+        gz = np.matmul(self.jt, ut[:, :, None])[:, :, 0]  # (N_T, nz)
+        out = self.rest.T @ u[self.op["rest_rows"]]
+        out[: lay.n_coef] += (self.rows.basis.T @ gz[:, 6 : 6 + nj]).T.ravel()
+        xs = out[lay.samples].reshape(lay.n_frames, lay.nx)  # a view: added in place
+        xs[:, :6] += gz[:, :6]
+        xs[:, 6:] += gz[:, 12 + nj :]
+        out[lay.feet0 :] += gz[:, 6 + nj : 12 + nj].sum(0)
+        return out
+
+
+class _Adjoint:
+    """``J.T`` of a :class:`JacobianOperator` (``J.T @ u``)."""
+
+    def __init__(self, op: JacobianOperator) -> None:
+        self.op = op
+
+    def __matmul__(self, u: np.ndarray) -> np.ndarray:
+        return self.op.rmatvec(u)
