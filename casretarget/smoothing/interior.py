@@ -366,14 +366,23 @@ class _Iterate:
     vu: np.ndarray
     zl: np.ndarray
     zu: np.ndarray
+    gap_cache: tuple | None = field(default=None, repr=False, compare=False)
 
 
 def _gaps(it: _Iterate, r: _Rows):
-    """Distances to the bounds (1 where there is no bound)."""
-    return (
+    """Distances to the bounds (1 where there is no bound), kept for the iterate's ``s``
+    and ``x`` (the same iterate asks ~15 times per iteration, 0.06 ms each on G1; an
+    attempt to gather all four bounds into one fraction-to-the-boundary pass was slower,
+    0.37 -> 0.45 ms: fancy indexing of 13k-entry index arrays costs more than the masks)."""
+    hit = it.gap_cache
+    if hit is not None and hit[0] is it.s and hit[1] is it.x and hit[2] is r:
+        return hit[3]
+    gaps = (
         np.where(r.lo, it.s - r.l, 1.0), np.where(r.up, r.u - it.s, 1.0),
         np.where(r.xlo, it.x - r.xl, 1.0), np.where(r.xup, r.xu - it.x, 1.0),
     )  # fmt: skip
+    it.gap_cache = (it.s, it.x, r, gaps)
+    return gaps
 
 
 def _barrier(f: float, it: _Iterate, r: _Rows, mu: float) -> float:

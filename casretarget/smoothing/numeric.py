@@ -70,6 +70,7 @@ class NumericRows:
         self._scaled: tuple | None = None  # (row scale, its scaled scatter): see jacobian
         self._objective(nlp)
         self.basis = nlp.spline.basis(nlp.time)
+        self.basis_t = sp.csr_matrix(self.basis.T)  # scipy's .T is a new object per call
         self._compile = cc
         self._op: dict | None = None  # set-up of :meth:`operator`, on its first call
         self._last_x: np.ndarray | None = None
@@ -302,6 +303,7 @@ class JacobianOperator:
 
     def __init__(self, rows: NumericRows, jt: np.ndarray, rest: sp.csr_matrix, op: dict):
         self.rows, self.jt, self.rest, self.op = rows, jt, rest, op
+        self.rest_t: sp.csr_matrix | None = None
         self.shape = (rows.m, rows.lay.n)
 
     @property
@@ -336,8 +338,10 @@ class JacobianOperator:
         lay, nj = self.rows.lay, self.rows.lay.n_joints
         ut = u[self.op["frame_rows"]] * self.op["frame_scale"]
         gz = np.matmul(self.jt, ut[:, :, None])[:, :, 0]  # (N_T, nz)
-        out = self.rest.T @ u[self.op["rest_rows"]]
-        out[: lay.n_coef] += (self.rows.basis.T @ gz[:, 6 : 6 + nj]).T.ravel()
+        if self.rest_t is None:  # scipy's .T: a new object per call (0.13 ms in the solve)
+            self.rest_t = sp.csr_matrix(self.rest.T)
+        out = self.rest_t @ u[self.op["rest_rows"]]
+        out[: lay.n_coef] += (self.rows.basis_t @ gz[:, 6 : 6 + nj]).T.ravel()
         xs = out[lay.samples].reshape(lay.n_frames, lay.nx)  # a view: added in place
         xs[:, :6] += gz[:, :6]
         xs[:, 6:] += gz[:, 12 + nj :]
