@@ -46,12 +46,24 @@ class FrontalCholesky:
         self.fill: list[tuple[np.ndarray, np.ndarray]] = []  # (dst flat index, src slot)
         self.carry: list[np.ndarray | None] = []  # flat positions of the carried rest
         rest = np.zeros(0, np.int64)
+        # A lower triangle (what the interior point passes): each group's entries are its
+        # columns, one range of the data; its later variables marked, not sorted (set-up
+        # 122 -> 24 ms on the G1 squat's K, same process). A full matrix: masks over all entries.
+        ranged = bool(np.all(lower)) and bool(np.all(np.diff(owner) >= 0))
+        bounds = np.searchsorted(owner, np.arange(len(self.groups) + 1)) if ranged else None
         for g, (a, b) in enumerate(groups):
-            touch = owner == g
-            mine = np.flatnonzero(touch & lower)
-            both = np.flatnonzero(touch)
-            later = np.union1d(rest[rest >= b], np.unique(np.r_[rows[both], cols[both]]))
-            later = later[later >= b]
+            if bounds is not None:
+                mine = np.arange(bounds[g], bounds[g + 1])
+                mark = np.zeros(n, bool)
+                mark[rows[mine]] = True
+                mark[rest] = True
+                later = np.flatnonzero(mark[b:]) + b
+            else:
+                touch = owner == g
+                mine = np.flatnonzero(touch & lower)
+                both = np.flatnonzero(touch)
+                later = np.union1d(rest[rest >= b], np.unique(np.r_[rows[both], cols[both]]))
+                later = later[later >= b]
             front = np.r_[np.arange(a, b), later]
             nf = len(front)
             pos = np.full(n, -1, np.int64)
