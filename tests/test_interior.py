@@ -357,6 +357,8 @@ def test_jacobian_operator_equals_the_scaled_csr(g1, zmp):
     perm = time_order(nlp)
     asm = CondensedAssembly(nlp, perm, 1.0, s, compile_blocks=False)
     assert abs(op[asm.rest_rows] - ref[asm.rest_rows]).max() == 0.0
+    rowmax = np.asarray(abs(ref).max(axis=1).todense()).ravel()
+    assert np.abs(op.row_abs_max() - rowmax).max() <= 1e-14 * rowmax.max()
     with pytest.raises(SolverError, match="rest rows"):
         op[np.array([0])]  # a frame row
     y, sig, d = (

@@ -131,14 +131,21 @@ class SparseAssembler:
         keep &= wt != 0
         return r[keep], c[keep], wt[keep], src[keep], int(offsets[-1])
 
-    def csr_scatter(self):
+    def csr_scatter(self, rows: np.ndarray | None = None):
         """``(scatter, indices, indptr, numerics)``: the assembled matrix in CSR order,
         ``data = scatter @ concatenate(values)``, and each part's numeric source (see
-        :meth:`add`). The same slots as :meth:`matrix`, sorted by row."""
+        :meth:`add`). The same slots as :meth:`matrix`, sorted by row. ``rows`` (sorted):
+        only those rows, in that order (``indptr`` over them; on the G1 squat the 1.7k
+        nonzeros of the interior point's rest rows in ~10 ms against ~110 ms for all)."""
         rr, cc, wt, src, n_values = self._entries()
+        n_rows = self.shape[0]
+        if rows is not None:
+            pos = np.searchsorted(rows, rr)
+            sel = (pos < len(rows)) & (rows[np.minimum(pos, len(rows) - 1)] == rr)
+            rr, cc, wt, src, n_rows = pos[sel], cc[sel], wt[sel], src[sel], len(rows)
         uniq, target = np.unique(rr * self.shape[1] + cc, return_inverse=True)
         indices, p_rows = uniq % self.shape[1], uniq // self.shape[1]
-        indptr = np.searchsorted(p_rows, np.arange(self.shape[0] + 1))
+        indptr = np.searchsorted(p_rows, np.arange(n_rows + 1))
         scatter = sp.csr_matrix((wt, (target, src)), shape=(len(uniq), n_values))
         return scatter, indices, indptr, list(self.numerics)
 
@@ -271,6 +278,20 @@ def compiled(fn: ca.Function) -> ca.Function:
         return hit[1]
     out = _compile(fn)
     _LOADED[id(fn)] = (fn, out)  # fn kept alive with it: its id cannot be reused
+    return out
+
+
+_MAPPED: dict[tuple[int, int], tuple[ca.Function, ca.Function]] = {}
+
+
+def mapped(fn: ca.Function, n: int) -> ca.Function:
+    """``fn.map(n)``, kept per function object and n (``map`` cost ~11 ms per call on the G1
+    blocks, ~10 calls per interior-point solve of the same robot and terms)."""
+    hit = _MAPPED.get((id(fn), n))
+    if hit is not None and hit[0] is fn:
+        return hit[1]
+    out = fn.map(n)
+    _MAPPED[(id(fn), n)] = (fn, out)  # fn kept alive with it: its id cannot be reused
     return out
 
 

@@ -281,8 +281,8 @@ class Evaluator:
         # gradient-based scaling (measured: unscaled, the barrier mu = 0.1 dwarfs an objective
         # of ~0.002 and the multipliers reach 1e3).
         self.sf = 1.0 / max(abs(self.f(x0)), 1e-12)
-        jac = self.rows.jacobian(x0)  # unscaled: the scales are made from it
-        rowmax = np.asarray(abs(jac).max(axis=1).todense()).ravel()
+        # unscaled, as an operator: the whole CSR's scatter (0.1 s on the G1 squat) is not built
+        rowmax = self.rows.operator(x0, np.ones(self.rows.m)).row_abs_max()
         lb, ub = np.asarray(nlp.lbg, float), np.asarray(nlp.ubg, float)
         band = np.isfinite(lb) & np.isfinite(ub) & (ub > lb)
         by_grad = np.minimum(1.0, max_gradient / np.maximum(rowmax, 1e-300))

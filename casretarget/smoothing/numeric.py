@@ -24,7 +24,7 @@ import numpy as np
 import scipy.sparse as sp
 
 from casretarget.base.errors import SolverError
-from casretarget.smoothing.derivatives import BufferedFunction, compiled
+from casretarget.smoothing.derivatives import BufferedFunction, compiled, mapped
 
 __all__ = ["JacobianOperator", "NumericRows"]
 
@@ -49,24 +49,21 @@ class NumericRows:
         blocks = sample_blocks(nlp)
         fn = nlp.frame_function
         self.n_gf = int(fn.size1_out(0))
-        self.fmap = BufferedFunction(cc(fn).map(self.nt))
-        self.jmap = BufferedFunction(cc(blocks["frame_jac"][0]).map(self.nt))
+        self.fmap = BufferedFunction(mapped(cc(fn), self.nt))
+        self.jmap = BufferedFunction(mapped(cc(blocks["frame_jac"][0]), self.nt))
         wfn = blocks["window"] if lay.lifted_com else None
         self.wmap = self.jwmap = None
         if wfn is not None:
             self.n_gw = int(wfn.size1_out(0))
-            self.wmap = BufferedFunction(cc(wfn).map(self.nt - 2))
-            self.jwmap = BufferedFunction(cc(blocks["window_jac"][0]).map(self.nt - 2))
+            self.wmap = BufferedFunction(mapped(cc(wfn), self.nt - 2))
+            self.jwmap = BufferedFunction(mapped(cc(blocks["window_jac"][0]), self.nt - 2))
         self.m = int(nlp.g.numel())
         self.first_linear, lin = nlp.linear_rows
         self.linear = None
         if lin is not None:
             self.linear = BufferedFunction(ca.Function("linear_rows", [nlp.w], [lin]))
         self.com0 = min((b.start for b in nlp.blocks if b.kind == "com_lift"), default=None)
-        self.scatter, indices, indptr, self.sources = nlp.jacobian_scatter()
-        # int32 (the pattern fits): with int64 scipy scans the 0.9 M indices on every
-        # construction of the CSR (G1 squat: ~0.5 ms per Jacobian)
-        self.indices, self.indptr = indices.astype(np.int32), indptr.astype(np.int32)
+        self._full: tuple | None = None  # the whole Jacobian's scatter: see :meth:`jacobian`
         self._scaled: tuple | None = None  # (row scale, its scaled scatter): see jacobian
         self._objective(nlp)
         self.basis = nlp.spline.basis(nlp.time)
@@ -148,6 +145,11 @@ class NumericRows:
         """``dg/dx`` (CSR, the pattern of the MX ``jac_g``, explicit zeros kept), its rows
         multiplied by ``row_scale`` if given (folded into the scatter matrix once per scale
         vector: the interior point's scaled Jacobian without a pass over its 0.9 M values)."""
+        if self._full is None:  # on first use: the interior point needs only its rest rows
+            scatter, indices, indptr, self.sources = self.nlp.jacobian_scatter()
+            # int32 (the pattern fits): with int64 scipy scans the 0.9 M indices on every
+            # construction of the CSR (G1 squat: ~0.5 ms per Jacobian)
+            self._full = (scatter, indices.astype(np.int32), indptr.astype(np.int32))
         parts = []
         feet = None
         for src in self.sources:
@@ -166,14 +168,14 @@ class NumericRows:
                 parts.append(np.asarray(src[1](feet), float).ravel())
             else:
                 raise SolverError(f"numeric rows: no numeric source for Jacobian part {src!r}")
-        scatter = self.scatter
+        scatter, indices, indptr = self._full
         if row_scale is not None:
             if self._scaled is None or self._scaled[0] is not row_scale:
-                per_nnz = np.repeat(row_scale, np.diff(self.indptr))
-                self._scaled = (row_scale, sp.csr_matrix(sp.diags(per_nnz) @ self.scatter))
+                per_nnz = np.repeat(row_scale, np.diff(indptr))
+                self._scaled = (row_scale, sp.csr_matrix(sp.diags(per_nnz) @ scatter))
             scatter = self._scaled[1]
         data = scatter @ np.concatenate(parts)
-        jac = sp.csr_matrix((data, self.indices, self.indptr), shape=(self.m, self.lay.n))
+        jac = sp.csr_matrix((data, indices, indptr), shape=(self.m, self.lay.n))
         jac.has_sorted_indices = True  # the pattern of the MX jac_g: sorted by construction
         return jac
 
@@ -228,10 +230,7 @@ class NumericRows:
         mask = np.ones(self.m, bool)
         mask[fr.ravel()] = False
         rest_rows = np.flatnonzero(mask)
-        lens = np.diff(self.indptr)[rest_rows].astype(np.int64)
-        starts = np.repeat(self.indptr[rest_rows].astype(np.int64) - np.cumsum(lens) + lens, lens)
-        sel = starts + np.arange(int(lens.sum()))  # the rest rows' CSR slots
-        rest_scatter = self.scatter[sel]
+        rest_scatter, rest_indices, rest_indptr, self.sources = self.nlp.jacobian_scatter(rest_rows)
         offsets = np.cumsum([0] + [self._source_size(s) for s in self.sources])
         k = next(
             (i for i, v in enumerate(self.sources) if isinstance(v, str) and v == "frame_jac"), -1
@@ -246,9 +245,9 @@ class NumericRows:
         dense = dense_frame_jacobian(jfn, jr, jc, fr.shape[1], lay.lifted_com)
         self._op = {
             "frame_rows": fr, "rest_rows": rest_rows, "rest_scatter": rest_scatter,
-            "rest_indices": self.indices[sel], "turn": 0,
-            "rest_indptr": np.r_[0, np.cumsum(lens)].astype(np.int32),
-            "jdmaps": [BufferedFunction(self._compile(dense).map(nt)) for _ in range(2)],
+            "rest_indices": rest_indices.astype(np.int32), "turn": 0,
+            "rest_indptr": rest_indptr.astype(np.int32),
+            "jdmaps": [BufferedFunction(mapped(self._compile(dense), nt)) for _ in range(2)],
             "nz": 12 + lay.n_joints + (3 if lay.lifted_com else 0),
         }  # fmt: skip
         return self._op
@@ -317,6 +316,21 @@ class JacobianOperator:
         if np.any(pos >= len(self.op["rest_rows"])) or np.any(self.op["rest_rows"][pos] != rows):
             raise SolverError("Jacobian operator: only the rest rows are kept as a CSR")
         return self.rest[pos]
+
+    def row_abs_max(self) -> np.ndarray:
+        """``max_j |J_ij|`` of every row (what the CSR's ``abs(J).max(axis=1)`` gives: a
+        q-entry of sample t reaches the coefficients as ``b_t[a] dg/dq``, and the largest
+        product is the largest ``|b_t|`` times the largest ``|dg/dq|``)."""
+        nj = self.rows.lay.n_joints
+        a = np.abs(self.jt)  # (N_T, nz, rows)
+        bmax = abs(self.rows.basis).max(axis=1).toarray().ravel()
+        q = a[:, 6 : 6 + nj].max(axis=1) * bmax[:, None]
+        other = np.maximum(a[:, :6].max(axis=1), a[:, 6 + nj :].max(axis=1))
+        out = np.zeros(self.shape[0])
+        out[self.op["frame_rows"]] = np.maximum(q, other) * np.abs(self.op["frame_scale"])
+        if self.rest.nnz:
+            out[self.op["rest_rows"]] = abs(self.rest).max(axis=1).toarray().ravel()
+        return out
 
     def __matmul__(self, v: np.ndarray) -> np.ndarray:
         """``J v``."""
