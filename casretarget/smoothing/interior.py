@@ -16,11 +16,18 @@ than one knot interval's variables, the next three coefficient blocks, two neigh
 samples and the feet. Per iteration on ``g1_squat_opencap`` (5,241 variables, 1.26 M
 nonzeros in K), measured one at a time:
 
-* K from per-sample blocks (:mod:`casretarget.smoothing.condensed`) 0.03 s, against 0.18 s
+* K from per-sample blocks (:mod:`casretarget.smoothing.condensed`) 0.016 s (0.03 s before
+  the compiled ``M_t`` blocks and the summing straight from their buffer), against 0.18 s
   for scipy's ``J^T S J`` plus the assembled Hessian;
 * its factorisation by dense fronts (:mod:`casretarget.smoothing.frontal`) 0.018 s; SuperLU
   in the same order with diagonal pivots 0.083-0.097 s, with its own minimum-degree ordering
   0.24 s, COLAMD 0.59 s; qdldl 0.73 s; CHOLMOD (cholespy, analysis included) 0.22 s.
+
+Where an iteration's ~75 ms go on the G1 squat (1 BLAS thread, profiled, 34 iterations):
+1.2 factorisations 21 ms, K 16 ms (the compiled blocks 8), ~5 solves with the fronts 13 ms,
+the Jacobian operator's ~10 products 9 ms (:class:`~.numeric.JacobianOperator`: no CSR of
+the 0.9 M-nonzero Jacobian), the rest elementwise; set-up ~0.3 s per solve (K's pattern
+0.15 s). Main before issue #14's speed-s11 branch: ~105 ms and ~0.45 s.
 
 A failed Cholesky (or a negative SuperLU pivot) means K is not positive definite: the
 Hessian is then shifted like Ipopt's (``delta I``). Equality rows (the tie of the lifted CoM)
