@@ -444,22 +444,26 @@ class CondensedAssembly:
         low = np.flatnonzero(self.inv[rows] >= self.inv[cols])
         lin = self.inv[cols[low]].astype(np.int64) * n + self.inv[rows[low]]
         uniq, self.slots = np.unique(lin, return_inverse=True)
-        self.n_slots = len(uniq)
-        self.keep = np.bincount(self.slots, weights=np.abs(values[low]), minlength=len(uniq)) > 0
-        kept = uniq[self.keep]
+        keep = np.bincount(self.slots, weights=np.abs(values[low]), minlength=len(uniq)) > 0
+        kept = uniq[keep]
         # data = summing_block @ M + summing @ values: each kept slot the weighted sum of its
         # entries (CSR products: 5.5 ms against 8.0 ms for bincount + mask on the G1 squat's
-        # 1.56 M entries); upper-triangle entries have no slot.
-        lb, lr = low[low < nb], low[low >= nb]
-        sb, sr = self.slots[low < nb], self.slots[low >= nb]
+        # 1.56 M entries); upper-triangle entries and structural zeros have no slot (the
+        # slots renumbered before the CSR is built, no row selection after it: first K 138 ->
+        # 130 ms on the G1 squat, same process).
+        on = keep[self.slots]
+        slot = (np.cumsum(keep) - 1)[self.slots[on]]
+        low = low[on]
+        blk = low < nb
+        lb, lr = low[blk], low[~blk]
         self.summing_block = sp.csr_matrix(
-            (w_b[lb], (sb, src[lb])), shape=(self.n_slots, self.n_block)
-        )[self.keep]
+            (w_b[lb], (slot[blk], src[lb])), shape=(len(kept), self.n_block)
+        )
         summing = sp.csr_matrix(
-            (np.ones(len(lr)), (sr, lr - nb)), shape=(self.n_slots, len(probe))
-        )[self.keep]
+            (np.ones(len(lr)), (slot[~blk], lr - nb)), shape=(len(kept), len(probe))
+        )
         # only the slots it reaches (G1: 0.1 M of 0.63 M): the product's cost was its rows
-        # (2.5 -> 0.6 ms)
+        # (2.5 -> 0.35 ms)
         self.summing_rows = np.flatnonzero(np.diff(summing.indptr))
         self.summing = summing[self.summing_rows]
         # int32 (the pattern fits): with int64 scipy scans the indices on every construction
