@@ -188,7 +188,7 @@ def test_unknown_option_and_kind_are_named(nlp):
     from casretarget.base.errors import ConfigError, SolverError
 
     # unknown keys are caught by the options registry, naming the valid ones
-    with pytest.raises(ConfigError, match="lambda_zero.*valid: ftol, growth"):
+    with pytest.raises(ConfigError, match="lambda_zero.*valid: damping, ftol, growth"):
         solve(nlp, "penalty-gn", {"lambda_zero": 1.0})
     with pytest.raises(SolverError, match="foot_height"):
         solve(nlp, "penalty-gn", {"lambda": {"foot_heigth": 1.0}})

@@ -157,7 +157,13 @@ class PenaltyOptions(SolverOptions):
         max_rounds: Continuation rounds at most.
         shrink: Band tightening [tolerance units].
         smoothing: Width of the smoothed hinge ``(x + sqrt(x^2 + eps^2)) / 2`` [tolerance
-            units]; 0: the paper's ``max(x, 0)`` (``penalty-gn``: 0.5).
+            units]; 0: the paper's ``max(x, 0)``.
+        precondition: gauss-newton (L-BFGS with the factorised Gauss-Newton matrix of the
+            penalty as its initial inverse Hessian, :mod:`casretarget.smoothing.lbfgs`) |
+            none (scipy's L-BFGS-B, scalar initial Hessian). ``penalty`` only.
+        refresh: Iterations between refreshes of the preconditioner.
+        damping: Marquardt damping ``mu`` of the preconditioner (``K + mu diag(K)``, raised
+            x10 until positive definite).
         multipliers: yes (each round shifts the hinges by the multiplier estimates of the
             last: the Powell-Hestenes-Rockafellar augmented Lagrangian, lambda raised only
             where a violation fell by less than 4x) | no (the plain penalty; ``penalty-gn``).
@@ -172,15 +178,22 @@ class PenaltyOptions(SolverOptions):
     ftol: float = option(1e-7, "number")
     gtol: float = option(1e-8, "number")
     lambda_: dict = option({}, "weights")
-    lambda0: float = option(0.01, "number")
+    # measured with the preconditioned L-BFGS (casretarget.smoothing.lbfgs): demo_squat with
+    # lambda0 1e-2 and the exact hinge 15 rounds, outside tolerance; 1e-4 and smoothing 0.5:
+    # 4 rounds, 472 iterations, within tolerance (exact hinge: 2625 iterations)
+    lambda0: float = option(1e-4, "number")
     growth: float = option(10.0, "number")
     max_rounds: int = option(15, "integer")
     shrink: float = option(0.02, "number")
-    smoothing: float = option(0.0, "nonnegative")
+    smoothing: float = option(0.5, "nonnegative")
     # measured (L-BFGS-B, 500 per round, 15 rounds): G1 squat without: max_rounds, foot tilt
     # 0.52 deg of 0.5 (20 rounds: inside, objective 10.6 against Ipopt's 0.0090); with: inside,
     # objective 0.0227; demo with 2000 per round: stationary and inside, objective 0.0034
     multipliers: str = option("yes", "string")
+    # L-BFGS's initial inverse Hessian: gauss-newton | none (casretarget.smoothing.lbfgs)
+    precondition: str = option("gauss-newton", "string")
+    refresh: int = option(10, "integer")  # iterations between preconditioner refreshes
+    damping: float = option(1e-8, "number")  # Marquardt damping of the preconditioner
 
 
 @dataclass(frozen=True)

@@ -20,14 +20,16 @@ interior point), over every constraint row of the built
 * Continuation: minimise, then multiply lambda by ``growth`` on every kind still outside its
   (original) band, warm-start, repeat until every kind is inside and the last minimisation
   is stationary, or ``max_rounds`` (reported in ``SolveResult.options['penalty']``).
-* Joint limits are box bounds on C (L-BFGS-B bounds; projected steps), so they hold exactly
+* Joint limits are box bounds on C (active sets and projected steps), so they hold exactly
   at all times (convex hull of the B-spline).
 
 Derivatives: the rows and their Jacobian from the per-sample SX blocks
 (:class:`~casretarget.smoothing.numeric.NumericRows`), the objective from its constant
 Hessian (it is quadratic).
 
-Solvers: :func:`solve_penalty` (``penalty``: scipy L-BFGS-B, the paper's quasi-Newton) and
+Solvers: :func:`solve_penalty` (``penalty``: L-BFGS, the paper's quasi-Newton, with the
+Gauss-Newton matrix of :class:`NewtonSteps` as its initial inverse Hessian,
+:mod:`casretarget.smoothing.lbfgs`; ``precondition: none``: scipy's L-BFGS-B) and
 :func:`solve_penalty_gn` (``penalty-gn``: Levenberg-Marquardt on phi with the exact Hessian:
 each row's Gauss-Newton term ``2 lambda (dh/dg)^2 J^T J``, its second derivative and its
 curvature ``2 lambda h dh/dg Hess g``, in the interior point's condensed per-sample form,
@@ -102,7 +104,14 @@ DEFAULTS = {
     "gtol": 1e-8,
     # Augmented Lagrangian (see PenaltyOptions.multipliers): "yes" | "no".
     "multipliers": "no",
+    # L-BFGS's initial inverse Hessian (``penalty``): "gauss-newton" (the factorised
+    # penalty Newton matrix of NewtonSteps, refreshed every ``refresh`` iterations) | "none"
+    # (scipy's L-BFGS-B, scalar H_0). See casretarget.smoothing.lbfgs for the measurements.
+    "precondition": "gauss-newton",
+    "refresh": 10,
+    "damping": 1e-8,  # Marquardt damping of the preconditioner (relative to its diagonal)
 }
+PRECONDITIONERS = ["gauss-newton", "none"]
 
 
 @dataclass
@@ -430,12 +439,13 @@ def _log(hist: list, st: PenaltyState, rnd: int) -> None:
 
 
 def solve_penalty(nlp: RetargetingNLP, options: dict | None = None) -> SolveResult:
-    """The paper's method: squared-hinge penalty minimised by L-BFGS-B, with continuation.
+    """The paper's method: squared-hinge penalty minimised by L-BFGS, with continuation.
 
     Args:
         nlp: The built problem (reduced formulation).
         options: See :data:`DEFAULTS` (``lambda0``, ``lambda`` per kind, ``growth``,
-            ``max_rounds``, ``shrink``, ``max_iter`` per round, ``memory``, ``ftol``, ``gtol``).
+            ``max_rounds``, ``shrink``, ``max_iter`` per round, ``memory``, ``ftol``, ``gtol``,
+            ``precondition``, ``refresh``).
     """
     t_setup = time.perf_counter()
     prob = _problem(nlp, options)
@@ -443,7 +453,21 @@ def solve_penalty(nlp: RetargetingNLP, options: dict | None = None) -> SolveResu
     opts, lam = _options({"max_iter": LBFGS_MAX_ITER, **(options or {})}, prob.kinds)
     lam = _initial_lambda(prob, opts, lam)
     hist: list = []
-    bounds = list(zip(prob.zlo, prob.zhi, strict=True))
+    if opts["precondition"] not in PRECONDITIONERS:
+        raise SolverError(
+            unknown_name("penalty option precondition", str(opts["precondition"]), PRECONDITIONERS)
+        )
+    if opts["precondition"] == "none":
+        inner = _lbfgsb_round(opts, hist)
+    else:
+        inner = _preconditioned_round(NewtonSteps(prob), opts, hist)
+    t0 = time.perf_counter()
+    z, info = continuation(prob, prob.start(), opts, lam, inner)
+    return _result("penalty", prob, z, info, hist, opts, t0 - t_setup, time.perf_counter() - t0)
+
+
+def _lbfgsb_round(opts: dict, hist: list):
+    """One round by scipy's L-BFGS-B (``precondition: none``; its scalar ``H_0``)."""
 
     def inner(p: PenaltyProblem, z: np.ndarray, rnd: int):
         last: dict = {}
@@ -453,7 +477,7 @@ def solve_penalty(nlp: RetargetingNLP, options: dict | None = None) -> SolveResu
             return st.phi, p.reduced_gradient(st)
 
         res = minimize(
-            fun, z, jac=True, method="L-BFGS-B", bounds=bounds,
+            fun, z, jac=True, method="L-BFGS-B", bounds=list(zip(p.zlo, p.zhi, strict=True)),
             callback=lambda x: _log(hist, last["st"], rnd),
             options={"maxiter": int(opts["max_iter"]), "maxcor": int(opts["memory"]),
                      "ftol": opts["ftol"], "gtol": opts["gtol"],
@@ -461,9 +485,43 @@ def solve_penalty(nlp: RetargetingNLP, options: dict | None = None) -> SolveResu
         )  # fmt: skip
         return p.project(res.x), res.nit, res.nit < int(opts["max_iter"])
 
-    t0 = time.perf_counter()
-    z, info = continuation(prob, prob.start(), opts, lam, inner)
-    return _result("penalty", prob, z, info, hist, opts, t0 - t_setup, time.perf_counter() - t0)
+    return inner
+
+
+class _Phi:
+    """A :class:`PenaltyProblem` as :class:`casretarget.smoothing.lbfgs.Problem` (the last
+    state kept for the history)."""
+
+    def __init__(self, prob: PenaltyProblem) -> None:
+        self.prob, self.zlo, self.zhi = prob, prob.zlo, prob.zhi
+        self.last: PenaltyState | None = None
+
+    def value_gradient(self, z: np.ndarray) -> tuple[float, np.ndarray]:
+        self.last = st = self.prob.evaluate(z)
+        return st.phi, self.prob.reduced_gradient(st)
+
+    def value(self, z: np.ndarray) -> float:
+        return self.prob.evaluate(z, derivatives=False).phi
+
+    def project(self, z: np.ndarray) -> np.ndarray:
+        return self.prob.project(z)
+
+
+def _preconditioned_round(steps: NewtonSteps, opts: dict, hist: list):
+    """One round by L-BFGS with the Gauss-Newton preconditioner (:mod:`~.lbfgs`)."""
+    from casretarget.smoothing import lbfgs
+
+    phi = _Phi(steps.prob)
+
+    def inner(p: PenaltyProblem, z: np.ndarray, rnd: int):
+        def log(it: int) -> None:
+            assert phi.last is not None
+            _log(hist, phi.last, rnd)
+
+        r = lbfgs.minimise(phi, z, steps.preconditioner, opts, log)
+        return p.project(r.z), r.iterations, r.stationary
+
+    return inner
 
 
 class NewtonSteps:
@@ -507,15 +565,32 @@ class NewtonSteps:
                 raise SolverError("penalty-gn: the Newton matrix lacks diagonal entries")
         return k
 
-    def solve(self, k: sp.csc_matrix, mu: float, rhs: np.ndarray) -> np.ndarray | None:
-        """``(K + mu diag(K))^{-1} rhs``, or None when that is not positive definite."""
+    def factorise(self, k: sp.csc_matrix, mu: float) -> bool:
+        """Factorise ``K + mu diag(K)``; False when that is not positive definite."""
         d = k.data[self.diag_pos].copy()
         kd = k.copy()
         kd.data[self.diag_pos] = d + mu * np.maximum(d, 1e-8 * max(d.max(), 1.0))
         self.n_factor += 1
-        if not self.factor.factor(kd, 0.0):
+        return bool(self.factor.factor(kd, 0.0))
+
+    def solve(self, k: sp.csc_matrix, mu: float, rhs: np.ndarray) -> np.ndarray | None:
+        """``(K + mu diag(K))^{-1} rhs``, or None when that is not positive definite."""
+        if not self.factorise(k, mu):
             return None
         return self.factor.solve(rhs)
+
+    def preconditioner(self, w: np.ndarray, held: np.ndarray, mu: float):
+        """``v -> (K + mu diag(K))^{-1} v`` at ``w`` (the variables ``held`` frozen), ``mu``
+        raised x10 until that is positive definite: the initial inverse Hessian of the
+        preconditioned L-BFGS."""
+        st = self.prob.evaluate(w)
+        k = self.matrix(w, st, held)
+        while not self.factorise(k, mu):
+            mu = max(10.0 * mu, 1e-8)
+            if mu > 1e6:
+                raise SolverError("penalty: no positive definite preconditioner (mu > 1e6)")
+        perm = self.perm
+        return (lambda v: self.factor.solve(v, refine=0)), (lambda d: quadratic(k, d[perm]))
 
 
 def newton_round(steps: NewtonSteps, z: np.ndarray, opts: dict, log) -> tuple:

@@ -10,7 +10,9 @@ and the CLI) and ``solve(nlp) -> SolveResult`` holding the decoded
   from the unconstrained least-squares fit.
 * ``penalty`` (:class:`Penalty`): the reference paper's method. ``cost + sum_k lambda_k
   sum(max(g - ub', 0)^2 + max(lb' - g, 0)^2)`` over the same constraint rows, in tolerance
-  units, minimised by scipy's L-BFGS-B on the reduced formulation (q_t = B_t C substituted;
+  units, minimised by L-BFGS preconditioned by the penalty's Gauss-Newton matrix
+  (:mod:`casretarget.smoothing.lbfgs`; ``precondition: none``: scipy's L-BFGS-B) on the
+  reduced formulation (q_t = B_t C substituted;
   a lifted CoM projected onto its tie) with a lambda continuation; joint limits are box
   bounds (:mod:`casretarget.smoothing.penalty`).
 * ``penalty-gn`` (:class:`PenaltyGN`): the same penalty problem (hinge smoothed) by
@@ -222,7 +224,7 @@ class Ipopt(Solver):
 
 
 class Penalty(Solver):
-    """The paper's penalty method: squared hinges in tolerance units, L-BFGS-B, a lambda
+    """The paper's penalty method: squared hinges in tolerance units, L-BFGS, a lambda
     continuation (:func:`casretarget.smoothing.penalty.solve_penalty`)."""
 
     name = PenaltyOptions.name
