@@ -15,7 +15,31 @@ import signal
 from collections.abc import Callable, Iterable
 from typing import Any
 
-__all__ = ["cpu_count", "run_pool"]
+__all__ = ["cpu_count", "one_blas_thread", "run_pool"]
+
+
+def one_blas_thread(fn: Callable) -> Callable:
+    """Run ``fn`` with numpy's BLAS limited to one thread (threadpoolctl), whatever the
+    environment said when numpy was loaded (``casretarget/__init__.py``'s
+    ``OMP_NUM_THREADS=1`` comes too late for a script that imports numpy first).
+
+    Measured on the G1 squat's interior point, same process, alternating, another job on the
+    second core: 4.62 / 5.32 s with OpenBLAS's two threads, 4.16 / 4.33 s with one (CPU
+    3.16 / 3.64 -> 2.93 / 3.10 s); the fronts' ``trsm`` / ``syrk`` on 41..300-column
+    panels are too small to split.
+    """
+    import functools
+
+    @functools.wraps(fn)
+    def wrapped(*args: Any, **kwargs: Any) -> Any:
+        try:
+            from threadpoolctl import threadpool_limits
+        except ImportError:  # pragma: no cover - a dependency; tolerated when absent
+            return fn(*args, **kwargs)
+        with threadpool_limits(limits=1, user_api="blas"):
+            return fn(*args, **kwargs)
+
+    return wrapped
 
 
 def cpu_count() -> int:

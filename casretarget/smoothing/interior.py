@@ -54,6 +54,7 @@ import scipy.sparse.linalg as spla
 
 from casretarget.base import progress
 from casretarget.base.errors import SolverError
+from casretarget.base.pool import one_blas_thread
 from casretarget.smoothing.result import SolveResult
 
 __all__ = ["InteriorPointSettings", "solve_interior_point", "time_groups", "time_order"]
@@ -866,6 +867,7 @@ def _monotone_mu(cur: _State, r: _Rows, mu: float, cfg: InteriorPointSettings) -
     return mu
 
 
+@one_blas_thread
 def solve_interior_point(nlp, settings: InteriorPointSettings | None = None) -> SolveResult:
     """Solve a reduced-formulation NLP (see the module docstring).
 

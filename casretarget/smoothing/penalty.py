@@ -57,6 +57,7 @@ from scipy.optimize import minimize
 
 from casretarget.base import progress
 from casretarget.base.errors import SolverError, unknown_name
+from casretarget.base.pool import one_blas_thread
 from casretarget.smoothing.condensed import quadratic
 from casretarget.smoothing.nlp import RetargetingNLP
 from casretarget.smoothing.result import SolveResult
@@ -438,6 +439,7 @@ def _log(hist: list, st: PenaltyState, rnd: int) -> None:
     hist.append((len(hist), st.f, float(st.viol.max(initial=0.0)), st.phi, rnd))
 
 
+@one_blas_thread
 def solve_penalty(nlp: RetargetingNLP, options: dict | None = None) -> SolveResult:
     """The paper's method: squared-hinge penalty minimised by L-BFGS, with continuation.
 
@@ -654,6 +656,7 @@ def newton_round(steps: NewtonSteps, z: np.ndarray, opts: dict, log) -> tuple:
     return z, int(opts["max_iter"]), False
 
 
+@one_blas_thread
 def solve_penalty_gn(nlp: RetargetingNLP, options: dict | None = None) -> SolveResult:
     """The same penalty problem by projected Levenberg-Marquardt steps (:class:`NewtonSteps`,
     :func:`newton_round`).
