@@ -49,9 +49,7 @@ def test_two_loop_satisfies_the_secant_equation():
 def test_exact_preconditioner_solves_a_quadratic_in_one_step():
     p = Quadratic()
     ainv = np.linalg.inv(p.a)
-    r = lbfgs.minimise(
-        p, np.zeros(len(p.b)), lambda z, held, mu: (lambda v: ainv @ v, lambda d: d @ p.a @ d), OPTS
-    )
+    r = lbfgs.minimise(p, np.zeros(len(p.b)), lambda z, held, mu: lambda v: ainv @ v, OPTS)
     assert r.iterations <= 3 and r.stationary  # the step, then rounding-level ones
     assert np.allclose(r.z, np.linalg.solve(p.a, p.b), rtol=1e-8, atol=1e-8)
 
@@ -82,10 +80,10 @@ def test_preconditioning_cuts_iterations_and_bounds_hold():
             out[free] = inv @ v[free]
             return out
 
-        return h0, lambda d: d @ model @ d
+        return h0
 
     pre = lbfgs.minimise(p, z0, refresh, {**OPTS, "max_iter": 5000}, log)
-    ident = (lambda v: v), (lambda d: float(d @ p.a @ d))
+    ident = lambda v: v  # noqa: E731
     plain = lbfgs.minimise(p, z0, lambda z, held, mu: ident, {**OPTS, "max_iter": 5000})
     for r in (pre, plain):
         assert np.all(r.z >= p.zlo) and np.all(r.z <= p.zhi)
@@ -103,7 +101,7 @@ def test_preconditioner_is_refreshed_on_schedule():
 
     def refresh(z, held, mu):
         calls.append(z.copy())
-        return (lambda v: v / np.diag(p.a)), (lambda d: d @ p.a @ d)
+        return lambda v: v / np.diag(p.a)
 
     r = lbfgs.minimise(p, np.zeros(len(p.b)), refresh, {**OPTS, "refresh": 4})
     assert r.iterations > 4

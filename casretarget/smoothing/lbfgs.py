@@ -40,8 +40,8 @@ from typing import Protocol
 
 import numpy as np
 
-#: ``refresh``'s answer: ``(v -> M^{-1} v, d -> d K d)``.
-Preconditioner = tuple[Callable[[np.ndarray], np.ndarray], Callable[[np.ndarray], float]]
+#: ``refresh``'s answer: ``v -> M^{-1} v``.
+Preconditioner = Callable[[np.ndarray], np.ndarray]
 ARMIJO = 1e-4  # sufficient decrease along the projected path
 MAX_BACKTRACK = 30  # halvings of the step before a round gives up
 
@@ -172,11 +172,10 @@ def minimise(
     Args:
         p: The problem.
         z: Start (inside the box, projected).
-        refresh: ``refresh(z, held, mu) -> (h0, curvature)``: the preconditioner
-            ``v -> M^{-1} v`` at ``z`` with the ``held`` variables frozen, ``M = K + mu
-            diag(K)`` with the damping ``mu = options['damping']``, and ``d -> d K d`` (the
-            undamped model, for callers that want it); called at the start and every
-            ``options['refresh']`` iterations.
+        refresh: ``refresh(z, held, mu) -> h0``: the preconditioner ``v -> M^{-1} v`` at
+            ``z`` with the ``held`` variables frozen, ``M = K + mu diag(K)`` with the damping
+            ``mu = options['damping']``; called at the start and every ``options['refresh']``
+            iterations.
         options: ``max_iter``, ``memory``, ``ftol`` (relative decrease of phi, L-BFGS-B's
             rule ``(phi_k - phi_k+1) / max(|phi_k|, |phi_k+1|, 1)``), ``gtol`` (projected
             gradient, inf-norm), ``refresh`` (iterations between refreshes), ``damping``.
@@ -194,7 +193,7 @@ def minimise(
         if np.abs(pg).max(initial=0.0) <= options["gtol"]:
             return RoundResult(z, it, True, n_ref)
         if h0 is None or it % every == 0:
-            h0, n_ref = refresh(z, held, mu)[0], n_ref + 1
+            h0, n_ref = refresh(z, held, mu), n_ref + 1
         d = -mem.apply(pg, h0, None if not held.any() else ~held)
         if float(pg @ d) >= 0:  # not a descent direction: drop the memory
             mem.pairs.clear()

@@ -591,8 +591,7 @@ class NewtonSteps:
             mu = max(10.0 * mu, 1e-8)
             if mu > 1e6:
                 raise SolverError("penalty: no positive definite preconditioner (mu > 1e6)")
-        perm = self.perm
-        return (lambda v: self.factor.solve(v, refine=0)), (lambda d: quadratic(k, d[perm]))
+        return lambda v: self.factor.solve(v, refine=0)
 
 
 def newton_round(steps: NewtonSteps, z: np.ndarray, opts: dict, log) -> tuple:
