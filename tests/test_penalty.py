@@ -214,3 +214,16 @@ def test_projection_holds_the_tie_and_the_reduced_gradient_is_its_derivative():
         fd = (prob.evaluate(prob.project(w + eps * d), False).phi
               - prob.evaluate(prob.project(w - eps * d), False).phi) / (2 * eps)  # fmt: skip
         assert fd == pytest.approx(grad @ d, rel=1e-5)
+
+
+def test_precondition_none_is_scipy_lbfgsb_and_a_bad_name_is_refused(nlp):
+    """``precondition: none`` keeps the paper's plain L-BFGS-B (scalar H_0); on the tiny squat
+    both forms end within tolerance, the preconditioned one in fewer iterations (measured: 267
+    in 1 round against 4015 in 9 rounds)."""
+    plain = solve(nlp, "penalty", {"precondition": "none"})
+    pre = solve(nlp, "penalty", {})
+    for r in (plain, pre):
+        assert r.success and r.options["penalty"]["within_tolerance"], r.status
+    assert pre.iterations < plain.iterations
+    with pytest.raises(SolverError, match="precondition.*gauss-newton, none"):
+        solve(nlp, "penalty", {"precondition": "bfgs"})
