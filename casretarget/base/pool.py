@@ -10,6 +10,7 @@ OpenBLAS threads each on two cores spin and inflate the CPU time.
 from __future__ import annotations
 
 import contextlib
+import functools
 import os
 import signal
 from collections.abc import Callable, Iterable
@@ -28,7 +29,6 @@ def one_blas_thread(fn: Callable) -> Callable:
     3.16 / 3.64 -> 2.93 / 3.10 s); the fronts' ``trsm`` / ``syrk`` on 41..300-column
     panels are too small to split.
     """
-    import functools
 
     @functools.wraps(fn)
     def wrapped(*args: Any, **kwargs: Any) -> Any:

@@ -80,7 +80,7 @@ class Memory:
     def push(self, s: np.ndarray, y: np.ndarray) -> bool:
         """Keep the pair if its curvature ``s.y`` is positive enough (else skip it)."""
         sy = float(s @ y)
-        if sy <= 1e-12 * float(np.linalg.norm(s) * np.linalg.norm(y)) or sy <= 0:
+        if sy <= 1e-12 * float(np.linalg.norm(s) * np.linalg.norm(y)):  # also sy <= 0
             return False
         self.pairs.append((s, y, 1.0 / sy))
         while len(self.pairs) > self.size:
@@ -180,12 +180,11 @@ def minimise(
             rule ``(phi_k - phi_k+1) / max(|phi_k|, |phi_k+1|, 1)``), ``gtol`` (projected
             gradient, inf-norm), ``refresh`` (iterations between refreshes), ``damping``.
         log: Called with the iteration number after each accepted step.
-
     """
     mem = Memory(int(options["memory"]))
     phi, grad = p.value_gradient(z)
     every, n_ref = max(int(options["refresh"]), 1), 0
-    h0: Callable[[np.ndarray], np.ndarray] | None = None
+    h0: Preconditioner | None = None
     mu = float(options.get("damping", 1e-8))
     for it in range(int(options["max_iter"])):
         held = _held(p, z, grad)

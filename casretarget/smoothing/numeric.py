@@ -150,24 +150,7 @@ class NumericRows:
             # int32 (the pattern fits): with int64 scipy scans the 0.9 M indices on every
             # construction of the CSR (G1 squat: ~0.5 ms per Jacobian)
             self._full = (scatter, indices.astype(np.int32), indptr.astype(np.int32))
-        parts = []
-        feet = None
-        for src in self.sources:
-            if isinstance(src, np.ndarray):
-                parts.append(src)
-            elif src == "frame_jac":
-                parts.append(self.frame_jacobian(x))
-            elif src == "window_jac":
-                _, _, feet_t, _, com = self.inputs(x)
-                nw = self.nt - 2
-                assert self.jwmap is not None
-                parts.append(self.jwmap(com[:, :-2], com[:, 1:-1], com[:, 2:], feet_t[:, :nw])[0])
-            elif isinstance(src, tuple) and src[0] == "feet":
-                if feet is None:
-                    feet = np.asarray(x, float)[self.lay.feet0 :]
-                parts.append(np.asarray(src[1](feet), float).ravel())
-            else:
-                raise SolverError(f"numeric rows: no numeric source for Jacobian part {src!r}")
+        parts = self._parts(x, lambda: self.frame_jacobian(x))
         scatter, indices, indptr = self._full
         if row_scale is not None:
             if self._scaled is None or self._scaled[0] is not row_scale:
@@ -179,6 +162,29 @@ class NumericRows:
         jac.has_sorted_indices = True  # the pattern of the MX jac_g: sorted by construction
         return jac
 
+    def _parts(self, x: np.ndarray, frame_values) -> list[np.ndarray]:
+        """The values of every Jacobian source (:attr:`sources`, the scatter matrix's column
+        blocks) at ``x``; ``frame_values()`` gives the frame Jacobian's, None leaves it out
+        (the operator keeps that block dense)."""
+        parts = []
+        for src in self.sources:
+            if isinstance(src, np.ndarray):
+                parts.append(src)
+            elif src == "frame_jac":
+                if frame_values is not None:
+                    parts.append(frame_values())
+            elif src == "window_jac":
+                _, _, feet_t, _, com = self.inputs(x)
+                nw = self.nt - 2
+                assert self.jwmap is not None
+                parts.append(self.jwmap(com[:, :-2], com[:, 1:-1], com[:, 2:], feet_t[:, :nw])[0])
+            elif isinstance(src, tuple) and src[0] == "feet":
+                feet = np.asarray(x, float)[self.lay.feet0 :]
+                parts.append(np.asarray(src[1](feet), float).ravel())
+            else:
+                raise SolverError(f"numeric rows: no numeric source for Jacobian part {src!r}")
+        return parts
+
     # --- the Jacobian as an operator (the interior point) -------------------------------
 
     def operator(self, x: np.ndarray, row_scale: np.ndarray) -> JacobianOperator:
@@ -186,23 +192,10 @@ class NumericRows:
         frame rows is assembled), valid until the next-but-one call (its dense blocks live in
         one of two alternating buffers: a copy cost 0.48 ms on the G1 squat)."""
         op = self._op if self._op is not None else self._operator_setup()
-        base, q, feet_t, feet, com = self.inputs(x)
+        base, q, feet_t, _, _ = self.inputs(x)
         op["turn"] = 1 - op["turn"]  # two buffers: an operator outlives the next call
         jt = op["jdmaps"][op["turn"]](base, q, feet_t)[0].reshape(self.nt, op["nz"], -1)
-        parts = []
-        for src in self.sources:
-            if isinstance(src, np.ndarray):
-                parts.append(src)
-            elif src == "frame_jac":
-                continue  # frame rows only: not in the rest
-            elif src == "window_jac":
-                nw = self.nt - 2
-                assert self.jwmap is not None
-                parts.append(self.jwmap(com[:, :-2], com[:, 1:-1], com[:, 2:], feet_t[:, :nw])[0])
-            elif isinstance(src, tuple) and src[0] == "feet":
-                parts.append(np.asarray(src[1](feet), float).ravel())
-            else:
-                raise SolverError(f"numeric rows: no numeric source for Jacobian part {src!r}")
+        parts = self._parts(x, None)  # frame rows only: not in the rest
         if op.get("scale") is not row_scale:
             per_nnz = np.repeat(row_scale[op["rest_rows"]], np.diff(op["rest_indptr"]))
             op["scatter"] = sp.csr_matrix(sp.diags(per_nnz) @ op["rest_scatter"])

@@ -58,6 +58,7 @@ from scipy.optimize import minimize
 from casretarget.base import progress
 from casretarget.base.errors import SolverError, unknown_name
 from casretarget.base.pool import one_blas_thread
+from casretarget.smoothing import lbfgs
 from casretarget.smoothing.condensed import quadratic
 from casretarget.smoothing.nlp import RetargetingNLP
 from casretarget.smoothing.result import SolveResult
@@ -511,16 +512,19 @@ class _Phi:
 
 def _preconditioned_round(steps: NewtonSteps, opts: dict, hist: list):
     """One round by L-BFGS with the Gauss-Newton preconditioner (:mod:`~.lbfgs`)."""
-    from casretarget.smoothing import lbfgs
-
     phi = _Phi(steps.prob)
+
+    def refresh(z: np.ndarray, held: np.ndarray, mu: float):
+        # the state at z is the last one evaluated (the start or the accepted trial, with
+        # its Jacobian): not evaluated again for the matrix
+        return steps.preconditioner(z, held, mu, phi.last)
 
     def inner(p: PenaltyProblem, z: np.ndarray, rnd: int):
         def log(it: int) -> None:
             assert phi.last is not None
             _log(hist, phi.last, rnd)
 
-        r = lbfgs.minimise(phi, z, steps.preconditioner, opts, log)
+        r = lbfgs.minimise(phi, z, refresh, opts, log)
         return p.project(r.z), r.iterations, r.stationary
 
     return inner
@@ -581,11 +585,15 @@ class NewtonSteps:
             return None
         return self.factor.solve(rhs)
 
-    def preconditioner(self, w: np.ndarray, held: np.ndarray, mu: float):
+    def preconditioner(
+        self, w: np.ndarray, held: np.ndarray, mu: float, st: PenaltyState | None = None
+    ):
         """``v -> (K + mu diag(K))^{-1} v`` at ``w`` (the variables ``held`` frozen), ``mu``
         raised x10 until that is positive definite: the initial inverse Hessian of the
-        preconditioned L-BFGS."""
-        st = self.prob.evaluate(w)
+        preconditioned L-BFGS. ``st``: the state at ``w`` if the caller has it (with its
+        Jacobian), else evaluated."""
+        if st is None or st.jac is None:
+            st = self.prob.evaluate(w)
         k = self.matrix(w, st, held)
         while not self.factorise(k, mu):
             mu = max(10.0 * mu, 1e-8)
