@@ -67,7 +67,12 @@ settling):
   robot's weight count; None if no sample does. A foot is in contact when its normal force
   exceeds ``contact_force_ratio`` (5 %) of the weight;
 * ``real_time_factor``: simulated seconds (settle included) per wall-clock second of the
-  stepping loop (model building excluded).
+  stepping loop (model building excluded);
+* ``cop_prediction_rmse_m``, ``torque_prediction_rmse_nm``, ``min_foot_cop_margin_m``: the
+  plan's inverse dynamics against the simulation (:func:`~.metrics.prediction_metrics`);
+* ``cop_model_rmse_m``, ``cop_execution_rmse_m``, ``max_base_orientation_error_deg``: that
+  CoP gap split into the dynamic model's share and the execution's
+  (:mod:`casretarget.check.agreement`).
 """
 
 from __future__ import annotations
@@ -83,6 +88,7 @@ import numpy as np
 from casretarget.base.errors import ConfigError, DataError, unknown_name
 from casretarget.base.geometry import convex_hull, polygon_margin
 from casretarget.base.trajectory import Trajectory
+from casretarget.check.agreement import AGREEMENT_KEYS, cop_gap
 from casretarget.check.feedforward import check_mode, joint_columns, plan_feedforward
 from casretarget.check.metrics import outcome_metrics, prediction_metrics
 from casretarget.robots.model import SIDES, Robot
@@ -103,6 +109,7 @@ METRIC_KEYS = (
     "torque_prediction_rmse_nm",
     "min_foot_cop_margin_m",
     "feedforward",
+    *AGREEMENT_KEYS,
 )
 
 _INTEGRATORS = {
@@ -322,7 +329,9 @@ def simulate(
     z_shift = _place_on_ground(robot, trajectory, mr, m, d, tl)
     logger = _Logger(robot, mr, m, d, tl, opt, z_shift)
     stepping = _step(m, d, tl, logger, opt)
-    return _result(robot, mr, tl, logger, stepping)
+    result = _result(robot, mr, tl, logger, stepping)
+    result.metrics.update(cop_gap(robot, result, trajectory))
+    return result
 
 
 def _check_inputs(trajectory: Trajectory, opt: SimulationOptions) -> None:
