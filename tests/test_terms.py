@@ -27,10 +27,12 @@ from casretarget.smoothing.constraints import (
     default_terms,
 )
 
-TOL = Tolerances(zmp_margin_m=0.0, leg_torque_ratio=0.9)  # every term active
+TOL = Tolerances(zmp_margin_m=0.0, leg_torque_ratio=0.9, end_velocity_rad_s=0.0)  # all active
 IDS = [t.kind for t in TERM_TYPES]
 # Terms without a frame hook (their residuals live on windows, the spline or the foot poses).
-WINDOW_OR_SPLINE_ONLY = {"zmp_support", "joint_limit", "joint_velocity", "foot_stance"}
+WINDOW_OR_SPLINE_ONLY = {
+    "zmp_support", "joint_limit", "joint_velocity", "foot_stance", "end_velocity",
+}  # fmt: skip
 
 
 @pytest.fixture(scope="module")

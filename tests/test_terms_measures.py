@@ -123,6 +123,7 @@ def test_registry_kinds_and_penalty_weights():
         "foot_stance",
         "static_torque",
         "leg_torque",
+        "end_velocity",
     ]
     assert default_penalty_weights() == {
         "joint_velocity": 1e2,
@@ -134,8 +135,9 @@ def test_registry_kinds_and_penalty_weights():
         "foot_stance": 1e4,
         "static_torque": 1e-1,
         "leg_torque": 1e-1,
+        "end_velocity": 1e2,
     }
-    assert [t.needs_support_torques for t in C.TERM_TYPES] == [False] * 9 + [True]
+    assert [t.needs_support_torques for t in C.TERM_TYPES] == [False] * 9 + [True, False]
     assert EXACT == 1e-6
 
 
@@ -160,8 +162,10 @@ def test_build_terms_reads_a_mapping_and_default_terms_drop_inactive(robot):
     with pytest.raises(ConfigError):
         build_terms(None, {"foot_height_mm": 1.0})
     kinds = [t.kind for t in default_terms(robot)]
-    assert kinds == [k for k in term_types() if k not in ("zmp_support", "leg_torque")]
-    kinds = [t.kind for t in default_terms(robot, {"zmp_margin_m": 0.0, "leg_torque_ratio": 0.0})]
+    off = ("zmp_support", "leg_torque", "end_velocity")
+    assert kinds == [k for k in term_types() if k not in off]
+    switched_on = {"zmp_margin_m": 0.0, "leg_torque_ratio": 0.0, "end_velocity_rad_s": 0.0}
+    kinds = [t.kind for t in default_terms(robot, switched_on)]
     assert kinds == list(term_types())
 
 

@@ -1,21 +1,24 @@
 """Where the planned-vs-simulated CoP gap comes from (issue #16): model or execution.
 
-Per problem and contact-tolerance scale, solves once (interior point) and simulates the
-plan with each servo feed-forward. Reports the CoP prediction error and its two shares
-(:mod:`casretarget.check.agreement`): the *model* share (Pinocchio's inverse dynamics of the
-simulated motion against MuJoCo's CoP) and the *execution* share (that against the plan's
-CoP), the largest base orientation error of the simulation, and the plan's own sole tilt
-(RMS over the samples, the larger sole; its tolerance is ``foot_tilt_deg``).
+Per problem and variant (tolerance settings; by default the soles' tilt tolerance 0.5 deg
+with free ends against 0.1 deg with a motion that starts and ends at rest), solves once
+(interior point) and simulates the plan with each servo feed-forward. Reports the CoP
+prediction error and its two shares (:mod:`casretarget.check.agreement`): the *model*
+share (Pinocchio's inverse dynamics of the simulated motion against MuJoCo's CoP) and the
+*execution* share (that against the plan's CoP), the largest base orientation error of the
+simulation, and the plan's own sole tilt (RMS over the samples, the larger sole).
 
 Writes ``OUT/cop_gap.csv`` and ``OUT/cop_gap.md`` (stamped: commit, command, machine).
 
-    python tools/bench_cop_gap.py                                  # shipped squats, x1 and x0.2
-    python tools/bench_cop_gap.py --problems problems/demo_squat.yaml --scales 1
+    python tools/bench_cop_gap.py                      # shipped problems, the two variants
+    python tools/bench_cop_gap.py --problems problems/demo_squat.yaml \
+        --variant "as given" --variant "tilt 0.05: foot_tilt_deg=0.05"
 """
 
 from __future__ import annotations
 
 import argparse
+import dataclasses
 import sys
 import time
 from pathlib import Path
@@ -28,12 +31,11 @@ sys.path.insert(0, str(ROOT))
 sys.path.insert(0, str(Path(__file__).resolve().parent))  # tools/provenance.py
 
 import provenance  # noqa: E402
-from bench_tolerances import tightened  # noqa: E402
 
 from casretarget.base.errors import CasretargetError  # noqa: E402
 from casretarget.check.simulate import SimulationOptions, simulate  # noqa: E402
 from casretarget.config.problem import load_problem  # noqa: E402
-from casretarget.pipeline import smooth  # noqa: E402
+from casretarget.pipeline import smooth, within_tolerance  # noqa: E402
 from casretarget.robots.model import SIDES  # noqa: E402
 
 PROBLEMS = [
@@ -43,8 +45,17 @@ PROBLEMS = [
     "problems/g1_squat_markers.yaml",
     "problems/talos_squat_markers.yaml",
     "problems/jvrc1_squat_markers.yaml",
+    "problems/g1_squat_subject4.yaml",
+    "problems/g1_squat_asym.yaml",
+    "problems/talos_squat_asym.yaml",
+    "problems/talos_deep_squat.yaml",
+    "problems/g1_squat_video.yaml",
+    "problems/g1_sit_to_stand.yaml",
 ]
-SCALES = [1.0, 0.2]
+VARIANTS = [
+    "0.5 deg, free ends: foot_tilt_deg=0.5 end_velocity_rad_s=-1",
+    "0.1 deg, ends at rest: foot_tilt_deg=0.1 end_velocity_rad_s=0",
+]
 MODES = ("gravity", "inverse_dynamics")
 KEYS = (
     "cop_prediction_rmse_m",
@@ -64,18 +75,40 @@ def planned_sole_tilt_deg(residuals: pd.DataFrame) -> float:
     return float(np.degrees(np.sqrt((residuals[cols].to_numpy() ** 2).mean(axis=0)).max()))
 
 
-def rows_for(path: str, scale: float, solver: str) -> list[dict]:
-    """Solve one problem at one tolerance scale, simulate it in every feed-forward mode."""
-    problem = tightened(load_problem(ROOT / path), scale)
-    tilt_tol = problem.tolerances.foot_tilt_deg
-    head = {"problem": problem.name, "scale": scale, "tilt_tol_deg": tilt_tol}
+def with_tolerances(problem, settings: list[str]):
+    """``problem`` with ``KEY=VALUE`` tolerance settings applied."""
+    changes = {}
+    for item in settings:
+        key, _, value = item.partition("=")
+        if not hasattr(problem.tolerances, key):
+            raise SystemExit(f"--variant: {item!r}: no tolerance {key!r}")
+        changes[key] = float(value)
+    tol = dataclasses.replace(problem.tolerances, **changes)
+    return dataclasses.replace(problem, tolerances=tol)
+
+
+def parse_variant(text: str) -> tuple[str, list[str]]:
+    """``"NAME: KEY=VALUE ..."`` -> (name, settings); ``"NAME"`` alone: the problem as is."""
+    name, _, rest = text.partition(":")
+    return name.strip(), rest.split()
+
+
+def rows_for(path: str, variant: tuple[str, list[str]], solver: str) -> list[dict]:
+    """Solve one problem in one variant, simulate it in every feed-forward mode."""
+    name, settings = variant
+    problem = with_tolerances(load_problem(ROOT / path), settings)
+    head = {"problem": problem.name, "variant": name, "settings": " ".join(settings),
+            "tilt_tol_deg": problem.tolerances.foot_tilt_deg,
+            "end_velocity_rad_s": problem.tolerances.end_velocity_rad_s}  # fmt: skip
     t0 = time.perf_counter()
     try:
         r = smooth(problem, solver)
     except CasretargetError as e:
         return [{**head, "status": f"error: {e}"}]
     head.update(
-        status=r.solve.status, solve_s=time.perf_counter() - t0,
+        status=r.solve.status, solve_s=time.perf_counter() - t0, iterations=r.solve.iterations,
+        tracking_rmse_rad=r.tracking_rmse_rad,
+        within_tolerance=all(within_tolerance(r.max_violation, problem.tolerances).values()),
         planned_sole_tilt_deg=planned_sole_tilt_deg(r.residuals),
     )  # fmt: skip
     out = []
@@ -88,24 +121,25 @@ def rows_for(path: str, scale: float, solver: str) -> list[dict]:
 
 
 def markdown(df: pd.DataFrame) -> str:
+    """One row per problem, variant and feed-forward."""
     mm = lambda v: f"{1e3 * v:.1f}" if isinstance(v, float) and v == v else ""  # noqa: E731
     lines = [
-        "| problem | tol. scale | plan sole tilt [deg] (tol.) | feed-forward | fell "
+        "| problem | variant | it | RMSE [rad] | plan sole tilt [deg] | feed-forward | fell "
         "| CoP pred. [mm] | model [mm] | execution [mm] | base orient. err. [deg] "
         "| min CoP margin [mm] | lift [mm] | torque ratio |",
-        "|---|---|---|---|---|---|---|---|---|---|---|---|",
+        "|---|---|---|---|---|---|---|---|---|---|---|---|---|---|",
     ]
     for _, r in df.iterrows():
-        if "feedforward" not in r or not isinstance(r["feedforward"], str):
-            lines.append(f"| {r['problem']} | {r['scale']:g} | | | | | | | | | | {r['status']} |")
+        if not isinstance(r.get("feedforward"), str):
+            lines.append(f"| {r['problem']} | {r['variant']} |" + " |" * 11 + f" {r['status']} |")
             continue
         lines.append(
-            f"| {r['problem']} | {r['scale']:g} | {r['planned_sole_tilt_deg']:.3f} "
-            f"({r['tilt_tol_deg']:.2g}) | {r['feedforward']} | {bool(r['fell'])} | "
-            f"{mm(r['cop_prediction_rmse_m'])} | {mm(r['cop_model_rmse_m'])} | "
-            f"{mm(r['cop_execution_rmse_m'])} | {r['max_base_orientation_error_deg']:.2f} | "
-            f"{mm(r['min_cop_margin_m'])} | {mm(r['max_foot_lift_m'])} | "
-            f"{r['max_torque_ratio']:.2f} |"
+            f"| {r['problem']} | {r['variant']} | {r['iterations']} | "
+            f"{r['tracking_rmse_rad']:.4f} | {r['planned_sole_tilt_deg']:.3f} | "
+            f"{r['feedforward']} | {bool(r['fell'])} | {mm(r['cop_prediction_rmse_m'])} | "
+            f"{mm(r['cop_model_rmse_m'])} | {mm(r['cop_execution_rmse_m'])} | "
+            f"{r['max_base_orientation_error_deg']:.2f} | {mm(r['min_cop_margin_m'])} | "
+            f"{mm(r['max_foot_lift_m'])} | {r['max_torque_ratio']:.2f} |"
         )
     return "\n".join(lines) + "\n"
 
@@ -113,15 +147,22 @@ def markdown(df: pd.DataFrame) -> str:
 def main(argv: list[str] | None = None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--problems", nargs="+", default=PROBLEMS)
-    ap.add_argument("--scales", nargs="+", type=float, default=SCALES)
+    ap.add_argument(
+        "--variant",
+        action="append",
+        type=parse_variant,
+        metavar='"NAME: K=V ..."',
+        help=f"tolerance settings to compare (repeatable; default {VARIANTS})",
+    )
     ap.add_argument("--solver", default="interior-point")
     ap.add_argument("--out", type=Path, default=ROOT / "results" / "bench")
     args = ap.parse_args(argv)
+    variants = args.variant or [parse_variant(v) for v in VARIANTS]
     rows = []
     for path in args.problems:
-        for scale in args.scales:
-            print(f"{Path(path).stem} x{scale:g} ...", file=sys.stderr, flush=True)
-            rows += rows_for(path, scale, args.solver)
+        for variant in variants:
+            print(f"{Path(path).stem} {variant[0]} ...", file=sys.stderr, flush=True)
+            rows += rows_for(path, variant, args.solver)
     df = pd.DataFrame(rows)
     args.out.mkdir(parents=True, exist_ok=True)
     csv, md = args.out / "cop_gap.csv", args.out / "cop_gap.md"

@@ -108,6 +108,9 @@ class Tolerances(Section):
             term off (default; measured all the same).
         stance_offset_m: Largest fore-aft offset between the feet [m].
         toe_out_deg: Largest toe-out of each foot from the stance heading [deg].
+        end_velocity_rad_s: Largest joint speed at the first and the last sample [rad/s]:
+            0 = the motion starts and ends at rest, as a robot starting from standing still
+            must; < 0 switches the term off (default; measured all the same).
     """
 
     foot_height_m: float = number_field(1e-3, gt=0)
@@ -121,6 +124,7 @@ class Tolerances(Section):
     leg_torque_ratio: float = number_field(-1.0)
     stance_offset_m: float = number_field(0.02, gt=0)
     toe_out_deg: float = number_field(20.0, gt=0)
+    end_velocity_rad_s: float = number_field(-1.0)
 
     @classmethod
     def from_dict(cls, raw: Mapping | None, where: Where | None = None) -> Tolerances:

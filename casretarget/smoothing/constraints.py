@@ -780,6 +780,67 @@ class JointVelocityLimits(ConstraintTerm):
         return {"joint_velocity_margin_rad_s": 0.0}
 
 
+@dataclass
+class RestAtEnds(ConstraintTerm):
+    """The motion starts and ends at rest: every joint's speed at the first and the last
+    sample within ``end_velocity_rad_s`` [rad/s] (linear rows on the coefficients,
+    ``B'(t_0) C`` and ``B'(t_end) C``).
+
+    A repetition cut from a recording starts and ends moving, and the robot starts from
+    standing still: in the MuJoCo check the servos then jump from rest to the plan's speed at
+    ``t_0`` and from its last speed to the hold, a torque spike. Measured with the interior
+    point: the 200 Hz deep squat on TALOS starts at 1.45 rad/s (hip pitch) and ends at 1.92,
+    and its legs and torso saturate (ratio 1.00) at ``t_0``; the shipped TALOS squat's torso
+    pitch reaches 0.99 at its last sample (0.67 rad/s). The base needs no rows of its own:
+    with the feet fixed it follows the joints. Off by default (``end_velocity_rad_s < 0``);
+    measured all the same (``end_speed_rad_s``).
+    """
+
+    kind: ClassVar[str] = "end_velocity"
+    penalty_weight: ClassVar[float | None] = 1e2  # [s^2/rad^2], as joint_velocity
+    tolerance_fields: ClassVar[tuple[str, ...]] = ("end_velocity_rad_s",)
+
+    limit: float = -1.0
+
+    @classmethod
+    def from_tolerances(cls, robot: Robot | None, tol: Tolerances) -> RestAtEnds:
+        return cls(limit=tol.end_velocity_rad_s)
+
+    @property
+    def active(self) -> bool:
+        return self.limit >= 0
+
+    def spline(self, ctx):
+        if not self.active:
+            return None
+        n = ctx.dbasis.shape[0]
+        ends = ctx.dbasis[[0, n - 1], :] if n > 1 else ctx.dbasis
+        g = ca.vec(ca.mtimes(ends, ctx.coefficients))  # joint-major: (start, end) per joint
+        ub = self.limit * np.ones(int(g.numel()))
+        return Residual(g, -ub, ub)
+
+    def measure(self, s):
+        """``end_speed_rad_s``: largest joint speed at the first and the last sample [rad/s]
+        (NaN at the samples in between)."""
+        out = np.full(len(s.time), np.nan)
+        if len(s.time):
+            speed = np.max(np.abs(s.velocities), axis=1)
+            out[[0, -1]] = speed[[0, -1]]
+        return {"end_speed_rad_s": out}
+
+    def violation(self, res):
+        v = np.asarray(res["end_speed_rad_s"], float)
+        return {"end_speed_rad_s": float(np.nanmax(v)) if np.isfinite(v).any() else None}
+
+    def within(self, mv, slack=1.05):
+        v = mv.get("end_speed_rad_s")
+        ok = v is not None and v <= self.limit + EXACT
+        return {"end_speed_rad_s": not self.active or ok}
+
+    def tolerance_lines(self):
+        return {"end_speed_rad_s": self.limit} if self.active else {}
+
+
 # The registered terms, in the order of the NLP's rows. Changing the order changes the row
 # layout (and Ipopt's path in the last digits), not the problem.
 TERM_TYPES: tuple[type[ConstraintTerm], ...] = (
@@ -793,6 +854,7 @@ TERM_TYPES: tuple[type[ConstraintTerm], ...] = (
     FootStance,
     StaticTorqueLimits,
     LegTorqueLimits,
+    RestAtEnds,
 )
 
 

@@ -1,0 +1,16 @@
+# One repetition of OpenCap expert1 `squatsAsym1` (left leg deliberately unloaded) on G1,
+# at half speed.
+name: g1_squat_asym
+description: expert1 squatsAsym1, repetition 1, on G1 (real data)
+robot: g1
+input:
+  file: mocap:opencap_lab_expert1/squatsAsym1.mot
+  joint_map: g1_opensim
+  repetition: 1
+  slowdown: 2.0
+dt: 0.01
+n_basis: 30
+tolerances: {foot_height_m: 0.001, foot_tilt_deg: 0.1, foot_slip_m: 0.001, foot_yaw_deg: 0.5,
+             com_margin_m: 0.02,
+             end_velocity_rad_s: 0.0}
+solver: {name: interior-point}
