@@ -11,7 +11,7 @@ joint_map: g1_opensim
 dt: 0.01
 slowdown: 2.0
 n_basis: 30
-tolerances: {foot_height_m: 0.001, foot_tilt_deg: 0.5, foot_slip_m: 0.001, foot_yaw_deg: 0.5,
+tolerances: {foot_height_m: 0.001, foot_tilt_deg: 0.1, foot_slip_m: 0.001, foot_yaw_deg: 0.5,
              com_margin_m: 0.02}
 alignment: {method: landmark}   # or linear
 # Within-subject, standardised FPCA: with grand centring FPC1 (76 %) separates the two subjects

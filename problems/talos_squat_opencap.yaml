@@ -11,6 +11,6 @@ input:
   slowdown: 2.0
 dt: 0.01
 n_basis: 30
-tolerances: {foot_height_m: 0.001, foot_tilt_deg: 0.5, foot_slip_m: 0.001, foot_yaw_deg: 0.5,
+tolerances: {foot_height_m: 0.001, foot_tilt_deg: 0.1, foot_slip_m: 0.001, foot_yaw_deg: 0.5,
              com_margin_m: 0.05}
 solver: {name: ipopt, options: {linear_solver: mumps}}

@@ -35,12 +35,12 @@ def test_rows_are_the_joint_velocities_at_the_first_and_last_sample():
     np.testing.assert_array_equal(res.lb, -0.2)
 
 
-def test_switched_off_by_default_and_by_a_negative_limit():
-    assert Tolerances().end_velocity_rad_s < 0
-    assert not RestAtEnds.from_tolerances(None, Tolerances()).active
-    assert RestAtEnds(limit=0.0).active and RestAtEnds(limit=0.0).within({}) == {
-        "end_speed_rad_s": False
-    }
+def test_on_by_default_and_switched_off_by_a_negative_limit():
+    assert Tolerances().end_velocity_rad_s == 0.05
+    assert RestAtEnds.from_tolerances(None, Tolerances()).active
+    assert not RestAtEnds.from_tolerances(None, Tolerances(end_velocity_rad_s=-1.0)).active
+    assert RestAtEnds(limit=0.0).within({}) == {"end_speed_rad_s": False}
+    assert RestAtEnds(limit=-1.0).within({}) == {"end_speed_rad_s": True}
 
 
 def _nlp(robot, end_velocity: float):

@@ -162,7 +162,7 @@ def test_build_terms_reads_a_mapping_and_default_terms_drop_inactive(robot):
     with pytest.raises(ConfigError):
         build_terms(None, {"foot_height_mm": 1.0})
     kinds = [t.kind for t in default_terms(robot)]
-    off = ("zmp_support", "leg_torque", "end_velocity")
+    off = ("zmp_support", "leg_torque")
     assert kinds == [k for k in term_types() if k not in off]
     switched_on = {"zmp_margin_m": 0.0, "leg_torque_ratio": 0.0, "end_velocity_rad_s": 0.0}
     kinds = [t.kind for t in default_terms(robot, switched_on)]

@@ -94,7 +94,11 @@ class Tolerances(Section):
 
     Attributes:
         foot_height_m: Sole centre height above the ground, both ways [m].
-        foot_tilt_deg: Sole tilt from horizontal [deg].
+        foot_tilt_deg: Sole tilt from horizontal [deg]. Default 0.1 (it was 0.5): the optimum
+            sits on this band, and a sole tilted by it lands flat in the MuJoCo check, which
+            turns the whole robot (``results/bench/cop_gap.md``: with 0.1 and the ends at
+            rest, 11 of the 12 shipped problems keep their simulated CoP >= 5 mm inside the
+            support, against 5 of 12; tracking -2.9 .. +1.9 %).
         foot_slip_m: Horizontal sole motion over the trial [m].
         foot_yaw_deg: Sole yaw change over the trial [deg].
         com_margin_m: CoM ground projection at least this far inside the support [m] (signed).
@@ -109,12 +113,14 @@ class Tolerances(Section):
         stance_offset_m: Largest fore-aft offset between the feet [m].
         toe_out_deg: Largest toe-out of each foot from the stance heading [deg].
         end_velocity_rad_s: Largest joint speed at the first and the last sample [rad/s]:
-            0 = the motion starts and ends at rest, as a robot starting from standing still
-            must; < 0 switches the term off (default; measured all the same).
+            the motion starts and ends (nearly) at rest, as a robot starting from standing
+            still must; < 0 switches the term off (measured all the same). Default 0.05:
+            exactly 0 makes 58 equality rows, and the interior point then took 139
+            iterations on ``g1_squat_opencap`` against 37 with 0.05 (``foot_tilt_deg`` 0.1).
     """
 
     foot_height_m: float = number_field(1e-3, gt=0)
-    foot_tilt_deg: float = number_field(0.5, gt=0)
+    foot_tilt_deg: float = number_field(0.1, gt=0)
     foot_slip_m: float = number_field(1e-3, gt=0)
     foot_yaw_deg: float = number_field(0.5, gt=0)
     com_margin_m: float = number_field(0.02)
@@ -124,7 +130,7 @@ class Tolerances(Section):
     leg_torque_ratio: float = number_field(-1.0)
     stance_offset_m: float = number_field(0.02, gt=0)
     toe_out_deg: float = number_field(20.0, gt=0)
-    end_velocity_rad_s: float = number_field(-1.0)
+    end_velocity_rad_s: float = number_field(0.05)
 
     @classmethod
     def from_dict(cls, raw: Mapping | None, where: Where | None = None) -> Tolerances:
