@@ -497,6 +497,17 @@ def planned_columns(plan, robot) -> pd.DataFrame:
     return pd.DataFrame(cols)
 
 
+def simulated_forces(sim) -> tuple | None:
+    """The simulation's normal force per foot as vertical vectors at the sole centres
+    ``(time, origins (N, 2, 3) [m], forces (N, 2, 3) [N])`` for the recording; None without
+    a simulation."""
+    if sim is None:
+        return None
+    force = np.zeros(sim.sole_pos.shape)
+    force[:, :, 2] = np.where(sim.in_contact, sim.foot_force, np.nan)
+    return sim.time, sim.sole_pos, force
+
+
 def write_outputs(r: SmoothingResult, out: Path, record: bool = True, figures: bool = True) -> dict:
     """Write every output of a run into the folder ``out`` and return the report.
 
@@ -556,6 +567,8 @@ def _write_outputs(r: SmoothingResult, out: Path, record: bool, figures: bool) -
             markers=markers,
             cop=cop,
             planned_cop=(plan.time, plan.cop),
+            planned_forces=(plan.time, plan.sole_pos, plan.wrenches[:, :, :3]),
+            simulated_forces=simulated_forces(r.simulation),
             description=desc,
         )
     rep["record_time_s"] = time.perf_counter() - t0

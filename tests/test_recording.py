@@ -16,7 +16,7 @@ from scipy.spatial.transform import Rotation
 
 from casretarget.base.trajectory import Trajectory
 from casretarget.output import figures
-from casretarget.output.recording import LIMBS, limb_of, record_fpca, record_run
+from casretarget.output.recording import FORCE_SCALE, LIMBS, limb_of, record_fpca, record_run
 from casretarget.robots.model import load_robot
 
 N = 50
@@ -103,6 +103,11 @@ def run_inputs(g1):
     cop = (ts, np.zeros((2 * N, 2)))
     planned = np.zeros((N, 2))
     planned[3] = np.nan  # no vertical force: no CoP, sample left out
+    origins = np.zeros((N, 2, 3))
+    origins[:, 1, 1] = -0.2  # right sole
+    forces = np.zeros((N, 2, 3))
+    forces[:, :, 2] = 150.0
+    forces[7, 1] = np.nan  # an unloaded foot: that arrow left out
     return dict(
         robot=g1,
         trajectory=smoothed,
@@ -114,6 +119,8 @@ def run_inputs(g1):
         markers=markers,
         cop=cop,
         planned_cop=(t, planned),
+        planned_forces=(t, origins, forces),
+        simulated_forces=(t, origins, 0.5 * forces),
         description="## problem\nwalk\n\n## status\nconverged",
     )
 
@@ -167,6 +174,15 @@ def test_record_run_entities(run_rrd, run_inputs):
         ), key
         assert f"world/{key}/tf_static" in s
     assert temporal_rows(s, "world/cop_plan") == N - 1
+    for entity, scale in (("world/forces_plan", 1.0), ("world/forces_sim", 0.5)):
+        assert temporal_rows(s, entity) == N
+        chunks = RrdReader(run_rrd).store().stream().filter(content=entity).to_chunks()
+        batches = [c.to_record_batch() for c in chunks]
+        rows = [r for b in batches if "Arrows3D:vectors" in b.schema.names
+                for r in b.column("Arrows3D:vectors").to_pylist()]  # fmt: skip
+        vec = np.array([v for row in rows if row for v in row])
+        assert vec.shape == (2 * N - 1, 3)  # one arrow per loaded sole
+        np.testing.assert_allclose(vec[:, 2], FORCE_SCALE * scale * 150.0)
     g1 = run_inputs["robot"]
     for j in g1.joint_names:
         limb = limb_of(j)

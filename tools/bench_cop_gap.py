@@ -1,7 +1,7 @@
 """Where the planned-vs-simulated CoP gap comes from (issue #16): model or execution.
 
 Per problem and variant (tolerance settings; by default the soles' tilt tolerance 0.5 deg
-with free ends against 0.1 deg with a motion that starts and ends at rest), solves once
+with free ends against the problem files as shipped), solves once
 (interior point) and simulates the plan with each servo feed-forward. Reports the CoP
 prediction error and its two shares (:mod:`casretarget.check.agreement`): the *model*
 share (Pinocchio's inverse dynamics of the simulated motion against MuJoCo's CoP) and the
@@ -53,8 +53,8 @@ PROBLEMS = [
     "problems/g1_sit_to_stand.yaml",
 ]
 VARIANTS = [
-    "0.5 deg, free ends: foot_tilt_deg=0.5 end_velocity_rad_s=-1",
-    "0.1 deg, ends at rest: foot_tilt_deg=0.1 end_velocity_rad_s=0",
+    "0.5 deg, free ends: foot_tilt_deg=0.5 end_velocity_rad_s=-1",  # before issue #16 item 5
+    "shipped",  # the problem files as they are
 ]
 MODES = ("gravity", "inverse_dynamics")
 KEYS = (

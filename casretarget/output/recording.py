@@ -34,6 +34,11 @@ Entity path                                    Content
 ``world/cop``                                  Points3D, simulated centre of pressure (z = 0)
 ``world/cop_plan``                             Points3D, the plan's centre of pressure by
                                                inverse dynamics (z = 0, green)
+``world/forces_plan``                          Arrows3D, the plan's sole forces (inverse
+                                               dynamics) from each sole origin, green,
+                                               :data:`FORCE_SCALE` m per N
+``world/forces_sim``                           Arrows3D, the simulated normal force of each
+                                               foot from its sole centre, orange, same scale
 ``plots/joints/<limb>/<joint>/measured``       Scalars [rad], mapped human joint angle
 ``plots/joints/<limb>/<joint>/smoothed``       Scalars [rad], smoothed trajectory
 ``plots/joints/<limb>/<joint>/simulated``      Scalars [rad], simulated trajectory
@@ -303,6 +308,29 @@ def _log_points_series(rec, entity, t, pos, labels=None, radius=0.01, color=None
     rec.log(entity, rr.Points3D.from_fields(**static), static=True)
 
 
+FORCE_SCALE = 1e-3  # arrow length per newton [m/N]: G1's ~170 N per sole draws 17 cm
+
+
+def _log_arrows_series(rec, entity, t, origins, vectors, color) -> None:
+    """Arrows3D per sample from (N, M, 3) origins and vectors; NaN arrows are left out."""
+    t, origins, vectors = (np.asarray(a, float) for a in (t, origins, vectors))
+    ok = np.isfinite(origins).all(axis=2) & np.isfinite(vectors).all(axis=2)
+    keep = ok.any(axis=1)
+    if not keep.any():
+        return
+    cols = rr.Arrows3D.columns(
+        origins=origins[keep][ok[keep]], vectors=vectors[keep][ok[keep]]
+    ).partition(ok[keep].sum(axis=1))
+    rec.send_columns(entity, indexes=[_time_col(t[keep])], columns=cols)
+    rec.log(entity, rr.Arrows3D.from_fields(colors=[color], radii=[0.006]), static=True)
+
+
+def _log_forces(rec, forces: tuple, entity: str, color) -> None:
+    """Sole forces ``(time (N,), origins (N, 2, 3) [m], forces (N, 2, 3) [N])``."""
+    ft, origins, f = forces
+    _log_arrows_series(rec, entity, ft, origins, FORCE_SCALE * np.asarray(f, float), color)
+
+
 def _run_blueprint(limbs: list[str], has_solver: bool) -> rrb.Blueprint:
     plots = [rrb.TimeSeriesView(origin=f"plots/joints/{limb}", name=limb) for limb in limbs]
     plots.append(rrb.TimeSeriesView(origin="plots/residuals", name="residuals"))
@@ -338,6 +366,8 @@ def record_run(
     markers: tuple | None = None,
     cop: tuple | None = None,
     planned_cop: tuple | None = None,
+    planned_forces: tuple | None = None,
+    simulated_forces: tuple | None = None,
     description: str = "",
     application_id: str = "casretarget",
 ) -> Path:
@@ -357,6 +387,9 @@ def record_run(
         cop: ``(time (N,), xy (N, 2) [m])`` simulated centre of pressure.
         planned_cop: ``(time (N,), xy (N, 2) [m])`` the plan's centre of pressure
             (:mod:`casretarget.check.feedforward`; NaN samples skipped).
+        planned_forces: ``(time (N,), origins (N, 2, 3) [m], forces (N, 2, 3) [N])`` the
+            plan's sole forces, drawn as arrows.
+        simulated_forces: The same for the simulation (normal forces at the sole centres).
         description: Markdown text (problem, robot, solver, status).
         application_id: Rerun application id.
 
@@ -389,6 +422,10 @@ def record_run(
             _log_cop(rec, cop)
         if planned_cop is not None:
             _log_cop(rec, planned_cop, "world/cop_plan", (44, 160, 44))
+        if planned_forces is not None:
+            _log_forces(rec, planned_forces, "world/forces_plan", (44, 160, 44))
+        if simulated_forces is not None:
+            _log_forces(rec, simulated_forces, "world/forces_sim", (255, 127, 14))
         _log_joint_plots(rec, traj, measured, simulated)
         if residuals is not None and len(residuals):
             _log_residuals(rec, residuals, tolerances or {})
