@@ -141,9 +141,18 @@ def time_order(nlp) -> np.ndarray:
     return time_groups(nlp)[0]
 
 
+# A knot interval's samples are eliminated in two fronts (the first half, then the rest with
+# c_k) when it has at least twice this many: the first front is narrower than the whole
+# group's (fewer flops in the trsm/syrk onto the coefficients). Measured on the G1 squat's
+# K (same process, median of 15): one front per interval 18.5 ms, two 16.6, three 18.1,
+# four 20.2 (each front costs ~55 us of Python and copies); TALOS 18.3 / 17.5 / 20.1.
+MIN_HALF_GROUP = 4
+
+
 def time_groups(nlp) -> tuple[np.ndarray, list[tuple[int, int]]]:
     """:func:`time_order` and its groups ``(start, stop)`` in that order: per knot k, the
-    samples whose first active basis function is k with the coefficient block c_k; the feet."""
+    samples whose first active basis function is k (in two groups when there are at least
+    ``2 MIN_HALF_GROUP``) with the coefficient block c_k; the feet."""
     lay = nlp.layout
     basis = sp.csr_matrix(nlp.spline.basis(nlp.time))
     first = np.array(
@@ -151,10 +160,15 @@ def time_groups(nlp) -> tuple[np.ndarray, list[tuple[int, int]]]:
     )
     order, groups, start = [], [], 0
     for k in range(lay.n_basis):
-        for s in np.flatnonzero(first == k):
+        samples = np.flatnonzero(first == k)
+        for s in samples:
             order.append(lay.sample_index(s, np.arange(lay.nx)))
         order.append(lay.coef_index(k, np.arange(lay.n_joints)))
         stop = sum(len(o) for o in order)
+        half = len(samples) // 2 if len(samples) >= 2 * MIN_HALF_GROUP else 0
+        if half:  # the first half of the samples, then the rest with c_k
+            groups.append((start, start + half * lay.nx))
+            start += half * lay.nx
         groups.append((start, stop))
         start = stop
     order.append(lay.feet0 + np.arange(6))
