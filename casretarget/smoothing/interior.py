@@ -91,7 +91,10 @@ class InteriorPointSettings:
             ``acceptable_obj_change_tol`` relative; 0: off. Measured on the three shipped
             squats: the last 4-9 iterations (8-21 %) only reduced the dual infeasibility of
             a few base variables (alpha cut by the fraction to the boundary), the objective
-            already within 5e-7 relative of its final value.
+            already within 5e-7 relative of its final value. ``acceptable_obj_change_tol``
+            1e-6 -> 1e-5 (shipped settings of issue #16): G1 squat 37 -> 32 iterations, demo
+            24 -> 23, TALOS 34 -> 31, full trial 39 -> 37, objectives within 1.3e-6 relative
+            of the full-tolerance solve (the issue's "same answer": 1e-3).
         acceptable_obj_change_tol: See ``acceptable_iter``.
         acceptable_constr_viol_tol: See ``acceptable_iter``.
     """
@@ -111,7 +114,7 @@ class InteriorPointSettings:
     factorisation: str = "fronts"
     compile: str = "yes"
     acceptable_iter: int = 3
-    acceptable_obj_change_tol: float = 1e-6
+    acceptable_obj_change_tol: float = 1e-5
     acceptable_constr_viol_tol: float = 1e-4
     correctors: int = 3
 
