@@ -406,3 +406,18 @@ def test_barrier_floor_follows_the_row_infeasibility(nlp, monkeypatch, floor):
     h = solve(nlp, "interior-point", {"max_iter": 8}).history
     floor_ok = h["mu"].to_numpy()[1:] >= 1e-2 * h["inf_pr"].to_numpy()[:-1] * (1 - 1e-12)
     assert floor_ok.all() if floor else not floor_ok.all()
+
+
+def test_the_options_and_the_solver_settings_have_the_same_defaults():
+    """The problem file's options (config) and the algorithm's settings (smoothing) declare
+    their defaults separately (config is upstream of smoothing): they must agree."""
+    import dataclasses
+
+    from casretarget.config.solver_options import InteriorPointOptions
+    from casretarget.smoothing.interior import InteriorPointSettings
+
+    opts = {f.name: f.default for f in dataclasses.fields(InteriorPointOptions)}
+    sets = {f.name: f.default for f in dataclasses.fields(InteriorPointSettings)}
+    shared = set(opts) & set(sets)
+    assert len(shared) >= 10
+    assert {k: opts[k] for k in shared} == {k: sets[k] for k in shared}
