@@ -226,31 +226,8 @@ def test_condensed_assembly_equals_the_sparse_product(g1, zmp):
         assert abs(full(k) - ref[perm][:, perm]).max() <= 1e-12 * abs(ref).max()
 
 
-def test_long_intervals_are_split_in_two_fronts_with_the_same_solve(g1):
-    """With >= 2 MIN_HALF_GROUP samples per knot interval, each interval's samples are two
-    groups (the first half alone); the order is unchanged and the fronts solve K to 1e-10."""
-    from casretarget.smoothing.frontal import FrontalCholesky
-    from casretarget.smoothing.interior import MIN_HALF_GROUP, time_groups
-
-    nlp = _problem(g1, n=160, zmp=False)  # ~20 samples per interval
-    perm, groups = time_groups(nlp)
-    assert len(groups) > nlp.layout.n_basis + 1
-    assert groups[0][0] == 0 and groups[-1][1] == nlp.layout.n
-    assert all(a < b == c for (a, b), (c, _) in zip(groups[:-1], groups[1:], strict=True))
-    assert MIN_HALF_GROUP >= 1
-    jac = sp.csr_matrix(nlp.jacobian_assembly().evaluate(nlp.w0))
-    n = jac.shape[1]
-    k = (jac.T @ jac + sp.identity(n)).tocsc()[perm][:, perm].tocsc()
-    k.sort_indices()
-    fc = FrontalCholesky.from_matrix(k, groups)
-    assert fc.factor(k.data)
-    b = np.random.default_rng(3).normal(size=n)
-    assert np.abs(k @ fc.solve(b) - b).max() <= 1e-10 * np.abs(b).max()
-
-
-def test_frontal_cholesky_solves_and_refuses_indefinite(nlp):
-    """Dense fronts per knot interval: the solve matches the matrix to 1e-10 relative; a
-    negative pivot anywhere is reported (False), as LAPACK's potrf does."""
+def _time_ordered_gram(nlp):
+    """``J^T J + I`` at the start in the time order, its groups, and its fronts."""
     from casretarget.smoothing.frontal import FrontalCholesky
     from casretarget.smoothing.interior import time_groups
 
@@ -259,7 +236,29 @@ def test_frontal_cholesky_solves_and_refuses_indefinite(nlp):
     n = jac.shape[1]
     k = (jac.T @ jac + sp.identity(n)).tocsc()[perm][:, perm].tocsc()
     k.sort_indices()
-    fc = FrontalCholesky.from_matrix(k, groups)
+    return k, groups, FrontalCholesky.from_matrix(k, groups)
+
+
+def test_long_intervals_are_split_in_two_fronts_with_the_same_solve(g1):
+    """With >= 2 MIN_HALF_GROUP samples per knot interval, each interval's samples are two
+    groups (the first half alone); the order is unchanged and the fronts solve K to 1e-10."""
+    from casretarget.smoothing.interior import MIN_HALF_GROUP
+
+    nlp = _problem(g1, n=160, zmp=False)  # ~20 samples per interval
+    k, groups, fc = _time_ordered_gram(nlp)
+    assert len(groups) > nlp.layout.n_basis + 1 and MIN_HALF_GROUP >= 1
+    assert groups[0][0] == 0 and groups[-1][1] == nlp.layout.n
+    assert all(a < b == c for (a, b), (c, _) in zip(groups[:-1], groups[1:], strict=True))
+    assert fc.factor(k.data)
+    b = np.random.default_rng(3).normal(size=k.shape[0])
+    assert np.abs(k @ fc.solve(b) - b).max() <= 1e-10 * np.abs(b).max()
+
+
+def test_frontal_cholesky_solves_and_refuses_indefinite(nlp):
+    """Dense fronts per knot interval: the solve matches the matrix to 1e-10 relative; a
+    negative pivot anywhere is reported (False), as LAPACK's potrf does."""
+    k, _, fc = _time_ordered_gram(nlp)
+    n = k.shape[0]
     assert fc.factor(k.data)
     b = np.random.default_rng(2).normal(size=n)
     assert np.abs(k @ fc.solve(b) - b).max() <= 1e-10 * np.abs(b).max()
