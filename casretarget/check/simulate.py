@@ -411,10 +411,7 @@ def _timeline(
     plan = plan_feedforward(robot, trajectory, "inverse_dynamics")
     mode = opt.feedforward_mode()
     if mode != "none":
-        tau = plan.torques if mode == "inverse_dynamics" else static_torques(robot, trajectory)
-        tau_t = np.column_stack(
-            [np.interp(np.clip(t_step, t0, t_end), trajectory.time, c) for c in tau.T]
-        )
+        tau_t = _feedforward_torques(robot, trajectory, plan, mode, t_step)
         ctrl_all += np.divide(tau_t, mr.kp, out=np.zeros_like(tau_t), where=mr.kp > 0)
     # Log after steps k = every-1, 2*every-1, ...: state at time t_step[k] + dt.
     log_steps = np.arange(every - 1, n_steps, every)
@@ -439,6 +436,26 @@ def _timeline(
         tau_plan_log=_interp_rows(np.clip(t_log, t0, t_end), plan.time, plan.torques),
         feedforward=mode,
     )
+
+
+def _feedforward_torques(robot: Robot, trajectory: Trajectory, plan, mode: str, t_step):
+    """Feed-forward joint torques at each step time [N m]: the plan's inverse dynamics
+    (``inverse_dynamics``) or its quasi-static torques (``gravity``) along the trajectory,
+    and the quasi-static torques of the held first / last posture while settling and holding.
+
+    Why static outside the trajectory: the robot is at rest there (the velocity feed-forward is
+    zero too), but the first sample's inverse dynamics carries the motion's initial
+    acceleration. Measured on g1_sit_to_stand (ends at rest, so it starts accelerating): with
+    that torque held through the 0.3 s settle the trunk was already 3.4 deg off at t0 and the
+    robot fell at 1.3 s; see ``results/bench/cop_gap.md`` for the shipped problems."""
+    t0, t_end = float(trajectory.time[0]), float(trajectory.time[-1])
+    static = static_torques(robot, trajectory)
+    tau = plan.torques if mode == "inverse_dynamics" else static
+    tc = np.clip(t_step, t0, t_end)
+    inside = (t_step >= t0) & (t_step <= t_end)
+    along = _interp_rows(tc, trajectory.time, tau)
+    held = _interp_rows(tc, trajectory.time, static)
+    return np.where(inside[:, None], along, held)
 
 
 def _interp_rows(t: np.ndarray, tp: np.ndarray, values: np.ndarray) -> np.ndarray:
