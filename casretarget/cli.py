@@ -9,7 +9,7 @@ import warnings
 from pathlib import Path
 
 from casretarget.base.errors import CasretargetError, CasretargetWarning, ConfigError
-from casretarget.config.settings import FEEDFORWARD_MODES
+from casretarget.config.settings import FEEDFORWARD_MODES, Simulation
 from casretarget.config.solver_options import SOLVER_OPTIONS
 
 RESULTS = Path("results")
@@ -319,9 +319,9 @@ def build_parser() -> argparse.ArgumentParser:
     s.add_argument(
         "--feedforward",
         choices=FEEDFORWARD_MODES,
-        default="gravity",
-        help="servo feed-forward torques: quasi-static (gravity, default), whole-body inverse "
-        "dynamics of the plan, or none",
+        default=Simulation().feedforward,
+        help="servo feed-forward torques: whole-body inverse dynamics of the plan "
+        "(inverse_dynamics, default), quasi-static (gravity), or none",
     )
     s.add_argument(
         "--out",

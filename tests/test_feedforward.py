@@ -142,7 +142,8 @@ def test_unknown_mode_lists_the_valid_ones(g1):
     with pytest.raises(ConfigError, match="simulation.feedforward"):
         Simulation.from_dict({"feedforward": "fancy"})
     assert Simulation.from_dict({"feedforward": "none"}).feedforward == "none"
-    assert Simulation.from_dict(None).feedforward == "gravity"
+    assert Simulation.from_dict(None).feedforward == "inverse_dynamics"
+    assert SimulationOptions().feedforward == Simulation().feedforward
 
 
 def test_inverse_dynamics_feedforward_makes_the_simulation_agree_with_the_plan(g1):

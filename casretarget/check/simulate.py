@@ -136,10 +136,10 @@ class SimulationOptions:
         post_fall_s: Simulated time kept after a fall before stopping [s].
         gravity_feedforward: Legacy switch: False means ``feedforward="none"``.
         feedforward: Joint torques added to the servos
-            (:mod:`casretarget.check.feedforward`): ``gravity`` (default: the quasi-static
-            torques holding each commanded posture on both feet), ``inverse_dynamics``
-            (whole-body RNEA with the motion's velocities and accelerations, the same sole
-            wrench split) or ``none``.
+            (:mod:`casretarget.check.feedforward`): ``inverse_dynamics`` (default: whole-body
+            RNEA with the motion's velocities and accelerations, the quasi-static torques
+            while settling and holding), ``gravity`` (the quasi-static torques holding each
+            commanded posture on both feet, the same sole wrench split) or ``none``.
     """
 
     timestep: float = 0.002
@@ -153,7 +153,7 @@ class SimulationOptions:
     post_fall_s: float = 0.5
     gravity_feedforward: bool = True
     noslip_iterations: int = 0
-    feedforward: str = "gravity"
+    feedforward: str = "inverse_dynamics"  # the problems' default (config.settings.Simulation)
 
     def feedforward_mode(self) -> str:
         """The effective feed-forward (``gravity_feedforward=False`` means ``none``)."""
@@ -389,7 +389,7 @@ class _Timeline:
     torso_z_ref: np.ndarray
     cop_plan_log: np.ndarray
     tau_plan_log: np.ndarray
-    feedforward: str = "gravity"
+    feedforward: str = "inverse_dynamics"
 
 
 def _timeline(

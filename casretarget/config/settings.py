@@ -169,13 +169,15 @@ class Simulation(Section):
 
     Attributes:
         hold_s: Time the last pose is held after the motion [s].
-        feedforward: Joint torques added to the servos: ``gravity`` (quasi-static, default),
-            ``inverse_dynamics`` (whole-body RNEA of the planned motion) or ``none``
-            (:mod:`casretarget.check.feedforward`).
+        feedforward: Joint torques added to the servos: ``inverse_dynamics`` (default:
+            whole-body RNEA of the planned motion), ``gravity`` (quasi-static) or ``none``
+            (:mod:`casretarget.check.feedforward`). Measured on the 12 shipped problems
+            (``results/bench/cop_gap.md``): inverse dynamics keeps all 12 up (gravity 11) and
+            brings the planned-vs-simulated CoP within 10 mm on 7 (gravity 2).
     """
 
     hold_s: float = number_field(1.0, ge=0)
-    feedforward: str = choice_field("gravity", FEEDFORWARD_MODES)
+    feedforward: str = choice_field("inverse_dynamics", FEEDFORWARD_MODES)
 
     @classmethod
     def from_dict(cls, raw: Mapping | None, where: Where | None = None) -> Simulation:
