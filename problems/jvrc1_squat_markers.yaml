@@ -14,8 +14,11 @@ input:
 dt: 0.01
 n_basis: 30
 # The pre-#16 contact settings on purpose: with the sole tilt 0.1 deg and the ends at rest
-# (the defaults now) the MuJoCo check falls with either feed-forward (results/bench/cop_gap.md);
-# JVRC-1's balance is marginal either way (min CoP margin 0 mm, foot lift 2 mm).
+# (the defaults now) the MuJoCo check falls with the gravity feed-forward and, with the inverse
+# dynamics one, tips the trunk 21 deg and lifts a foot 26 mm (measured at 0f6ed95:
+# tools/bench_cop_gap.py --problems problems/jvrc1_squat_markers.yaml
+#   --variant "new: foot_tilt_deg=0.1 end_velocity_rad_s=0.05");
+# with these it stands (min CoP margin 0 mm, foot lift 1.7 mm: marginal either way).
 tolerances: {foot_height_m: 0.001, foot_tilt_deg: 0.5, foot_slip_m: 0.001, foot_yaw_deg: 0.5,
              com_margin_m: 0.02, end_velocity_rad_s: -1}
 solver: {name: interior-point}
