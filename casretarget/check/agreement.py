@@ -26,7 +26,7 @@ the gap; the executed motion must come closer to the plan
 from __future__ import annotations
 
 import numpy as np
-from scipy.spatial.transform import Rotation, Slerp
+from scipy.spatial.transform import Rotation
 
 from casretarget.base.trajectory import Trajectory
 from casretarget.check.feedforward import plan_feedforward
@@ -42,15 +42,6 @@ EDGE = 2
 
 def _rms(err: np.ndarray) -> float | None:
     return float(np.sqrt(np.mean(np.sum(err**2, axis=1)))) if len(err) else None
-
-
-def _planned_orientation(plan: Trajectory, t: np.ndarray) -> Rotation:
-    """The plan's base orientation at times ``t`` (slerp; held outside the plan's span)."""
-    quat = np.asarray(plan.base_quat, float)
-    if len(plan.time) < 2:
-        return Rotation.from_quat(np.tile(quat[0], (len(t), 1)))
-    slerp = Slerp(plan.time, Rotation.from_quat(quat))
-    return slerp(np.clip(t, plan.time[0], plan.time[-1]))
 
 
 def cop_gap(robot: Robot, sim, plan: Trajectory) -> dict:
@@ -71,7 +62,8 @@ def cop_gap(robot: Robot, sim, plan: Trajectory) -> dict:
     if len(idx) < 2 * EDGE + 3:
         return out
     t = sim.time[idx]
-    rot_err = _planned_orientation(plan, t).inv() * Rotation.from_quat(sim.base_quat[idx])
+    planned = Rotation.from_quat(plan.base_at(t)[1])  # slerp, held outside its span
+    rot_err = planned.inv() * Rotation.from_quat(sim.base_quat[idx])
     out["max_base_orientation_error_deg"] = float(np.degrees(rot_err.magnitude().max()))
     executed = Trajectory(
         t.copy(), sim.base_pos[idx], sim.base_quat[idx], sim.joints[idx], list(sim.joint_names)

@@ -91,6 +91,7 @@ from casretarget.base.trajectory import Trajectory
 from casretarget.check.agreement import AGREEMENT_KEYS, cop_gap
 from casretarget.check.feedforward import check_mode, joint_columns, plan_feedforward
 from casretarget.check.metrics import outcome_metrics, prediction_metrics
+from casretarget.config.settings import Simulation
 from casretarget.robots.model import SIDES, Robot
 
 METRIC_KEYS = (
@@ -153,7 +154,7 @@ class SimulationOptions:
     post_fall_s: float = 0.5
     gravity_feedforward: bool = True
     noslip_iterations: int = 0
-    feedforward: str = "inverse_dynamics"  # the problems' default (config.settings.Simulation)
+    feedforward: str = Simulation().feedforward  # the problems' default, declared once
 
     def feedforward_mode(self) -> str:
         """The effective feed-forward (``gravity_feedforward=False`` means ``none``)."""
@@ -389,7 +390,7 @@ class _Timeline:
     torso_z_ref: np.ndarray
     cop_plan_log: np.ndarray
     tau_plan_log: np.ndarray
-    feedforward: str = "inverse_dynamics"
+    feedforward: str
 
 
 def _timeline(
@@ -449,13 +450,12 @@ def _feedforward_torques(robot: Robot, trajectory: Trajectory, plan, mode: str, 
     that torque held through the 0.3 s settle the trunk was already 3.4 deg off at t0 and the
     robot fell at 1.3 s; see ``results/bench/cop_gap.md`` for the shipped problems."""
     t0, t_end = float(trajectory.time[0]), float(trajectory.time[-1])
-    static = static_torques(robot, trajectory)
-    tau = plan.torques if mode == "inverse_dynamics" else static
     tc = np.clip(t_step, t0, t_end)
+    held = _interp_rows(tc, trajectory.time, static_torques(robot, trajectory))
+    if mode != "inverse_dynamics":
+        return held
     inside = (t_step >= t0) & (t_step <= t_end)
-    along = _interp_rows(tc, trajectory.time, tau)
-    held = _interp_rows(tc, trajectory.time, static)
-    return np.where(inside[:, None], along, held)
+    return np.where(inside[:, None], _interp_rows(tc, trajectory.time, plan.torques), held)
 
 
 def _interp_rows(t: np.ndarray, tp: np.ndarray, values: np.ndarray) -> np.ndarray:

@@ -792,8 +792,9 @@ class RestAtEnds(ConstraintTerm):
     point: the 200 Hz deep squat on TALOS starts at 1.45 rad/s (hip pitch) and ends at 1.92,
     and its legs and torso saturate (ratio 1.00) at ``t_0``; the shipped TALOS squat's torso
     pitch reaches 0.99 at its last sample (0.67 rad/s). The base needs no rows of its own:
-    with the feet fixed it follows the joints. Off by default (``end_velocity_rad_s < 0``);
-    measured all the same (``end_speed_rad_s``).
+    with the feet fixed it follows the joints. On by default (0.05 rad/s,
+    :class:`~casretarget.config.settings.Tolerances`); ``end_velocity_rad_s < 0`` switches it
+    off; measured all the same (``end_speed_rad_s``).
     """
 
     kind: ClassVar[str] = "end_velocity"

@@ -55,9 +55,12 @@ import scipy.sparse.linalg as spla
 from casretarget.base import progress
 from casretarget.base.errors import SolverError
 from casretarget.base.pool import one_blas_thread
+from casretarget.config.solver_options import InteriorPointOptions
 from casretarget.smoothing.result import SolveResult
 
 __all__ = ["InteriorPointSettings", "solve_interior_point", "time_groups", "time_order"]
+
+_OPTIONS = InteriorPointOptions()  # the problem options' defaults
 
 
 @dataclass(frozen=True)
@@ -99,9 +102,11 @@ class InteriorPointSettings:
         acceptable_constr_viol_tol: See ``acceptable_iter``.
     """
 
-    tol: float = 1e-6
-    max_iter: int = 300
-    mu_init: float = 0.1
+    # The options a problem file may set take their defaults from the one declaration of
+    # them (config.solver_options.InteriorPointOptions); the rest are the algorithm's own.
+    tol: float = _OPTIONS.tol
+    max_iter: int = _OPTIONS.max_iter
+    mu_init: float = _OPTIONS.mu_init
     kappa_eps: float = 10.0
     kappa_mu: float = 0.2
     theta_mu: float = 1.5
@@ -109,14 +114,14 @@ class InteriorPointSettings:
     bound_push: float = 1e-2
     delta_c: float = 1e-9
     obj_scaling_max_gradient: float = 100.0
-    mu_strategy: str = "adaptive"
+    mu_strategy: str = _OPTIONS.mu_strategy
     hessian: str = "exact"
-    factorisation: str = "fronts"
-    compile: str = "yes"
-    acceptable_iter: int = 3
-    acceptable_obj_change_tol: float = 1e-5
-    acceptable_constr_viol_tol: float = 1e-4
-    correctors: int = 3
+    factorisation: str = _OPTIONS.factorisation
+    compile: str = _OPTIONS.compile
+    acceptable_iter: int = _OPTIONS.acceptable_iter
+    acceptable_obj_change_tol: float = _OPTIONS.acceptable_obj_change_tol
+    acceptable_constr_viol_tol: float = _OPTIONS.acceptable_constr_viol_tol
+    correctors: int = _OPTIONS.correctors
 
 
 def _acceptable(history: list, mu: float, cfg: InteriorPointSettings) -> bool:
