@@ -359,3 +359,22 @@ def test_figures(tmp_path, run_inputs, fpca_inputs):
             tmp_path / "ankle.png", t, curves, "right_ankle_pitch_joint", "angle [rad]"
         )
     )
+
+
+def test_a_residual_of_two_samples_is_drawn_as_markers(tmp_path, monkeypatch):
+    """``end_speed_rad_s`` has values at the first and last sample only: a plain line draws
+    nothing between NaNs, so such columns get markers; full columns stay lines."""
+    import pandas as pd
+
+    from casretarget.output import figures
+
+    seen = {}
+    monkeypatch.setattr(figures, "_save", lambda fig, path: seen.setdefault("fig", fig) and path)
+    t = np.linspace(0.0, 1.0, 50)
+    ends = np.full(50, np.nan)
+    ends[[0, -1]] = 0.03
+    figures.plot_residuals(
+        tmp_path / "r.png", pd.DataFrame({"time": t, "full": np.sin(t), "end_speed_rad_s": ends})
+    )
+    full, few = (ax.get_lines()[0] for ax in seen["fig"].axes[:2])
+    assert full.get_marker() in ("None", None, "") and few.get_marker() == "o"

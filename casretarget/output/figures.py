@@ -102,6 +102,9 @@ def plot_joint_curves(
     return _save(fig, path)
 
 
+FEW_POINTS = 10  # residual columns with at most this many values are drawn as markers
+
+
 def plot_residuals(path, residuals_df: pd.DataFrame, tolerances: Mapping | None = None) -> Path:
     """One subplot per residual column over time, with its tolerance as a dashed line.
 
@@ -122,7 +125,11 @@ def plot_residuals(path, residuals_df: pd.DataFrame, tolerances: Mapping | None 
     t = residuals_df["time"].to_numpy(float)
     fig, axes = _grid(len(cols), ncols=2, w=5.0)
     for ax, c in zip(axes, cols, strict=False):
-        ax.plot(t, pd.to_numeric(residuals_df[c], errors="coerce"), color="C0", lw=1.3)
+        y = pd.to_numeric(residuals_df[c], errors="coerce")
+        # a residual of a few samples only (end_speed_rad_s: first and last) has no line
+        # between them: markers, or the panel is empty
+        few = int(np.isfinite(y).sum()) <= FEW_POINTS
+        ax.plot(t, y, color="C0", lw=1.3, marker="o" if few else None, ms=5)
         tol = tolerances.get(c)
         if tol is not None:
             for v in np.atleast_1d(np.asarray(tol, float)):
