@@ -254,10 +254,14 @@ def test_long_intervals_are_split_in_two_fronts_with_the_same_solve(g1):
     assert np.abs(k @ fc.solve(b) - b).max() <= 1e-10 * np.abs(b).max()
 
 
-def test_frontal_cholesky_solves_and_refuses_indefinite(nlp):
-    """Dense fronts per knot interval: the solve matches the matrix to 1e-10 relative; a
-    negative pivot anywhere is reported (False), as LAPACK's potrf does."""
+@pytest.mark.parametrize("kernel", [False, True], ids=["python", "kernel"])
+def test_frontal_cholesky_solves_and_refuses_indefinite(nlp, kernel):
+    """Dense fronts per knot interval, in Python and in the C kernel: the solve matches the
+    matrix to 1e-10 relative; a negative pivot anywhere is reported (False), as LAPACK's
+    potrf does; only lower triangles are read."""
     k, _, fc = _time_ordered_gram(nlp)
+    if fc.use_kernel(kernel) != kernel:
+        pytest.skip("no C compiler on this machine (the fronts run in Python)")
     n = k.shape[0]
     assert fc.factor(k.data)
     b = np.random.default_rng(2).normal(size=n)
@@ -277,6 +281,40 @@ def test_frontal_cholesky_solves_and_refuses_indefinite(nlp):
     diag = np.flatnonzero(np.repeat(np.arange(n), np.diff(k.indptr)) == k.indices)
     bad.data[diag[n // 2]] = -1.0
     assert not fc.factor(bad.data)
+
+
+def test_frontal_kernel_equals_the_python_loop(nlp):
+    """The C kernel and the Python loop: the same factor (solves to 1e-13 relative), with
+    and without a shift, on the same matrix; refusing the same indefinite one."""
+    k, _, fc = _time_ordered_gram(nlp)
+    if not fc.use_kernel(True):
+        pytest.skip("no C compiler on this machine (the fronts run in Python)")
+    b = np.random.default_rng(5).normal(size=k.shape[0])
+    for delta in (0.0, 0.3):
+        out = []
+        for on in (True, False):
+            fc.use_kernel(on)
+            assert fc.factor(k.data, delta)
+            out.append(fc.solve(b))
+        assert np.abs(out[0] - out[1]).max() <= 1e-13 * np.abs(out[1]).max()
+    for on in (True, False):
+        fc.use_kernel(on)
+        assert not fc.factor(k.data, delta=-10.0 * abs(k.data).max())
+
+
+def test_frontal_kernel_is_skipped_without_a_compiler(monkeypatch):
+    """``$CASRETARGET_NO_KERNEL`` (as no compiler): :func:`kernel` is None, the fronts run
+    in Python."""
+    from casretarget.smoothing import frontal
+
+    monkeypatch.setattr(frontal, "_KERNEL", [])
+    monkeypatch.setenv("CASRETARGET_NO_KERNEL", "1")
+    assert frontal.kernel() is None
+    monkeypatch.setattr(frontal, "_KERNEL", [])
+    monkeypatch.delenv("CASRETARGET_NO_KERNEL")
+    from casretarget.smoothing.derivatives import compiler
+
+    assert (frontal.kernel() is not None) == (compiler() is not None)
 
 
 def test_compiled_blocks_match_and_are_cached(tmp_path, monkeypatch):

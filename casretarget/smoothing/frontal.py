@@ -12,15 +12,106 @@ variables, 1.26 M nonzeros): SuperLU in the same order 0.083 s; see
 
 A failed dense Cholesky (LAPACK ``potrf``, ``info > 0``) means K is not positive definite:
 the caller's inertia correction then adds ``delta I``.
+
+The numeric loops run in C when a C compiler is found (``frontal_kernel.c``, compiled once
+into the cache directory of the compiled blocks, BLAS / LAPACK taken from scipy's own
+``cython_blas`` / ``cython_lapack``): the Python loop spends a third of a factorisation and
+most of a solve between its ~60 fronts' LAPACK calls. Without a compiler, the same
+operations run through ``scipy.linalg.lapack`` (the two agree to rounding: test).
 """
 
 from __future__ import annotations
+
+import ctypes
+import hashlib
+import os
+import subprocess
+import tempfile
+from pathlib import Path
 
 import numpy as np
 import scipy.sparse as sp
 from scipy.linalg import blas, lapack
 
-__all__ = ["FrontalCholesky"]
+__all__ = ["FrontalCholesky", "kernel"]
+
+KERNEL_SOURCE = Path(__file__).with_name("frontal_kernel.c")
+KERNEL_FLAGS = ("-O2", "-fPIC", "-shared")
+_KERNEL: list = []  # [library or None], once per process
+
+
+def _capsule_address(module, name: str) -> int:
+    """Address of a scipy ``cython_blas`` / ``cython_lapack`` routine (its PyCapsule)."""
+    capsule = module.__pyx_capi__[name]
+    get_name = ctypes.pythonapi.PyCapsule_GetName
+    get_name.restype, get_name.argtypes = ctypes.c_char_p, [ctypes.py_object]
+    get_pointer = ctypes.pythonapi.PyCapsule_GetPointer
+    get_pointer.restype = ctypes.c_void_p
+    get_pointer.argtypes = [ctypes.py_object, ctypes.c_char_p]
+    return int(get_pointer(capsule, get_name(capsule)))
+
+
+def _build_kernel() -> Path | None:
+    """The compiled kernel (built once, kept under a digest of its source and flags)."""
+    from casretarget.smoothing.derivatives import cache_dir, compiler
+
+    cc = compiler()
+    if cc is None or os.environ.get("CASRETARGET_NO_KERNEL"):
+        return None
+    src = KERNEL_SOURCE.read_bytes()
+    key = hashlib.sha1(src + " ".join(KERNEL_FLAGS).encode()).hexdigest()[:20]
+    d = cache_dir()
+    so = d / f"frontal_kernel_{key}.so"
+    if so.exists():
+        return so
+    try:
+        d.mkdir(parents=True, exist_ok=True)
+        with tempfile.TemporaryDirectory(dir=d) as tmp:
+            out = os.path.join(tmp, "lib.so")
+            subprocess.run(
+                [cc, *KERNEL_FLAGS, str(KERNEL_SOURCE), "-o", out], check=True,
+                capture_output=True,
+            )  # fmt: skip
+            os.replace(out, so)  # atomic: a concurrent run sees all of it or nothing
+    except (OSError, subprocess.CalledProcessError):
+        return None
+    return so
+
+
+def kernel():
+    """The C kernel (``ctypes`` library with its BLAS set), or None: no compiler, compiling
+    failed, or ``$CASRETARGET_NO_KERNEL`` set."""
+    if not _KERNEL:
+        so = _build_kernel()
+        lib = None
+        if so is not None:
+            try:
+                lib = ctypes.CDLL(str(so))
+                import scipy.linalg.cython_blas as cb
+                import scipy.linalg.cython_lapack as cl
+
+                lib.cr_set_blas(
+                    *[
+                        ctypes.c_void_p(_capsule_address(m, n))
+                        for m, n in (
+                            (cl, "dpotrf"),
+                            (cb, "dtrsm"),
+                            (cb, "dsyrk"),
+                            (cb, "dtrsv"),
+                            (cb, "dgemv"),
+                        )
+                    ]
+                )
+                lib.cr_factor.restype = ctypes.c_int
+                lib.cr_solve.restype = None
+            except (OSError, AttributeError, KeyError):
+                lib = None
+        _KERNEL.append(lib)
+    return _KERNEL[0]
+
+
+def _ptr(a: np.ndarray):
+    return a.ctypes.data_as(ctypes.c_void_p)
 
 
 class FrontalCholesky:
@@ -88,6 +179,72 @@ class FrontalCholesky:
             for _, src in self.fill
         ]
         self.factors: list[tuple[np.ndarray, np.ndarray]] = []
+        self.plan: dict | None = None
+        self.lib = None
+
+    def use_kernel(self, on: bool = True) -> bool:
+        """Run :meth:`factor` and :meth:`solve` in the C kernel when ``on`` and it is
+        available (see :func:`kernel`); returns whether it is used."""
+        self.lib = kernel() if on else None
+        if self.lib is not None and self.plan is None:
+            self.plan = self._plan()
+        return self.lib is not None
+
+    def _plan(self) -> dict:
+        """The kernel's arrays: front sizes and offsets, fill and carry entries, later
+        variables (the same operations as the Python loop)."""
+        no = np.array([b - a for a, b in self.groups], np.int32)
+        nf = np.array([len(f) for f in self.fronts], np.int32)
+        off = np.r_[0, np.cumsum(nf.astype(np.int64) ** 2)]
+        c_src, c_dst = [np.zeros(0, np.int64)], [np.zeros(0, np.int64)]
+        for g in range(1, len(self.groups)):
+            pn, po, n = int(nf[g - 1]), int(no[g - 1]), int(nf[g])
+            r = pn - po
+            cpos = np.searchsorted(self.fronts[g], self.fronts[g - 1][po:])
+            i, j = np.tril_indices(r)
+            c_src.append((po + i) + (po + j) * pn)
+            c_dst.append(cpos[i] + cpos[j] * n)
+        later = [
+            f[b - a :].astype(np.int64) for (a, b), f in zip(self.groups, self.fronts, strict=True)
+        ]
+
+        def ptr(parts) -> np.ndarray:
+            return np.r_[0, np.cumsum([len(x) for x in parts])].astype(np.int64)
+
+        return {
+            "a": np.array([a for a, _ in self.groups], np.int32), "no": no, "nf": nf,
+            "off": off[:-1].astype(np.int64), "work": np.zeros(int(off[-1])),
+            "fill_ptr": ptr([d for d, _ in self.fill]),
+            "fill_dst": np.concatenate([d for d, _ in self.fill]).astype(np.int64),
+            "fill_src": np.concatenate([s for _, s in self.fill]).astype(np.int64),
+            "carry_ptr": ptr(c_src), "carry_src": np.concatenate(c_src).astype(np.int64),
+            "carry_dst": np.concatenate(c_dst).astype(np.int64),
+            "later_ptr": ptr(later), "later_idx": np.concatenate(later),
+            "tmp": np.zeros(max(1, int((nf - no).max()))),
+        }  # fmt: skip
+
+    def _factor_kernel(self, data: np.ndarray, delta: float) -> bool:
+        p = self.plan
+        assert p is not None and self.lib is not None
+        data = np.ascontiguousarray(data, float)
+        info = self.lib.cr_factor(
+            ctypes.c_int(len(self.groups)), _ptr(p["no"]), _ptr(p["nf"]), _ptr(p["off"]),
+            _ptr(p["work"]), _ptr(p["fill_ptr"]), _ptr(p["fill_dst"]), _ptr(p["fill_src"]),
+            _ptr(data), _ptr(p["carry_ptr"]), _ptr(p["carry_src"]), _ptr(p["carry_dst"]),
+            ctypes.c_double(delta),
+        )  # fmt: skip
+        return info == 0
+
+    def _solve_kernel(self, rhs: np.ndarray) -> np.ndarray:
+        p = self.plan
+        assert p is not None and self.lib is not None
+        z = np.array(rhs, float)
+        self.lib.cr_solve(
+            ctypes.c_int(len(self.groups)), _ptr(p["a"]), _ptr(p["no"]), _ptr(p["nf"]),
+            _ptr(p["off"]), _ptr(p["work"]), _ptr(p["later_ptr"]), _ptr(p["later_idx"]),
+            _ptr(z), _ptr(p["tmp"]),
+        )  # fmt: skip
+        return z
 
     @classmethod
     def from_matrix(cls, k: sp.csc_matrix, groups) -> FrontalCholesky:
@@ -103,6 +260,8 @@ class FrontalCholesky:
         Each front is column-major and holds its lower triangle only (``potrf``, ``trsm`` and
         ``syrk`` read no other): measured on the G1 squat's matrix, 25.5 ms against 30 ms
         with full fronts, ``np.ix_`` and a general product for the Schur complement."""
+        if self.lib is not None:
+            return self._factor_kernel(data, delta)
         factors = []
         carried = None
         for (a, b), front, (dst, src), cpos, rng in zip(
@@ -131,6 +290,8 @@ class FrontalCholesky:
     def solve(self, rhs: np.ndarray) -> np.ndarray:
         """Solve with the last factorisation (vectors in elimination order; LAPACK ``trtrs``
         directly: scipy's ``solve_triangular`` wrapper cost 40 us per call, 62 calls per solve)."""
+        if self.lib is not None:
+            return self._solve_kernel(rhs)
         z = np.array(rhs, float)
         for (a, b), front, (l11, l21) in zip(self.groups, self.fronts, self.factors, strict=True):
             zo = lapack.dtrtrs(l11, z[a:b], lower=1)[0]

@@ -217,10 +217,14 @@ class CondensedFactor:
             order (``tril(K[perm][:, perm])``), :meth:`solve` right-hand sides in the
             variables' order.
         groups: ``(start, stop)`` groups of that order (:func:`time_groups`); None: SuperLU.
+        kernel: Run the fronts in the compiled C kernel when it is available
+            (:func:`casretarget.smoothing.frontal.kernel`).
     """
 
-    def __init__(self, perm: np.ndarray, groups: list[tuple[int, int]] | None = None) -> None:
-        self.perm, self.groups = perm, groups
+    def __init__(
+        self, perm: np.ndarray, groups: list[tuple[int, int]] | None = None, kernel: bool = True
+    ) -> None:
+        self.perm, self.groups, self.kernel = perm, groups, kernel
         self.matrix: sp.csc_matrix | None = None
         self.diag = np.zeros(0)
         self.delta = 0.0
@@ -238,6 +242,7 @@ class CondensedFactor:
 
             if self.frontal is None or self.frontal_nnz != kp.nnz:
                 self.frontal = FrontalCholesky.from_matrix(kp, self.groups)
+                self.frontal.use_kernel(self.kernel)
                 self.frontal_nnz = kp.nnz
                 self.diag_pos = _diagonal_positions(kp)
             if not self.frontal.factor(kp.data, delta):
@@ -492,9 +497,11 @@ class _Step:
 class _Newton:
     """The condensed primal-dual Newton step with Ipopt's inertia correction."""
 
-    def __init__(self, assembly, perm: np.ndarray, groups, delta_c: float) -> None:
+    def __init__(
+        self, assembly, perm: np.ndarray, groups, delta_c: float, kernel: bool = True
+    ) -> None:
         self.assembly = assembly
-        self.factor = CondensedFactor(perm, groups)
+        self.factor = CondensedFactor(perm, groups, kernel)
         self.delta_c = delta_c
         self.delta_w_last = 0.0
         self.perturbed = False
@@ -918,7 +925,7 @@ def solve_interior_point(nlp, settings: InteriorPointSettings | None = None) -> 
         nlp, perm, ev.sf, ev.sg, cfg.hessian == "convexified", cfg.compile == "yes", ev.rows
     )
     newton = _Newton(assembly, perm, groups if cfg.factorisation == "fronts" else None,
-                     cfg.delta_c)  # fmt: skip
+                     cfg.delta_c, cfg.compile == "yes")  # fmt: skip
     theta0 = float(np.abs(_infeasibility(cur.g, cur.it, r)).sum())
     filt = _Filter(1e-4 * max(1.0, theta0), THETA_MAX_FACT * max(1.0, theta0))
     mu, history, status = cfg.mu_init, [], "Maximum_Iterations_Exceeded"

@@ -550,7 +550,7 @@ class NewtonSteps:
         self.asm = CondensedAssembly(
             nlp, perm, prob.sf, np.ones(m), False, compile_blocks, prob.rows
         )
-        self.factor = CondensedFactor(perm, groups)
+        self.factor = CondensedFactor(perm, groups, compile_blocks)
         self.prob, self.perm = prob, perm
         self.n_factor = 0
         self.diag_pos: np.ndarray | None = None
