@@ -73,8 +73,10 @@ def newton_block(jfn, jr, jc, hfn, hr, hc, m_rows: int, lifted: bool, hessian: b
     (compiled, 1 BLAS thread, same process): 14.9 -> 8.2 ms per evaluation. ``ca.cse`` (the
     Jacobian's and the Hessian's common subexpressions shared: 40k instructions) gave
     7.95 ms, gcc -O1 finds most of them, and cost 0.33 s of set-up per process: not used.
-    Thread maps (``map(n, "thread", 2)``, or two halves in Python threads) did not run in
-    parallel on the shared 2-core machine (12.3 and 10.4 ms): not used.
+    Thread maps (``map(n, "thread", 2)``) ran serially (G1 solve 1.99 -> 2.18 s). Two
+    halves in Python threads (CasADi's buffer evaluation releases the GIL) run in parallel:
+    7.7 -> 4.1 ms per call alone, but in a solve only 0.264 -> 0.217 s of its ~2.1 s, for
+    0.14 s more CPU (quiet 2-core machine, 5 alternating repeats): not used.
 
     Cached per block functions (their digest for :func:`compiled` is computed once).
     """
