@@ -170,23 +170,28 @@ def test_inverse_dynamics_feedforward_makes_the_simulation_agree_with_the_plan(g
     assert ind["min_cop_margin_m"] > 0.02 > 0.005 > grav["min_cop_margin_m"]
 
 
-def test_settle_and_hold_get_the_static_torques_not_the_first_and_last_dynamics(g1):
-    """Before t0 and after the end the robot is at rest: the feed-forward is the held
-    posture's quasi-static torque, not the inverse dynamics of the first / last sample
-    (which carries the motion's acceleration: held through the settle, it tilted the
-    sit-to-stand's trunk by 3.4 deg before t0 and made it fall)."""
-    from casretarget.check.simulate import _feedforward_torques
+def test_settle_and_hold_get_the_static_torques_and_cop_not_the_end_dynamics(g1):
+    """Before t0 and after the end the robot is at rest: the feed-forward and the planned
+    torques and CoP are the held posture's quasi-static ones, not the inverse dynamics of
+    the first / last sample (which carries the motion's acceleration: held through the
+    settle, it tilted the sit-to-stand's trunk by 3.4 deg before t0 and made it fall; as the
+    planned CoP of the hold it was most of the deep squat's CoP prediction error)."""
+    from casretarget.check.simulate import _planned
 
     tr = sway(g1, amplitude=0.2, period=1.0)
     plan = plan_feedforward(g1, tr, "inverse_dynamics")
-    static = static_torques(g1, tr)
+    static = plan_feedforward(g1, tr, "gravity")
+    np.testing.assert_allclose(static.torques, static_torques(g1, tr), atol=1e-12)
     t = np.array([tr.time[0] - 0.2, tr.time[0], 0.5 * (tr.time[0] + tr.time[-1]),
                   tr.time[-1], tr.time[-1] + 0.3])  # fmt: skip
-    tau = _feedforward_torques(g1, tr, plan, "inverse_dynamics", t)
-    np.testing.assert_allclose(tau[0], static[0], atol=1e-9)
-    np.testing.assert_allclose(tau[-1], static[-1], atol=1e-9)
-    np.testing.assert_allclose(tau[1], plan.torques[0], atol=1e-9)
-    np.testing.assert_allclose(tau[3], plan.torques[-1], atol=1e-9)
-    assert np.abs(plan.torques[0] - static[0]).max() > 0.5  # the case that mattered [N m]
-    grav = _feedforward_torques(g1, tr, plan, "gravity", t)
-    np.testing.assert_allclose(grav[[0, 1, 3, 4]], static[[0, 0, -1, -1]], atol=1e-9)
+    for field in ("torques", "cop"):
+        moving, held = getattr(plan, field), getattr(static, field)
+        out = _planned(tr, plan, static, t, field)
+        np.testing.assert_allclose(out[0], held[0], atol=1e-9)
+        np.testing.assert_allclose(out[-1], held[-1], atol=1e-9)
+        np.testing.assert_allclose(out[1], moving[0], atol=1e-9)
+        np.testing.assert_allclose(out[3], moving[-1], atol=1e-9)
+    assert np.abs(plan.torques[0] - static.torques[0]).max() > 0.5  # the case that mattered
+    assert np.abs(plan.cop[-1] - static.cop[-1]).max() > 0.005  # [m]
+    grav = _planned(tr, static, static, t, "torques")
+    np.testing.assert_allclose(grav[[0, 1, 3, 4]], static.torques[[0, 0, -1, -1]], atol=1e-9)

@@ -372,8 +372,9 @@ class _Timeline:
         base_ref_log: Commanded base position per log sample [m].
         torso_z_ref: Commanded torso z axis per log sample (world).
         cop_plan_log: The plan's centre of pressure per log sample (inverse dynamics,
-            :mod:`casretarget.check.feedforward`) [m].
-        tau_plan_log: The plan's joint torques per log sample (inverse dynamics) [N m].
+            :mod:`casretarget.check.feedforward`; while settling and holding, the held
+            posture's static one) [m].
+        tau_plan_log: The plan's joint torques per log sample (the same) [N m].
         feedforward: The servo feed-forward used (``SimulationOptions.feedforward_mode``).
     """
 
@@ -410,9 +411,11 @@ def _timeline(
     ratio = np.divide(mr.kd, mr.kp, out=np.zeros_like(mr.kd), where=mr.kp > 0)
     ctrl_all = q_ref + ratio * v_ref
     plan = plan_feedforward(robot, trajectory, "inverse_dynamics")
+    static = plan_feedforward(robot, trajectory, "gravity")
     mode = opt.feedforward_mode()
     if mode != "none":
-        tau_t = _feedforward_torques(robot, trajectory, plan, mode, t_step)
+        tau_t = _planned(trajectory, plan if mode == "inverse_dynamics" else static, static,
+                         t_step, "torques")  # fmt: skip
         ctrl_all += np.divide(tau_t, mr.kp, out=np.zeros_like(tau_t), where=mr.kp > 0)
     # Log after steps k = every-1, 2*every-1, ...: state at time t_step[k] + dt.
     log_steps = np.arange(every - 1, n_steps, every)
@@ -433,29 +436,35 @@ def _timeline(
         # Commanded torso z axis per log sample: a fall is a departure from the motion,
         # not a posture (a squat may lean the trunk forward by more than 30 deg).
         torso_z_ref=_torso_axes(robot, base_ref_log, base_quat_ref_log, q_ref_log),
-        cop_plan_log=_interp_rows(np.clip(t_log, t0, t_end), plan.time, plan.cop),
-        tau_plan_log=_interp_rows(np.clip(t_log, t0, t_end), plan.time, plan.torques),
+        cop_plan_log=_planned(trajectory, plan, static, t_log, "cop"),
+        tau_plan_log=_planned(trajectory, plan, static, t_log, "torques"),
         feedforward=mode,
     )
 
 
-def _feedforward_torques(robot: Robot, trajectory: Trajectory, plan, mode: str, t_step):
-    """Feed-forward joint torques at each step time [N m]: the plan's inverse dynamics
-    (``inverse_dynamics``) or its quasi-static torques (``gravity``) along the trajectory,
-    and the quasi-static torques of the held first / last posture while settling and holding.
+def _planned(trajectory: Trajectory, plan, static, t: np.ndarray, field: str) -> np.ndarray:
+    """A planned quantity (``torques`` or ``cop`` of a
+    :class:`~casretarget.check.feedforward.Feedforward`) at times ``t``: ``plan``'s along the
+    trajectory, the held first / last posture's static one (``static``) while settling and
+    holding.
 
     Why static outside the trajectory: the robot is at rest there (the velocity feed-forward is
-    zero too), but the first sample's inverse dynamics carries the motion's initial
-    acceleration. Measured on g1_sit_to_stand (ends at rest, so it starts accelerating): with
-    that torque held through the 0.3 s settle the trunk was already 3.4 deg off at t0 and the
-    robot fell at 1.3 s; see ``results/bench/cop_gap.md`` for the shipped problems."""
+    zero too), but the first / last sample's inverse dynamics carries the motion's initial /
+    final acceleration.
+    - Torques: measured on g1_sit_to_stand (ends at rest, so it starts accelerating): with
+      that torque held through the 0.3 s settle the trunk was already 3.4 deg off at t0 and
+      the robot fell at 1.3 s.
+    - CoP: on talos_deep_squat the last sample's inverse-dynamics CoP (7.5 cm behind the
+      static one, the motion still decelerating) was the planned CoP of the whole 1 s hold,
+      while the simulated robot stood still on its static CoP: most of its 46.6 mm
+      ``cop_prediction_rmse_m``.
+    See ``results/bench/cop_gap.md`` for the shipped problems."""
     t0, t_end = float(trajectory.time[0]), float(trajectory.time[-1])
-    tc = np.clip(t_step, t0, t_end)
-    held = _interp_rows(tc, trajectory.time, static_torques(robot, trajectory))
-    if mode != "inverse_dynamics":
-        return held
-    inside = (t_step >= t0) & (t_step <= t_end)
-    return np.where(inside[:, None], _interp_rows(tc, trajectory.time, plan.torques), held)
+    tc = np.clip(t, t0, t_end)
+    inside = (t >= t0) & (t <= t_end)
+    moving = _interp_rows(tc, trajectory.time, getattr(plan, field))
+    held = _interp_rows(tc, trajectory.time, getattr(static, field))
+    return np.where(inside[:, None], moving, held)
 
 
 def _interp_rows(t: np.ndarray, tp: np.ndarray, values: np.ndarray) -> np.ndarray:
