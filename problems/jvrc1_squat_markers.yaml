@@ -20,6 +20,6 @@ n_basis: 30
 #   --variant "new: foot_tilt_deg=0.1 end_velocity_rad_s=0.05");
 # with these it stands (min CoP margin 0 mm, foot lift 1.7 mm: marginal either way).
 tolerances: {foot_height_m: 0.001, foot_tilt_deg: 0.5, foot_slip_m: 0.001, foot_yaw_deg: 0.5,
-             com_margin_m: 0.02, end_velocity_rad_s: -1}
+             com_margin_m: 0.02, end_velocity_rad_s: -1, end_acceleration_rad_s2: -1}
 solver: {name: interior-point}
 simulation: {feedforward: inverse_dynamics}

@@ -23,7 +23,7 @@ def _problem(robot, n=40, zmp=True, formulation="reduced", hessian="exact"):
     # the contact settings these tests were measured on (the defaults before issue #16's
     # flat soles and ends at rest: with those the correctors take 30 iterations against 29)
     tol = {**TOLERANCE_DEFAULTS, "zmp_margin_m": 0.0 if zmp else -1.0, "foot_tilt_deg": 0.5,
-           "end_velocity_rad_s": -1.0}  # fmt: skip
+           "end_velocity_rad_s": -1.0, "end_acceleration_rad_s2": -1.0}  # fmt: skip
     return build_nlp(
         robot, UniformCubicBSpline(t[0], t[-1], 8), t, q,
         np.random.default_rng(2).uniform(0.5, 2.0, q.shape), default_terms(robot, tol),

@@ -78,8 +78,9 @@ def test_max_iterations_gives_failure_report_and_exit_1(tmp_path, capsys):
 
 def test_infeasible_problem_reports_the_constraint(tmp_path):
     # CoM 50 cm inside the feet: impossible. The ends at rest off: after 8 iterations their
-    # rows are still violated by ~0.5 rad/s, which ranks above 0.3 m (raw excess)
-    raw = {**TINY, "tolerances": {"com_margin_m": 0.5, "end_velocity_rad_s": -1.0}}
+    # rows are still violated by ~0.5 rad/s (or rad/s^2), which ranks above 0.3 m (raw excess)
+    ends_off = {"end_velocity_rad_s": -1.0, "end_acceleration_rad_s2": -1.0}
+    raw = {**TINY, "tolerances": {"com_margin_m": 0.5, **ends_off}}
     raw["solver"] = {"name": "ipopt", "options": {"max_iter": 8}}
     out = tmp_path / "out"
     assert main(["run", str(problem_file(tmp_path, raw)), "--out", str(out), *RUN]) == 1

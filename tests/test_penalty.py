@@ -21,6 +21,7 @@ TOL = {
     "foot_yaw_deg": 0.5,
     "com_margin_m": 0.02,
     "end_velocity_rad_s": -1.0,  # the settings these tests were measured on (before #16)
+    "end_acceleration_rad_s2": -1.0,
 }
 TINY = {
     "name": "tiny_squat",

@@ -52,7 +52,8 @@ def test_shipped_problem_loads_and_its_input_fits_the_basis(name, request):
     problem = load_problem(path)
     assert problem.name == path.stem  # results/<name>/ is the file's name
     tol = problem.tolerances.as_dict()
-    switches = {"zmp_margin_m", "leg_torque_ratio", "end_velocity_rad_s"}  # < 0: term off
+    # < 0: term (or rows) off
+    switches = {"zmp_margin_m", "leg_torque_ratio", "end_velocity_rad_s", "end_acceleration_rad_s2"}
     assert all(v > 0 for k, v in tol.items() if k not in switches)
     robot = load_robot(problem.robot)
     mapped, motion = prepare_input(problem, robot)

@@ -91,7 +91,13 @@ def sample_trajectory(robot: Robot, traj: Trajectory) -> Samples:
         hulls.append(convex_hull(np.vstack(corners)))
     qj = traj.joints
     v = traj.joints_at(traj.time, 1) if traj.n_frames > 1 else np.zeros_like(qj)
-    return Samples(robot, np.asarray(traj.time), rot, pos, coms, hulls, gravity, qj, v, support)
+    if traj.spline is not None and traj.coefficients is not None:
+        a = traj.joints_at(traj.time, 2)
+    elif traj.n_frames > 2:  # a sampled motion (a peer's): by finite differences
+        a = np.gradient(v, traj.time, axis=0)
+    else:
+        a = np.zeros_like(qj)
+    return Samples(robot, np.asarray(traj.time), rot, pos, coms, hulls, gravity, qj, v, support, a)
 
 
 def residual_series(robot: Robot, traj: Trajectory) -> pd.DataFrame:

@@ -96,12 +96,15 @@ class SplineContext:
         basis: Sparse basis matrix (N_T x N_B) as CasADi DM.
         dbasis: First-derivative basis matrix (N_T x N_B) [1/s].
         spacing: Knot spacing h [s].
+        end_ddbasis: Second-derivative basis at the first and the last sample (2 x N_B)
+            [1/s^2] (None: not given).
     """
 
     coefficients: ca.MX
     basis: ca.DM
     dbasis: ca.DM
     spacing: float = 1.0
+    end_ddbasis: ca.DM | None = None
 
 
 @dataclass
@@ -142,6 +145,7 @@ class Samples:
         velocities: Joint velocities (N, N_J) [rad/s].
         support_torques: Quasi-static joint torques with both soles carrying the weight
             (N, N_J) [N m] (:func:`casretarget.robots.statics.static_joint_torques`).
+        accelerations: Joint accelerations (N, N_J) [rad/s^2] (None: not computed).
     """
 
     robot: Robot
@@ -154,6 +158,7 @@ class Samples:
     joints: np.ndarray
     velocities: np.ndarray
     support_torques: np.ndarray | None = None
+    accelerations: np.ndarray | None = None
 
 
 class ConstraintTerm:
@@ -782,9 +787,10 @@ class JointVelocityLimits(ConstraintTerm):
 
 @dataclass
 class RestAtEnds(ConstraintTerm):
-    """The motion starts and ends at rest: every joint's speed at the first and the last
-    sample within ``end_velocity_rad_s`` [rad/s] (linear rows on the coefficients,
-    ``B'(t_0) C`` and ``B'(t_end) C``).
+    """The motion starts and ends at rest and without a jerk: every joint's speed at the first
+    and the last sample within ``end_velocity_rad_s`` [rad/s], its acceleration there within
+    ``end_acceleration_rad_s2`` [rad/s^2] (linear rows on the coefficients, ``B'(t_0) C``,
+    ``B'(t_end) C``, ``B''(t_0) C``, ``B''(t_end) C``).
 
     A repetition cut from a recording starts and ends moving, and the robot starts from
     standing still: in the MuJoCo check the servos then jump from rest to the plan's speed at
@@ -792,54 +798,82 @@ class RestAtEnds(ConstraintTerm):
     point: the 200 Hz deep squat on TALOS starts at 1.45 rad/s (hip pitch) and ends at 1.92,
     and its legs and torso saturate (ratio 1.00) at ``t_0``; the shipped TALOS squat's torso
     pitch reaches 0.99 at its last sample (0.67 rad/s). The base needs no rows of its own:
-    with the feet fixed it follows the joints. On by default (0.05 rad/s,
-    :class:`~casretarget.config.settings.Tolerances`); ``end_velocity_rad_s < 0`` switches it
-    off; measured all the same (``end_speed_rad_s``).
+    with the feet fixed it follows the joints.
+
+    The acceleration rows: with the speed bounded alone, g1_squat_asym still started at
+    1.46 rad/s^2 (0.61 N m more waist-roll torque than at rest, in one step); the simulated
+    robot rocked sideways (foot loads 165 / 160 N -> 195 / 130 N within 50 ms) and its CoP
+    prediction error was 10.1 mm. With 0.1 rad/s^2: 8.7 mm; talos_deep_squat 6.9 -> 6.3,
+    g1_sit_to_stand 6.2 -> 4.7, g1_squat_opencap 5.0 -> 5.1 mm, iterations 32 / 33 / 33 / 28
+    against 32 / 36 / 24 / 32 (``results/bench/cop_gap.md``). On by default (0.05 rad/s,
+    0.1 rad/s^2, :class:`~casretarget.config.settings.Tolerances`); a negative value switches
+    its rows off; measured all the same (``end_speed_rad_s``, ``end_acceleration_rad_s2``).
     """
 
     kind: ClassVar[str] = "end_velocity"
     penalty_weight: ClassVar[float | None] = 1e2  # [s^2/rad^2], as joint_velocity
-    tolerance_fields: ClassVar[tuple[str, ...]] = ("end_velocity_rad_s",)
+    tolerance_fields: ClassVar[tuple[str, ...]] = ("end_velocity_rad_s", "end_acceleration_rad_s2")
 
     limit: float = -1.0
+    acceleration: float = -1.0
 
     @classmethod
     def from_tolerances(cls, robot: Robot | None, tol: Tolerances) -> RestAtEnds:
-        return cls(limit=tol.end_velocity_rad_s)
+        return cls(limit=tol.end_velocity_rad_s, acceleration=tol.end_acceleration_rad_s2)
 
     @property
     def active(self) -> bool:
-        return self.limit >= 0
+        return self.limit >= 0 or self.acceleration >= 0
 
     def spline(self, ctx):
-        if not self.active:
-            return None
         n = ctx.dbasis.shape[0]
-        ends = ctx.dbasis[[0, n - 1], :] if n > 1 else ctx.dbasis
-        g = ca.vec(ca.mtimes(ends, ctx.coefficients))  # joint-major: (start, end) per joint
-        ub = self.limit * np.ones(int(g.numel()))
-        return Residual(g, -ub, ub)
+        rows, bounds = [], []
+        if self.limit >= 0:
+            ends = ctx.dbasis[[0, n - 1], :] if n > 1 else ctx.dbasis
+            rows.append(ca.vec(ca.mtimes(ends, ctx.coefficients)))  # (start, end) per joint
+            bounds.append(self.limit * np.ones(int(rows[-1].numel())))
+        if self.acceleration >= 0 and ctx.end_ddbasis is not None and n > 1:
+            rows.append(ca.vec(ca.mtimes(ctx.end_ddbasis, ctx.coefficients)))
+            bounds.append(self.acceleration * np.ones(int(rows[-1].numel())))
+        if not rows:
+            return None
+        ub = np.concatenate(bounds)
+        return Residual(ca.vertcat(*rows), -ub, ub)
 
     def measure(self, s):
-        """``end_speed_rad_s``: largest joint speed at the first and the last sample [rad/s]
-        (NaN at the samples in between)."""
-        out = np.full(len(s.time), np.nan)
+        """``end_speed_rad_s`` and ``end_acceleration_rad_s2``: largest joint speed and
+        acceleration at the first and the last sample [rad/s], [rad/s^2] (NaN at the samples
+        in between; the acceleration NaN too without it)."""
+        out = {
+            k: np.full(len(s.time), np.nan) for k in ("end_speed_rad_s", "end_acceleration_rad_s2")
+        }
         if len(s.time):
-            speed = np.max(np.abs(s.velocities), axis=1)
-            out[[0, -1]] = speed[[0, -1]]
-        return {"end_speed_rad_s": out}
+            out["end_speed_rad_s"][[0, -1]] = np.max(np.abs(s.velocities), axis=1)[[0, -1]]
+            if s.accelerations is not None:
+                acc = np.max(np.abs(s.accelerations), axis=1)
+                out["end_acceleration_rad_s2"][[0, -1]] = acc[[0, -1]]
+        return out
 
     def violation(self, res):
-        v = np.asarray(res["end_speed_rad_s"], float)
-        return {"end_speed_rad_s": float(np.nanmax(v)) if np.isfinite(v).any() else None}
+        out = {}
+        for k in ("end_speed_rad_s", "end_acceleration_rad_s2"):
+            v = np.asarray(res.get(k, []), float)
+            out[k] = float(np.nanmax(v)) if np.isfinite(v).any() else None
+        return out
 
     def within(self, mv, slack=1.05):
-        v = mv.get("end_speed_rad_s")
-        ok = v is not None and v <= self.limit + EXACT
-        return {"end_speed_rad_s": not self.active or ok}
+        v, a = mv.get("end_speed_rad_s"), mv.get("end_acceleration_rad_s2")
+        return {
+            "end_speed_rad_s": self.limit < 0 or (v is not None and v <= self.limit + EXACT),
+            "end_acceleration_rad_s2": self.acceleration < 0
+            or (a is not None and a <= self.acceleration + EXACT),
+        }
 
     def tolerance_lines(self):
-        return {"end_speed_rad_s": self.limit} if self.active else {}
+        out = {"end_speed_rad_s": self.limit} if self.limit >= 0 else {}
+        if self.acceleration >= 0:
+            out["end_acceleration_rad_s2"] = self.acceleration
+        return out
 
 
 # The registered terms, in the order of the NLP's rows. Changing the order changes the row

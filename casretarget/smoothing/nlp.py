@@ -378,6 +378,7 @@ class _Data:
     fmap: ca.Function
     wmap: ca.Function | None
     terms: list
+    end_ddbasis: ca.DM | None = None
 
 
 def _assemble(d: _Data, c, base, q_frames, feet, com_frames=None):
@@ -399,7 +400,7 @@ def _assemble(d: _Data, c, base, q_frames, feet, com_frames=None):
     if d.wmap is not None:
         g_win = d.wmap(cw[:, :-2], cw[:, 1:-1], cw[:, 2:], ca.repmat(feet, 1, nt - 2))
         rows.append(ca.vec(g_win.T))
-    sctx = SplineContext(c, d.basis, d.dbasis, d.spacing)
+    sctx = SplineContext(c, d.basis, d.dbasis, d.spacing, d.end_ddbasis)
     linear = []  # (kind, residuals, lb, ub, is_spline) of the spline and foot-pose terms
     for term in d.terms:
         for is_spline, out in ((True, term.spline(sctx)), (False, term.feet(feet))):
@@ -556,7 +557,7 @@ def build_nlp(
         sparse_dm(basis), sparse_dm(spline.basis(t, 1)), ca.DM(gram2),
         np.where(np.isfinite(q_meas), q_meas, 0.0), w_track, spline.h, dt, roughness,
         base_smoothing, com_acceleration, fmap, wfn.map(nt - 2) if wfn is not None else None,
-        terms,
+        terms, sparse_dm(spline.basis(np.asarray(t, float)[[0, -1]], 2)) if nt > 1 else None,
     )  # fmt: skip
     w = ca.MX.sym("w", lay.n)
     c, base, q_lift, com_lift, feet = _split(w, lay)
