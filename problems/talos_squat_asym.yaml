@@ -12,5 +12,5 @@ dt: 0.01
 n_basis: 30
 tolerances: {foot_height_m: 0.001, foot_tilt_deg: 0.1, foot_slip_m: 0.001, foot_yaw_deg: 0.5,
              com_margin_m: 0.05,
-             end_velocity_rad_s: 0.05, end_acceleration_rad_s2: 0.1}
+             end_velocity_rad_s: 0.05, end_acceleration_rad_s2: 0.15}
 solver: {name: interior-point}

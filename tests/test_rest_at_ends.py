@@ -53,7 +53,7 @@ def test_acceleration_rows_are_the_second_derivatives_at_the_ends():
 
 def test_on_by_default_and_switched_off_by_negative_limits():
     assert Tolerances().end_velocity_rad_s == 0.05
-    assert Tolerances().end_acceleration_rad_s2 == 0.1
+    assert Tolerances().end_acceleration_rad_s2 == 0.15
     assert RestAtEnds.from_tolerances(None, Tolerances()).active
     off = Tolerances(end_velocity_rad_s=-1.0, end_acceleration_rad_s2=-1.0)
     assert not RestAtEnds.from_tolerances(None, off).active

@@ -118,7 +118,7 @@ class Tolerances(Section):
             exactly 0 makes 58 equality rows, and the interior point then took 139
             iterations on ``g1_squat_opencap`` against 37 with 0.05 (``foot_tilt_deg`` 0.1).
         end_acceleration_rad_s2: Largest joint acceleration at the first and the last sample
-            [rad/s^2]: the motion also starts and ends without a jerk; < 0: off. Default 0.1
+            [rad/s^2]: the motion also starts and ends without a jerk; < 0: off. Default 0.15
             (measured: :class:`~casretarget.smoothing.constraints.RestAtEnds`).
     """
 
@@ -134,7 +134,7 @@ class Tolerances(Section):
     stance_offset_m: float = number_field(0.02, gt=0)
     toe_out_deg: float = number_field(20.0, gt=0)
     end_velocity_rad_s: float = number_field(0.05)
-    end_acceleration_rad_s2: float = number_field(0.1)
+    end_acceleration_rad_s2: float = number_field(0.15)
 
     @classmethod
     def from_dict(cls, raw: Mapping | None, where: Where | None = None) -> Tolerances:

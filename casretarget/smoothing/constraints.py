@@ -803,11 +803,14 @@ class RestAtEnds(ConstraintTerm):
     The acceleration rows: with the speed bounded alone, g1_squat_asym still started at
     1.46 rad/s^2 (0.61 N m more waist-roll torque than at rest, in one step); the simulated
     robot rocked sideways (foot loads 165 / 160 N -> 195 / 130 N within 50 ms) and its CoP
-    prediction error was 10.1 mm. With 0.1 rad/s^2: 8.7 mm; talos_deep_squat 6.9 -> 6.3,
-    g1_sit_to_stand 6.2 -> 4.7, g1_squat_opencap 5.0 -> 5.1 mm, iterations 32 / 33 / 33 / 28
-    against 32 / 36 / 24 / 32 (``results/bench/cop_gap.md``). On by default (0.05 rad/s,
-    0.1 rad/s^2, :class:`~casretarget.config.settings.Tolerances`); a negative value switches
-    its rows off; measured all the same (``end_speed_rad_s``, ``end_acceleration_rad_s2``).
+    prediction error was 10.1 mm. With 0.15 rad/s^2 (``results/bench/cop_gap.md``, inverse-
+    dynamics feed-forward): 8.6 mm; talos_deep_squat 6.9 -> 6.7, talos_squat_opencap
+    7.3 -> 7.1, g1_squat_opencap 5.0 -> 5.1 mm. Iterations are sensitive to the bound, not
+    to its presence: with 0.1 / 0.15 / 0.2 / 0.5 rad/s^2, TALOS squat 45 / 29 / 28 / 29
+    (31 without), deep squat 33 / 37 / 42 / 37 (36), G1 squat 33 / 32 / 35 / 39 (32). On
+    by default (0.05 rad/s, 0.15 rad/s^2,
+    :class:`~casretarget.config.settings.Tolerances`); a negative value switches its rows
+    off; measured all the same (``end_speed_rad_s``, ``end_acceleration_rad_s2``).
     """
 
     kind: ClassVar[str] = "end_velocity"
