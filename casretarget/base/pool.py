@@ -32,14 +32,32 @@ def one_blas_thread(fn: Callable) -> Callable:
 
     @functools.wraps(fn)
     def wrapped(*args: Any, **kwargs: Any) -> Any:
-        try:
-            from threadpoolctl import threadpool_limits
-        except ImportError:  # pragma: no cover - a dependency; tolerated when absent
+        controller = _blas_controller()
+        if controller is None:  # pragma: no cover - a dependency; tolerated when absent
             return fn(*args, **kwargs)
-        with threadpool_limits(limits=1, user_api="blas"):
+        with controller.limit(limits=1, user_api="blas"):
             return fn(*args, **kwargs)
 
     return wrapped
+
+
+_CONTROLLER: list = []
+
+
+def _blas_controller():
+    """threadpoolctl's controller of the loaded BLAS libraries, made once per process (and
+    again when more libraries are loaded). Why: ``threadpool_limits`` scans every loaded
+    library on each call, 26 ms per solve (237 paths resolved, G1 squat)."""
+    try:
+        from threadpoolctl import ThreadpoolController
+    except ImportError:  # pragma: no cover - a dependency; tolerated when absent
+        return None
+    import sys
+
+    n_modules = len(sys.modules)
+    if not _CONTROLLER or _CONTROLLER[0] != n_modules:
+        _CONTROLLER[:] = [n_modules, ThreadpoolController()]
+    return _CONTROLLER[1]
 
 
 def cpu_count() -> int:
