@@ -46,6 +46,7 @@ def readable(key: str, value) -> str:
     if not isinstance(value, float):
         return f"{key} {value}"
     for suffix, unit, factor in (
+        ("_rad_s2", "deg/s^2", 180 / 3.141592653589793),
         ("_rad_s", "deg/s", 180 / 3.141592653589793),
         ("_rad", "deg", 180 / 3.141592653589793),
         ("_m", "mm", 1000.0),
