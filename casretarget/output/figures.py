@@ -134,6 +134,11 @@ def plot_residuals(path, residuals_df: pd.DataFrame, tolerances: Mapping | None 
         if tol is not None:
             for v in np.atleast_1d(np.asarray(tol, float)):
                 ax.axhline(v, color="C3", ls="--", lw=1.0, label="tolerance")
+        # no offset notation: values sitting on their bound (0.05 - 1e-7) read as "1e-7+5e-2"
+        ax.ticklabel_format(axis="y", useOffset=False)
+        if few and np.nanmin(y) >= 0:  # a few magnitudes: from 0, the bound in view
+            top = max(float(np.nanmax(y)), *np.atleast_1d(np.asarray(tol or 0.0, float)))
+            ax.set_ylim(0.0, 1.25 * top if top > 0 else 1.0)
         ax.set_title(c, fontsize=9)
         ax.set_xlabel("time [s]", fontsize=8)
         ax.tick_params(labelsize=7)
