@@ -1,9 +1,10 @@
 # FPCA of symmetric vs asymmetric squats (OpenCap expert1 + subject4, real optical mocap +
 # OpenSim IK) retargeted on Unitree G1 at half speed; synthesis between the class means.
 # Run: casretarget fpca problems/g1_squat_fpca.yaml (reuses results/g1_squat_fpca/motions/ when
-# the smoothing settings and inputs are unchanged; --no-cache smooths all 20 again: 65 s with
+# the smoothing settings and inputs are unchanged; --no-cache smooths all 20 again: 44 s with
 # the interior point below and 2 worker processes (--jobs, default the CPU count), measured on
-# 2 cores at d12d851, syntheses in the workers too; ~13 min with Ipopt in one process).
+# 2 cores at bb3f756 (65 s at d12d851), syntheses in the workers too, LOO 1.00, the 3 syntheses
+# within tolerance and up in MuJoCo; ~13 min with Ipopt in one process).
 name: g1_squat_fpca
 description: symmetric vs asymmetric squats (expert1 + subject4) on G1
 robot: g1
