@@ -142,6 +142,7 @@ def auto_slowdown(
         torque_ratio=tol.static_torque_ratio,
         com_margin_m=tol.com_margin_m,
         zmp_margin_m=tol.zmp_margin_m if tol.zmp_margin_m >= 0 else 0.005,
+        rest_at_ends=tol.end_velocity_rad_s >= 0,
     )
 
 
@@ -180,9 +181,28 @@ def prepare_input(problem: Problem, robot: Robot) -> tuple[MappedMotion, Motion]
     mapped.meta["slowdown_used"] = factor
     if choice is not None:
         mapped.meta["slowdown_auto"] = choice.to_dict()
+        if not choice.feasible:
+            _warn_slowdown(problem, choice, mapped.meta)
     for jn, w in problem.tracking_weights.items():
         mapped.weights[:, robot.joint_index(jn)] *= float(w)
     return mapped, motion
+
+
+def _warn_slowdown(problem: Problem, choice: SlowdownChoice, meta: dict) -> None:
+    """Say (stderr and ``report.json`` -> ``input.warnings``) that no factor up to the scan's
+    largest met the criteria: the run goes on at that factor, and the constrained smoothing's
+    own limits decide (its report names any constraint it cannot meet)."""
+    import warnings
+
+    from casretarget.base.errors import DataWarning
+
+    msg = (
+        f"{problem.path}: input.slowdown: auto: no factor up to {choice.factor:g} meets the "
+        f"'{choice.limiting}' criterion (largest ZMP-CoM offset at {choice.factor:g}x: "
+        f"{1000 * choice.max_zmp_offset_m:.0f} mm); smoothing at {choice.factor:g}x"
+    )
+    meta.setdefault("warnings", []).append(msg)
+    warnings.warn(msg, DataWarning, stacklevel=3)
 
 
 @dataclass

@@ -188,3 +188,25 @@ def test_default_gram_is_the_l2_inner_product():
     c = SPLINE.fit(np.linspace(0.3, 4.1, 200), np.linspace(0.3, 4.1, 200))
     assert c @ g @ c == pytest.approx((4.1**3 - 0.3**3) / 3, rel=1e-9)
     np.testing.assert_allclose(SPLINE.gram(0), g)
+
+
+def test_fit_at_rest_has_zero_end_derivatives_and_is_the_constrained_least_squares():
+    """``rest_at_ends``: first and second derivatives 0 at both ends, and the coefficients
+    are the least-squares ones over the null space of those four rows (computed here
+    independently with scipy)."""
+    from scipy.linalg import lstsq, null_space
+
+    t = np.linspace(0.0, 2.0, 81)
+    y = np.sin(3 * t) + 0.4 * t
+    sp_ = UniformCubicBSpline(0.0, 2.0, 12)
+    c = sp_.fit(t, y, rest_at_ends=True)
+    for d in (1, 2):
+        np.testing.assert_allclose(sp_.evaluate(c, t[[0, -1]], d), 0.0, atol=1e-9)
+    b = sp_.basis(t).toarray()
+    ends = t[[0, -1]]
+    eq = np.vstack([sp_.basis(ends, 1).toarray(), sp_.basis(ends, 2).toarray()])
+    z = null_space(eq)
+    ref = z @ lstsq(b @ z, y)[0]
+    np.testing.assert_allclose(c, ref, atol=1e-8)
+    free = sp_.fit(t, y)
+    assert np.sum((b @ free - y) ** 2) < np.sum((b @ c - y) ** 2)

@@ -33,7 +33,9 @@ def _dynamics(problem):
     return (
         robot,
         mapped,
-        ts._dynamics(robot, mapped.time, mapped.joints, mapped.weights, problem.n_basis, base),
+        ts._dynamics(
+            robot, mapped.time, mapped.joints, mapped.weights, problem.n_basis, base, True
+        ),  # the ends at rest, as the pipeline fits them (the problem's RestAtEnds is on)
     )
 
 
@@ -42,8 +44,10 @@ def test_zmp_equals_the_one_from_the_rnea_base_wrench():
     problem = _demo(1.0)
     robot, mapped, dyn = _dynamics(problem)
     model, data = robot.model, robot.model.createData()
-    pose, vb, ab = ts._base_states(mapped.time, pelvis_base(robot, mapped), problem.n_basis)
-    qj, vj, aj = ts._joint_splines(mapped.time, mapped.joints, mapped.weights, problem.n_basis)
+    pose, vb, ab = ts._base_states(mapped.time, pelvis_base(robot, mapped), problem.n_basis, True)
+    qj, vj, aj = ts._joint_splines(
+        mapped.time, mapped.joints, mapped.weights, problem.n_basis, True
+    )
     qj = np.clip(qj, robot.q_min, robot.q_max)
     z = ts.zmp(dyn, 1.0)
     for k in range(0, len(mapped.time), 37):
@@ -81,6 +85,32 @@ def test_slow_motion_needs_no_slowdown_and_fast_one_does():
     _, _, dyn = _dynamics(_demo(1.0))
     s = choices[1.0]["factor"] - 0.05
     assert choices[1.0]["limiting"] != "zmp" or ts.zmp_offset(dyn, s).max() > 0.015
+
+
+def test_too_fast_for_the_largest_factor_is_said_and_smoothed_at_it():
+    """A squat of 0.25 s needs more than 4x: the run says so (a DataWarning, and
+    ``input.warnings`` in report.json) and goes on at 4x, the choice marked infeasible."""
+    from casretarget.base.errors import DataWarning
+
+    with pytest.warns(DataWarning, match=r"slowdown: auto: no factor up to 4 meets"):
+        mapped, _ = prepare_input(_demo(0.25), load_robot("g1"))
+    choice = mapped.meta["slowdown_auto"]
+    assert choice["factor"] == 4.0 and not choice["feasible"]
+    assert any("slowdown: auto" in w for w in mapped.meta["warnings"])
+
+
+def test_the_fit_at_rest_moves_the_largest_offset_off_the_end_samples():
+    """With the ends at rest (as the plan will be), the largest ZMP-CoM offset of the fit is
+    not at the two end samples, where a free least-squares fit puts its largest
+    accelerations."""
+    problem = _demo(1.0)
+    robot, mapped, dyn = _dynamics(problem)
+    free = ts._dynamics(robot, mapped.time, mapped.joints, mapped.weights, problem.n_basis,
+                        pelvis_base(robot, mapped), False)  # fmt: skip
+    n = len(mapped.time)
+    assert int(np.argmax(ts.zmp_offset(dyn, 1.0))) not in (0, n - 1)
+    np.testing.assert_allclose(dyn.qdot[[0, -1]], 0.0, atol=1e-9)
+    assert np.abs(free.qdot[[0, -1]]).max() > 1e-3
 
 
 def test_slowdown_field_accepts_auto_and_rejects_other_words(tmp_path):

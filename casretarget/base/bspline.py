@@ -157,6 +157,7 @@ class UniformCubicBSpline:
         values: np.ndarray,
         weights: np.ndarray | None = None,
         roughness: float = 0.0,
+        rest_at_ends: bool = False,
     ) -> np.ndarray:
         """Weighted least-squares coefficients, optionally with a roughness penalty.
 
@@ -168,6 +169,9 @@ class UniformCubicBSpline:
             values: Samples (N_T,) or (N_T, N_J).
             weights: Optional weights (N_T,) or (N_T, N_J).
             roughness: Weight of the integrated squared second derivative.
+            rest_at_ends: Subject to zero first and second derivatives at ``t[0]`` and
+                ``t[-1]`` (equality-constrained least squares), as a plan that starts and
+                ends at rest (:class:`~casretarget.smoothing.constraints.RestAtEnds`).
 
         Returns:
             Coefficients (N_B,) or (N_B, N_J).
@@ -185,9 +189,17 @@ class UniformCubicBSpline:
         b = self.basis(t).toarray()
         g2 = self.gram(2) if roughness > 0 else 0.0
         out = np.empty((self.n_basis, y.shape[1]))
+        ends = np.asarray(t, float)[[0, -1]]
+        eq = np.vstack([self.basis(ends, 1).toarray(), self.basis(ends, 2).toarray()])
+        n, m = self.n_basis, len(eq) if rest_at_ends else 0
         for j in range(y.shape[1]):
-            a = b.T @ (w[:, j, None] * b) + roughness * g2 + 1e-12 * np.eye(self.n_basis)
-            out[:, j] = np.linalg.solve(a, b.T @ (w[:, j] * y[:, j]))
+            a = b.T @ (w[:, j, None] * b) + roughness * g2 + 1e-12 * np.eye(n)
+            rhs = b.T @ (w[:, j] * y[:, j])
+            if m:  # KKT of the equality-constrained fit (lstsq: rank-deficient for N_B < 8)
+                kkt = np.block([[a, eq.T], [eq, np.zeros((m, m))]])
+                out[:, j] = np.linalg.lstsq(kkt, np.r_[rhs, np.zeros(m)], rcond=None)[0][:n]
+            else:
+                out[:, j] = np.linalg.solve(a, rhs)
         return out[:, 0] if squeeze else out
 
     def to_dict(self) -> dict:

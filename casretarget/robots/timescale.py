@@ -91,9 +91,11 @@ class _Dynamics:
     mass: float  # [kg]
 
 
-def _joint_splines(time: np.ndarray, joints: np.ndarray, weights: np.ndarray, n_basis: int):
+def _joint_splines(
+    time: np.ndarray, joints: np.ndarray, weights: np.ndarray, n_basis: int, rest: bool = False
+):
     spline = UniformCubicBSpline(float(time[0]), float(time[-1]), n_basis)
-    coef = spline.fit(time, joints, weights=np.where(weights > 0, 1.0, 0.0))
+    coef = spline.fit(time, joints, weights=np.where(weights > 0, 1.0, 0.0), rest_at_ends=rest)
     return [spline.evaluate(coef, time, d) for d in (0, 1, 2)]
 
 
@@ -113,10 +115,10 @@ def _anchored_state(robot: Robot, data, qj, vj, aj, sole_id: int, sole_st: pin.S
     return q, v, a
 
 
-def _base_states(time: np.ndarray, base: np.ndarray, n_basis: int):
+def _base_states(time: np.ndarray, base: np.ndarray, n_basis: int, rest: bool = False):
     """Smoothed base pose (N, 7) and its Pinocchio velocity/acceleration (N, 6) each."""
     spline = UniformCubicBSpline(float(time[0]), float(time[-1]), n_basis)
-    coef = spline.fit(time, base)
+    coef = spline.fit(time, base, rest_at_ends=rest)
     pose, rate = spline.evaluate(coef, time), spline.evaluate(coef, time, 1)
     rot = Rotation.from_euler("xyz", pose[:, 3:]).as_matrix()
     n = len(time)
@@ -130,12 +132,14 @@ def _base_states(time: np.ndarray, base: np.ndarray, n_basis: int):
     return np.hstack([pose[:, :3], quat]), v, a
 
 
-def _dynamics(robot: Robot, time, joints, weights, n_basis: int, base=None) -> _Dynamics:
+def _dynamics(
+    robot: Robot, time, joints, weights, n_basis: int, base=None, rest: bool = False
+) -> _Dynamics:
     model, data = robot.model, robot.model.createData()
-    qj, vj, aj = _joint_splines(time, joints, weights, n_basis)
+    qj, vj, aj = _joint_splines(time, joints, weights, n_basis, rest)
     qj = np.clip(qj, robot.q_min, robot.q_max)
     if base is not None:
-        pose, vb, ab = _base_states(time, base, n_basis)
+        pose, vb, ab = _base_states(time, base, n_basis, rest)
     sole_id = robot.frame_id(robot.soles["left"].frame)
     pin.framesForwardKinematics(model, data, robot.standing)
     sole_st = data.oMf[sole_id].copy()
@@ -187,6 +191,7 @@ def automatic_slowdown(
     zmp_margin_m: float = 0.005,
     step: float = 0.05,
     max_factor: float = 4.0,
+    rest_at_ends: bool = False,
 ) -> SlowdownChoice:
     """Smallest factor ``s >= 1`` (on a grid of ``step``) at which the motion is feasible.
 
@@ -204,11 +209,18 @@ def automatic_slowdown(
         zmp_margin_m: ZMP margin inside the support wanted on top of it [m].
         step: Grid step of the factor [-].
         max_factor: Largest factor tried [-].
+        rest_at_ends: Fit the splines with zero velocity and acceleration at the ends, as
+            the smoothing's :class:`~casretarget.smoothing.constraints.RestAtEnds` makes the
+            plan start and end. Why: a free least-squares fit has its largest accelerations
+            at the two end samples (an end effect of the fit, not of the motion): on
+            g1_squat_video the ZMP offset at s = 2 was 1.72 m at sample 0 against 0.09 m at
+            the 95th percentile; with the ends at rest the largest is mid-motion (sample 50
+            of 150) and falls as 1 / s^2 (0.56 m at s = 1, 0.027 m at s = 4).
 
     Returns:
         The :class:`SlowdownChoice`.
     """
-    dyn = _dynamics(robot, np.asarray(time, float), joints, weights, n_basis, base)
+    dyn = _dynamics(robot, np.asarray(time, float), joints, weights, n_basis, base, rest_at_ends)
     grid = 1.0 + step * np.arange(int(round((max_factor - 1.0) / step)) + 1)
     free = np.isin(robot.joint_names, contact_free_joints(robot))
     headroom = np.maximum(
