@@ -14,6 +14,7 @@ import numpy as np
 import pandas as pd
 import pytest
 
+from casretarget.base.errors import DataWarning
 from casretarget.cli import main
 from casretarget.config.problem import check_n_basis, load_problem
 from casretarget.fpca.pipeline import load_fpca_config
@@ -56,7 +57,11 @@ def test_shipped_problem_loads_and_its_input_fits_the_basis(name, request):
     switches = {"zmp_margin_m", "leg_torque_ratio", "end_velocity_rad_s", "end_acceleration_rad_s2"}
     assert all(v > 0 for k, v in tol.items() if k not in switches)
     robot = load_robot(problem.robot)
-    mapped, motion = prepare_input(problem, robot)
+    if problem.name == "g1_squat_video":  # faster than the slow-down scan's 4x: said
+        with pytest.warns(DataWarning, match=r"slowdown: auto: no factor up to 4"):
+            mapped, motion = prepare_input(problem, robot)
+    else:
+        mapped, motion = prepare_input(problem, robot)
     check_n_basis(problem, mapped.n_frames)
     assert mapped.joints.shape == (mapped.n_frames, robot.n_joints)
     np.testing.assert_allclose(np.diff(mapped.time), problem.dt, rtol=1e-9)
