@@ -16,10 +16,10 @@ n_basis: 30
 # The defaults (sole tilt 0.1 deg, ends at rest) with the sole height held to 0.3 mm: JVRC-1
 # stands in the check only marginally, and this is the best of the settings measured
 # (python tools/bench_cop_gap.py --problems problems/jvrc1_squat_markers.yaml --variant ...,
-# inverse-dynamics feed-forward, at 1ca2058; results/bench/cop_gap_jvrc1.md): CoP prediction 20.5 mm, min CoP margin 3.5 mm,
-# foot lift 0.7 mm, torque ratio 0.81, 30 iterations; the previous pre-#16 settings (tilt 0.5,
-# free ends) 24.3 / 0.0 / 1.7 / 0.90; the defaults alone tip the trunk 13 deg and lift a
-# foot 17 mm. With the gravity feed-forward it falls in every one of them.
+# inverse-dynamics feed-forward, at 1ca2058: results/bench/cop_gap_jvrc1.md): CoP prediction
+# 20.5 mm, min CoP margin 3.5 mm, foot lift 0.7 mm, torque ratio 0.81, 30 iterations; the
+# previous pre-#16 settings (tilt 0.5, free ends) 24.3 / 0.0 / 1.7 / 0.90; the defaults alone
+# tip the trunk 13 deg and lift a foot 17 mm. With the gravity feed-forward it falls in all.
 tolerances: {foot_height_m: 0.0003, foot_tilt_deg: 0.1, foot_slip_m: 0.001, foot_yaw_deg: 0.5,
              com_margin_m: 0.02, end_velocity_rad_s: 0.05, end_acceleration_rad_s2: 0.15}
 solver: {name: interior-point}
