@@ -371,7 +371,7 @@ def _run_ray(
             kw["num_cpus"] = jobs
         ray.init(**kw)
     remote = ray.remote(num_cpus=1, max_retries=0)(run_task).options(
-        runtime_env={"env_vars": {"OMP_NUM_THREADS": "1"}}
+        runtime_env={"env_vars": {"OMP_NUM_THREADS": "1", "CASRETARGET_THREADS": "1"}}
     )
     refs = {remote.remote(t): t for t in tasks}
     try:

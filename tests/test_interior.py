@@ -305,16 +305,20 @@ def test_frontal_kernel_equals_the_python_loop(nlp):
 def test_frontal_kernel_is_skipped_without_a_compiler(monkeypatch):
     """``$CASRETARGET_NO_KERNEL`` (as no compiler): :func:`kernel` is None, the fronts run
     in Python."""
-    from casretarget.smoothing import frontal
+    from casretarget.smoothing import frontal, kernels
 
     monkeypatch.setattr(frontal, "_KERNEL", [])
+    monkeypatch.setattr(kernels, "_LOADED", {})
     monkeypatch.setenv("CASRETARGET_NO_KERNEL", "1")
     assert frontal.kernel() is None
+    assert kernels.load("map_kernel.c") is None
     monkeypatch.setattr(frontal, "_KERNEL", [])
+    monkeypatch.setattr(kernels, "_LOADED", {})
     monkeypatch.delenv("CASRETARGET_NO_KERNEL")
     from casretarget.smoothing.derivatives import compiler
 
     assert (frontal.kernel() is not None) == (compiler() is not None)
+    assert (kernels.load("map_kernel.c") is not None) == (compiler() is not None)
 
 
 def test_compiled_blocks_match_and_are_cached(tmp_path, monkeypatch):
@@ -344,6 +348,33 @@ def test_compiled_blocks_match_and_are_cached(tmp_path, monkeypatch):
     assert dv.compiled(fn) is fc  # in this process: the loaded function itself
     monkeypatch.setattr(dv, "_LOADED", {})  # as a new process: loaded from the disk cache
     assert np.allclose(np.array(dv.compiled(fn)(v)).ravel(), np.array(fn(v)).ravel())
+
+
+@pytest.mark.parametrize("threads", ["1", "2"])
+def test_compiled_map_equals_casadi_map(tmp_path, monkeypatch, threads):
+    """The map kernel over a compiled block: the values (and layout) of CasADi's own map of
+    it, on one thread and two; a sparse output keeps its nonzeros' order."""
+    import casadi as ca
+
+    from casretarget.smoothing import derivatives as dv
+
+    if dv.compiler() is None:
+        pytest.skip("no C compiler on this machine (maps run in CasADi)")
+    monkeypatch.setenv("CASRETARGET_CACHE", str(tmp_path))
+    monkeypatch.setenv("CASRETARGET_THREADS", threads)
+    x, p = ca.SX.sym("x", 2), ca.SX.sym("p", 3)
+    sparse = ca.SX(3, 3)
+    sparse[0, 0], sparse[2, 1] = x[0] * p[1], ca.sin(x[1]) + p[2]
+    fn = ca.Function("blk_map", [x, p], [ca.vertcat(x[0] * p, x[1] ** 2), sparse])
+    cf = dv.compiled(fn)
+    n = 70  # >= CompiledMap.MIN_SPLIT: two threads when allowed
+    a = np.random.default_rng(0).normal(size=(2, n))
+    b = np.random.default_rng(1).normal(size=(3, n))
+    ours = dv.buffered_map(cf, n)
+    assert isinstance(ours, dv.CompiledMap) and ours.threads == int(threads)
+    ref = dv.BufferedFunction(fn.map(n))
+    for o, r in zip(ours(a, b), ref(a, b), strict=True):
+        np.testing.assert_allclose(o, r, rtol=1e-14, atol=1e-14)
 
 
 def test_buffered_function_equals_a_plain_call():

@@ -73,6 +73,7 @@ def _init_worker() -> None:  # pragma: no cover - runs in worker processes
     workers: a worker told to stop would let CasADi's Ipopt finish the solve as a failed
     one and write it, so none is told)."""
     os.environ["OMP_NUM_THREADS"] = "1"
+    os.environ["CASRETARGET_THREADS"] = "1"  # the map kernel's second thread: not per worker
     os.environ["OPENBLAS_NUM_THREADS"] = "1"
     signal.signal(signal.SIGINT, signal.SIG_IGN)
 

@@ -24,7 +24,7 @@ import numpy as np
 import scipy.sparse as sp
 
 from casretarget.base.errors import SolverError
-from casretarget.smoothing.derivatives import BufferedFunction, compiled, mapped
+from casretarget.smoothing.derivatives import buffered_map, compiled
 
 __all__ = ["CondensedAssembly"]
 
@@ -151,14 +151,14 @@ class CondensedAssembly:
         self.m_rows = self.n_gf + (3 if lay.lifted_com else 0)
         fused = newton_block(self.jfn, self.jr, self.jc, self.hfn, self.hr, self.hc,
                              self.m_rows, lay.lifted_com, not convexify)  # fmt: skip
-        self.bmap = BufferedFunction(mapped(cc(fused), self.nt))
-        self.hmap = BufferedFunction(mapped(cc(self.hfn), self.nt)) if convexify else None
+        self.bmap = buffered_map(cc(fused), self.nt)
+        self.hmap = buffered_map(cc(self.hfn), self.nt) if convexify else None
         self.wfn = wfn if lay.lifted_com else None
         if self.wfn is not None:
             self.jw, self.wr, self.wc = blocks["window_jac"]
             self.hw, self.hwr, self.hwc = blocks["window_hess"]
-            self.jwmap = BufferedFunction(mapped(cc(self.jw), self.nt - 2))
-            self.hwmap = BufferedFunction(mapped(cc(self.hw), self.nt - 2))
+            self.jwmap = buffered_map(cc(self.jw), self.nt - 2)
+            self.hwmap = buffered_map(cc(self.hw), self.nt - 2)
         self._rows()
         self._basis()
         self._sample_map()

@@ -237,6 +237,90 @@ class BufferedFunction:
         return self.outs
 
 
+class CompiledMap:
+    """A compiled per-sample function evaluated over ``n`` samples by casretarget's map kernel
+    (``map_kernel.c``): the interface and results of ``BufferedFunction(mapped(fn, n))``
+    (inputs copied column-major into buffers, outputs 1-D views of the nonzeros, valid until
+    the next call), the generated C function called once per sample, the second half of the
+    samples on a second thread when this process may use two cores
+    (``$CASRETARGET_THREADS``, default the CPUs it may run on; a pool's workers get 1).
+
+    Why: CasADi's ``map`` of an external function cost 26 ms to build (frame Newton block, 485
+    samples) in every process, and its serial evaluation leaves the second core idle (its
+    thread map ran serially here). Measured (same process, alternating, quiet 2-core
+    machine; same iterates and objectives to 12 digits): interior-point solve G1 squat
+    1.622 s with CasADi's map, 1.601 s with this kernel on one thread, 1.464 s on two; TALOS
+    1.643 / 1.600 / 1.494 s; full trial (2603 frames) 10.48 / 10.08 / 9.16 s.
+    """
+
+    MIN_SPLIT = 32  # samples: fewer run on one thread (a thread start costs ~50 us)
+
+    def __init__(self, fn: ca.Function, so: str, n: int, lib) -> None:
+        import ctypes
+
+        self.fn, self.n, self.lib = fn, n, lib
+        for i in range(fn.n_in()):
+            if fn.nnz_in(i) != fn.numel_in(i):
+                raise ValueError(f"{fn.name()}: input {i} is sparse")
+        self.so = ctypes.CDLL(so)  # kept loaded with the map
+        f = getattr(self.so, fn.name())
+        sizes = [ctypes.c_longlong() for _ in range(4)]
+        getattr(self.so, fn.name() + "_work")(*[ctypes.byref(x) for x in sizes])
+        self.sz_arg, self.sz_res, sz_iw, sz_w = (int(x.value) for x in sizes)
+        self.in_nnz = np.array([fn.nnz_in(i) for i in range(fn.n_in())], dtype=np.int64)
+        self.out_nnz = np.array([fn.nnz_out(i) for i in range(fn.n_out())], dtype=np.int64)
+        self.ins = [np.zeros(int(k) * n) for k in self.in_nnz]
+        self.outs = [np.zeros(int(k) * n) for k in self.out_nnz]
+        self.in_ptrs = (ctypes.c_void_p * len(self.ins))(*[a.ctypes.data for a in self.ins])
+        self.out_ptrs = (ctypes.c_void_p * len(self.outs))(*[a.ctypes.data for a in self.outs])
+        self.iw = [np.zeros(max(sz_iw, 1), dtype=np.int64) for _ in range(2)]
+        self.w = [np.zeros(max(sz_w, 1)) for _ in range(2)]
+        self.f = ctypes.cast(f, ctypes.c_void_p)
+        self.threads = 2 if n >= self.MIN_SPLIT and _threads() >= 2 else 1
+
+    def __call__(self, *args) -> list[np.ndarray]:
+        import ctypes
+
+        for dst, a in zip(self.ins, args, strict=True):
+            dst[:] = np.asarray(a, float).ravel(order="F")
+        ptr = ctypes.c_void_p
+        status = self.lib.cr_map(
+            self.f, ctypes.c_int(self.n), ctypes.c_int(len(self.ins)), self.in_ptrs,
+            ptr(self.in_nnz.ctypes.data), ctypes.c_int(len(self.outs)), self.out_ptrs,
+            ptr(self.out_nnz.ctypes.data), ctypes.c_long(self.sz_arg),
+            ctypes.c_long(self.sz_res), ptr(self.iw[0].ctypes.data), ptr(self.w[0].ctypes.data),
+            ptr(self.iw[1].ctypes.data), ptr(self.w[1].ctypes.data), ctypes.c_int(self.threads),
+        )  # fmt: skip
+        if status:
+            raise RuntimeError(f"{self.fn.name()}: the compiled evaluation failed")
+        return self.outs
+
+
+def _threads() -> int:
+    import os
+
+    from casretarget.base.pool import cpu_count
+
+    return int(os.environ.get("CASRETARGET_THREADS") or cpu_count())
+
+
+def buffered_map(fn: ca.Function, n: int):
+    """``fn`` evaluated over ``n`` samples into buffers: by the map kernel when ``fn`` came
+    from :func:`compiled` and the kernel is available (:class:`CompiledMap`), else
+    ``BufferedFunction(mapped(fn, n))``."""
+    hit = _SO_PATHS.get(id(fn))
+    if hit is not None and hit[0] is fn:
+        from casretarget.smoothing.kernels import load
+
+        lib = load("map_kernel.c")
+        if lib is not None:
+            return CompiledMap(fn, hit[1], n, lib)
+    return BufferedFunction(mapped(fn, n))
+
+
+_SO_PATHS: dict[int, tuple[ca.Function, str]] = {}  # id(compiled fn) -> (fn, its library)
+
+
 COMPILE_FLAGS = ("-O1", "-fPIC", "-shared")  # -O1: 4 s gcc, 3.0 ms; -O0: 0.9 s, 7.4 ms;
 # -O2: 13 s, 2.7 ms; interpreted 47 ms (G1 frame Hessian block mapped over 485 samples)
 
@@ -325,4 +409,22 @@ def _compile(fn: ca.Function) -> ca.Function:
                 os.replace(out, so)  # atomic: a concurrent run sees all of it or nothing
         except (OSError, subprocess.CalledProcessError):
             return fn
-    return ca.external(fn.name(), str(so))
+    ext = ca.external(fn.name(), str(so))
+    if _int_size(str(so), fn.name()) == 8:  # the map kernel's casadi_int (long long)
+        _SO_PATHS[id(ext)] = (ext, str(so))
+    return ext
+
+
+def _int_size(so: str, name: str) -> int:
+    """``sizeof(casadi_int)`` the library was generated with (CasADi's
+    ``<name>_<digest>_casadi_int_size``; 0: not found)."""
+    import ctypes
+    import re
+
+    try:
+        with open(so, "rb") as fh:
+            pattern = re.escape(name.encode()) + rb"_[0-9a-f]+_casadi_int_size"
+            m = re.search(pattern, fh.read())
+        return int(getattr(ctypes.CDLL(so), m.group(0).decode())()) if m else 0
+    except (OSError, AttributeError):
+        return 0

@@ -23,11 +23,6 @@ operations run through ``scipy.linalg.lapack`` (the two agree to rounding: test)
 from __future__ import annotations
 
 import ctypes
-import hashlib
-import os
-import subprocess
-import tempfile
-from pathlib import Path
 
 import numpy as np
 import scipy.sparse as sp
@@ -35,8 +30,6 @@ from scipy.linalg import blas, lapack
 
 __all__ = ["FrontalCholesky", "kernel"]
 
-KERNEL_SOURCE = Path(__file__).with_name("frontal_kernel.c")
-KERNEL_FLAGS = ("-O2", "-fPIC", "-shared")
 _KERNEL: list = []  # [library or None], once per process
 
 
@@ -51,42 +44,15 @@ def _capsule_address(module, name: str) -> int:
     return int(get_pointer(capsule, get_name(capsule)))
 
 
-def _build_kernel() -> Path | None:
-    """The compiled kernel (built once, kept under a digest of its source and flags)."""
-    from casretarget.smoothing.derivatives import cache_dir, compiler
-
-    cc = compiler()
-    if cc is None or os.environ.get("CASRETARGET_NO_KERNEL"):
-        return None
-    src = KERNEL_SOURCE.read_bytes()
-    key = hashlib.sha1(src + " ".join(KERNEL_FLAGS).encode()).hexdigest()[:20]
-    d = cache_dir()
-    so = d / f"frontal_kernel_{key}.so"
-    if so.exists():
-        return so
-    try:
-        d.mkdir(parents=True, exist_ok=True)
-        with tempfile.TemporaryDirectory(dir=d) as tmp:
-            out = os.path.join(tmp, "lib.so")
-            subprocess.run(
-                [cc, *KERNEL_FLAGS, str(KERNEL_SOURCE), "-o", out], check=True,
-                capture_output=True,
-            )  # fmt: skip
-            os.replace(out, so)  # atomic: a concurrent run sees all of it or nothing
-    except (OSError, subprocess.CalledProcessError):
-        return None
-    return so
-
-
 def kernel():
     """The C kernel (``ctypes`` library with its BLAS set), or None: no compiler, compiling
     failed, or ``$CASRETARGET_NO_KERNEL`` set."""
     if not _KERNEL:
-        so = _build_kernel()
-        lib = None
-        if so is not None:
+        from casretarget.smoothing.kernels import load
+
+        lib = load("frontal_kernel.c")
+        if lib is not None:
             try:
-                lib = ctypes.CDLL(str(so))
                 import scipy.linalg.cython_blas as cb
                 import scipy.linalg.cython_lapack as cl
 

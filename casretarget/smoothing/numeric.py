@@ -24,7 +24,7 @@ import numpy as np
 import scipy.sparse as sp
 
 from casretarget.base.errors import SolverError
-from casretarget.smoothing.derivatives import BufferedFunction, compiled, mapped
+from casretarget.smoothing.derivatives import BufferedFunction, buffered_map, compiled
 
 __all__ = ["JacobianOperator", "NumericRows"]
 
@@ -49,14 +49,14 @@ class NumericRows:
         blocks = sample_blocks(nlp)
         fn = nlp.frame_function
         self.n_gf = int(fn.size1_out(0))
-        self.fmap = BufferedFunction(mapped(cc(fn), self.nt))
-        self.jmap = BufferedFunction(mapped(cc(blocks["frame_jac"][0]), self.nt))
+        self.fmap = buffered_map(cc(fn), self.nt)
+        self.jmap = buffered_map(cc(blocks["frame_jac"][0]), self.nt)
         wfn = blocks["window"] if lay.lifted_com else None
         self.wmap = self.jwmap = None
         if wfn is not None:
             self.n_gw = int(wfn.size1_out(0))
-            self.wmap = BufferedFunction(mapped(cc(wfn), self.nt - 2))
-            self.jwmap = BufferedFunction(mapped(cc(blocks["window_jac"][0]), self.nt - 2))
+            self.wmap = buffered_map(cc(wfn), self.nt - 2)
+            self.jwmap = buffered_map(cc(blocks["window_jac"][0]), self.nt - 2)
         self.m = int(nlp.g.numel())
         self.first_linear, lin = nlp.linear_rows
         self.linear = None
@@ -240,7 +240,7 @@ class NumericRows:
             "frame_rows": fr, "rest_rows": rest_rows, "rest_scatter": rest_scatter,
             "rest_indices": rest_indices.astype(np.int32), "turn": 0,
             "rest_indptr": rest_indptr.astype(np.int32),
-            "jdmaps": [BufferedFunction(mapped(self._compile(dense), nt)) for _ in range(2)],
+            "jdmaps": [buffered_map(self._compile(dense), nt) for _ in range(2)],
             "nz": 12 + lay.n_joints + (3 if lay.lifted_com else 0),
         }  # fmt: skip
         return self._op
