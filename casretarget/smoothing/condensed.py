@@ -73,10 +73,11 @@ def newton_block(jfn, jr, jc, hfn, hr, hc, m_rows: int, lifted: bool, hessian: b
     (compiled, 1 BLAS thread, same process): 14.9 -> 8.2 ms per evaluation. ``ca.cse`` (the
     Jacobian's and the Hessian's common subexpressions shared: 40k instructions) gave
     7.95 ms, gcc -O1 finds most of them, and cost 0.33 s of set-up per process: not used.
-    Thread maps (``map(n, "thread", 2)``) ran serially (G1 solve 1.99 -> 2.18 s). Two
-    halves in Python threads (CasADi's buffer evaluation releases the GIL) run in parallel:
-    7.7 -> 4.1 ms per call alone, but in a solve only 0.264 -> 0.217 s of its ~2.1 s, for
-    0.14 s more CPU (quiet 2-core machine, 5 alternating repeats): not used.
+    Thread maps (``map(n, "thread", 2)``) ran serially (G1 solve 1.99 -> 2.18 s); two
+    halves in Python threads bought 0.264 -> 0.217 s of a ~2.1 s solve. The compiled block
+    is now evaluated by the map kernel (:class:`~casretarget.smoothing.derivatives.
+    CompiledMap`: a C loop, the second half on a second thread), which measured 10 % off a
+    whole solve.
 
     Cached per block functions (their digest for :func:`compiled` is computed once).
     """
