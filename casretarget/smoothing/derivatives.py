@@ -21,6 +21,8 @@ import casadi as ca
 import numpy as np
 import scipy.sparse as sp
 
+from casretarget.smoothing.kernels import build_library, cache_dir, compiler, load
+
 
 def block_function(z_parts: list, lam: list, expr: ca.SX, name: str):
     """SX function (parts..., lams...) -> nonzeros of the Hessian of expr w.r.t. the parts."""
@@ -275,23 +277,21 @@ class CompiledMap:
         self.out_ptrs = (ctypes.c_void_p * len(self.outs))(*[a.ctypes.data for a in self.outs])
         self.iw = [np.zeros(max(sz_iw, 1), dtype=np.int64) for _ in range(2)]
         self.w = [np.zeros(max(sz_w, 1)) for _ in range(2)]
-        self.f = ctypes.cast(f, ctypes.c_void_p)
         self.threads = 2 if n >= self.MIN_SPLIT and _threads() >= 2 else 1
-
-    def __call__(self, *args) -> list[np.ndarray]:
-        import ctypes
-
-        for dst, a in zip(self.ins, args, strict=True):
-            dst[:] = np.asarray(a, float).ravel(order="F")
         ptr = ctypes.c_void_p
-        status = self.lib.cr_map(
-            self.f, ctypes.c_int(self.n), ctypes.c_int(len(self.ins)), self.in_ptrs,
+        # every argument is fixed for the life of the map (the buffers are): built once
+        self.args = (
+            ctypes.cast(f, ptr), ctypes.c_int(n), ctypes.c_int(len(self.ins)), self.in_ptrs,
             ptr(self.in_nnz.ctypes.data), ctypes.c_int(len(self.outs)), self.out_ptrs,
             ptr(self.out_nnz.ctypes.data), ctypes.c_long(self.sz_arg),
             ctypes.c_long(self.sz_res), ptr(self.iw[0].ctypes.data), ptr(self.w[0].ctypes.data),
             ptr(self.iw[1].ctypes.data), ptr(self.w[1].ctypes.data), ctypes.c_int(self.threads),
         )  # fmt: skip
-        if status:
+
+    def __call__(self, *args) -> list[np.ndarray]:
+        for dst, a in zip(self.ins, args, strict=True):
+            dst[:] = np.asarray(a, float).ravel(order="F")
+        if self.lib.cr_map(*self.args):
             raise RuntimeError(f"{self.fn.name()}: the compiled evaluation failed")
         return self.outs
 
@@ -310,8 +310,6 @@ def buffered_map(fn: ca.Function, n: int):
     ``BufferedFunction(mapped(fn, n))``."""
     hit = _SO_PATHS.get(id(fn))
     if hit is not None and hit[0] is fn:
-        from casretarget.smoothing.kernels import load
-
         lib = load("map_kernel.c")
         if lib is not None:
             return CompiledMap(fn, hit[1], n, lib)
@@ -323,26 +321,6 @@ _SO_PATHS: dict[int, tuple[ca.Function, str]] = {}  # id(compiled fn) -> (fn, it
 
 COMPILE_FLAGS = ("-O1", "-fPIC", "-shared")  # -O1: 4 s gcc, 3.0 ms; -O0: 0.9 s, 7.4 ms;
 # -O2: 13 s, 2.7 ms; interpreted 47 ms (G1 frame Hessian block mapped over 485 samples)
-
-
-def compiler() -> str | None:
-    """The C compiler used for compiled blocks (``$CC``, else gcc or cc on the PATH)."""
-    import os
-    import shutil
-
-    for name in (os.environ.get("CC"), "gcc", "cc"):
-        if name and shutil.which(name):
-            return name
-    return None
-
-
-def cache_dir():
-    """Where compiled blocks are kept: ``$CASRETARGET_CACHE`` or ``~/.cache/casretarget``."""
-    import os
-    from pathlib import Path
-
-    root = os.environ.get("CASRETARGET_CACHE") or Path.home() / ".cache" / "casretarget"
-    return Path(root) / "compiled"
 
 
 _LOADED: dict[int, tuple[ca.Function, ca.Function]] = {}  # id(fn) -> (fn, compiled fn)
@@ -382,49 +360,24 @@ def mapped(fn: ca.Function, n: int) -> ca.Function:
 def _compile(fn: ca.Function) -> ca.Function:
     import hashlib
     import os
-    import subprocess
-    import tempfile
 
-    cc = compiler()
-    if cc is None:
+    if compiler() is None:
         return fn
     key = hashlib.sha1(
         f"{getattr(ca, '__version__', '?')}|{' '.join(COMPILE_FLAGS)}|{fn.serialize()}".encode()
     ).hexdigest()[:20]
-    d = cache_dir()
-    so = d / f"{fn.name()}_{key}.so"
-    if not so.exists():
-        try:
-            d.mkdir(parents=True, exist_ok=True)
-            with tempfile.TemporaryDirectory(dir=d) as tmp:
-                src = f"{fn.name()}_{key}.c"
-                cg = ca.CodeGenerator(src, {"with_header": False})
-                cg.add(fn)
-                cg.generate(tmp + os.sep)
-                out = os.path.join(tmp, "lib.so")
-                subprocess.run(
-                    [cc, *COMPILE_FLAGS, os.path.join(tmp, src), "-o", out, "-lm"],
-                    check=True, capture_output=True,
-                )  # fmt: skip
-                os.replace(out, so)  # atomic: a concurrent run sees all of it or nothing
-        except (OSError, subprocess.CalledProcessError):
-            return fn
+    so = cache_dir() / f"{fn.name()}_{key}.so"
+
+    def write_source(tmp: str) -> str:
+        src = f"{fn.name()}_{key}.c"
+        # casadi_int stated (it is CasADi's default): the map kernel calls with long long
+        cg = ca.CodeGenerator(src, {"with_header": False, "casadi_int": "long long int"})
+        cg.add(fn)
+        cg.generate(tmp + os.sep)
+        return os.path.join(tmp, src)
+
+    if not build_library(so, COMPILE_FLAGS, write_source, ("-lm",)):
+        return fn
     ext = ca.external(fn.name(), str(so))
-    if _int_size(str(so), fn.name()) == 8:  # the map kernel's casadi_int (long long)
-        _SO_PATHS[id(ext)] = (ext, str(so))
+    _SO_PATHS[id(ext)] = (ext, str(so))
     return ext
-
-
-def _int_size(so: str, name: str) -> int:
-    """``sizeof(casadi_int)`` the library was generated with (CasADi's
-    ``<name>_<digest>_casadi_int_size``; 0: not found)."""
-    import ctypes
-    import re
-
-    try:
-        with open(so, "rb") as fh:
-            pattern = re.escape(name.encode()) + rb"_[0-9a-f]+_casadi_int_size"
-            m = re.search(pattern, fh.read())
-        return int(getattr(ctypes.CDLL(so), m.group(0).decode())()) if m else 0
-    except (OSError, AttributeError):
-        return 0

@@ -177,7 +177,7 @@ class FrontalCholesky:
         def ptr(parts) -> np.ndarray:
             return np.r_[0, np.cumsum([len(x) for x in parts])].astype(np.int64)
 
-        return {
+        plan: dict = {
             "a": np.array([a for a, _ in self.groups], np.int32), "no": no, "nf": nf,
             "off": off[:-1].astype(np.int64), "work": np.zeros(int(off[-1])),
             "fill_ptr": ptr([d for d, _ in self.fill]),
@@ -188,28 +188,30 @@ class FrontalCholesky:
             "later_ptr": ptr(later), "later_idx": np.concatenate(later),
             "tmp": np.zeros(max(1, int((nf - no).max()))),
         }  # fmt: skip
+        ng = ctypes.c_int(len(self.groups))  # the calls' fixed arguments, built once
+        plan["factor_args"] = (
+            ng, *(_ptr(plan[k]) for k in ("no", "nf", "off", "work", "fill_ptr", "fill_dst",
+                                          "fill_src", "carry_ptr", "carry_src", "carry_dst")),
+        )  # fmt: skip
+        plan["solve_args"] = (
+            ng, *(_ptr(plan[k]) for k in ("a", "no", "nf", "off", "work", "later_ptr",
+                                          "later_idx", "tmp")),
+        )  # fmt: skip
+        return plan
 
     def _factor_kernel(self, data: np.ndarray, delta: float) -> bool:
         p = self.plan
         assert p is not None and self.lib is not None
         data = np.ascontiguousarray(data, float)
-        info = self.lib.cr_factor(
-            ctypes.c_int(len(self.groups)), _ptr(p["no"]), _ptr(p["nf"]), _ptr(p["off"]),
-            _ptr(p["work"]), _ptr(p["fill_ptr"]), _ptr(p["fill_dst"]), _ptr(p["fill_src"]),
-            _ptr(data), _ptr(p["carry_ptr"]), _ptr(p["carry_src"]), _ptr(p["carry_dst"]),
-            ctypes.c_double(delta),
-        )  # fmt: skip
-        return info == 0
+        a = p["factor_args"]
+        return self.lib.cr_factor(*a[:8], _ptr(data), *a[8:], ctypes.c_double(delta)) == 0
 
     def _solve_kernel(self, rhs: np.ndarray) -> np.ndarray:
         p = self.plan
         assert p is not None and self.lib is not None
         z = np.array(rhs, float)
-        self.lib.cr_solve(
-            ctypes.c_int(len(self.groups)), _ptr(p["a"]), _ptr(p["no"]), _ptr(p["nf"]),
-            _ptr(p["off"]), _ptr(p["work"]), _ptr(p["later_ptr"]), _ptr(p["later_idx"]),
-            _ptr(z), _ptr(p["tmp"]),
-        )  # fmt: skip
+        a = p["solve_args"]
+        self.lib.cr_solve(*a[:8], _ptr(z), a[8])
         return z
 
     @classmethod

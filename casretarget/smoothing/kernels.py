@@ -19,33 +19,59 @@ import subprocess
 import tempfile
 from pathlib import Path
 
-__all__ = ["load"]
+__all__ = ["build_library", "cache_dir", "compiler", "load"]
 
 FLAGS = ("-O2", "-fPIC", "-shared", "-pthread")
 _LOADED: dict[str, ctypes.CDLL | None] = {}
 
 
-def _build(source: Path) -> Path | None:
-    """The compiled library of ``source`` (built once; None when it cannot be)."""
-    from casretarget.smoothing.derivatives import cache_dir, compiler
+def compiler() -> str | None:
+    """The C compiler used for compiled blocks and kernels (``$CC``, else gcc or cc on the
+    PATH)."""
+    import shutil
 
+    for name in (os.environ.get("CC"), "gcc", "cc"):
+        if name and shutil.which(name):
+            return name
+    return None
+
+
+def cache_dir() -> Path:
+    """Where compiled code is kept: ``$CASRETARGET_CACHE`` or ``~/.cache/casretarget``."""
+    root = os.environ.get("CASRETARGET_CACHE") or Path.home() / ".cache" / "casretarget"
+    return Path(root) / "compiled"
+
+
+def build_library(so: Path, flags, write_source, libs=()) -> bool:
+    """Compile a shared library into ``so`` unless it exists: ``write_source(tmp_dir)``
+    writes the C file(s) into a temporary folder of the cache and returns the path to
+    compile; replaced atomically (a concurrent run sees all of it or nothing). False when
+    there is no compiler or compiling failed."""
     cc = compiler()
-    if cc is None or os.environ.get("CASRETARGET_NO_KERNEL"):
+    if cc is None:
+        return False
+    if so.exists():
+        return True
+    try:
+        so.parent.mkdir(parents=True, exist_ok=True)
+        with tempfile.TemporaryDirectory(dir=so.parent) as tmp:
+            out = os.path.join(tmp, "lib.so")
+            src = write_source(tmp)
+            subprocess.run([cc, *flags, str(src), "-o", out, *libs], check=True,
+                           capture_output=True)  # fmt: skip
+            os.replace(out, so)
+    except (OSError, subprocess.CalledProcessError):
+        return False
+    return True
+
+
+def _build(source: Path) -> Path | None:
+    """The compiled library of the kernel ``source`` (built once; None when it cannot be)."""
+    if os.environ.get("CASRETARGET_NO_KERNEL"):
         return None
     key = hashlib.sha1(source.read_bytes() + " ".join(FLAGS).encode()).hexdigest()[:20]
-    d = cache_dir()
-    so = d / f"{source.stem}_{key}.so"
-    if so.exists():
-        return so
-    try:
-        d.mkdir(parents=True, exist_ok=True)
-        with tempfile.TemporaryDirectory(dir=d) as tmp:
-            out = os.path.join(tmp, "lib.so")
-            subprocess.run([cc, *FLAGS, str(source), "-o", out], check=True, capture_output=True)
-            os.replace(out, so)  # atomic: a concurrent run sees all of it or nothing
-    except (OSError, subprocess.CalledProcessError):
-        return None
-    return so
+    so = cache_dir() / f"{source.stem}_{key}.so"
+    return so if build_library(so, FLAGS, lambda tmp: source) else None
 
 
 def load(name: str) -> ctypes.CDLL | None:
@@ -59,8 +85,3 @@ def load(name: str) -> ctypes.CDLL | None:
         except OSError:
             _LOADED[name] = None
     return _LOADED[name]
-
-
-def forget() -> None:
-    """Drop the loaded kernels (tests: as a new process would see them)."""
-    _LOADED.clear()
