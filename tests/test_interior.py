@@ -17,7 +17,7 @@ from casretarget.smoothing.nlp import build_nlp
 from casretarget.smoothing.solvers import SOLVERS, solve
 
 
-def _problem(robot, n=40, zmp=True, formulation="reduced", hessian="exact"):
+def _problem(robot, n=40, zmp=True, formulation="reduced", hessian="exact", n_basis=8):
     t = np.arange(n) * 0.02
     q = np.tile(robot.standing[7:], (n, 1)) + 0.15 * np.sin(4 * t)[:, None]
     # the contact settings these tests were measured on (the defaults before issue #16's
@@ -25,7 +25,7 @@ def _problem(robot, n=40, zmp=True, formulation="reduced", hessian="exact"):
     tol = {**TOLERANCE_DEFAULTS, "zmp_margin_m": 0.0 if zmp else -1.0, "foot_tilt_deg": 0.5,
            "end_velocity_rad_s": -1.0, "end_acceleration_rad_s2": -1.0}  # fmt: skip
     return build_nlp(
-        robot, UniformCubicBSpline(t[0], t[-1], 8), t, q,
+        robot, UniformCubicBSpline(t[0], t[-1], n_basis), t, q,
         np.random.default_rng(2).uniform(0.5, 2.0, q.shape), default_terms(robot, tol),
         formulation=formulation, hessian=hessian,
     )  # fmt: skip
@@ -203,18 +203,22 @@ def test_pipeline_refuses_a_lifted_formulation_for_interior_point(tmp_path):
 
 
 @pytest.mark.parametrize("zmp", [True, False])
-def test_condensed_assembly_equals_the_sparse_product(g1, zmp):
+@pytest.mark.parametrize("arms", [False, True], ids=["chain", "arms"])
+def test_condensed_assembly_equals_the_sparse_product(g1, zmp, arms):
     """K from the per-sample z-space blocks (Kronecker map to the coefficients) is
     ``W + J^T S J + diag`` formed with scipy, in the elimination order, to round-off; also
-    when some weights are exactly zero (a fixed pattern, second call values only)."""
+    when some weights are exactly zero (a fixed pattern, second call values only); also in
+    the two-arm order (an arm running back in time)."""
     from casretarget.smoothing.condensed import CondensedAssembly, full
+    from casretarget.smoothing.interior import time_groups
 
-    nlp = _problem(g1, n=30, zmp=zmp)
+    nlp = _problem(g1, n=90 if arms else 30, zmp=zmp, n_basis=16 if arms else 8)
     rng = np.random.default_rng(7)
     x = nlp.w0 + 0.01 * rng.normal(size=nlp.w0.size)
     ev = Evaluator(nlp, nlp.w0, 100.0)
     _, jac = ev.g_jac(x)
-    perm = time_order(nlp)
+    perm, _, cut = time_groups(nlp, arms)
+    assert (cut is not None) == arms
     asm = CondensedAssembly(nlp, perm, ev.sf, ev.sg, compile_blocks=False)
     for zero_share in (0.0, 0.3):
         y = rng.normal(size=jac.shape[0])
@@ -226,17 +230,17 @@ def test_condensed_assembly_equals_the_sparse_product(g1, zmp):
         assert abs(full(k) - ref[perm][:, perm]).max() <= 1e-12 * abs(ref).max()
 
 
-def _time_ordered_gram(nlp):
+def _time_ordered_gram(nlp, arms=False):
     """``J^T J + I`` at the start in the time order, its groups, and its fronts."""
     from casretarget.smoothing.frontal import FrontalCholesky
     from casretarget.smoothing.interior import time_groups
 
     jac = sp.csr_matrix(nlp.jacobian_assembly().evaluate(nlp.w0))
-    perm, groups = time_groups(nlp)
+    perm, groups, cut = time_groups(nlp, arms)
     n = jac.shape[1]
     k = (jac.T @ jac + sp.identity(n)).tocsc()[perm][:, perm].tocsc()
     k.sort_indices()
-    return k, groups, FrontalCholesky.from_matrix(k, groups)
+    return k, groups, FrontalCholesky.from_matrix(k, groups, cut)
 
 
 def test_long_intervals_are_split_in_two_fronts_with_the_same_solve(g1):
@@ -281,6 +285,56 @@ def test_frontal_cholesky_solves_and_refuses_indefinite(nlp, kernel):
     diag = np.flatnonzero(np.repeat(np.arange(n), np.diff(k.indptr)) == k.indices)
     bad.data[diag[n // 2]] = -1.0
     assert not fc.factor(bad.data)
+
+
+@pytest.mark.parametrize("kernel, threads", [(False, 1), (True, 1), (True, 2)],
+                         ids=["python", "kernel", "kernel-2-threads"])  # fmt: skip
+def test_two_arm_order_factorises_the_same_matrix(g1, kernel, threads):
+    """The two-arm order (arm A forward, arm B back in time, then the separator): a
+    permutation of every variable whose arms share no entry of K; its fronts solve K to 1e-10
+    (Python, kernel, kernel with the arms on two threads) and refuse a negative pivot in
+    either arm or in the separator."""
+    from casretarget.smoothing.interior import time_groups
+
+    nlp = _problem(g1, n=90, zmp=True, n_basis=16)
+    perm, groups, cut = time_groups(nlp, arms=True)
+    assert cut is not None and sorted(perm) == list(range(nlp.layout.n))
+    k, _, fc = _time_ordered_gram(nlp, arms=True)
+    assert fc.arms == cut and fc.children[cut[1]] == [cut[1] - 1, cut[0] - 1]
+    if fc.use_kernel(kernel, threads) != kernel:
+        pytest.skip("no C compiler on this machine (the fronts run in Python)")
+    n = k.shape[0]
+    b = np.random.default_rng(8).normal(size=n)
+    assert fc.factor(k.data)
+    assert np.abs(k @ fc.solve(b) - b).max() <= 1e-10 * np.abs(b).max()
+    diag = np.flatnonzero(np.repeat(np.arange(n), np.diff(k.indptr)) == k.indices)
+    for g in (0, cut[0], cut[1]):  # a pivot of arm A, arm B, the separator
+        bad = k.data.copy()
+        bad[diag[groups[g][0]]] = -1.0
+        assert not fc.factor(bad)
+    assert fc.factor(k.data)  # and back
+
+
+def test_arms_that_share_an_entry_are_refused_and_factorised_as_one_chain(g1):
+    """An entry between the two arms: the fronts refuse the split; :class:`CondensedFactor`
+    then factorises the same order as one chain (same solve)."""
+    from casretarget.smoothing.frontal import FrontalCholesky
+    from casretarget.smoothing.interior import time_groups
+
+    nlp = _problem(g1, n=90, zmp=True, n_basis=16)
+    perm, groups, cut = time_groups(nlp, arms=True)
+    jac = sp.csr_matrix(nlp.jacobian_assembly().evaluate(nlp.w0))
+    n = jac.shape[1]
+    kf = (jac.T @ jac + sp.identity(n)).tolil()
+    i, j = perm[groups[0][0]], perm[groups[cut[0]][0]]  # first of arm A, first of arm B
+    kf[i, j] = kf[j, i] = 1e-3
+    kp = sp.tril(kf.tocsc()[perm][:, perm]).tocsc()
+    with pytest.raises(ValueError, match="share an entry"):
+        FrontalCholesky.from_matrix(kp, groups, cut)
+    f = CondensedFactor(perm, groups, arms=cut)
+    assert f.factor(kp) and f.arms is None
+    b = np.random.default_rng(9).normal(size=n)
+    assert np.abs(kf.tocsc() @ f.solve(b) - b).max() <= 1e-10 * np.abs(b).max()
 
 
 def test_frontal_kernel_equals_the_python_loop(nlp):

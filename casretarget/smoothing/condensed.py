@@ -160,13 +160,13 @@ class CondensedAssembly:
             self.hw, self.hwr, self.hwc = blocks["window_hess"]
             self.jwmap = buffered_map(cc(self.jw), self.nt - 2)
             self.hwmap = buffered_map(cc(self.hw), self.nt - 2)
+        self.inv = np.empty_like(perm)
+        self.inv[perm] = np.arange(len(perm))
         self._rows()
         self._basis()
         self._sample_map()
         self._interval_setup()
         self._feet_terms()
-        self.inv = np.empty_like(perm)
-        self.inv[perm] = np.arange(len(perm))
         self.slots: np.ndarray | None = None
 
     # --- set-up ---------------------------------------------------------------------------
@@ -251,7 +251,8 @@ class CondensedAssembly:
         weight)`` with ``source`` the flat position in the ``(N_T, nz, nz)`` buffer: x-x,
         feet-x and feet-feet (summed over the samples) with weight 1, q-x to the coefficients
         (k0 + a, j) with weight ``b_t[a]``; both triangles (the summing matrix keeps the
-        lower one). The q-q and q-feet parts go through :meth:`_interval_values`.
+        lower one; q-x given in the lower one). The q-q and q-feet parts go through
+        :meth:`_interval_values`.
 
         Why a map instead of values: the summing matrix reads the block buffer itself, so the
         ~0.6 M values of these parts (G1) are neither sliced out, weighted nor concatenated
@@ -284,6 +285,11 @@ class CondensedAssembly:
             src = (tt * nz + a) * nz + b
             arrays = np.broadcast_arrays(src, np.asarray(r), np.asarray(c), np.asarray(w, float))
             out.append([v.ravel() for v in arrays])
+        # q-x holds one triangle: put it in the lower one of the elimination order (a
+        # separator sample is eliminated after a coefficient it touches: time_groups, arms)
+        src, r, c, w = out[-1]
+        swap = self.inv[r] < self.inv[c]
+        out[-1] = [src, np.where(swap, c, r), np.where(swap, r, c), w]
         self.direct = tuple(np.concatenate([o[i] for o in out]) for i in range(4))
         self.n_block = nt * nz * nz
 
@@ -305,7 +311,8 @@ class CondensedAssembly:
                 self.pad_bb[i, p, : e - a] = bv[:, ka] * bv[:, kb]
 
     def _interval_values(self, m: np.ndarray) -> list[np.ndarray]:
-        """q-q (the lower coefficient blocks ``a >= b`` only: the upper ones have no slot)
+        """q-q (the coefficient blocks ``a >= b`` only: :meth:`_interval_pattern` puts each
+        in the lower triangle)
         and q-feet parts of K, one batched product over the knot intervals: ``sum_t b_t[a]
         b_t[b] M_t,qq`` and ``sum_t b_t[a] M_t,qf``.
 
@@ -332,7 +339,16 @@ class CondensedAssembly:
             r, c = np.broadcast_arrays(fcols[None, None, :], cf[:, :, None])
             rf.append(r.ravel())
             cf_.append(c.ravel())
-        return np.concatenate(rq + rf), np.concatenate(cq + cf_)
+        rows, cols = np.concatenate(rq + rf), np.concatenate(cq + cf_)
+        # Of the off-diagonal coefficient blocks (a > b) only one of each pair of symmetric
+        # entries is computed: put it in the lower triangle of the elimination order (where
+        # an arm runs back in time, c_{k+1} is eliminated before c_k: time_groups with arms).
+        # The diagonal blocks and the feet rows hold both triangles or the lower one already.
+        off = np.concatenate([np.full(len(r), ka != kb) for r, (ka, kb) in
+                              zip(rq, self.combos * len(self.ranges), strict=True)]
+                             + [np.zeros(len(r), bool) for r in rf])  # fmt: skip
+        swap = off & (self.inv[rows] < self.inv[cols])
+        return np.where(swap, cols, rows), np.where(swap, rows, cols)
 
     def _window_entries(self, y_s: np.ndarray, sig: np.ndarray, x: np.ndarray):
         """(rows, cols, values) of the window blocks over ``[c_{t-1}, c_t, c_{t+1}, feet]``."""

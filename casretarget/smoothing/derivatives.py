@@ -277,7 +277,7 @@ class CompiledMap:
         self.out_ptrs = (ctypes.c_void_p * len(self.outs))(*[a.ctypes.data for a in self.outs])
         self.iw = [np.zeros(max(sz_iw, 1), dtype=np.int64) for _ in range(2)]
         self.w = [np.zeros(max(sz_w, 1)) for _ in range(2)]
-        self.threads = 2 if n >= self.MIN_SPLIT and _threads() >= 2 else 1
+        self.threads = 2 if n >= self.MIN_SPLIT and threads() >= 2 else 1
         ptr = ctypes.c_void_p
         # every argument is fixed for the life of the map (the buffers are): built once
         self.args = (
@@ -296,7 +296,8 @@ class CompiledMap:
         return self.outs
 
 
-def _threads() -> int:
+def threads() -> int:
+    """Threads the compiled kernels may use: ``$CASRETARGET_THREADS``, else the cores."""
     import os
 
     from casretarget.base.pool import cpu_count

@@ -157,34 +157,80 @@ def time_order(nlp) -> np.ndarray:
 MIN_HALF_GROUP = 4
 
 
-def time_groups(nlp) -> tuple[np.ndarray, list[tuple[int, int]]]:
+def _interval_groups(lay, samples: np.ndarray, coef: int, start: int):
+    """One knot interval's variables in the elimination order (its ``samples``, then the
+    coefficient block ``coef``) and its groups: the first half of the samples alone when
+    there are at least ``2 MIN_HALF_GROUP``."""
+    order = [lay.sample_index(s, np.arange(lay.nx)) for s in samples]
+    order.append(lay.coef_index(coef, np.arange(lay.n_joints)))
+    stop = start + sum(len(o) for o in order)
+    half = len(samples) // 2 if len(samples) >= 2 * MIN_HALF_GROUP else 0
+    groups = [(start, start + half * lay.nx)] if half else []
+    groups.append((start + half * lay.nx, stop))
+    return order, groups, stop
+
+
+# Two arms only on clips this long: each arm then has >= ARMS_MIN_INTERVALS knot intervals
+# (the separator's front costs about one interval's).
+ARMS_MIN_INTERVALS = 4
+# Samples of the middle interval put in the separator: window rows (ZMP) and the base
+# smoothing couple samples up to two apart.
+SEPARATOR_SAMPLES = 2
+
+
+def time_groups(
+    nlp, arms: bool = False
+) -> tuple[np.ndarray, list[tuple[int, int]], tuple[int, int] | None]:
     """:func:`time_order` and its groups ``(start, stop)`` in that order: per knot k, the
     samples whose first active basis function is k (in two groups when there are at least
-    ``2 MIN_HALF_GROUP``) with the coefficient block c_k; the feet."""
+    ``2 MIN_HALF_GROUP``) with the coefficient block c_k; the feet.
+
+    With ``arms``, the order has two arms that share no entry of K, for two threads
+    (:class:`~casretarget.smoothing.frontal.FrontalCholesky`): arm A the knot intervals
+    before the middle one m forward in time, arm B the intervals from the end back to m
+    (interval k with c_{k+3}), then the separator (c_m, c_{m+1}, c_{m+2} and the first
+    :data:`SEPARATOR_SAMPLES` samples of interval m) and the feet.
+
+    Returns:
+        ``(perm, groups, arms)``: ``arms = (a, b)`` when split, groups ``[0, a)`` arm A,
+        ``[a, b)`` arm B, ``[b, ...)`` the separator and the feet; else None.
+    """
     lay = nlp.layout
     basis = sp.csr_matrix(nlp.spline.basis(nlp.time))
     first = np.array(
         [basis.indices[basis.indptr[s] : basis.indptr[s + 1]].min() for s in range(lay.n_frames)]
     )
-    order, groups, start = [], [], 0
-    for k in range(lay.n_basis):
-        samples = np.flatnonzero(first == k)
-        for s in samples:
-            order.append(lay.sample_index(s, np.arange(lay.nx)))
-        order.append(lay.coef_index(k, np.arange(lay.n_joints)))
-        stop = sum(len(o) for o in order)
-        half = len(samples) // 2 if len(samples) >= 2 * MIN_HALF_GROUP else 0
-        if half:  # the first half of the samples, then the rest with c_k
-            groups.append((start, start + half * lay.nx))
-            start += half * lay.nx
-        groups.append((start, stop))
-        start = stop
+    m = int(first[lay.n_frames // 2])
+    split = arms and m >= ARMS_MIN_INTERVALS and lay.n_basis - 4 - m >= ARMS_MIN_INTERVALS
+    order: list[np.ndarray] = []
+    groups: list[tuple[int, int]] = []
+    start = 0
+    for k in range(m if split else lay.n_basis):
+        o, g, start = _interval_groups(lay, np.flatnonzero(first == k), k, start)
+        order, groups = order + o, groups + g
+    cut = None
+    if split:
+        a = len(groups)
+        mid = np.flatnonzero(first == m)
+        sep = mid[:SEPARATOR_SAMPLES]
+        for k in range(lay.n_basis - 1, m + 2, -1):
+            # the last group also takes a last sample whose first basis function is N_B - 3
+            samples = np.flatnonzero((first == k - 3) | ((first > k - 3) & (k == lay.n_basis - 1)))
+            samples = samples[~np.isin(samples, sep)][::-1]
+            o, g, start = _interval_groups(lay, samples, k, start)
+            order, groups = order + o, groups + g
+        cut = (a, len(groups))
+        o = [lay.sample_index(s, np.arange(lay.nx)) for s in sep]
+        o += [lay.coef_index(k, np.arange(lay.n_joints)) for k in (m, m + 1, m + 2)]
+        order.extend(o)
+        groups.append((start, start + sum(len(x) for x in o)))
+        start = groups[-1][1]
     order.append(lay.feet0 + np.arange(6))
     groups.append((start, start + 6))
     p = np.concatenate(order)
     if len(p) != lay.n or len(np.unique(p)) != lay.n or groups[-1][1] != lay.n:
         raise SolverError("interior point: the time order does not cover every variable")
-    return p, groups
+    return p, groups, cut
 
 
 REFINE_RTOL = 1e-10  # residual (max norm, relative to the right-hand side) left unrefined
@@ -219,12 +265,19 @@ class CondensedFactor:
         groups: ``(start, stop)`` groups of that order (:func:`time_groups`); None: SuperLU.
         kernel: Run the fronts in the compiled C kernel when it is available
             (:func:`casretarget.smoothing.frontal.kernel`).
+        arms: The order's two arms (:func:`time_groups` with ``arms``), factorised and
+            solved on two threads by the kernel when ``$CASRETARGET_THREADS`` allows; an
+            order whose arms share an entry of K is factorised as one chain.
     """
 
     def __init__(
-        self, perm: np.ndarray, groups: list[tuple[int, int]] | None = None, kernel: bool = True
+        self,
+        perm: np.ndarray,
+        groups: list[tuple[int, int]] | None = None,
+        kernel: bool = True,
+        arms: tuple[int, int] | None = None,
     ) -> None:
-        self.perm, self.groups, self.kernel = perm, groups, kernel
+        self.perm, self.groups, self.kernel, self.arms = perm, groups, kernel, arms
         self.matrix: sp.csc_matrix | None = None
         self.diag = np.zeros(0)
         self.delta = 0.0
@@ -241,8 +294,14 @@ class CondensedFactor:
             from casretarget.smoothing.frontal import FrontalCholesky
 
             if self.frontal is None or self.frontal_nnz != kp.nnz:
-                self.frontal = FrontalCholesky.from_matrix(kp, self.groups)
-                self.frontal.use_kernel(self.kernel)
+                try:
+                    self.frontal = FrontalCholesky.from_matrix(kp, self.groups, self.arms)
+                except ValueError:  # the arms share an entry: one chain, same order
+                    self.arms = None
+                    self.frontal = FrontalCholesky.from_matrix(kp, self.groups)
+                from casretarget.smoothing.derivatives import threads
+
+                self.frontal.use_kernel(self.kernel, 2 if self.arms and threads() > 1 else 1)
                 self.frontal_nnz = kp.nnz
                 self.diag_pos = _diagonal_positions(kp)
             if not self.frontal.factor(kp.data, delta):
@@ -498,10 +557,16 @@ class _Newton:
     """The condensed primal-dual Newton step with Ipopt's inertia correction."""
 
     def __init__(
-        self, assembly, perm: np.ndarray, groups, delta_c: float, kernel: bool = True
+        self,
+        assembly,
+        perm: np.ndarray,
+        groups,
+        delta_c: float,
+        kernel: bool = True,
+        arms: tuple[int, int] | None = None,
     ) -> None:
         self.assembly = assembly
-        self.factor = CondensedFactor(perm, groups, kernel)
+        self.factor = CondensedFactor(perm, groups, kernel, arms)
         self.delta_c = delta_c
         self.delta_w_last = 0.0
         self.perturbed = False
@@ -920,12 +985,12 @@ def solve_interior_point(nlp, settings: InteriorPointSettings | None = None) -> 
     cur = _start(nlp, ev, r, cfg)
     from casretarget.smoothing.condensed import CondensedAssembly
 
-    perm, groups = time_groups(nlp)
+    perm, groups, arms = time_groups(nlp, arms=cfg.factorisation == "fronts")
     assembly = CondensedAssembly(
         nlp, perm, ev.sf, ev.sg, cfg.hessian == "convexified", cfg.compile == "yes", ev.rows
     )
     newton = _Newton(assembly, perm, groups if cfg.factorisation == "fronts" else None,
-                     cfg.delta_c, cfg.compile == "yes")  # fmt: skip
+                     cfg.delta_c, cfg.compile == "yes", arms)  # fmt: skip
     theta0 = float(np.abs(_infeasibility(cur.g, cur.it, r)).sum())
     filt = _Filter(1e-4 * max(1.0, theta0), THETA_MAX_FACT * max(1.0, theta0))
     mu, history, status = cfg.mu_init, [], "Maximum_Iterations_Exceeded"

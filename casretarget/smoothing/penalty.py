@@ -545,12 +545,12 @@ class NewtonSteps:
         from casretarget.smoothing.interior import CondensedFactor, time_groups
 
         nlp = prob.nlp
-        perm, groups = time_groups(nlp)
+        perm, groups, arms = time_groups(nlp, arms=True)
         m = int(nlp.g.numel())
         self.asm = CondensedAssembly(
             nlp, perm, prob.sf, np.ones(m), False, compile_blocks, prob.rows
         )
-        self.factor = CondensedFactor(perm, groups, compile_blocks)
+        self.factor = CondensedFactor(perm, groups, compile_blocks, arms)
         self.prob, self.perm = prob, perm
         self.n_factor = 0
         self.diag_pos: np.ndarray | None = None
