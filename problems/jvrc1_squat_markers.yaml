@@ -13,13 +13,26 @@ input:
   slowdown: 2.0
 dt: 0.01
 n_basis: 30
-# The defaults (sole tilt 0.1 deg, ends at rest) with the sole height held to 0.3 mm: JVRC-1
-# stands in the check only marginally, and this is the best of the settings measured
-# (python tools/bench_cop_gap.py --problems problems/jvrc1_squat_markers.yaml --variant ...,
-# inverse-dynamics feed-forward, at 1ca2058: results/bench/cop_gap_jvrc1.md): CoP prediction
-# 20.5 mm, min CoP margin 3.5 mm, foot lift 0.7 mm, torque ratio 0.81, 30 iterations; the
-# previous pre-#16 settings (tilt 0.5, free ends) 24.3 / 0.0 / 1.7 / 0.90; the defaults alone
-# tip the trunk 13 deg and lift a foot 17 mm. With the gravity feed-forward it falls in all.
+# The defaults (sole tilt 0.1 deg, ends at rest) with the sole height held to 0.3 mm: the
+# best of the settings measured with the guessed servo gains (python tools/bench_cop_gap.py
+# --problems problems/jvrc1_squat_markers.yaml --variant ..., inverse-dynamics feed-forward,
+# at 1ca2058: results/bench/cop_gap_jvrc1.md): CoP prediction 20.5 mm, min CoP margin 3.5 mm,
+# foot lift 0.7 mm, torque ratio 0.81, 30 iterations; the previous pre-#16 settings (tilt
+# 0.5, free ends) 24.3 / 0.0 / 1.7 / 0.90; the defaults alone tip the trunk 13 deg and lift a
+# foot 17 mm. With the gravity feed-forward it fell in all.
+# Issue #16's gap was mostly the servos (robots/jvrc1.yaml `gains:`): with JVRC-1's published
+# kp and rotor inertias and damped leg / waist servos, the same plan (30 iterations) meets
+# every check criterion (python tools/bench_cop_gap.py --problems
+# problems/jvrc1_squat_markers.yaml --variant shipped: results/bench/cop_gap_jvrc1_servos.md):
+# inverse-dynamics feed-forward CoP prediction 9.0 mm (model 0.9, execution 9.0), min CoP
+# margin 6.3 mm, foot lift 0.12 mm, torque ratio 0.84, base orientation error 0.28 deg, up;
+# gravity feed-forward up too: 11.8 / 6.1 / 0.48 / 0.84. What is left is at the ends: RMS
+# over the first 0.5 s 17 mm, the last 0.74 s 15 mm, the first 0.46 s of the hold 13 mm,
+# 3-8 mm in between. The plan
+# starts and ends moving (CoM 41 mm/s at t0, 32 mm/s at the end) although every joint is
+# within 0.05 rad/s there: the base moves with the soles inside their tilt, height and slip
+# tolerances, which the end-speed rows do not bound (with 0.005 rad/s, tilt 0.03 deg and slip
+# 0.2 mm: still 30 mm/s), while the check starts and ends at rest.
 tolerances: {foot_height_m: 0.0003, foot_tilt_deg: 0.1, foot_slip_m: 0.001, foot_yaw_deg: 0.5,
              com_margin_m: 0.02, end_velocity_rad_s: 0.05, end_acceleration_rad_s2: 0.15}
 solver: {name: interior-point}

@@ -6,7 +6,7 @@
 # (WAIST_R_S, the chest where the arms part), the standing posture (knees 0.28 rad) and the
 # keypoint links were checked against the URDF; the robot stands in MuJoCo (CoP 63 mm inside).
 # NOTE: the URDF's effort limits are all 100 N m (placeholders), so the torque-ratio
-# constraints are only indicative for this robot. The servo gains are JVRC-1's published ones
+# constraints are only indicative for this robot. The servo gains are JVRC-1's published kp
 # (see `gains:`), no longer the gravity-torque-scale guess.
 #   mass 62.4 kg, 44 joints
 #   left leg: hip L_HIP_P, knee L_KNEE, ankle L_ANKLE_R; foot L_ANKLE_P_S, sole 0.129 x 0.084 m
@@ -31,34 +31,38 @@ standing:  # guess: feet flat and level, CoM over the middle of the feet, knees 
   R_HIP_P: -0.0625
   R_KNEE: 0.2844
   R_ANKLE_P: -0.2217
-# Servo gains (issue #16): JVRC-1's published PD gains and rotor inertias, not the
-# `robot init` guess (kp = 6 m g l, kd = kp / 30: ankles 2758-2804 / 92-93, knees 1522 / 51,
-# hips 1065 / 35). kp, kd [N m/rad, N m s/rad]: isri-aist/jvrc_mj_description
+# Servo gains (issue #16): JVRC-1's published kp and rotor inertias, not the `robot init`
+# guess (kp = 6 m g l, kd = kp / 30: ankles 2758-2804 / 92-93, knees 1522 / 51, hips
+# 1065 / 35). kp, kd [N m/rad, N m s/rad]: isri-aist/jvrc_mj_description
 # pdgains/PDgains_sim.dat (one "kp kd" line per joint of mc_rtc's JVRC1 ref_joint_order,
 # jrl-umi3218/mc_rtc src/mc_robots/jvrc1.cpp; mc_mujoco applies them as
 # kp (q_ref - q) + kd (v_ref - qdot), rohanpsingh/mc_mujoco src/mj_sim.cpp, the same law as
 # this check). armature [kg m^2]: the <joint armature> of isri-aist/jvrc_mj_description
 # xml/jvrc1.xml (the default 0.01 otherwise). Effort limits stay the URDF's 100 N m
 # placeholders: neither source gives any (its MuJoCo motors are not force-limited).
+# NOT published: the legs' and the waist's kd. The published ones (hips 30, knees 50, ankles
+# 20, waist 32; kd / kp 0.004-0.008 s) serve mc_rtc controllers that close a balance loop
+# (the LIPM stabilizer configured in jvrc1.cpp); this check has none, and with them the
+# whole-body sway on the ankles (1.7 Hz sagittal, 2.1 Hz lateral,
+# omega ~ 11 rad/s) has a damping ratio zeta ~ (kd / kp) omega / 2 ~ 0.04: it rings through
+# the motion and the result depends on where the sway is when the motion starts (settle
+# 0.3 / 0.4 / 0.6 / 1.0 s: CoP prediction 14.2 / 19.1 / 34.9 / 22.5 mm). kd = 0.075 kp here
+# (zeta ~ 0.4; also TALOS's measured ratio, 150 / 2000): 9.0 / 9.4 / 9.6 / 9.3 mm.
 # Measured (python tools/bench_cop_gap.py --problems problems/jvrc1_squat_markers.yaml
-# --variant shipped, inverse-dynamics feed-forward; results/bench/cop_gap_jvrc1.md): CoP
-# prediction 20.5 -> 14.2 mm, min CoP margin 3.5 -> 7.0 mm, foot lift 0.69 -> 0.27 mm, torque
-# ratio 0.81 -> 0.84, base orientation error 1.12 -> 0.31 deg, tracking RMSE 0.009 -> 0.001
-# rad. The CoP prediction stays above 10 mm for reasons outside the servos: see
-# problems/jvrc1_squat_markers.yaml. The published kd are light (ankles kd / kp = 0.007 s):
-# the whole-body sway on the ankles (1.7 Hz sagittal, 2.1 Hz lateral) is barely damped, so
-# the result depends on where that sway is when the motion starts (settle 0.3 / 0.4 / 0.6 /
-# 1.0 s: 14 / 21 / 36 / 24 mm).
+# --variant shipped, inverse-dynamics feed-forward; results/bench/cop_gap_jvrc1_servos.md),
+# guess -> published -> published kp + these kd: CoP prediction 20.5 -> 14.2 -> 9.0 mm, min
+# CoP margin 3.5 -> 7.0 -> 6.3 mm, foot lift 0.69 -> 0.27 -> 0.12 mm, torque ratio
+# 0.81 -> 0.84 -> 0.84, base orientation error 1.12 -> 0.31 -> 0.28 deg.
 gains:
-  - {match: HIP_P, kp: 5000, kd: 30, armature: 0.1925}
-  - {match: HIP_R, kp: 5000, kd: 30, armature: 0.1813}
-  - {match: HIP_Y, kp: 5000, kd: 30, armature: 0.1237}
-  - {match: KNEE, kp: 6000, kd: 50, armature: 0.1305}
-  - {match: ANKLE_R, kp: 3000, kd: 20, armature: 0.0653}
-  - {match: ANKLE_P, kp: 3000, kd: 20, armature: 0.1337}
-  - {match: WAIST_Y, kp: 5000, kd: 32, armature: 0.1221}
-  - {match: WAIST_P, kp: 5000, kd: 32, armature: 0.1813}
-  - {match: WAIST_R, kp: 5000, kd: 32, armature: 0.1054}
+  - {match: HIP_P, kp: 5000, kd: 375, armature: 0.1925}  # published kd 30
+  - {match: HIP_R, kp: 5000, kd: 375, armature: 0.1813}  # published kd 30
+  - {match: HIP_Y, kp: 5000, kd: 375, armature: 0.1237}  # published kd 30
+  - {match: KNEE, kp: 6000, kd: 450, armature: 0.1305}  # published kd 50
+  - {match: ANKLE_R, kp: 3000, kd: 225, armature: 0.0653}  # published kd 20
+  - {match: ANKLE_P, kp: 3000, kd: 225, armature: 0.1337}  # published kd 20
+  - {match: WAIST_Y, kp: 5000, kd: 375, armature: 0.1221}  # published kd 32
+  - {match: WAIST_P, kp: 5000, kd: 375, armature: 0.1813}  # published kd 32
+  - {match: WAIST_R, kp: 5000, kd: 375, armature: 0.1054}  # published kd 32
   - {match: NECK_Y, kp: 1000, kd: 21, armature: 0.0567}
   - {match: NECK_R, kp: 1000, kd: 21, armature: 0.0596}
   - {match: NECK_P, kp: 1000, kd: 21, armature: 0.0596}
