@@ -41,6 +41,20 @@ def nlp(g1):
     return _problem(g1)
 
 
+def test_unique_pairs_is_numpys_unique_of_the_linear_keys():
+    """The counting-sort dedup of the pattern: the same sorted keys and inverse as
+    ``np.unique(major * n + minor, return_inverse=True)``, duplicates and empty rows included."""
+    from casretarget.smoothing.condensed import unique_pairs
+
+    rng = np.random.default_rng(11)
+    n = 50
+    major, minor = rng.integers(0, n, 4000), rng.integers(0, n, 4000)
+    major[major == 7] = 8  # an empty major index
+    keys, inv = unique_pairs(major, minor, n)
+    ref_keys, ref_inv = np.unique(major.astype(np.int64) * n + minor, return_inverse=True)
+    assert np.array_equal(keys, ref_keys) and np.array_equal(inv, ref_inv.ravel())
+
+
 def test_time_order_is_a_permutation_that_puts_samples_before_their_coefficients(nlp):
     """Every variable once; a sample's variables come before the last coefficient block it
     touches, and the feet last."""
@@ -402,6 +416,43 @@ def test_compiled_blocks_match_and_are_cached(tmp_path, monkeypatch):
     assert dv.compiled(fn) is fc  # in this process: the loaded function itself
     monkeypatch.setattr(dv, "_LOADED", {})  # as a new process: loaded from the disk cache
     assert np.allclose(np.array(dv.compiled(fn)(v)).ravel(), np.array(fn(v)).ravel())
+
+
+def test_a_cached_library_is_found_by_its_shape_and_checked_by_its_values(tmp_path, monkeypatch):
+    """A new process finds the library of a function through its shape's hint, without
+    serialising it; a function of the same shape but other values (the hint's library
+    disagrees at the check point) gets its own library by its digest, and the hint follows."""
+    import casadi as ca
+
+    from casretarget.smoothing import derivatives as dv
+
+    if dv.compiler() is None:
+        pytest.skip("no C compiler on this machine (compiled blocks fall back to interpreted)")
+    monkeypatch.setenv("CASRETARGET_CACHE", str(tmp_path))
+    x = ca.SX.sym("x", 3)
+
+    def block(k: float) -> ca.Function:
+        return ca.Function("blk", [x], [ca.vertcat(ca.sin(x[0]) * x[1], k * x[2] ** 3)])
+
+    v = np.array([0.3, -1.2, 2.0])
+    fn = block(3.0)
+    dv.compiled(fn)
+    hints = list((tmp_path / "compiled").glob("blk_*.hint"))
+    assert len(hints) == 1
+    monkeypatch.setattr(dv, "_LOADED", {})  # as a new process
+
+    def no_serialise(self, *a, **k):
+        raise AssertionError("serialised although the hint's library was the same function")
+
+    with monkeypatch.context() as m:
+        m.setattr(ca.Function, "serialize", no_serialise)
+        assert np.allclose(np.array(dv.compiled(fn)(v)).ravel(), np.array(fn(v)).ravel())
+    other = block(5.0)  # same shape, other values
+    assert dv._structure_key(other) == dv._structure_key(fn)
+    oc = dv.compiled(other)
+    assert np.allclose(np.array(oc(v)).ravel(), np.array(other(v)).ravel(), rtol=1e-14)
+    assert len(list((tmp_path / "compiled").glob("blk_*.so"))) == 2
+    assert hints[0].read_text().strip() == dv._SO_PATHS[id(oc)][1].split("/")[-1]
 
 
 @pytest.mark.parametrize("threads", ["1", "2"])

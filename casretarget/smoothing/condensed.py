@@ -29,6 +29,27 @@ from casretarget.smoothing.derivatives import buffered_map, compiled
 __all__ = ["CondensedAssembly"]
 
 
+def unique_pairs(major: np.ndarray, minor: np.ndarray, n: int) -> tuple[np.ndarray, np.ndarray]:
+    """``np.unique(major * n + minor, return_inverse=True)`` by a counting sort on ``major``
+    and small sorts within each (scipy's ``coo_tocsr`` and ``csr_sort_indices``). Why: the
+    global sort of the pattern's ~6 M entries was the largest part of the first K on the
+    full trial (argsort 0.15 s of 0.75 s); on random pairs of that size 0.86 -> 0.51 s."""
+    from scipy.sparse import _sparsetools
+
+    m = len(major)
+    ptr, minor_s, src = np.empty(n + 1, np.int64), np.empty(m, np.int64), np.empty(m, np.int64)
+    _sparsetools.coo_tocsr(n, n, m, np.asarray(major, np.int64), np.asarray(minor, np.int64),
+                           np.arange(m, dtype=np.int64), ptr, minor_s, src)  # fmt: skip
+    _sparsetools.csr_sort_indices(n, ptr, minor_s, src)
+    major_s = np.repeat(np.arange(n, dtype=np.int64), np.diff(ptr))
+    new = np.ones(m, bool)
+    if m > 1:
+        new[1:] = (minor_s[1:] != minor_s[:-1]) | (major_s[1:] != major_s[:-1])
+    inverse = np.empty(m, np.int64)
+    inverse[src] = np.cumsum(new) - 1
+    return major_s[new] * n + minor_s[new], inverse
+
+
 def _dense(vals: np.ndarray, rows: np.ndarray, cols: np.ndarray, shape) -> np.ndarray:
     """Mapped block nonzeros ``(nnz, N)`` (column-major per sample) -> dense ``(N, *shape)``."""
     vals = np.asarray(vals).reshape(len(rows), -1, order="F")
@@ -461,8 +482,7 @@ class CondensedAssembly:
         values = np.r_[w_b * mp.reshape(-1)[src], probe]
         # the lower triangle in the time order: row eliminated no earlier than the column
         low = np.flatnonzero(self.inv[rows] >= self.inv[cols])
-        lin = self.inv[cols[low]].astype(np.int64) * n + self.inv[rows[low]]
-        uniq, self.slots = np.unique(lin, return_inverse=True)
+        uniq, self.slots = unique_pairs(self.inv[cols[low]], self.inv[rows[low]], n)
         keep = np.bincount(self.slots, weights=np.abs(values[low]), minlength=len(uniq)) > 0
         kept = uniq[keep]
         # data = summing_block @ M + summing @ values: each kept slot the weighted sum of its

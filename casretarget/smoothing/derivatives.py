@@ -358,12 +358,62 @@ def mapped(fn: ca.Function, n: int) -> ca.Function:
     return out
 
 
+def _structure_key(fn: ca.Function) -> str:
+    """A cheap key of ``fn``'s shape (name, instructions, nodes, in/out sparsity, CasADi
+    version, flags): not a proof of identity, see :func:`_agrees`."""
+    import hashlib
+
+    parts = [fn.name(), str(fn.n_instructions()), str(fn.n_nodes()), " ".join(COMPILE_FLAGS),
+             getattr(ca, "__version__", "?")]  # fmt: skip
+    parts += [fn.sparsity_in(i).serialize() for i in range(fn.n_in())]
+    parts += [fn.sparsity_out(i).serialize() for i in range(fn.n_out())]
+    return hashlib.sha1("|".join(parts).encode()).hexdigest()[:20]
+
+
+def _agrees(fn: ca.Function, ext: ca.Function) -> bool:
+    """``ext`` (a compiled library) and ``fn`` give the same outputs at a random point
+    (relative 1e-10): what lets a library found by :func:`_structure_key` be used without
+    serialising ``fn`` for its digest."""
+    rng = np.random.default_rng(0)
+    args = [
+        ca.DM(fn.sparsity_in(i), rng.uniform(-0.3, 0.3, fn.nnz_in(i))) for i in range(fn.n_in())
+    ]
+    try:
+        ref, got = fn.call(args), ext.call(args)
+    except RuntimeError:
+        return False
+    for r_dm, g_dm in zip(ref, got, strict=True):
+        r, g = np.asarray(r_dm.nonzeros()), np.asarray(g_dm.nonzeros())
+        scale = max(1.0, float(np.nanmax(np.abs(r), initial=0.0)))
+        if r.shape != g.shape or not np.allclose(r, g, rtol=1e-10, atol=1e-10 * scale,
+                                                 equal_nan=True):  # fmt: skip
+            return False
+    return True
+
+
 def _compile(fn: ca.Function) -> ca.Function:
+    """Compiled ``fn`` from the cache (see :func:`compiled`).
+
+    The library's name carries the digest of ``fn``'s serialised form. Serialising costs
+    16 ms per block on G1 (63 ms of the four blocks, ~4 % of a whole G1 solve): a *hint*
+    file under the cheap :func:`_structure_key` names the library last used for that shape,
+    which is loaded and checked against ``fn`` at a random point instead; a missing hint,
+    library or disagreement falls back to the digest."""
     import hashlib
     import os
 
     if compiler() is None:
         return fn
+    hint = cache_dir() / f"{fn.name()}_{_structure_key(fn)}.hint"
+    try:
+        so = hint.parent / hint.read_text().strip()
+        if so.suffix == ".so" and so.exists():
+            ext = ca.external(fn.name(), str(so))
+            if _agrees(fn, ext):
+                _SO_PATHS[id(ext)] = (ext, str(so))
+                return ext
+    except (OSError, RuntimeError):
+        pass
     key = hashlib.sha1(
         f"{getattr(ca, '__version__', '?')}|{' '.join(COMPILE_FLAGS)}|{fn.serialize()}".encode()
     ).hexdigest()[:20]
@@ -381,4 +431,19 @@ def _compile(fn: ca.Function) -> ca.Function:
         return fn
     ext = ca.external(fn.name(), str(so))
     _SO_PATHS[id(ext)] = (ext, str(so))
+    _write_hint(hint, so.name)
     return ext
+
+
+def _write_hint(hint, name: str) -> None:
+    """The hint file, replaced atomically (a concurrent run reads all of it or the old)."""
+    import os
+    import tempfile
+
+    try:
+        fd, tmp = tempfile.mkstemp(dir=hint.parent, suffix=".tmp")
+        with os.fdopen(fd, "w") as f:
+            f.write(name)
+        os.replace(tmp, hint)
+    except OSError:
+        pass
