@@ -122,13 +122,28 @@ class SparseAssembler:
         ]
         return p_rows, indptr, scatter, parts
 
-    def _entries(self):
-        """``(rows, cols, weights, sources, number of values)`` of the kept entries."""
-        r = np.concatenate(self.rows)
-        c = np.concatenate(self.cols)
-        wt = np.concatenate(self.weights)
+    def _entries(self, within: np.ndarray | None = None):
+        """``(rows, cols, weights, sources, number of values)`` of the kept entries; with
+        ``within`` (sorted rows), only the entries of those rows (selected part by part: the
+        full trial's frame Jacobian, 4.6 M entries, was concatenated whole for the interior
+        point's few rest rows, 0.3 s)."""
         offsets = np.cumsum([0] + [_numel(v) for v in self.values])
-        src = np.concatenate([s + o for s, o in zip(self.sources, offsets[:-1], strict=True)])
+        mask = None
+        if within is not None:
+            mask = np.zeros(self.shape[0], bool)
+            mask[within] = True
+        parts = []
+        for r, c, w, s, o in zip(self.rows, self.cols, self.weights, self.sources,
+                                 offsets[:-1], strict=True):  # fmt: skip
+            if mask is not None:
+                sel = mask[r]
+                if not sel.all():
+                    r, c, w, s = r[sel], c[sel], w[sel], s[sel]
+            parts.append((r, c, w, s + o))
+        if not parts:
+            empty = np.zeros(0, np.int64)
+            return empty, empty, np.zeros(0), empty, int(offsets[-1])
+        r, c, wt, src = (np.concatenate(x) for x in zip(*parts, strict=True))
         keep = (r <= c) if self.upper else np.ones(len(r), bool)
         keep &= wt != 0
         return r[keep], c[keep], wt[keep], src[keep], int(offsets[-1])
@@ -139,7 +154,7 @@ class SparseAssembler:
         :meth:`add`). The same slots as :meth:`matrix`, sorted by row. ``rows`` (sorted):
         only those rows, in that order (``indptr`` over them; on the G1 squat the 1.7k
         nonzeros of the interior point's rest rows in ~10 ms against ~110 ms for all)."""
-        rr, cc, wt, src, n_values = self._entries()
+        rr, cc, wt, src, n_values = self._entries(rows)
         n_rows = self.shape[0]
         if rows is not None:
             pos = np.searchsorted(rows, rr)
