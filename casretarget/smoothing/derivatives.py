@@ -86,17 +86,20 @@ class SparseAssembler:
         their own.
         """
         self._cached_pattern = None
-        rows = np.asarray(rows, np.int64).ravel()
-        cols = np.asarray(cols, np.int64).ravel()
+        # kept as given (broadcast views of the per-sample blocks' index arrays): raveled only
+        # where used (the G1 squat's frame Jacobian, 1.1 M entries, cost 29 ms of copies in
+        # every build although the interior point reads only its rest rows)
+        rows = np.asarray(rows, np.int64)
+        cols = np.asarray(cols, np.int64)
+        w = np.ones(rows.size) if weights is None else np.asarray(weights, float)
+        s = np.arange(rows.size) if source is None else np.asarray(source, np.int64)
+        if not rows.shape == cols.shape == w.shape == s.shape:
+            rows, cols, w, s = rows.ravel(), cols.ravel(), w.ravel(), s.ravel()
         self.values.append(values)
         self.rows.append(rows)
         self.cols.append(cols)
-        self.weights.append(
-            np.ones(len(rows)) if weights is None else np.asarray(weights, float).ravel()
-        )
-        self.sources.append(
-            np.arange(len(rows)) if source is None else np.asarray(source, np.int64).ravel()
-        )
+        self.weights.append(w)
+        self.sources.append(s)
         if numeric is None and not isinstance(values, ca.MX):
             numeric = np.asarray(values, float).ravel()
         self.numerics.append(numeric)
@@ -139,7 +142,7 @@ class SparseAssembler:
                 sel = mask[r]
                 if not sel.all():
                     r, c, w, s = r[sel], c[sel], w[sel], s[sel]
-            parts.append((r, c, w, s + o))
+            parts.append((r.ravel(), c.ravel(), w.ravel(), s.ravel() + o))
         if not parts:
             empty = np.zeros(0, np.int64)
             return empty, empty, np.zeros(0), empty, int(offsets[-1])
