@@ -241,3 +241,48 @@ def test_frame_jacobian_and_support_statics_match_pinocchio(robot_name):
         np.testing.assert_allclose(tau, tau_ref, atol=1e-8)
         np.testing.assert_allclose(w, w_ref.ravel(), atol=1e-8)
         assert w[2] + w[8] == pytest.approx(mass * 9.81, rel=1e-9)  # the soles carry the weight
+
+
+@pytest.mark.parametrize("robot_name", ["g1", "talos"])
+def test_stance_motion_and_dynamic_torques_match_pinocchio(robot_name):
+    """The base motion that keeps the left sole still (velocity and classical acceleration
+    zero in Pinocchio, to 1e-9), and the dynamic joint torques on both soles (``pin.rnea``
+    of that motion, split by :func:`~casretarget.robots.statics.split_wrenches`), against
+    the SX tracer at random joint rates and accelerations; at rest they are the static ones."""
+    from casretarget.robots.statics import split_wrenches
+
+    robot = load_robot(robot_name)
+    model, data = robot.model, robot.model.createData()
+    kin = SymbolicKinematics(model)
+    frames = [robot.soles[s].frame for s in ("left", "right")]
+    fid = model.getFrameId(frames[0])
+    nj = robot.n_joints
+    q, dq, ddq = ca.SX.sym("q", model.nq), ca.SX.sym("dq", nj), ca.SX.sym("ddq", nj)
+    rot = quat_to_rot(q[3:7])
+    v, a = kin.stance_motion(rot, q[0:3], q[7:], dq, ddq, frames[0])
+    tau, w = kin.dynamic_torques(rot, q[0:3], q[7:], dq, ddq, frames[0], frames)
+    tau_s, w_s = kin.static_torques(rot, q[0:3], q[7:], frames)
+    f = ca.Function("dyn", [q, dq, ddq], [v, a, tau, w, tau_s])
+    rng = np.random.default_rng(3)
+    for _ in range(3):
+        qn, _, _ = _random_state(model, rng)
+        dqn, ddqn = rng.normal(size=nj), 3 * rng.normal(size=nj)
+        vs, as_, ts, ws, tss = (np.array(x).ravel() for x in f(qn, dqn, ddqn))
+        jac = pin.computeFrameJacobian(model, data, qn, fid, pin.LOCAL_WORLD_ALIGNED)
+        v_ref = np.r_[-np.linalg.solve(jac[:, :6], jac[:, 6:] @ dqn), dqn]
+        pin.forwardKinematics(model, data, qn, v_ref, np.zeros(model.nv))
+        drift = pin.getFrameClassicalAcceleration(model, data, fid, pin.LOCAL_WORLD_ALIGNED)
+        a_ref = np.r_[-np.linalg.solve(jac[:, :6], jac[:, 6:] @ ddqn + drift.vector), ddqn]
+        np.testing.assert_allclose(vs, v_ref, atol=1e-9)
+        np.testing.assert_allclose(as_, a_ref, atol=1e-9)
+        pin.forwardKinematics(model, data, qn, vs, as_)
+        pin.updateFramePlacements(model, data)
+        still_v = pin.getFrameVelocity(model, data, fid, pin.LOCAL_WORLD_ALIGNED).vector
+        still_a = pin.getFrameClassicalAcceleration(model, data, fid, pin.LOCAL_WORLD_ALIGNED)
+        assert np.abs(still_v).max() <= 1e-9 and np.abs(still_a.vector).max() <= 1e-9
+        tau_ref = pin.rnea(model, data, qn, v_ref, a_ref)
+        tj_ref, w_ref, _ = split_wrenches(robot, data, qn, tau_ref, 10.0)
+        np.testing.assert_allclose(ts, tj_ref, atol=1e-9 * max(1.0, np.abs(tj_ref).max()))
+        np.testing.assert_allclose(ws, w_ref.ravel(), atol=1e-9 * max(1.0, np.abs(w_ref).max()))
+        rest = np.array(f(qn, 0 * dqn, 0 * ddqn)[2]).ravel()  # at rest: the static torques
+        np.testing.assert_allclose(rest, tss, atol=1e-9 * max(1.0, np.abs(tss).max()))

@@ -227,17 +227,8 @@ class SymbolicKinematics:
         Args: as :meth:`trace` (``frame``: one frame name).
         """
         model = self.model
-        fr = model.frames[self._fid(frame)]
-        chain = []
-        j = fr.parentJoint
-        while j > 1:
-            chain.append(j)
-            j = model.parents[j]
-        world = {1: (base_R, base_p)}
-        for j in reversed(chain):
-            rp, pp = world[model.parents[j]]
-            rl, pl = self._local(j, q_joints[model.joints[j].idx_q - 7])
-            world[j] = (ca.mtimes(rp, rl), pp + ca.mtimes(rp, pl))
+        fr, world = self._world_chain(base_R, base_p, q_joints, frame)
+        chain = [j for j in world if j > 1]
         rj, pj = world[fr.parentJoint]
         p_f = pj + ca.mtimes(rj, ca.DM(fr.placement.translation))
         jac = ca.SX.zeros(6, model.nv)
@@ -268,16 +259,96 @@ class SymbolicKinematics:
         """
         zero = ca.SX.zeros(self.model.nv)
         g = self.rnea(base_R, base_p, q_joints, zero, zero)
+        return self._split(base_R, base_p, q_joints, g, frames, moment_weight)
+
+    def _world_chain(self, base_R, base_p, q_joints, frame: str):
+        """World placement ``(R, p)`` of every joint from the base to ``frame``'s parent."""
+        model = self.model
+        fr = model.frames[self._fid(frame)]
+        chain = []
+        j = fr.parentJoint
+        while j > 1:
+            chain.append(j)
+            j = model.parents[j]
+        world = {1: (base_R, base_p)}
+        for j in reversed(chain):
+            rp, pp = world[model.parents[j]]
+            rl, pl = self._local(j, q_joints[model.joints[j].idx_q - 7])
+            world[j] = (ca.mtimes(rp, rl), pp + ca.mtimes(rp, pl))
+        return fr, world
+
+    def stance_motion(self, base_R, base_p, q_joints, dq, ddq, stance: str):
+        """Generalised velocity and acceleration (nv,) of a motion whose joints move with
+        ``dq``, ``ddq`` while the frame ``stance`` stays still (a sole flat on the ground):
+        the base's twist and acceleration follow from ``J_f v = 0`` and
+        ``J_f a + Jdot_f v = 0`` (``J_f`` in ``LOCAL_WORLD_ALIGNED``; its base block is
+        inverted in closed form).
+
+        Why: the floating base is a free pose per sample with no derivative of its own; with
+        the feet fixed, the joints' spline derivatives determine its motion.
+
+        Args:
+            base_R, base_p, q_joints: As :meth:`trace`.
+            dq: Joint rates (N_J,) [rad/s].
+            ddq: Joint accelerations (N_J,) [rad/s^2].
+            stance: The frame held still.
+
+        Returns:
+            ``(v, a)`` (nv,) each, in Pinocchio's free-flyer convention (see :meth:`rnea`).
+        """
+        fr, world = self._world_chain(base_R, base_p, q_joints, stance)
+        jac = self.frame_jacobian(base_R, base_p, q_joints, stance)
+        rj, pj = world[fr.parentJoint]
+        p_f = pj + ca.mtimes(rj, ca.DM(fr.placement.translation))
+        r = p_f - base_p
+
+        def base_solve(x):  # J_fb^-1 x, J_fb = [[R, -[r]x R], [0, R]]
+            return ca.vertcat(
+                ca.mtimes(base_R.T, x[0:3] + ca.cross(r, x[3:6])), ca.mtimes(base_R.T, x[3:6])
+            )
+
+        v = ca.vertcat(base_solve(-ca.mtimes(jac[:, 6:], dq)), dq)
+        zero = ca.SX.zeros(self.model.nv)
+        _, vel, acc = self._body_motions(base_R, base_p, q_joints, v, zero, gravity=False)
+        j = fr.parentJoint
+        pl = ca.DM(fr.placement.translation)
+        (vv, vw), (av, aw) = vel[j], acc[j]
+        v_point = vv + ca.cross(vw, pl)  # classical: spatial at the point + omega x v
+        drift_local = av + ca.cross(aw, pl) + ca.cross(vw, v_point)
+        drift = ca.vertcat(ca.mtimes(rj, drift_local), ca.mtimes(rj, aw))
+        a = ca.vertcat(base_solve(-ca.mtimes(jac[:, 6:], ddq) - drift), ddq)
+        return v, a
+
+    def dynamic_torques(
+        self, base_R, base_p, q_joints, dq, ddq, stance: str, frames: list[str],
+        moment_weight: float = 10.0,
+    ) -> tuple[ca.SX, ca.SX]:  # fmt: skip
+        """Joint torques of a motion on fixed soles: ``tau = RNEA(q, v, a)`` with the base's
+        motion from :meth:`stance_motion`, its six base rows carried by the contact wrenches
+        of minimum weighted norm at ``frames`` (as :meth:`static_torques`, which is this at
+        rest), ``tau_j - sum_i J_ij^T w_i``. The numeric twin: ``pinocchio.rnea`` and
+        :func:`casretarget.robots.statics.split_wrenches`.
+
+        Returns:
+            ``(tau (N_J,), w (6 n_frames,))`` [N m], [N, N m] (world axes, about each frame's
+            origin).
+        """
+        v, a = self.stance_motion(base_R, base_p, q_joints, dq, ddq, stance)
+        tau = self.rnea(base_R, base_p, q_joints, v, a)
+        return self._split(base_R, base_p, q_joints, tau, frames, moment_weight)
+
+    def _split(self, base_R, base_p, q_joints, tau, frames, moment_weight):
+        """Minimum-norm contact wrenches carrying ``tau``'s base rows; the joint torques."""
         jac = [self.frame_jacobian(base_R, base_p, q_joints, f) for f in frames]
         # min |D^-1/2 w| with D = diag(1, 1, 1, mw^-2, ..): moments cost mw times forces
         d = ca.DM(np.tile(np.r_[1, 1, 1, [moment_weight**-2.0] * 3], len(frames)))
-        a = ca.horzcat(*[jc[:, 0:6].T for jc in jac])  # (6, 6 n)
-        ad = a * ca.repmat(d.T, 6, 1)
-        w = d * ca.mtimes(a.T, ca.solve(ca.mtimes(ad, a.T), g[0:6]))
-        tau = g[6:]
+        am = ca.horzcat(*[jc[:, 0:6].T for jc in jac])  # (6, 6 n)
+        ad = am * ca.repmat(d.T, 6, 1)
+        w = d * ca.mtimes(am.T, ca.solve(ca.mtimes(ad, am.T), tau[0:6]))
+        out = tau[6:]
         for i, jc in enumerate(jac):
-            tau = tau - ca.mtimes(jc[:, 6:].T, w[6 * i : 6 * i + 6])
-        return tau, w
+            out = out - ca.mtimes(jc[:, 6:].T, w[6 * i : 6 * i + 6])
+        return out, w
 
     def _axis(self, j: int) -> np.ndarray:
         jm = self.model.joints[j]
