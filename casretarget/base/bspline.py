@@ -186,15 +186,19 @@ class UniformCubicBSpline:
         )
         w = np.where(np.isfinite(y), w, 0.0)
         y = np.where(np.isfinite(y), y, 0.0)
-        b = self.basis(t).toarray()
+        # the sparse basis (4 nonzeros per row): the dense B^T W B per joint cost 4 GFLOP on
+        # the 2603-frame trial (N_B 165), 0.12 s on a quiet machine and 2-3 s with another
+        # job on the second core (OpenBLAS's threads contending)
+        b = sp.csr_matrix(self.basis(t))
+        bt = sp.csr_matrix(b.T)
         g2 = self.gram(2) if roughness > 0 else 0.0
         out = np.empty((self.n_basis, y.shape[1]))
         ends = np.asarray(t, float)[[0, -1]]
         eq = np.vstack([self.basis(ends, 1).toarray(), self.basis(ends, 2).toarray()])
         n, m = self.n_basis, len(eq) if rest_at_ends else 0
         for j in range(y.shape[1]):
-            a = b.T @ (w[:, j, None] * b) + roughness * g2 + 1e-12 * np.eye(n)
-            rhs = b.T @ (w[:, j] * y[:, j])
+            a = (bt @ b.multiply(w[:, j, None])).toarray() + roughness * g2 + 1e-12 * np.eye(n)
+            rhs = bt @ (w[:, j] * y[:, j])
             if m:  # KKT of the equality-constrained fit (lstsq: rank-deficient for N_B < 8)
                 kkt = np.block([[a, eq.T], [eq, np.zeros((m, m))]])
                 out[:, j] = np.linalg.lstsq(kkt, np.r_[rhs, np.zeros(m)], rcond=None)[0][:n]
