@@ -97,7 +97,10 @@ def sample_trajectory(robot: Robot, traj: Trajectory) -> Samples:
         a = np.gradient(v, traj.time, axis=0)
     else:
         a = np.zeros_like(qj)
-    return Samples(robot, np.asarray(traj.time), rot, pos, coms, hulls, gravity, qj, v, support, a)
+    return Samples(
+        robot, np.asarray(traj.time), rot, pos, coms, hulls, gravity, qj, v, support, a,
+        np.asarray(traj.base_pos, float), np.asarray(traj.base_quat, float),
+    )  # fmt: skip
 
 
 def residual_series(robot: Robot, traj: Trajectory) -> pd.DataFrame:

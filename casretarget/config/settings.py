@@ -120,6 +120,12 @@ class Tolerances(Section):
         end_acceleration_rad_s2: Largest joint acceleration at the first and the last sample
             [rad/s^2]: the motion also starts and ends without a jerk; < 0: off. Default 0.15
             (measured: :class:`~casretarget.smoothing.constraints.RestAtEnds`).
+        end_base_speed_m_s: Largest speed of the floating base between the first two and the
+            last two samples [m/s]: the whole robot at rest at its ends, not only its joints
+            (the soles may otherwise move within their tolerances from one sample to the
+            next); < 0: off. Default 0.005 (measured: ``RestAtEnds``).
+        end_base_rate_rad_s: Largest turn rate of the floating base there [rad/s] (roll,
+            pitch, yaw rates); < 0: off. Default 0.01.
     """
 
     foot_height_m: float = number_field(1e-3, gt=0)
@@ -135,6 +141,8 @@ class Tolerances(Section):
     toe_out_deg: float = number_field(20.0, gt=0)
     end_velocity_rad_s: float = number_field(0.05)
     end_acceleration_rad_s2: float = number_field(0.15)
+    end_base_speed_m_s: float = number_field(0.005)
+    end_base_rate_rad_s: float = number_field(0.01)
 
     @classmethod
     def from_dict(cls, raw: Mapping | None, where: Where | None = None) -> Tolerances:

@@ -98,6 +98,9 @@ class SplineContext:
         spacing: Knot spacing h [s].
         end_ddbasis: Second-derivative basis at the first and the last sample (2 x N_B)
             [1/s^2] (None: not given).
+        base: Floating-base poses ``[x, y, z, roll, pitch, yaw]`` (6 x N_T) [m, rad] (None:
+            not given); rows on it are linear too.
+        time: Sample times (N_T,) [s] (None: not given).
     """
 
     coefficients: ca.MX
@@ -105,6 +108,8 @@ class SplineContext:
     dbasis: ca.DM
     spacing: float = 1.0
     end_ddbasis: ca.DM | None = None
+    base: ca.MX | None = None
+    time: np.ndarray | None = None
 
 
 @dataclass
@@ -146,6 +151,8 @@ class Samples:
         support_torques: Quasi-static joint torques with both soles carrying the weight
             (N, N_J) [N m] (:func:`casretarget.robots.statics.static_joint_torques`).
         accelerations: Joint accelerations (N, N_J) [rad/s^2] (None: not computed).
+        base_positions: Floating-base positions (N, 3) [m] (None: not given).
+        base_quaternions: Floating-base orientations (N, 4) ``[qx, qy, qz, qw]``.
     """
 
     robot: Robot
@@ -159,6 +166,8 @@ class Samples:
     velocities: np.ndarray
     support_torques: np.ndarray | None = None
     accelerations: np.ndarray | None = None
+    base_positions: np.ndarray | None = None
+    base_quaternions: np.ndarray | None = None
 
 
 class ConstraintTerm:
@@ -790,15 +799,16 @@ class RestAtEnds(ConstraintTerm):
     """The motion starts and ends at rest and without a jerk: every joint's speed at the first
     and the last sample within ``end_velocity_rad_s`` [rad/s], its acceleration there within
     ``end_acceleration_rad_s2`` [rad/s^2] (linear rows on the coefficients, ``B'(t_0) C``,
-    ``B'(t_end) C``, ``B''(t_0) C``, ``B''(t_end) C``).
+    ``B'(t_end) C``, ``B''(t_0) C``, ``B''(t_end) C``); the floating base's speed and turn
+    rate between the first two and the last two samples within ``end_base_speed_m_s`` [m/s]
+    and ``end_base_rate_rad_s`` [rad/s] (linear rows on the base poses, each axis).
 
     A repetition cut from a recording starts and ends moving, and the robot starts from
     standing still: in the MuJoCo check the servos then jump from rest to the plan's speed at
     ``t_0`` and from its last speed to the hold, a torque spike. Measured with the interior
     point: the 200 Hz deep squat on TALOS starts at 1.45 rad/s (hip pitch) and ends at 1.92,
     and its legs and torso saturate (ratio 1.00) at ``t_0``; the shipped TALOS squat's torso
-    pitch reaches 0.99 at its last sample (0.67 rad/s). The base needs no rows of its own:
-    with the feet fixed it follows the joints.
+    pitch reaches 0.99 at its last sample (0.67 rad/s).
 
     The acceleration rows: with the speed bounded alone, g1_squat_asym still started at
     1.46 rad/s^2 (0.61 N m more waist-roll torque than at rest, in one step); the simulated
@@ -807,26 +817,42 @@ class RestAtEnds(ConstraintTerm):
     dynamics feed-forward): 8.6 mm; talos_deep_squat 6.9 -> 6.7, talos_squat_opencap
     7.3 -> 7.1, g1_squat_opencap 5.0 -> 5.1 mm. Iterations are sensitive to the bound, not
     to its presence: with 0.1 / 0.15 / 0.2 / 0.5 rad/s^2, TALOS squat 45 / 29 / 28 / 29
-    (31 without), deep squat 33 / 37 / 42 / 37 (36), G1 squat 33 / 32 / 35 / 39 (32). On
-    by default (0.05 rad/s, 0.15 rad/s^2,
-    :class:`~casretarget.config.settings.Tolerances`); a negative value switches its rows
-    off; measured all the same (``end_speed_rad_s``, ``end_acceleration_rad_s2``).
+    (31 without), deep squat 33 / 37 / 42 / 37 (36), G1 squat 33 / 32 / 35 / 39 (32).
+
+    The base rows: the joints at rest do not hold the base still, because the soles may move
+    within their height, tilt and slip tolerances from one sample to the next (0.3 mm in
+    10 ms is 30 mm/s). Measured with the joint rows alone: the base moved at 39.5 / 31.3 mm/s
+    and turned at 0.10 / 0.04 rad/s at the first / last sample of g1_squat_opencap, 20 mm/s
+    on the demo, and JVRC-1's CoM at 41 mm/s, where the check starts from rest (its CoP
+    error was 17 mm in the first 0.5 s against 3-8 mm mid-motion).
+
+    On by default (:class:`~casretarget.config.settings.Tolerances`); a negative value
+    switches its rows off; measured all the same (``end_speed_rad_s``,
+    ``end_acceleration_rad_s2``, ``end_base_speed_m_s``, ``end_base_rate_rad_s``).
     """
 
     kind: ClassVar[str] = "end_velocity"
     penalty_weight: ClassVar[float | None] = 1e2  # [s^2/rad^2], as joint_velocity
-    tolerance_fields: ClassVar[tuple[str, ...]] = ("end_velocity_rad_s", "end_acceleration_rad_s2")
+    tolerance_fields: ClassVar[tuple[str, ...]] = (
+        "end_velocity_rad_s", "end_acceleration_rad_s2", "end_base_speed_m_s",
+        "end_base_rate_rad_s",
+    )  # fmt: skip
 
     limit: float = -1.0
     acceleration: float = -1.0
+    base_speed: float = -1.0
+    base_rate: float = -1.0
 
     @classmethod
     def from_tolerances(cls, robot: Robot | None, tol: Tolerances) -> RestAtEnds:
-        return cls(limit=tol.end_velocity_rad_s, acceleration=tol.end_acceleration_rad_s2)
+        return cls(
+            limit=tol.end_velocity_rad_s, acceleration=tol.end_acceleration_rad_s2,
+            base_speed=tol.end_base_speed_m_s, base_rate=tol.end_base_rate_rad_s,
+        )  # fmt: skip
 
     @property
     def active(self) -> bool:
-        return self.limit >= 0 or self.acceleration >= 0
+        return max(self.limit, self.acceleration, self.base_speed, self.base_rate) >= 0
 
     def spline(self, ctx):
         n = ctx.dbasis.shape[0]
@@ -838,45 +864,75 @@ class RestAtEnds(ConstraintTerm):
         if self.acceleration >= 0 and ctx.end_ddbasis is not None and n > 1:
             rows.append(ca.vec(ca.mtimes(ctx.end_ddbasis, ctx.coefficients)))
             bounds.append(self.acceleration * np.ones(int(rows[-1].numel())))
+        if ctx.base is not None and ctx.time is not None and n > 1:
+            t, b = np.asarray(ctx.time, float), ctx.base
+            first = (b[:, 1] - b[:, 0]) / float(t[1] - t[0])
+            last = (b[:, n - 1] - b[:, n - 2]) / float(t[-1] - t[-2])
+            for lim, part in ((self.base_speed, slice(0, 3)), (self.base_rate, slice(3, 6))):
+                if lim >= 0:
+                    rows.append(ca.vertcat(first[part], last[part]))
+                    bounds.append(lim * np.ones(6))
         if not rows:
             return None
         ub = np.concatenate(bounds)
         return Residual(ca.vertcat(*rows), -ub, ub)
 
+    @staticmethod
+    def base_rates(s: Samples) -> tuple[np.ndarray, np.ndarray] | None:
+        """Largest base speed component [m/s] and Euler-angle rate [rad/s] between the first
+        two and the last two samples, ``(start, end)`` each (None without the base)."""
+        if s.base_positions is None or s.base_quaternions is None or len(s.time) < 2:
+            return None
+        from scipy.spatial.transform import Rotation
+
+        euler = np.unwrap(Rotation.from_quat(s.base_quaternions).as_euler("xyz"), axis=0)
+        pose = np.hstack([s.base_positions, euler])
+        ends = np.array([[0, 1], [len(s.time) - 2, len(s.time) - 1]])
+        rate = (pose[ends[:, 1]] - pose[ends[:, 0]]) / np.diff(s.time[ends], axis=1)
+        return np.abs(rate[:, :3]).max(axis=1), np.abs(rate[:, 3:]).max(axis=1)
+
     def measure(self, s):
         """``end_speed_rad_s`` and ``end_acceleration_rad_s2``: largest joint speed and
-        acceleration at the first and the last sample [rad/s], [rad/s^2] (NaN at the samples
-        in between; the acceleration NaN too without it)."""
-        out = {
-            k: np.full(len(s.time), np.nan) for k in ("end_speed_rad_s", "end_acceleration_rad_s2")
-        }
+        acceleration at the first and the last sample [rad/s], [rad/s^2];
+        ``end_base_speed_m_s``, ``end_base_rate_rad_s``: the base's (:meth:`base_rates`), at
+        those samples (NaN at the samples in between, and where not computed)."""
+        keys = ("end_speed_rad_s", "end_acceleration_rad_s2", "end_base_speed_m_s",
+                "end_base_rate_rad_s")  # fmt: skip
+        out = {k: np.full(len(s.time), np.nan) for k in keys}
         if len(s.time):
             out["end_speed_rad_s"][[0, -1]] = np.max(np.abs(s.velocities), axis=1)[[0, -1]]
             if s.accelerations is not None:
                 acc = np.max(np.abs(s.accelerations), axis=1)
                 out["end_acceleration_rad_s2"][[0, -1]] = acc[[0, -1]]
+        rates = self.base_rates(s)
+        if rates is not None:
+            out["end_base_speed_m_s"][[0, -1]], out["end_base_rate_rad_s"][[0, -1]] = rates
         return out
 
     def violation(self, res):
         out = {}
-        for k in ("end_speed_rad_s", "end_acceleration_rad_s2"):
+        for k in ("end_speed_rad_s", "end_acceleration_rad_s2", "end_base_speed_m_s",
+                  "end_base_rate_rad_s"):  # fmt: skip
             v = np.asarray(res.get(k, []), float)
             out[k] = float(np.nanmax(v)) if np.isfinite(v).any() else None
         return out
 
     def within(self, mv, slack=1.05):
-        v, a = mv.get("end_speed_rad_s"), mv.get("end_acceleration_rad_s2")
+        def ok(key: str, lim: float) -> bool:
+            v = mv.get(key)
+            return lim < 0 or (v is not None and v <= lim + EXACT)
+
         return {
-            "end_speed_rad_s": self.limit < 0 or (v is not None and v <= self.limit + EXACT),
-            "end_acceleration_rad_s2": self.acceleration < 0
-            or (a is not None and a <= self.acceleration + EXACT),
+            "end_speed_rad_s": ok("end_speed_rad_s", self.limit),
+            "end_acceleration_rad_s2": ok("end_acceleration_rad_s2", self.acceleration),
+            "end_base_speed_m_s": ok("end_base_speed_m_s", self.base_speed),
+            "end_base_rate_rad_s": ok("end_base_rate_rad_s", self.base_rate),
         }
 
     def tolerance_lines(self):
-        out = {"end_speed_rad_s": self.limit} if self.limit >= 0 else {}
-        if self.acceleration >= 0:
-            out["end_acceleration_rad_s2"] = self.acceleration
-        return out
+        pairs = (("end_speed_rad_s", self.limit), ("end_acceleration_rad_s2", self.acceleration),
+                 ("end_base_speed_m_s", self.base_speed), ("end_base_rate_rad_s", self.base_rate))  # fmt: skip
+        return {k: v for k, v in pairs if v >= 0}
 
 
 # The registered terms, in the order of the NLP's rows. Changing the order changes the row

@@ -379,6 +379,7 @@ class _Data:
     wmap: ca.Function | None
     terms: list
     end_ddbasis: ca.DM | None = None
+    time: np.ndarray | None = None
 
 
 def _assemble(d: _Data, c, base, q_frames, feet, com_frames=None):
@@ -400,7 +401,7 @@ def _assemble(d: _Data, c, base, q_frames, feet, com_frames=None):
     if d.wmap is not None:
         g_win = d.wmap(cw[:, :-2], cw[:, 1:-1], cw[:, 2:], ca.repmat(feet, 1, nt - 2))
         rows.append(ca.vec(g_win.T))
-    sctx = SplineContext(c, d.basis, d.dbasis, d.spacing, d.end_ddbasis)
+    sctx = SplineContext(c, d.basis, d.dbasis, d.spacing, d.end_ddbasis, base, d.time)
     linear = []  # (kind, residuals, lb, ub, is_spline) of the spline and foot-pose terms
     for term in d.terms:
         for is_spline, out in ((True, term.spline(sctx)), (False, term.feet(feet))):
@@ -558,6 +559,7 @@ def build_nlp(
         np.where(np.isfinite(q_meas), q_meas, 0.0), w_track, spline.h, dt, roughness,
         base_smoothing, com_acceleration, fmap, wfn.map(nt - 2) if wfn is not None else None,
         terms, sparse_dm(spline.basis(np.asarray(t, float)[[0, -1]], 2)) if nt > 1 else None,
+        np.asarray(t, float),
     )  # fmt: skip
     w = ca.MX.sym("w", lay.n)
     c, base, q_lift, com_lift, feet = _split(w, lay)
