@@ -33,7 +33,18 @@ n_basis: 30
 # within 0.05 rad/s there: the base moves with the soles inside their tilt, height and slip
 # tolerances, which the end-speed rows do not bound (with 0.005 rad/s, tilt 0.03 deg and slip
 # 0.2 mm: still 30 mm/s), while the check starts and ends at rest.
+# Hence the base rows of RestAtEnds on here (off by default; the values of
+# g1_squat_opencap.yaml; the speed rows alone made the CoP swing 48 mm in the first
+# samples). Interior point, inverse-dynamics feed-forward, off -> on: iterations 30 -> 37,
+# CoP prediction 9.0 -> 6.8 mm, min CoP margin 6.3 -> 9.0 mm, tracking 0.0658 rad both,
+# torque ratio 0.84 both
+# (python tools/bench_cop_gap.py --problems problems/jvrc1_squat_markers.yaml --variant shipped
+# --variant "base off: end_base_speed_m_s=-1 end_base_rate_rad_s=-1 end_base_acceleration_m_s2=-1
+# end_base_angular_acceleration_rad_s2=-1" --solver interior-point: results/bench/base_at_rest.md).
 tolerances: {foot_height_m: 0.0003, foot_tilt_deg: 0.1, foot_slip_m: 0.001, foot_yaw_deg: 0.5,
-             com_margin_m: 0.02, end_velocity_rad_s: 0.05, end_acceleration_rad_s2: 0.15}
+             com_margin_m: 0.02, end_velocity_rad_s: 0.05, end_acceleration_rad_s2: 0.15,
+             end_base_speed_m_s: 0.005, end_base_rate_rad_s: 0.01,
+             end_base_acceleration_m_s2: 0.1, end_base_angular_acceleration_rad_s2: 0.2,
+             end_base_window_s: 0.1}
 solver: {name: interior-point}
 simulation: {feedforward: inverse_dynamics}

@@ -333,6 +333,8 @@ def test_run_summary_reads_in_mm_deg_and_percent():
     assert readable("foot_tilt_rad", 0.008726646) == "foot_tilt 0.5 deg"
     assert readable("joint_velocity_rad_s", 0.0) == "joint_velocity 0 deg/s"
     assert readable("end_acceleration_rad_s2", 0.15) == "end_acceleration 8.59 deg/s^2"
+    assert readable("end_base_speed_m_s", 0.005) == "end_base_speed 5 mm/s"
+    assert readable("end_base_acceleration_m_s2", 0.1) == "end_base_acceleration 100 mm/s^2"
     assert readable("static_torque_ratio", 0.8) == "static_torque 80 %"
     assert readable("zmp_undefined_samples", 0) == "zmp_undefined_samples 0"
 

@@ -54,7 +54,9 @@ def test_shipped_problem_loads_and_its_input_fits_the_basis(name, request):
     assert problem.name == path.stem  # results/<name>/ is the file's name
     tol = problem.tolerances.as_dict()
     # < 0: term (or rows) off
-    switches = {"zmp_margin_m", "leg_torque_ratio", "end_velocity_rad_s", "end_acceleration_rad_s2"}
+    switches = {"zmp_margin_m", "leg_torque_ratio", "end_velocity_rad_s", "end_acceleration_rad_s2",
+                "end_base_speed_m_s", "end_base_rate_rad_s", "end_base_acceleration_m_s2",
+                "end_base_angular_acceleration_rad_s2"}  # fmt: skip
     assert all(v > 0 for k, v in tol.items() if k not in switches)
     robot = load_robot(problem.robot)
     if problem.name == "g1_squat_video":  # faster than the slow-down scan's 4x: said

@@ -57,6 +57,12 @@ VARIANTS = [
     "shipped",  # the problem files as they are
 ]
 MODES = ("gravity", "inverse_dynamics")
+END_KEYS = (  # the plan's base at its ends (RestAtEnds' measures)
+    "end_base_speed_m_s",
+    "end_base_rate_rad_s",
+    "end_base_acceleration_m_s2",
+    "end_base_angular_acceleration_rad_s2",
+)
 KEYS = (
     "cop_prediction_rmse_m",
     "cop_model_rmse_m",
@@ -73,6 +79,27 @@ def planned_sole_tilt_deg(residuals: pd.DataFrame) -> float:
     ``foot_tilt_{left,right}_rad``), the larger of the two soles."""
     cols = [f"foot_tilt_{s}_rad" for s in SIDES]
     return float(np.degrees(np.sqrt((residuals[cols].to_numpy() ** 2).mean(axis=0)).max()))
+
+
+def planned_cop_ends(robot, trajectory, n_first: int = 5, window_s: float = 0.1) -> dict:
+    """The plan's CoP at its ends (inverse dynamics of the plan, ``residuals.csv``'s
+    ``planned_cop_{x,y}_m``): x at the first and the last ``n_first`` samples [mm] (text) and
+    the largest step of the CoP (xy norm) between consecutive samples within ``window_s`` of
+    either end and in between [mm]."""
+    from casretarget.check.feedforward import plan_feedforward
+
+    plan = plan_feedforward(robot, trajectory)
+    cop, t = plan.cop, np.asarray(plan.time, float)
+    step = np.linalg.norm(np.diff(cop, axis=0), axis=1)
+    mid = 0.5 * (t[1:] + t[:-1])
+    ends = (mid - t[0] <= window_s) | (t[-1] - mid <= window_s)
+    fmt = lambda v: " ".join(f"{1e3 * x:.0f}" for x in v)  # noqa: E731
+    return {
+        "planned_cop_x_first_mm": fmt(cop[:n_first, 0]),
+        "planned_cop_x_last_mm": fmt(cop[-n_first:, 0]),
+        "planned_cop_end_step_m": float(np.nanmax(step[ends])),
+        "planned_cop_mid_step_m": float(np.nanmax(step[~ends])) if (~ends).any() else np.nan,
+    }
 
 
 def with_tolerances(problem, settings: list[str]):
@@ -93,7 +120,9 @@ def parse_variant(text: str) -> tuple[str, list[str]]:
     return name.strip(), rest.split()
 
 
-def rows_for(path: str, variant: tuple[str, list[str]], solver: str) -> list[dict]:
+def rows_for(
+    path: str, variant: tuple[str, list[str]], solver: str, modes: tuple[str, ...] = MODES
+) -> list[dict]:
     """Solve one problem in one variant, simulate it in every feed-forward mode."""
     name, settings = variant
     problem = with_tolerances(load_problem(ROOT / path), settings)
@@ -110,9 +139,11 @@ def rows_for(path: str, variant: tuple[str, list[str]], solver: str) -> list[dic
         tracking_rmse_rad=r.tracking_rmse_rad,
         within_tolerance=all(within_tolerance(r.max_violation, problem.tolerances).values()),
         planned_sole_tilt_deg=planned_sole_tilt_deg(r.residuals),
+        **{k: r.max_violation.get(k) for k in END_KEYS},
+        **planned_cop_ends(r.robot, r.trajectory),
     )  # fmt: skip
     out = []
-    for mode in MODES:
+    for mode in modes:
         sim = simulate(r.robot, r.trajectory, hold_s=problem.simulation.hold_s,
                        options=SimulationOptions(feedforward=mode))  # fmt: skip
         out.append({**head, "feedforward": mode, "fell": sim.metrics["fell"],
@@ -126,12 +157,14 @@ def markdown(df: pd.DataFrame) -> str:
     lines = [
         "| problem | variant | it | RMSE [rad] | plan sole tilt [deg] | feed-forward | fell "
         "| CoP pred. [mm] | model [mm] | execution [mm] | base orient. err. [deg] "
-        "| min CoP margin [mm] | lift [mm] | torque ratio |",
-        "|---|---|---|---|---|---|---|---|---|---|---|---|---|---|",
+        "| min CoP margin [mm] | lift [mm] | torque ratio | base end speed [mm/s] "
+        "| base end acc. [mm/s^2] | plan CoP x, first 5 [mm] | plan CoP x, last 5 [mm] "
+        "| plan CoP step ends / mid [mm] |",
+        "|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|",
     ]
     for _, r in df.iterrows():
         if not isinstance(r.get("feedforward"), str):
-            lines.append(f"| {r['problem']} | {r['variant']} |" + " |" * 11 + f" {r['status']} |")
+            lines.append(f"| {r['problem']} | {r['variant']} |" + " |" * 16 + f" {r['status']} |")
             continue
         lines.append(
             f"| {r['problem']} | {r['variant']} | {r['iterations']} | "
@@ -139,7 +172,10 @@ def markdown(df: pd.DataFrame) -> str:
             f"{r['feedforward']} | {bool(r['fell'])} | {mm(r['cop_prediction_rmse_m'])} | "
             f"{mm(r['cop_model_rmse_m'])} | {mm(r['cop_execution_rmse_m'])} | "
             f"{r['max_base_orientation_error_deg']:.2f} | {mm(r['min_cop_margin_m'])} | "
-            f"{mm(r['max_foot_lift_m'])} | {r['max_torque_ratio']:.2f} |"
+            f"{mm(r['max_foot_lift_m'])} | {r['max_torque_ratio']:.2f} | "
+            f"{mm(r.get('end_base_speed_m_s'))} | {mm(r.get('end_base_acceleration_m_s2'))} | "
+            f"{r.get('planned_cop_x_first_mm', '')} | {r.get('planned_cop_x_last_mm', '')} | "
+            f"{mm(r.get('planned_cop_end_step_m'))} / {mm(r.get('planned_cop_mid_step_m'))} |"
         )
     return "\n".join(lines) + "\n"
 
@@ -155,6 +191,8 @@ def main(argv: list[str] | None = None) -> int:
         help=f"tolerance settings to compare (repeatable; default {VARIANTS})",
     )
     ap.add_argument("--solver", default="interior-point")
+    ap.add_argument("--modes", nargs="+", default=list(MODES), choices=MODES,
+                    help="servo feed-forwards to simulate (default: both)")  # fmt: skip
     ap.add_argument("--out", type=Path, default=ROOT / "results" / "bench")
     args = ap.parse_args(argv)
     variants = args.variant or [parse_variant(v) for v in VARIANTS]
@@ -162,7 +200,7 @@ def main(argv: list[str] | None = None) -> int:
     for path in args.problems:
         for variant in variants:
             print(f"{Path(path).stem} {variant[0]} ...", file=sys.stderr, flush=True)
-            rows += rows_for(path, variant, args.solver)
+            rows += rows_for(path, variant, args.solver, tuple(args.modes))
     df = pd.DataFrame(rows)
     args.out.mkdir(parents=True, exist_ok=True)
     csv, md = args.out / "cop_gap.csv", args.out / "cop_gap.md"

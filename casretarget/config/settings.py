@@ -121,11 +121,32 @@ class Tolerances(Section):
             [rad/s^2]: the motion also starts and ends without a jerk; < 0: off. Default 0.15
             (measured: :class:`~casretarget.smoothing.constraints.RestAtEnds`).
         end_base_speed_m_s: Largest speed of the floating base between the first two and the
-            last two samples [m/s]: the whole robot at rest at its ends, not only its joints
-            (the soles may otherwise move within their tolerances from one sample to the
-            next); < 0: off. Default 0.005 (measured: ``RestAtEnds``).
-        end_base_rate_rad_s: Largest turn rate of the floating base there [rad/s] (roll,
-            pitch, yaw rates); < 0: off. Default 0.01.
+            last two samples [m/s], each axis: with the rows of ``end_base_*`` on, the whole
+            robot starts and ends at rest, not only its joints (the soles may move within
+            their tolerances from one sample to the next, and the base with them: G1 squat
+            37 mm/s at t0 with the joints at 0.05 rad/s, still 34 mm/s with 0.01 rad/s);
+            < 0: off. Default -1 (off): the base rows leave the planned CoP prediction worse
+            on g1_sit_to_stand (4.8 -> 5.2 .. 6.1 mm in every setting measured), so problems
+            switch them on where they measurably help (g1_squat_opencap,
+            talos_squat_opencap, jvrc1_squat_markers: their files carry the numbers; 0.005
+            there, with the acceleration rows; measured:
+            :class:`~casretarget.smoothing.constraints.RestAtEnds`).
+        end_base_rate_rad_s: Largest roll, pitch and yaw rate of the floating base there
+            [rad/s]; < 0: off. Default -1 (off; 0.01 where on).
+        end_base_acceleration_m_s2: Largest base acceleration (central second difference,
+            each axis) on the samples within ``end_base_window_s`` of either end [m/s^2]; < 0:
+            off. Default -1 (off; 0.1 where on). The speed rows alone are the wrong design:
+            they hold the first difference and the base then accelerates hard right after it
+            (G1 squat: planned CoP x 24, 25, -5, -40, -43 mm at samples 0-4, min CoP margin
+            19.6 -> 9.9 mm in MuJoCo).
+        end_base_angular_acceleration_rad_s2: Largest roll, pitch and yaw second difference
+            there [rad/s^2]; < 0: off. Default -1 (off; 0.2 where on).
+        end_base_window_s: How long from either end the base acceleration rows hold [s] (at
+            least one row: samples 0..2 and N-3..N-1). Default 0.1: one row alone moves the
+            jerk to samples 2-4 (G1 squat planned CoP x -36, -11, 13, -14, -43 mm); 0.1 s
+            holds the CoP flat over the first samples (-34, -34, -33, -34, -35 mm) and costs
+            one step of the planned CoP where the rows end (G1 7.6 mm against 3.8 mm
+            mid-motion without the rows).
     """
 
     foot_height_m: float = number_field(1e-3, gt=0)
@@ -141,8 +162,11 @@ class Tolerances(Section):
     toe_out_deg: float = number_field(20.0, gt=0)
     end_velocity_rad_s: float = number_field(0.05)
     end_acceleration_rad_s2: float = number_field(0.15)
-    end_base_speed_m_s: float = number_field(0.005)
-    end_base_rate_rad_s: float = number_field(0.01)
+    end_base_speed_m_s: float = number_field(-1.0)
+    end_base_rate_rad_s: float = number_field(-1.0)
+    end_base_acceleration_m_s2: float = number_field(-1.0)
+    end_base_angular_acceleration_rad_s2: float = number_field(-1.0)
+    end_base_window_s: float = number_field(0.1, ge=0)
 
     @classmethod
     def from_dict(cls, raw: Mapping | None, where: Where | None = None) -> Tolerances:

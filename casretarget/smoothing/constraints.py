@@ -794,14 +794,48 @@ class JointVelocityLimits(ConstraintTerm):
         return {"joint_velocity_margin_rad_s": 0.0}
 
 
+def end_differences(time: np.ndarray, window: int = 1) -> tuple[np.ndarray, np.ndarray]:
+    """Finite-difference operators on the samples at both ends of ``time``.
+
+    Args:
+        time: Sample times (N,) [s], N >= 2.
+        window: Second differences per end (samples ``0 .. window + 1`` and
+            ``N - window - 2 .. N - 1``; fewer if the samples do not suffice).
+
+    Returns:
+        ``(d1, d2)``: ``d1`` (2, N) [1/s], the first difference between the first two and
+        the last two samples; ``d2`` (2 * k, N) [1/s^2], the second differences centred on
+        samples ``1 .. k`` then on ``N - 2, N - 3, ..., N - 1 - k`` (k = min(window, N - 2),
+        central differences on non-uniform times).
+    """
+    t = np.asarray(time, float)
+    n = len(t)
+    d1 = np.zeros((2, n))
+    d1[0, :2] = np.array([-1.0, 1.0]) / (t[1] - t[0])
+    d1[1, -2:] = np.array([-1.0, 1.0]) / (t[-1] - t[-2])
+    k = max(min(window, n - 2), 0)
+    centres = list(range(1, k + 1)) + [n - 1 - j for j in range(1, k + 1)]
+    d2 = np.zeros((len(centres), n))
+    for r, i in enumerate(centres):
+        a, b = t[i] - t[i - 1], t[i + 1] - t[i]
+        d2[r, i - 1 : i + 2] = np.array([1 / a, -1 / a - 1 / b, 1 / b]) * 2 / (a + b)
+    return d1, d2
+
+
 @dataclass
 class RestAtEnds(ConstraintTerm):
-    """The motion starts and ends at rest and without a jerk: every joint's speed at the first
-    and the last sample within ``end_velocity_rad_s`` [rad/s], its acceleration there within
-    ``end_acceleration_rad_s2`` [rad/s^2] (linear rows on the coefficients, ``B'(t_0) C``,
-    ``B'(t_end) C``, ``B''(t_0) C``, ``B''(t_end) C``); the floating base's speed and turn
-    rate between the first two and the last two samples within ``end_base_speed_m_s`` [m/s]
-    and ``end_base_rate_rad_s`` [rad/s] (linear rows on the base poses, each axis).
+    """The whole robot starts and ends at rest and without a jerk.
+
+    Joints: every joint's speed at the first and the last sample within
+    ``end_velocity_rad_s`` [rad/s], its acceleration there within ``end_acceleration_rad_s2``
+    [rad/s^2] (linear rows on the coefficients, ``B'(t_0) C``, ``B'(t_end) C``,
+    ``B''(t_0) C``, ``B''(t_end) C``). Floating base (linear rows on the base poses
+    ``[x, y, z, roll, pitch, yaw]``, each axis, :func:`end_differences`): its first difference
+    between the first two and the last two samples within ``end_base_speed_m_s`` [m/s] and
+    ``end_base_rate_rad_s`` [rad/s]; its second differences on the samples within
+    ``end_base_window_s`` [s] of either end (at least samples 0..2 and N-3..N-1) within
+    ``end_base_acceleration_m_s2`` [m/s^2] and ``end_base_angular_acceleration_rad_s2``
+    [rad/s^2].
 
     A repetition cut from a recording starts and ends moving, and the robot starts from
     standing still: in the MuJoCo check the servos then jump from rest to the plan's speed at
@@ -824,95 +858,158 @@ class RestAtEnds(ConstraintTerm):
     10 ms is 30 mm/s). Measured with the joint rows alone: the base moved at 39.5 / 31.3 mm/s
     and turned at 0.10 / 0.04 rad/s at the first / last sample of g1_squat_opencap, 20 mm/s
     on the demo, and JVRC-1's CoM at 41 mm/s, where the check starts from rest (its CoP
-    error was 17 mm in the first 0.5 s against 3-8 mm mid-motion).
+    error was 17 mm in the first 0.5 s against 3-8 mm mid-motion). Tighter joint rows do not
+    help: with 0.01 rad/s the G1 base still moved at 34 mm/s.
 
-    On by default (:class:`~casretarget.config.settings.Tolerances`); a negative value
-    switches its rows off; measured all the same (``end_speed_rad_s``,
-    ``end_acceleration_rad_s2``, ``end_base_speed_m_s``, ``end_base_rate_rad_s``).
+    The speed rows alone are the wrong design: they hold the first difference and the base
+    then accelerates hard right after it, which the plan's inverse dynamics turns into a CoP
+    swing (G1 squat: planned CoP x 24, 25, -5, -40, -43 mm at samples 0-4, 65 mm in 20 ms;
+    min CoP margin in MuJoCo 19.6 -> 9.9 mm, demo 54.4 -> 28.7 mm). Second differences on
+    samples 0..2 alone move the jerk to samples 2-4 (G1: -36, -11, 13, -14, -43 mm). Over a
+    window of 0.1 s they hold the CoP flat (G1: -34, -34, -33, -34, -35 mm) and leave one
+    step where the rows end (G1 7.6 mm, TALOS squat 16.7 mm, against 3.8 / 8.8 mm
+    mid-motion without the rows). Measured (``python tools/bench_cop_gap.py``, interior
+    point, inverse-dynamics feed-forward; rows off -> 0.005 m/s, 0.01 rad/s, 0.1 m/s^2,
+    0.2 rad/s^2 over 0.1 s: iterations, CoP prediction [mm], min CoP margin [mm]): G1 squat
+    32 -> 33, 5.0 -> 4.0, 19.6 -> 30.9; TALOS squat 29 -> 31, 7.1 -> 5.9, 25.6 -> 26.9;
+    JVRC-1 30 -> 37, 9.0 -> 6.8, 6.3 -> 9.0; demo 25 -> 19, 6.9 -> 7.0, 54.4 -> 55.2;
+    TALOS deep squat 34 -> 42, 6.3 -> 5.2, 31.3 -> 31.2; g1_sit_to_stand 27 -> 31,
+    4.8 -> 5.6, 14.2 -> 13.3 (every setting measured made its CoP prediction worse,
+    5.2 .. 6.1 mm): off by default, on in the problems it helps
+    (``results/bench/base_at_rest.md``).
+
+    The joint rows are on by default, the base rows off
+    (:class:`~casretarget.config.settings.Tolerances`); a negative value switches rows off;
+    measured all the same (``end_speed_rad_s``,
+    ``end_acceleration_rad_s2``, ``end_base_speed_m_s``, ``end_base_rate_rad_s``,
+    ``end_base_acceleration_m_s2``, ``end_base_angular_acceleration_rad_s2``).
     """
 
     kind: ClassVar[str] = "end_velocity"
     penalty_weight: ClassVar[float | None] = 1e2  # [s^2/rad^2], as joint_velocity
     tolerance_fields: ClassVar[tuple[str, ...]] = (
         "end_velocity_rad_s", "end_acceleration_rad_s2", "end_base_speed_m_s",
-        "end_base_rate_rad_s",
+        "end_base_rate_rad_s", "end_base_acceleration_m_s2",
+        "end_base_angular_acceleration_rad_s2", "end_base_window_s",
+    )  # fmt: skip
+    measure_keys: ClassVar[tuple[str, ...]] = (
+        "end_speed_rad_s", "end_acceleration_rad_s2", "end_base_speed_m_s",
+        "end_base_rate_rad_s", "end_base_acceleration_m_s2",
+        "end_base_angular_acceleration_rad_s2",
     )  # fmt: skip
 
     limit: float = -1.0
     acceleration: float = -1.0
     base_speed: float = -1.0
     base_rate: float = -1.0
+    base_acceleration: float = -1.0
+    base_angular_acceleration: float = -1.0
+    base_window_s: float = 0.1
 
     @classmethod
     def from_tolerances(cls, robot: Robot | None, tol: Tolerances) -> RestAtEnds:
         return cls(
             limit=tol.end_velocity_rad_s, acceleration=tol.end_acceleration_rad_s2,
             base_speed=tol.end_base_speed_m_s, base_rate=tol.end_base_rate_rad_s,
+            base_acceleration=tol.end_base_acceleration_m_s2,
+            base_angular_acceleration=tol.end_base_angular_acceleration_rad_s2,
+            base_window_s=tol.end_base_window_s,
+        )  # fmt: skip
+
+    def _window(self, time: np.ndarray) -> int:
+        """Second-difference rows per end: the samples within ``base_window_s`` of the end
+        (at least one, centred on the second and the last but one sample)."""
+        dt = float(np.median(np.diff(time))) if len(time) > 1 else 1.0
+        return max(1, int(np.floor(self.base_window_s / dt + 1e-9)))
+
+    def _limits(self) -> tuple[tuple[str, float], ...]:
+        return (
+            ("end_speed_rad_s", self.limit), ("end_acceleration_rad_s2", self.acceleration),
+            ("end_base_speed_m_s", self.base_speed), ("end_base_rate_rad_s", self.base_rate),
+            ("end_base_acceleration_m_s2", self.base_acceleration),
+            ("end_base_angular_acceleration_rad_s2", self.base_angular_acceleration),
         )  # fmt: skip
 
     @property
     def active(self) -> bool:
-        return max(self.limit, self.acceleration, self.base_speed, self.base_rate) >= 0
+        return max(v for _, v in self._limits()) >= 0
 
     def spline(self, ctx):
         n = ctx.dbasis.shape[0]
         rows, bounds = [], []
-        if self.limit >= 0:
-            ends = ctx.dbasis[[0, n - 1], :] if n > 1 else ctx.dbasis
-            rows.append(ca.vec(ca.mtimes(ends, ctx.coefficients)))  # (start, end) per joint
+        if self.limit >= 0 and n > 0:
+            ends = ctx.dbasis[[0, n - 1], :]  # B'(t_0), B'(t_end)
+            rows.append(ca.vec(ca.mtimes(ends, ctx.coefficients)))  # joint-major, 2 per joint
             bounds.append(self.limit * np.ones(int(rows[-1].numel())))
         if self.acceleration >= 0 and ctx.end_ddbasis is not None and n > 1:
             rows.append(ca.vec(ca.mtimes(ctx.end_ddbasis, ctx.coefficients)))
             bounds.append(self.acceleration * np.ones(int(rows[-1].numel())))
         if ctx.base is not None and ctx.time is not None and n > 1:
-            t, b = np.asarray(ctx.time, float), ctx.base
-            first = (b[:, 1] - b[:, 0]) / float(t[1] - t[0])
-            last = (b[:, n - 1] - b[:, n - 2]) / float(t[-1] - t[-2])
-            for lim, part in ((self.base_speed, slice(0, 3)), (self.base_rate, slice(3, 6))):
-                if lim >= 0:
-                    rows.append(ca.vertcat(first[part], last[part]))
-                    bounds.append(lim * np.ones(6))
+            d1, d2 = end_differences(ctx.time, self._window(ctx.time))
+            pairs = ((d1, self.base_speed, self.base_rate),
+                     (d2, self.base_acceleration, self.base_angular_acceleration))  # fmt: skip
+            for d, lin, ang in pairs:
+                if not len(d):
+                    continue
+                rate = ca.mtimes(ctx.base, ca.sparsify(ca.DM(d.T)))  # (6, rows): axis-major
+                for lim, part in ((lin, slice(0, 3)), (ang, slice(3, 6))):
+                    if lim >= 0:
+                        rows.append(ca.vec(rate[part, :].T))  # axis-major: each axis's rows
+                        bounds.append(lim * np.ones(int(rows[-1].numel())))
         if not rows:
             return None
         ub = np.concatenate(bounds)
         return Residual(ca.vertcat(*rows), -ub, ub)
 
     @staticmethod
-    def base_rates(s: Samples) -> tuple[np.ndarray, np.ndarray] | None:
-        """Largest base speed component [m/s] and Euler-angle rate [rad/s] between the first
-        two and the last two samples, ``(start, end)`` each (None without the base)."""
-        if s.base_positions is None or s.base_quaternions is None or len(s.time) < 2:
+    def base_poses(s: Samples) -> np.ndarray | None:
+        """Base poses ``[x, y, z, roll, pitch, yaw]`` (N, 6) [m, rad] of the samples, the
+        NLP's convention (``Rz(yaw) Ry(pitch) Rx(roll)``, unwrapped); None without the base."""
+        if s.base_positions is None or s.base_quaternions is None:
             return None
         from scipy.spatial.transform import Rotation
 
         euler = np.unwrap(Rotation.from_quat(s.base_quaternions).as_euler("xyz"), axis=0)
-        pose = np.hstack([s.base_positions, euler])
-        ends = np.array([[0, 1], [len(s.time) - 2, len(s.time) - 1]])
-        rate = (pose[ends[:, 1]] - pose[ends[:, 0]]) / np.diff(s.time[ends], axis=1)
-        return np.abs(rate[:, :3]).max(axis=1), np.abs(rate[:, 3:]).max(axis=1)
+        return np.hstack([s.base_positions, euler])
+
+    def base_rates(self, s: Samples) -> dict[str, np.ndarray] | None:
+        """The base's end rows evaluated on the samples: per measure key, ``(start, end)``
+        largest |component| (linear [m/s], [m/s^2]; angular [rad/s], [rad/s^2]) over the
+        rows at that end (None without the base or with fewer than 2 samples)."""
+        pose = self.base_poses(s)
+        if pose is None or len(s.time) < 2:
+            return None
+        d1, d2 = end_differences(s.time, self._window(s.time))
+        out = {}
+        for d, keys in ((d1, ("end_base_speed_m_s", "end_base_rate_rad_s")),
+                        (d2, ("end_base_acceleration_m_s2",
+                              "end_base_angular_acceleration_rad_s2"))):  # fmt: skip
+            if not len(d):
+                continue
+            v = np.abs(d @ pose).reshape(2, -1, 6)  # (end, row, axis)
+            out[keys[0]] = v[:, :, :3].max(axis=(1, 2))
+            out[keys[1]] = v[:, :, 3:].max(axis=(1, 2))
+        return out
 
     def measure(self, s):
         """``end_speed_rad_s`` and ``end_acceleration_rad_s2``: largest joint speed and
         acceleration at the first and the last sample [rad/s], [rad/s^2];
-        ``end_base_speed_m_s``, ``end_base_rate_rad_s``: the base's (:meth:`base_rates`), at
+        ``end_base_speed_m_s``, ``end_base_rate_rad_s``, ``end_base_acceleration_m_s2``,
+        ``end_base_angular_acceleration_rad_s2``: the base's (:meth:`base_rates`), at
         those samples (NaN at the samples in between, and where not computed)."""
-        keys = ("end_speed_rad_s", "end_acceleration_rad_s2", "end_base_speed_m_s",
-                "end_base_rate_rad_s")  # fmt: skip
-        out = {k: np.full(len(s.time), np.nan) for k in keys}
+        out = {k: np.full(len(s.time), np.nan) for k in self.measure_keys}
         if len(s.time):
             out["end_speed_rad_s"][[0, -1]] = np.max(np.abs(s.velocities), axis=1)[[0, -1]]
             if s.accelerations is not None:
                 acc = np.max(np.abs(s.accelerations), axis=1)
                 out["end_acceleration_rad_s2"][[0, -1]] = acc[[0, -1]]
-        rates = self.base_rates(s)
-        if rates is not None:
-            out["end_base_speed_m_s"][[0, -1]], out["end_base_rate_rad_s"][[0, -1]] = rates
+        for k, v in (self.base_rates(s) or {}).items():
+            out[k][[0, -1]] = v
         return out
 
     def violation(self, res):
         out = {}
-        for k in ("end_speed_rad_s", "end_acceleration_rad_s2", "end_base_speed_m_s",
-                  "end_base_rate_rad_s"):  # fmt: skip
+        for k in self.measure_keys:
             v = np.asarray(res.get(k, []), float)
             out[k] = float(np.nanmax(v)) if np.isfinite(v).any() else None
         return out
@@ -922,17 +1019,10 @@ class RestAtEnds(ConstraintTerm):
             v = mv.get(key)
             return lim < 0 or (v is not None and v <= lim + EXACT)
 
-        return {
-            "end_speed_rad_s": ok("end_speed_rad_s", self.limit),
-            "end_acceleration_rad_s2": ok("end_acceleration_rad_s2", self.acceleration),
-            "end_base_speed_m_s": ok("end_base_speed_m_s", self.base_speed),
-            "end_base_rate_rad_s": ok("end_base_rate_rad_s", self.base_rate),
-        }
+        return {k: ok(k, lim) for k, lim in self._limits()}
 
     def tolerance_lines(self):
-        pairs = (("end_speed_rad_s", self.limit), ("end_acceleration_rad_s2", self.acceleration),
-                 ("end_base_speed_m_s", self.base_speed), ("end_base_rate_rad_s", self.base_rate))  # fmt: skip
-        return {k: v for k, v in pairs if v >= 0}
+        return {k: v for k, v in self._limits() if v >= 0}
 
 
 # The registered terms, in the order of the NLP's rows. Changing the order changes the row
