@@ -19,9 +19,8 @@ n_basis: 30
 # ratio 0.84 both, planned CoP x at samples 0-4 -26 -27 -27 -28 -28 -> -34 -34 -33 -34 -35 mm
 # (python tools/bench_cop_gap.py --problems problems/g1_squat_opencap.yaml --variant shipped
 # --variant "base off: end_base_speed_m_s=-1 end_base_rate_rad_s=-1 end_base_acceleration_m_s2=-1
-# end_base_angular_acceleration_rad_s2=-1" --solver interior-point: results/bench/base_at_rest.md).
+# end_base_angular_acceleration_rad_s2=-1" --solver interior-point: results/bench/cop_gap_base_at_rest.md).
 tolerances: {foot_height_m: 0.001, foot_tilt_deg: 0.1, foot_slip_m: 0.001, foot_yaw_deg: 0.5,
              com_margin_m: 0.02, end_base_speed_m_s: 0.005, end_base_rate_rad_s: 0.01,
-             end_base_acceleration_m_s2: 0.1, end_base_angular_acceleration_rad_s2: 0.2,
-             end_base_window_s: 0.1}
+             end_base_acceleration_m_s2: 0.1, end_base_angular_acceleration_rad_s2: 0.2}
 solver: {name: ipopt, options: {linear_solver: mumps}}

@@ -18,9 +18,8 @@ n_basis: 30
 # tracking 0.0731 -> 0.0726 rad, torque ratio 0.70 -> 0.69
 # (python tools/bench_cop_gap.py --problems problems/talos_squat_opencap.yaml --variant shipped
 # --variant "base off: end_base_speed_m_s=-1 end_base_rate_rad_s=-1 end_base_acceleration_m_s2=-1
-# end_base_angular_acceleration_rad_s2=-1" --solver interior-point: results/bench/base_at_rest.md).
+# end_base_angular_acceleration_rad_s2=-1" --solver interior-point: results/bench/cop_gap_base_at_rest.md).
 tolerances: {foot_height_m: 0.001, foot_tilt_deg: 0.1, foot_slip_m: 0.001, foot_yaw_deg: 0.5,
              com_margin_m: 0.05, end_base_speed_m_s: 0.005, end_base_rate_rad_s: 0.01,
-             end_base_acceleration_m_s2: 0.1, end_base_angular_acceleration_rad_s2: 0.2,
-             end_base_window_s: 0.1}
+             end_base_acceleration_m_s2: 0.1, end_base_angular_acceleration_rad_s2: 0.2}
 solver: {name: ipopt, options: {linear_solver: mumps}}

@@ -85,7 +85,7 @@ def test_base_rows_off_by_default():
     tol = Tolerances()
     assert tol.end_base_speed_m_s < 0 and tol.end_base_rate_rad_s < 0
     assert tol.end_base_acceleration_m_s2 < 0 and tol.end_base_angular_acceleration_rad_s2 < 0
-    assert tol.end_base_window_s == 0.1
+    assert not hasattr(tol, "end_base_window_s") and RestAtEnds().base_window_s == 0.1
     term = RestAtEnds.from_tolerances(None, tol)
     assert (term.base_speed, term.base_rate, term.base_acceleration) == (-1.0, -1.0, -1.0)
     assert not set(term.tolerance_lines()) & {"end_base_speed_m_s", "end_base_window_s"}
@@ -133,9 +133,12 @@ def test_a_solve_starts_without_a_jerk(g1):
 
 # --- the floating base at the ends (end_base_*) -------------------------------------------
 
-BASE_ON = {"end_base_speed_m_s": 0.005, "end_base_rate_rad_s": 0.01,
-           "end_base_acceleration_m_s2": 0.1, "end_base_angular_acceleration_rad_s2": 0.2,
-           "end_base_window_s": 0.05}  # fmt: skip
+BASE_ON = {
+    "end_base_speed_m_s": 0.005,
+    "end_base_rate_rad_s": 0.01,
+    "end_base_acceleration_m_s2": 0.1,
+    "end_base_angular_acceleration_rad_s2": 0.2,
+}
 BASE_OFF = dict.fromkeys(
     ("end_base_speed_m_s", "end_base_rate_rad_s", "end_base_acceleration_m_s2",
      "end_base_angular_acceleration_rad_s2"), -1.0,
@@ -221,7 +224,8 @@ def test_a_solve_holds_the_base_at_rest_at_the_ends_and_the_measure_agrees(g1):
         pos, quat = base_to_pose(b)
         joints = nlp.spline.evaluate(c, nlp.time)
         traj = Trajectory(nlp.time, pos, quat, joints, list(g1.joint_names), nlp.spline, c)
-        mv = term.violation(term.measure(sample_trajectory(g1, traj)))
+        plain = RestAtEnds()  # as the report measures: no tolerances read
+        mv = plain.violation(plain.measure(sample_trajectory(g1, traj)))
         measured[name] = mv
         if name == "on":
             d1, d2 = end_differences(nlp.time, term._window(nlp.time))

@@ -134,19 +134,16 @@ class Tolerances(Section):
         end_base_rate_rad_s: Largest roll, pitch and yaw rate of the floating base there
             [rad/s]; < 0: off. Default -1 (off; 0.01 where on).
         end_base_acceleration_m_s2: Largest base acceleration (central second difference,
-            each axis) on the samples within ``end_base_window_s`` of either end [m/s^2]; < 0:
-            off. Default -1 (off; 0.1 where on). The speed rows alone are the wrong design:
-            they hold the first difference and the base then accelerates hard right after it
-            (G1 squat: planned CoP x 24, 25, -5, -40, -43 mm at samples 0-4, min CoP margin
-            19.6 -> 9.9 mm in MuJoCo).
+            each axis) on the samples within 0.1 s of either end [m/s^2]; < 0: off. Default -1
+            (off; 0.1 where on). The speed rows alone are the wrong design: they hold the
+            first difference and the base then accelerates hard right after it (G1 squat:
+            planned CoP x 24, 25, -5, -40, -43 mm at samples 0-4, min CoP margin 19.6 ->
+            9.9 mm in MuJoCo); on samples 0..2 alone the jerk moves to samples 2-4 (-35, -11,
+            13, -14, -43 mm, margin 15.9 mm); over 0.1 s the CoP stays flat (-34, -34, -33,
+            -34, -35 mm, margin 30.9 mm). The window is fixed (``RestAtEnds.base_window_s``)
+            so that the measure, which reads no tolerances, is the rows.
         end_base_angular_acceleration_rad_s2: Largest roll, pitch and yaw second difference
             there [rad/s^2]; < 0: off. Default -1 (off; 0.2 where on).
-        end_base_window_s: How long from either end the base acceleration rows hold [s] (at
-            least one row: samples 0..2 and N-3..N-1). Default 0.1: one row alone moves the
-            jerk to samples 2-4 (G1 squat planned CoP x -36, -11, 13, -14, -43 mm); 0.1 s
-            holds the CoP flat over the first samples (-34, -34, -33, -34, -35 mm) and costs
-            one step of the planned CoP where the rows end (G1 7.6 mm against 3.8 mm
-            mid-motion without the rows).
     """
 
     foot_height_m: float = number_field(1e-3, gt=0)
@@ -166,7 +163,6 @@ class Tolerances(Section):
     end_base_rate_rad_s: float = number_field(-1.0)
     end_base_acceleration_m_s2: float = number_field(-1.0)
     end_base_angular_acceleration_rad_s2: float = number_field(-1.0)
-    end_base_window_s: float = number_field(0.1, ge=0)
 
     @classmethod
     def from_dict(cls, raw: Mapping | None, where: Where | None = None) -> Tolerances:

@@ -833,7 +833,7 @@ class RestAtEnds(ConstraintTerm):
     ``[x, y, z, roll, pitch, yaw]``, each axis, :func:`end_differences`): its first difference
     between the first two and the last two samples within ``end_base_speed_m_s`` [m/s] and
     ``end_base_rate_rad_s`` [rad/s]; its second differences on the samples within
-    ``end_base_window_s`` [s] of either end (at least samples 0..2 and N-3..N-1) within
+    ``base_window_s`` (0.1 s) of either end (at least samples 0..2 and N-3..N-1) within
     ``end_base_acceleration_m_s2`` [m/s^2] and ``end_base_angular_acceleration_rad_s2``
     [rad/s^2].
 
@@ -865,10 +865,15 @@ class RestAtEnds(ConstraintTerm):
     then accelerates hard right after it, which the plan's inverse dynamics turns into a CoP
     swing (G1 squat: planned CoP x 24, 25, -5, -40, -43 mm at samples 0-4, 65 mm in 20 ms;
     min CoP margin in MuJoCo 19.6 -> 9.9 mm, demo 54.4 -> 28.7 mm). Second differences on
-    samples 0..2 alone move the jerk to samples 2-4 (G1: -36, -11, 13, -14, -43 mm). Over a
-    window of 0.1 s they hold the CoP flat (G1: -34, -34, -33, -34, -35 mm) and leave one
-    step where the rows end (G1 7.6 mm, TALOS squat 16.7 mm, against 3.8 / 8.8 mm
-    mid-motion without the rows). Measured (``python tools/bench_cop_gap.py``, interior
+    samples 0..2 alone move the jerk to samples 2-4 (G1: -35, -11, 13, -14, -43 mm, margin
+    15.9 mm). Over a window of 0.1 s they hold the CoP flat (G1: -34, -34, -33, -34, -35 mm)
+    and leave one step where the rows end (G1 7.6 mm, TALOS squat 16.7 mm, JVRC-1 26.3 mm,
+    against 3.8 / 8.8 / 11.1 mm mid-motion without the rows). Windows of 0.05 / 0.2 s: G1
+    margin 25.3 / 32.2 mm with 0.02 m/s^2, but 103 iterations with 0.2 s; bounds growing
+    3x or 10x over the window, or the speed bounded over the whole window, were no better
+    (``results/bench/cop_gap_base_at_rest_scan.md``). The window is fixed
+    (``base_window_s``, not a tolerance): the measure reads no tolerances and then is the
+    rows. Measured (``python tools/bench_cop_gap.py``, interior
     point, inverse-dynamics feed-forward; rows off -> 0.005 m/s, 0.01 rad/s, 0.1 m/s^2,
     0.2 rad/s^2 over 0.1 s: iterations, CoP prediction [mm], min CoP margin [mm]): G1 squat
     32 -> 33, 5.0 -> 4.0, 19.6 -> 30.9; TALOS squat 29 -> 31, 7.1 -> 5.9, 25.6 -> 26.9;
@@ -876,7 +881,7 @@ class RestAtEnds(ConstraintTerm):
     TALOS deep squat 34 -> 42, 6.3 -> 5.2, 31.3 -> 31.2; g1_sit_to_stand 27 -> 31,
     4.8 -> 5.6, 14.2 -> 13.3 (every setting measured made its CoP prediction worse,
     5.2 .. 6.1 mm): off by default, on in the problems it helps
-    (``results/bench/base_at_rest.md``).
+    (``results/bench/cop_gap_base_at_rest.md``).
 
     The joint rows are on by default, the base rows off
     (:class:`~casretarget.config.settings.Tolerances`); a negative value switches rows off;
@@ -890,7 +895,7 @@ class RestAtEnds(ConstraintTerm):
     tolerance_fields: ClassVar[tuple[str, ...]] = (
         "end_velocity_rad_s", "end_acceleration_rad_s2", "end_base_speed_m_s",
         "end_base_rate_rad_s", "end_base_acceleration_m_s2",
-        "end_base_angular_acceleration_rad_s2", "end_base_window_s",
+        "end_base_angular_acceleration_rad_s2",
     )  # fmt: skip
     measure_keys: ClassVar[tuple[str, ...]] = (
         "end_speed_rad_s", "end_acceleration_rad_s2", "end_base_speed_m_s",
@@ -913,7 +918,6 @@ class RestAtEnds(ConstraintTerm):
             base_speed=tol.end_base_speed_m_s, base_rate=tol.end_base_rate_rad_s,
             base_acceleration=tol.end_base_acceleration_m_s2,
             base_angular_acceleration=tol.end_base_angular_acceleration_rad_s2,
-            base_window_s=tol.end_base_window_s,
         )  # fmt: skip
 
     def _window(self, time: np.ndarray) -> int:
