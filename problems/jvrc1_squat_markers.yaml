@@ -33,11 +33,13 @@ n_basis: 30
 # within 0.05 rad/s there: the base moves with the soles inside their tilt, height and slip
 # tolerances, which the end-speed rows do not bound (with 0.005 rad/s, tilt 0.03 deg and slip
 # 0.2 mm: still 30 mm/s), while the check starts and ends at rest.
-# Hence the base rows of RestAtEnds on here (off by default; the values of
-# g1_squat_opencap.yaml; the speed rows alone made the CoP swing 48 mm in the first
-# samples). Interior point, inverse-dynamics feed-forward, off -> on: iterations 30 -> 37,
-# CoP prediction 9.0 -> 6.8 mm, min CoP margin 6.3 -> 9.0 mm, tracking 0.0658 rad both,
-# torque ratio 0.84 both
+# Hence RestAtEnds' base rows on here (off by default): base speed at the ends 51 -> 5 mm/s,
+# its acceleration over the first / last 0.1 s 275 -> 100 mm/s^2 (the speed rows alone swing
+# the planned CoP x 43 -> -27 mm over samples 1-4). Interior point, inverse-dynamics
+# feed-forward, off -> on: iterations 30 -> 37, CoP prediction 9.0 -> 6.8 mm, min CoP margin
+# 6.3 -> 9.0 mm (gravity feed-forward 11.8 -> 11.4, 6.1 -> 6.9 mm), tracking 0.0658 rad and
+# torque ratio 0.84 both; it leaves one 17 mm step of the planned CoP where the rows end
+# (11 mm mid-motion without them)
 # (python tools/bench_cop_gap.py --problems problems/jvrc1_squat_markers.yaml --variant shipped
 # --variant "base off: end_base_speed_m_s=-1 end_base_rate_rad_s=-1 end_base_acceleration_m_s2=-1
 # end_base_angular_acceleration_rad_s2=-1" --solver interior-point: results/bench/cop_gap_base_at_rest.md).

@@ -11,15 +11,14 @@ input:
   slowdown: 2.0
 dt: 0.01
 n_basis: 30
-# The whole robot at rest at the ends (issue #16): the base rows of RestAtEnds on (off by
-# default; the values of g1_squat_opencap.yaml). Without them the base moves at 15 mm/s and
-# 0.07 rad/s at its ends. Interior point, inverse-dynamics feed-forward, off -> on:
-# iterations 29 -> 31, CoP prediction 7.1 -> 5.9 mm, min CoP margin 25.6 -> 26.9 mm,
-# tracking 0.0731 -> 0.0726 rad, torque ratio 0.70 -> 0.69
-# (python tools/bench_cop_gap.py --problems problems/talos_squat_opencap.yaml --variant shipped
-# --variant "base off: end_base_speed_m_s=-1 end_base_rate_rad_s=-1 end_base_acceleration_m_s2=-1
-# end_base_angular_acceleration_rad_s2=-1" --solver interior-point: results/bench/cop_gap_base_at_rest.md).
+# The whole robot at rest at the ends (issue #16): RestAtEnds' base rows (off by default) are
+# NOT switched on here: with the bounds of g1_squat_opencap.yaml's comment (inverse-dynamics
+# feed-forward, off -> on) the base's 15 mm/s at its ends becomes 5 mm/s, CoP prediction
+# 7.1 -> 5.9 mm, min CoP margin 25.6 -> 26.9 mm, tracking 0.0731 -> 0.0726 rad, torque ratio
+# 0.70 -> 0.69 with the interior point, 29 -> 31 iterations; with the gravity feed-forward
+# the margin is 8.4 -> 3.3 mm; and Ipopt, this file's solver, takes 76 -> 241 iterations
+# (43 -> 134 s; CoP 7.3 -> 5.8, margin 25.3 -> 32.6) (results/bench/cop_gap_base_at_rest.md,
+# cop_gap_base_at_rest_ipopt.md).
 tolerances: {foot_height_m: 0.001, foot_tilt_deg: 0.1, foot_slip_m: 0.001, foot_yaw_deg: 0.5,
-             com_margin_m: 0.05, end_base_speed_m_s: 0.005, end_base_rate_rad_s: 0.01,
-             end_base_acceleration_m_s2: 0.1, end_base_angular_acceleration_rad_s2: 0.2}
+             com_margin_m: 0.05}
 solver: {name: ipopt, options: {linear_solver: mumps}}

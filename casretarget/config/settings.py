@@ -127,9 +127,10 @@ class Tolerances(Section):
             37 mm/s at t0 with the joints at 0.05 rad/s, still 34 mm/s with 0.01 rad/s);
             < 0: off. Default -1 (off): the base rows leave the planned CoP prediction worse
             on g1_sit_to_stand (4.8 -> 5.2 .. 6.1 mm in every setting measured), so problems
-            switch them on where they measurably help (g1_squat_opencap,
-            talos_squat_opencap, jvrc1_squat_markers: their files carry the numbers; 0.005
-            there, with the acceleration rows; measured:
+            switch them on where they measurably help: jvrc1_squat_markers (0.005, with the
+            acceleration rows; its file carries the numbers). They help g1_squat_opencap and
+            talos_squat_opencap as much, but Ipopt, those files' solver, then takes
+            45 -> 177 and 76 -> 241 iterations, so they stay off there (measured:
             :class:`~casretarget.smoothing.constraints.RestAtEnds`).
         end_base_rate_rad_s: Largest roll, pitch and yaw rate of the floating base there
             [rad/s]; < 0: off. Default -1 (off; 0.01 where on).

@@ -880,8 +880,12 @@ class RestAtEnds(ConstraintTerm):
     JVRC-1 30 -> 37, 9.0 -> 6.8, 6.3 -> 9.0; demo 25 -> 19, 6.9 -> 7.0, 54.4 -> 55.2;
     TALOS deep squat 34 -> 42, 6.3 -> 5.2, 31.3 -> 31.2; g1_sit_to_stand 27 -> 31,
     4.8 -> 5.6, 14.2 -> 13.3 (every setting measured made its CoP prediction worse,
-    5.2 .. 6.1 mm): off by default, on in the problems it helps
-    (``results/bench/cop_gap_base_at_rest.md``).
+    5.2 .. 6.1 mm): off by default, on in jvrc1_squat_markers
+    (``results/bench/cop_gap_base_at_rest.md``; the speed rows alone and samples 0..2 alone:
+    ``cop_gap_base_at_rest_alternatives.md``). Ipopt finds the rows much harder than the
+    interior point: G1 squat 45 -> 177 iterations, TALOS squat 76 -> 241, for the same gains
+    (``cop_gap_base_at_rest_ipopt.md``), so those two problems, solved by Ipopt, leave them
+    off.
 
     The joint rows are on by default, the base rows off
     (:class:`~casretarget.config.settings.Tolerances`); a negative value switches rows off;
