@@ -33,7 +33,19 @@ n_basis: 30
 # within 0.05 rad/s there: the base moves with the soles inside their tilt, height and slip
 # tolerances, which the end-speed rows do not bound (with 0.005 rad/s, tilt 0.03 deg and slip
 # 0.2 mm: still 30 mm/s), while the check starts and ends at rest.
+# Hence RestAtEnds' base rows on here (off by default): base speed at the ends 51 -> 5 mm/s,
+# its acceleration over the first / last 0.1 s 275 -> 100 mm/s^2 (the speed rows alone swing
+# the planned CoP x 43 -> -27 mm over samples 1-4). Interior point, inverse-dynamics
+# feed-forward, off -> on: iterations 30 -> 37, CoP prediction 9.0 -> 6.8 mm, min CoP margin
+# 6.3 -> 9.0 mm (gravity feed-forward 11.8 -> 11.4, 6.1 -> 6.9 mm), tracking 0.0658 rad and
+# torque ratio 0.84 both; it leaves one 17 mm step of the planned CoP where the rows end
+# (11 mm mid-motion without them)
+# (python tools/bench_cop_gap.py --problems problems/jvrc1_squat_markers.yaml --variant shipped
+# --variant "base off: end_base_speed_m_s=-1 end_base_rate_rad_s=-1 end_base_acceleration_m_s2=-1
+# end_base_angular_acceleration_rad_s2=-1" --solver interior-point: results/bench/cop_gap_base_at_rest.md).
 tolerances: {foot_height_m: 0.0003, foot_tilt_deg: 0.1, foot_slip_m: 0.001, foot_yaw_deg: 0.5,
-             com_margin_m: 0.02, end_velocity_rad_s: 0.05, end_acceleration_rad_s2: 0.15}
+             com_margin_m: 0.02, end_velocity_rad_s: 0.05, end_acceleration_rad_s2: 0.15,
+             end_base_speed_m_s: 0.005, end_base_rate_rad_s: 0.01,
+             end_base_acceleration_m_s2: 0.1, end_base_angular_acceleration_rad_s2: 0.2}
 solver: {name: interior-point}
 simulation: {feedforward: inverse_dynamics}

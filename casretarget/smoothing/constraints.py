@@ -98,6 +98,9 @@ class SplineContext:
         spacing: Knot spacing h [s].
         end_ddbasis: Second-derivative basis at the first and the last sample (2 x N_B)
             [1/s^2] (None: not given).
+        base: Floating-base poses ``[x, y, z, roll, pitch, yaw]`` (6 x N_T) [m, rad] (None:
+            not given); rows on it are linear too.
+        time: Sample times (N_T,) [s] (None: not given).
     """
 
     coefficients: ca.MX
@@ -105,6 +108,8 @@ class SplineContext:
     dbasis: ca.DM
     spacing: float = 1.0
     end_ddbasis: ca.DM | None = None
+    base: ca.MX | None = None
+    time: np.ndarray | None = None
 
 
 @dataclass
@@ -146,6 +151,8 @@ class Samples:
         support_torques: Quasi-static joint torques with both soles carrying the weight
             (N, N_J) [N m] (:func:`casretarget.robots.statics.static_joint_torques`).
         accelerations: Joint accelerations (N, N_J) [rad/s^2] (None: not computed).
+        base_positions: Floating-base positions (N, 3) [m] (None: not given).
+        base_quaternions: Floating-base orientations (N, 4) ``[qx, qy, qz, qw]``.
     """
 
     robot: Robot
@@ -159,6 +166,8 @@ class Samples:
     velocities: np.ndarray
     support_torques: np.ndarray | None = None
     accelerations: np.ndarray | None = None
+    base_positions: np.ndarray | None = None
+    base_quaternions: np.ndarray | None = None
 
 
 class ConstraintTerm:
@@ -785,20 +794,55 @@ class JointVelocityLimits(ConstraintTerm):
         return {"joint_velocity_margin_rad_s": 0.0}
 
 
+def end_differences(time: np.ndarray, window: int = 1) -> tuple[np.ndarray, np.ndarray]:
+    """Finite-difference operators on the samples at both ends of ``time``.
+
+    Args:
+        time: Sample times (N,) [s], N >= 2.
+        window: Second differences per end (samples ``0 .. window + 1`` and
+            ``N - window - 2 .. N - 1``; fewer if the samples do not suffice).
+
+    Returns:
+        ``(d1, d2)``: ``d1`` (2, N) [1/s], the first difference between the first two and
+        the last two samples; ``d2`` (2 * k, N) [1/s^2], the second differences centred on
+        samples ``1 .. k`` then on ``N - 2, N - 3, ..., N - 1 - k`` (k = min(window, N - 2),
+        central differences on non-uniform times).
+    """
+    t = np.asarray(time, float)
+    n = len(t)
+    d1 = np.zeros((2, n))
+    d1[0, :2] = np.array([-1.0, 1.0]) / (t[1] - t[0])
+    d1[1, -2:] = np.array([-1.0, 1.0]) / (t[-1] - t[-2])
+    k = max(min(window, n - 2), 0)
+    centres = list(range(1, k + 1)) + [n - 1 - j for j in range(1, k + 1)]
+    d2 = np.zeros((len(centres), n))
+    for r, i in enumerate(centres):
+        a, b = t[i] - t[i - 1], t[i + 1] - t[i]
+        d2[r, i - 1 : i + 2] = np.array([1 / a, -1 / a - 1 / b, 1 / b]) * 2 / (a + b)
+    return d1, d2
+
+
 @dataclass
 class RestAtEnds(ConstraintTerm):
-    """The motion starts and ends at rest and without a jerk: every joint's speed at the first
-    and the last sample within ``end_velocity_rad_s`` [rad/s], its acceleration there within
-    ``end_acceleration_rad_s2`` [rad/s^2] (linear rows on the coefficients, ``B'(t_0) C``,
-    ``B'(t_end) C``, ``B''(t_0) C``, ``B''(t_end) C``).
+    """The whole robot starts and ends at rest and without a jerk.
+
+    Joints: every joint's speed at the first and the last sample within
+    ``end_velocity_rad_s`` [rad/s], its acceleration there within ``end_acceleration_rad_s2``
+    [rad/s^2] (linear rows on the coefficients, ``B'(t_0) C``, ``B'(t_end) C``,
+    ``B''(t_0) C``, ``B''(t_end) C``). Floating base (linear rows on the base poses
+    ``[x, y, z, roll, pitch, yaw]``, each axis, :func:`end_differences`): its first difference
+    between the first two and the last two samples within ``end_base_speed_m_s`` [m/s] and
+    ``end_base_rate_rad_s`` [rad/s]; its second differences on the samples within
+    ``base_window_s`` (0.1 s) of either end (at least samples 0..2 and N-3..N-1) within
+    ``end_base_acceleration_m_s2`` [m/s^2] and ``end_base_angular_acceleration_rad_s2``
+    [rad/s^2].
 
     A repetition cut from a recording starts and ends moving, and the robot starts from
     standing still: in the MuJoCo check the servos then jump from rest to the plan's speed at
     ``t_0`` and from its last speed to the hold, a torque spike. Measured with the interior
     point: the 200 Hz deep squat on TALOS starts at 1.45 rad/s (hip pitch) and ends at 1.92,
     and its legs and torso saturate (ratio 1.00) at ``t_0``; the shipped TALOS squat's torso
-    pitch reaches 0.99 at its last sample (0.67 rad/s). The base needs no rows of its own:
-    with the feet fixed it follows the joints.
+    pitch reaches 0.99 at its last sample (0.67 rad/s).
 
     The acceleration rows: with the speed bounded alone, g1_squat_asym still started at
     1.46 rad/s^2 (0.61 N m more waist-roll torque than at rest, in one step); the simulated
@@ -807,76 +851,186 @@ class RestAtEnds(ConstraintTerm):
     dynamics feed-forward): 8.6 mm; talos_deep_squat 6.9 -> 6.7, talos_squat_opencap
     7.3 -> 7.1, g1_squat_opencap 5.0 -> 5.1 mm. Iterations are sensitive to the bound, not
     to its presence: with 0.1 / 0.15 / 0.2 / 0.5 rad/s^2, TALOS squat 45 / 29 / 28 / 29
-    (31 without), deep squat 33 / 37 / 42 / 37 (36), G1 squat 33 / 32 / 35 / 39 (32). On
-    by default (0.05 rad/s, 0.15 rad/s^2,
-    :class:`~casretarget.config.settings.Tolerances`); a negative value switches its rows
-    off; measured all the same (``end_speed_rad_s``, ``end_acceleration_rad_s2``).
+    (31 without), deep squat 33 / 37 / 42 / 37 (36), G1 squat 33 / 32 / 35 / 39 (32).
+
+    The base rows: the joints at rest do not hold the base still, because the soles may move
+    within their height, tilt and slip tolerances from one sample to the next (0.3 mm in
+    10 ms is 30 mm/s). Measured with the joint rows alone: the base moved at 39.5 / 31.3 mm/s
+    and turned at 0.10 / 0.04 rad/s at the first / last sample of g1_squat_opencap, 20 mm/s
+    on the demo, and JVRC-1's CoM at 41 mm/s, where the check starts from rest (its CoP
+    error was 17 mm in the first 0.5 s against 3-8 mm mid-motion). Tighter joint rows do not
+    help: with 0.01 rad/s the G1 base still moved at 34 mm/s.
+
+    The speed rows alone are the wrong design: they hold the first difference and the base
+    then accelerates hard right after it, which the plan's inverse dynamics turns into a CoP
+    swing (G1 squat: planned CoP x 24, 25, -5, -40, -43 mm at samples 0-4, 65 mm in 20 ms;
+    min CoP margin in MuJoCo 19.6 -> 9.9 mm, demo 54.4 -> 28.7 mm). Second differences on
+    samples 0..2 alone move the jerk to samples 2-4 (G1: -35, -11, 13, -14, -43 mm, margin
+    15.9 mm). Over a window of 0.1 s they hold the CoP flat (G1: -34, -34, -33, -34, -35 mm)
+    and leave one step where the rows end (G1 7.6 mm, TALOS squat 16.7 mm, JVRC-1 26.3 mm,
+    against 3.8 / 8.8 / 11.1 mm mid-motion without the rows). Windows of 0.05 / 0.2 s: G1
+    margin 25.3 / 32.2 mm with 0.02 m/s^2, but 103 iterations with 0.2 s; bounds growing
+    3x or 10x over the window, or the speed bounded over the whole window, were no better
+    (``results/bench/cop_gap_base_at_rest_scan.md``). The window is fixed
+    (``base_window_s``, not a tolerance): the measure reads no tolerances and then is the
+    rows. Measured (``python tools/bench_cop_gap.py``, interior
+    point, inverse-dynamics feed-forward; rows off -> 0.005 m/s, 0.01 rad/s, 0.1 m/s^2,
+    0.2 rad/s^2 over 0.1 s: iterations, CoP prediction [mm], min CoP margin [mm]): G1 squat
+    32 -> 33, 5.0 -> 4.0, 19.6 -> 30.9; TALOS squat 29 -> 31, 7.1 -> 5.9, 25.6 -> 26.9;
+    JVRC-1 30 -> 37, 9.0 -> 6.8, 6.3 -> 9.0; demo 25 -> 19, 6.9 -> 7.0, 54.4 -> 55.2;
+    TALOS deep squat 34 -> 42, 6.3 -> 5.2, 31.3 -> 31.2; g1_sit_to_stand 27 -> 31,
+    4.8 -> 5.6, 14.2 -> 13.3 (every setting measured made its CoP prediction worse,
+    5.2 .. 6.1 mm): off by default, on in jvrc1_squat_markers
+    (``results/bench/cop_gap_base_at_rest.md``; the speed rows alone and samples 0..2 alone:
+    ``cop_gap_base_at_rest_alternatives.md``). Ipopt finds the rows much harder than the
+    interior point: G1 squat 45 -> 177 iterations, TALOS squat 76 -> 241, for the same gains
+    (``cop_gap_base_at_rest_ipopt.md``), so those two problems, solved by Ipopt, leave them
+    off.
+
+    The joint rows are on by default, the base rows off
+    (:class:`~casretarget.config.settings.Tolerances`); a negative value switches rows off;
+    measured all the same (``end_speed_rad_s``,
+    ``end_acceleration_rad_s2``, ``end_base_speed_m_s``, ``end_base_rate_rad_s``,
+    ``end_base_acceleration_m_s2``, ``end_base_angular_acceleration_rad_s2``).
     """
 
     kind: ClassVar[str] = "end_velocity"
     penalty_weight: ClassVar[float | None] = 1e2  # [s^2/rad^2], as joint_velocity
-    tolerance_fields: ClassVar[tuple[str, ...]] = ("end_velocity_rad_s", "end_acceleration_rad_s2")
+    tolerance_fields: ClassVar[tuple[str, ...]] = (
+        "end_velocity_rad_s", "end_acceleration_rad_s2", "end_base_speed_m_s",
+        "end_base_rate_rad_s", "end_base_acceleration_m_s2",
+        "end_base_angular_acceleration_rad_s2",
+    )  # fmt: skip
+    measure_keys: ClassVar[tuple[str, ...]] = (
+        "end_speed_rad_s", "end_acceleration_rad_s2", "end_base_speed_m_s",
+        "end_base_rate_rad_s", "end_base_acceleration_m_s2",
+        "end_base_angular_acceleration_rad_s2",
+    )  # fmt: skip
 
     limit: float = -1.0
     acceleration: float = -1.0
+    base_speed: float = -1.0
+    base_rate: float = -1.0
+    base_acceleration: float = -1.0
+    base_angular_acceleration: float = -1.0
+    base_window_s: float = 0.1
 
     @classmethod
     def from_tolerances(cls, robot: Robot | None, tol: Tolerances) -> RestAtEnds:
-        return cls(limit=tol.end_velocity_rad_s, acceleration=tol.end_acceleration_rad_s2)
+        return cls(
+            limit=tol.end_velocity_rad_s, acceleration=tol.end_acceleration_rad_s2,
+            base_speed=tol.end_base_speed_m_s, base_rate=tol.end_base_rate_rad_s,
+            base_acceleration=tol.end_base_acceleration_m_s2,
+            base_angular_acceleration=tol.end_base_angular_acceleration_rad_s2,
+        )  # fmt: skip
+
+    def _window(self, time: np.ndarray) -> int:
+        """Second-difference rows per end: the samples within ``base_window_s`` of the end
+        (at least one, centred on the second and the last but one sample)."""
+        dt = float(np.median(np.diff(time))) if len(time) > 1 else 1.0
+        return max(1, int(np.floor(self.base_window_s / dt + 1e-9)))
+
+    def _limits(self) -> tuple[tuple[str, float], ...]:
+        return (
+            ("end_speed_rad_s", self.limit), ("end_acceleration_rad_s2", self.acceleration),
+            ("end_base_speed_m_s", self.base_speed), ("end_base_rate_rad_s", self.base_rate),
+            ("end_base_acceleration_m_s2", self.base_acceleration),
+            ("end_base_angular_acceleration_rad_s2", self.base_angular_acceleration),
+        )  # fmt: skip
 
     @property
     def active(self) -> bool:
-        return self.limit >= 0 or self.acceleration >= 0
+        return max(v for _, v in self._limits()) >= 0
 
     def spline(self, ctx):
         n = ctx.dbasis.shape[0]
         rows, bounds = [], []
-        if self.limit >= 0:
-            ends = ctx.dbasis[[0, n - 1], :] if n > 1 else ctx.dbasis
-            rows.append(ca.vec(ca.mtimes(ends, ctx.coefficients)))  # (start, end) per joint
+        if self.limit >= 0 and n > 0:
+            ends = ctx.dbasis[[0, n - 1], :]  # B'(t_0), B'(t_end)
+            rows.append(ca.vec(ca.mtimes(ends, ctx.coefficients)))  # joint-major, 2 per joint
             bounds.append(self.limit * np.ones(int(rows[-1].numel())))
         if self.acceleration >= 0 and ctx.end_ddbasis is not None and n > 1:
             rows.append(ca.vec(ca.mtimes(ctx.end_ddbasis, ctx.coefficients)))
             bounds.append(self.acceleration * np.ones(int(rows[-1].numel())))
+        if ctx.base is not None and ctx.time is not None and n > 1:
+            d1, d2 = end_differences(ctx.time, self._window(ctx.time))
+            pairs = ((d1, self.base_speed, self.base_rate),
+                     (d2, self.base_acceleration, self.base_angular_acceleration))  # fmt: skip
+            for d, lin, ang in pairs:
+                if not len(d):
+                    continue
+                rate = ca.mtimes(ctx.base, ca.sparsify(ca.DM(d.T)))  # (6, rows): axis-major
+                for lim, part in ((lin, slice(0, 3)), (ang, slice(3, 6))):
+                    if lim >= 0:
+                        rows.append(ca.vec(rate[part, :].T))  # axis-major: each axis's rows
+                        bounds.append(lim * np.ones(int(rows[-1].numel())))
         if not rows:
             return None
         ub = np.concatenate(bounds)
         return Residual(ca.vertcat(*rows), -ub, ub)
 
+    @staticmethod
+    def base_poses(s: Samples) -> np.ndarray | None:
+        """Base poses ``[x, y, z, roll, pitch, yaw]`` (N, 6) [m, rad] of the samples, the
+        NLP's convention (``Rz(yaw) Ry(pitch) Rx(roll)``, unwrapped); None without the base."""
+        if s.base_positions is None or s.base_quaternions is None:
+            return None
+        from scipy.spatial.transform import Rotation
+
+        euler = np.unwrap(Rotation.from_quat(s.base_quaternions).as_euler("xyz"), axis=0)
+        return np.hstack([s.base_positions, euler])
+
+    def base_rates(self, s: Samples) -> dict[str, np.ndarray] | None:
+        """The base's end rows evaluated on the samples: per measure key, ``(start, end)``
+        largest |component| (linear [m/s], [m/s^2]; angular [rad/s], [rad/s^2]) over the
+        rows at that end (None without the base or with fewer than 2 samples)."""
+        pose = self.base_poses(s)
+        if pose is None or len(s.time) < 2:
+            return None
+        d1, d2 = end_differences(s.time, self._window(s.time))
+        out = {}
+        for d, keys in ((d1, ("end_base_speed_m_s", "end_base_rate_rad_s")),
+                        (d2, ("end_base_acceleration_m_s2",
+                              "end_base_angular_acceleration_rad_s2"))):  # fmt: skip
+            if not len(d):
+                continue
+            v = np.abs(d @ pose).reshape(2, -1, 6)  # (end, row, axis)
+            out[keys[0]] = v[:, :, :3].max(axis=(1, 2))
+            out[keys[1]] = v[:, :, 3:].max(axis=(1, 2))
+        return out
+
     def measure(self, s):
         """``end_speed_rad_s`` and ``end_acceleration_rad_s2``: largest joint speed and
-        acceleration at the first and the last sample [rad/s], [rad/s^2] (NaN at the samples
-        in between; the acceleration NaN too without it)."""
-        out = {
-            k: np.full(len(s.time), np.nan) for k in ("end_speed_rad_s", "end_acceleration_rad_s2")
-        }
+        acceleration at the first and the last sample [rad/s], [rad/s^2];
+        ``end_base_speed_m_s``, ``end_base_rate_rad_s``, ``end_base_acceleration_m_s2``,
+        ``end_base_angular_acceleration_rad_s2``: the base's (:meth:`base_rates`), at
+        those samples (NaN at the samples in between, and where not computed)."""
+        out = {k: np.full(len(s.time), np.nan) for k in self.measure_keys}
         if len(s.time):
             out["end_speed_rad_s"][[0, -1]] = np.max(np.abs(s.velocities), axis=1)[[0, -1]]
             if s.accelerations is not None:
                 acc = np.max(np.abs(s.accelerations), axis=1)
                 out["end_acceleration_rad_s2"][[0, -1]] = acc[[0, -1]]
+        for k, v in (self.base_rates(s) or {}).items():
+            out[k][[0, -1]] = v
         return out
 
     def violation(self, res):
         out = {}
-        for k in ("end_speed_rad_s", "end_acceleration_rad_s2"):
+        for k in self.measure_keys:
             v = np.asarray(res.get(k, []), float)
             out[k] = float(np.nanmax(v)) if np.isfinite(v).any() else None
         return out
 
     def within(self, mv, slack=1.05):
-        v, a = mv.get("end_speed_rad_s"), mv.get("end_acceleration_rad_s2")
-        return {
-            "end_speed_rad_s": self.limit < 0 or (v is not None and v <= self.limit + EXACT),
-            "end_acceleration_rad_s2": self.acceleration < 0
-            or (a is not None and a <= self.acceleration + EXACT),
-        }
+        def ok(key: str, lim: float) -> bool:
+            v = mv.get(key)
+            return lim < 0 or (v is not None and v <= lim + EXACT)
+
+        return {k: ok(k, lim) for k, lim in self._limits()}
 
     def tolerance_lines(self):
-        out = {"end_speed_rad_s": self.limit} if self.limit >= 0 else {}
-        if self.acceleration >= 0:
-            out["end_acceleration_rad_s2"] = self.acceleration
-        return out
+        return {k: v for k, v in self._limits() if v >= 0}
 
 
 # The registered terms, in the order of the NLP's rows. Changing the order changes the row
