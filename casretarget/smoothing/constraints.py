@@ -871,7 +871,7 @@ class RestAtEnds(ConstraintTerm):
     against 3.8 / 8.8 / 11.1 mm mid-motion without the rows). Windows of 0.05 / 0.2 s: G1
     margin 25.3 / 32.2 mm with 0.02 m/s^2, but 103 iterations with 0.2 s; bounds growing
     3x or 10x over the window, or the speed bounded over the whole window, were no better
-    (``results/bench/cop_gap_base_at_rest_scan.md``). The window is fixed
+    (``results/findings/base_at_rest_scan.md``). The window is fixed
     (``base_window_s``, not a tolerance): the measure reads no tolerances and then is the
     rows. Measured (``python tools/bench_cop_gap.py``, interior
     point, inverse-dynamics feed-forward; rows off -> 0.005 m/s, 0.01 rad/s, 0.1 m/s^2,
