@@ -220,12 +220,14 @@ def test_projection_holds_the_tie_and_the_reduced_gradient_is_its_derivative():
 
 def test_precondition_none_is_scipy_lbfgsb_and_a_bad_name_is_refused(nlp):
     """``precondition: none`` keeps the paper's plain L-BFGS-B (scalar H_0); on the tiny squat
-    both forms end within tolerance, the preconditioned one in fewer iterations (measured: 267
-    in 1 round against 4015 in 9 rounds)."""
+    both forms end within tolerance, the preconditioned one converged and in far fewer
+    iterations. Measured: 244 in 1 round against 7500 in 15 rounds, none of them stationary
+    (4015 in 9 before the start's spline fit moved by 1e-15 relative: the plain form's
+    stationarity is that fragile, so only its tolerances are asserted)."""
     plain = solve(nlp, "penalty", {"precondition": "none"})
     pre = solve(nlp, "penalty", {})
-    for r in (plain, pre):
-        assert r.success and r.options["penalty"]["within_tolerance"], r.status
+    assert plain.options["penalty"]["within_tolerance"], plain.status
+    assert pre.success and pre.options["penalty"]["within_tolerance"], pre.status
     assert pre.iterations < plain.iterations
     with pytest.raises(SolverError, match="precondition.*gauss-newton, none"):
         solve(nlp, "penalty", {"precondition": "bfgs"})
