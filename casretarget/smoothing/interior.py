@@ -984,8 +984,11 @@ def solve_interior_point(nlp, settings: InteriorPointSettings | None = None) -> 
     r = _rows(nlp.lbg, nlp.ubg, nlp.lbw, nlp.ubw, ev.sg)
     cur = _start(nlp, ev, r, cfg)
     from casretarget.smoothing.condensed import CondensedAssembly
+    from casretarget.smoothing.derivatives import threads
 
-    perm, groups, arms = time_groups(nlp, arms=cfg.factorisation == "fronts")
+    # two arms only where a second thread runs them (on one thread the split buys nothing:
+    # batch, FPCA and Ray workers keep the chain they were measured with)
+    perm, groups, arms = time_groups(nlp, arms=cfg.factorisation == "fronts" and threads() > 1)
     assembly = CondensedAssembly(
         nlp, perm, ev.sf, ev.sg, cfg.hessian == "convexified", cfg.compile == "yes", ev.rows
     )

@@ -545,7 +545,9 @@ class NewtonSteps:
         from casretarget.smoothing.interior import CondensedFactor, time_groups
 
         nlp = prob.nlp
-        perm, groups, arms = time_groups(nlp, arms=True)
+        from casretarget.smoothing.derivatives import threads
+
+        perm, groups, arms = time_groups(nlp, arms=threads() > 1)
         m = int(nlp.g.numel())
         self.asm = CondensedAssembly(
             nlp, perm, prob.sf, np.ones(m), False, compile_blocks, prob.rows
