@@ -93,7 +93,11 @@ class Tolerances(Section):
     """Contact and balance tolerances of the constraint terms.
 
     Attributes:
-        foot_height_m: Sole centre height above the ground, both ways [m].
+        foot_height_m: Sole centre height above the ground, both ways [m]. Default 1 mm:
+            0.5 and 0.3 mm on the 12 shipped problems (``results/bench/cop_gap_foot_height.md``)
+            cost tracking 0-2 %, up to 12 more iterations, and moved the simulated CoP
+            prediction both ways (TALOS squat 7.1 -> 6.4 mm, G1 squat 5.0 -> 5.9 mm); the
+            soles already lift <= 0.12 mm in MuJoCo.
         foot_tilt_deg: Sole tilt from horizontal [deg]. Default 0.1 (it was 0.5): the optimum
             sits on this band, and a sole tilted by it lands flat in the MuJoCo check, which
             turns the whole robot (``results/bench/cop_gap.md``: with 0.1 and the ends at
