@@ -1,12 +1,25 @@
-"""Plane geometry of support polygons: convex hull and signed distance to a polygon [m].
+"""Plane geometry of support polygons: convex hull and signed distance to a polygon [m];
+the floating base's pose vector ``[x, y, z, roll, pitch, yaw]``.
 
-Used by the independent evaluation and by the MuJoCo check; it lives on the ground floor so
-that neither imports the other for it.
+Used by the independent evaluation, the constraint terms' measures, the NLP and the MuJoCo
+check; it lives on the ground floor so that none imports another for it.
 """
 
 from __future__ import annotations
 
 import numpy as np
+from scipy.spatial.transform import Rotation
+
+
+def base_to_pose(base: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """(N, 6) [x y z roll pitch yaw] -> positions (N, 3) [m], quaternions (N, 4) xyzw."""
+    base = np.atleast_2d(base)
+    return base[:, :3], Rotation.from_euler("xyz", base[:, 3:]).as_quat()
+
+
+def pose_to_base(pos: np.ndarray, quat: np.ndarray) -> np.ndarray:
+    """Inverse of :func:`base_to_pose`."""
+    return np.hstack([pos, Rotation.from_quat(quat).as_euler("xyz")])
 
 
 def convex_hull(points: np.ndarray) -> np.ndarray:

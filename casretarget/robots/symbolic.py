@@ -226,8 +226,13 @@ class SymbolicKinematics:
 
         Args: as :meth:`trace` (``frame``: one frame name).
         """
-        model = self.model
         fr, world = self._world_chain(base_R, base_p, q_joints, frame)
+        return self._chain_jacobian(fr, world)[0]
+
+    def _chain_jacobian(self, fr, world) -> tuple[ca.SX, ca.SX]:
+        """:meth:`frame_jacobian` and the frame's origin [m] from :meth:`_world_chain`."""
+        model = self.model
+        base_R, base_p = world[1]
         chain = [j for j in world if j > 1]
         rj, pj = world[fr.parentJoint]
         p_f = pj + ca.mtimes(rj, ca.DM(fr.placement.translation))
@@ -241,7 +246,7 @@ class SymbolicKinematics:
             k = model.joints[j].idx_v
             jac[0:3, k] = lin + ca.cross(ang, p_f - world[j][1])
             jac[3:6, k] = ang
-        return jac
+        return jac, p_f
 
     def static_torques(
         self, base_R, base_p, q_joints, frames: list[str], moment_weight: float = 10.0
@@ -296,10 +301,13 @@ class SymbolicKinematics:
         Returns:
             ``(v, a)`` (nv,) each, in Pinocchio's free-flyer convention (see :meth:`rnea`).
         """
+        return self._stance_motion(base_R, base_p, q_joints, dq, ddq, stance)[:2]
+
+    def _stance_motion(self, base_R, base_p, q_joints, dq, ddq, stance: str):
+        """:meth:`stance_motion` and the stance frame's Jacobian (built once, reused)."""
         fr, world = self._world_chain(base_R, base_p, q_joints, stance)
-        jac = self.frame_jacobian(base_R, base_p, q_joints, stance)
-        rj, pj = world[fr.parentJoint]
-        p_f = pj + ca.mtimes(rj, ca.DM(fr.placement.translation))
+        jac, p_f = self._chain_jacobian(fr, world)
+        rj = world[fr.parentJoint][0]
         r = p_f - base_p
 
         def base_solve(x):  # J_fb^-1 x, J_fb = [[R, -[r]x R], [0, R]]
@@ -317,7 +325,7 @@ class SymbolicKinematics:
         drift_local = av + ca.cross(aw, pl) + ca.cross(vw, v_point)
         drift = ca.vertcat(ca.mtimes(rj, drift_local), ca.mtimes(rj, aw))
         a = ca.vertcat(base_solve(-ca.mtimes(jac[:, 6:], ddq) - drift), ddq)
-        return v, a
+        return v, a, jac
 
     def dynamic_torques(
         self, base_R, base_p, q_joints, dq, ddq, stance: str, frames: list[str],
@@ -333,13 +341,17 @@ class SymbolicKinematics:
             ``(tau (N_J,), w (6 n_frames,))`` [N m], [N, N m] (world axes, about each frame's
             origin).
         """
-        v, a = self.stance_motion(base_R, base_p, q_joints, dq, ddq, stance)
+        v, a, jac_stance = self._stance_motion(base_R, base_p, q_joints, dq, ddq, stance)
         tau = self.rnea(base_R, base_p, q_joints, v, a)
-        return self._split(base_R, base_p, q_joints, tau, frames, moment_weight)
+        return self._split(base_R, base_p, q_joints, tau, frames, moment_weight,
+                           {stance: jac_stance})  # fmt: skip
 
-    def _split(self, base_R, base_p, q_joints, tau, frames, moment_weight):
-        """Minimum-norm contact wrenches carrying ``tau``'s base rows; the joint torques."""
-        jac = [self.frame_jacobian(base_R, base_p, q_joints, f) for f in frames]
+    def _split(self, base_R, base_p, q_joints, tau, frames, moment_weight, known=None):
+        """Minimum-norm contact wrenches carrying ``tau``'s base rows; the joint torques
+        (``known``: frame Jacobians already built, by frame name)."""
+        known = known or {}
+        jac = [known[f] if f in known else self.frame_jacobian(base_R, base_p, q_joints, f)
+               for f in frames]  # fmt: skip
         # min |D^-1/2 w| with D = diag(1, 1, 1, mw^-2, ..): moments cost mw times forces
         d = ca.DM(np.tile(np.r_[1, 1, 1, [moment_weight**-2.0] * 3], len(frames)))
         am = ca.horzcat(*[jc[:, 0:6].T for jc in jac])  # (6, 6 n)

@@ -41,7 +41,7 @@ import casadi as ca
 import numpy as np
 
 from casretarget.base.errors import ConfigError, unknown_name
-from casretarget.base.geometry import polygon_margin
+from casretarget.base.geometry import polygon_margin, pose_to_base
 from casretarget.config.settings import Tolerances
 from casretarget.robots.model import SIDES, Robot, contact_free_joints
 
@@ -901,11 +901,6 @@ class RestAtEnds(ConstraintTerm):
         "end_base_rate_rad_s", "end_base_acceleration_m_s2",
         "end_base_angular_acceleration_rad_s2",
     )  # fmt: skip
-    measure_keys: ClassVar[tuple[str, ...]] = (
-        "end_speed_rad_s", "end_acceleration_rad_s2", "end_base_speed_m_s",
-        "end_base_rate_rad_s", "end_base_acceleration_m_s2",
-        "end_base_angular_acceleration_rad_s2",
-    )  # fmt: skip
 
     limit: float = -1.0
     acceleration: float = -1.0
@@ -937,6 +932,11 @@ class RestAtEnds(ConstraintTerm):
             ("end_base_acceleration_m_s2", self.base_acceleration),
             ("end_base_angular_acceleration_rad_s2", self.base_angular_acceleration),
         )  # fmt: skip
+
+    @property
+    def measure_keys(self) -> tuple[str, ...]:
+        """The keys this term measures (one per limit of :meth:`_limits`)."""
+        return tuple(k for k, _ in self._limits())
 
     @property
     def active(self) -> bool:
@@ -975,10 +975,9 @@ class RestAtEnds(ConstraintTerm):
         NLP's convention (``Rz(yaw) Ry(pitch) Rx(roll)``, unwrapped); None without the base."""
         if s.base_positions is None or s.base_quaternions is None:
             return None
-        from scipy.spatial.transform import Rotation
-
-        euler = np.unwrap(Rotation.from_quat(s.base_quaternions).as_euler("xyz"), axis=0)
-        return np.hstack([s.base_positions, euler])
+        pose = pose_to_base(s.base_positions, s.base_quaternions)
+        pose[:, 3:] = np.unwrap(pose[:, 3:], axis=0)
+        return pose
 
     def base_rates(self, s: Samples) -> dict[str, np.ndarray] | None:
         """The base's end rows evaluated on the samples: per measure key, ``(start, end)``

@@ -15,6 +15,7 @@ rows (lifting ties, spline terms), computed once.
 
 from __future__ import annotations
 
+import contextlib
 from typing import Any, cast
 
 import casadi as ca
@@ -426,9 +427,8 @@ def _compile(fn: ca.Function) -> ca.Function:
     try:
         so = hint.parent / hint.read_text().strip()
         if so.suffix == ".so" and so.exists():
-            ext = ca.external(fn.name(), str(so))
+            ext = _external(fn, so)
             if _agrees(fn, ext):
-                _SO_PATHS[id(ext)] = (ext, str(so))
                 return ext
     except (OSError, RuntimeError):
         pass
@@ -447,21 +447,15 @@ def _compile(fn: ca.Function) -> ca.Function:
 
     if not build_library(so, COMPILE_FLAGS, write_source, ("-lm",)):
         return fn
+    from casretarget.base.atomic import atomic_write_text
+
+    with contextlib.suppress(OSError):  # no hint: the next process serialises again
+        atomic_write_text(hint, so.name)
+    return _external(fn, so)
+
+
+def _external(fn: ca.Function, so) -> ca.Function:
+    """The library ``so`` as ``fn``'s compiled twin, registered for the map kernel."""
     ext = ca.external(fn.name(), str(so))
     _SO_PATHS[id(ext)] = (ext, str(so))
-    _write_hint(hint, so.name)
     return ext
-
-
-def _write_hint(hint, name: str) -> None:
-    """The hint file, replaced atomically (a concurrent run reads all of it or the old)."""
-    import os
-    import tempfile
-
-    try:
-        fd, tmp = tempfile.mkstemp(dir=hint.parent, suffix=".tmp")
-        with os.fdopen(fd, "w") as f:
-            f.write(name)
-        os.replace(tmp, hint)
-    except OSError:
-        pass

@@ -58,7 +58,13 @@ from casretarget.base.pool import one_blas_thread
 from casretarget.config.solver_options import InteriorPointOptions
 from casretarget.smoothing.result import SolveResult
 
-__all__ = ["InteriorPointSettings", "solve_interior_point", "time_groups", "time_order"]
+__all__ = [
+    "InteriorPointSettings",
+    "elimination_order",
+    "solve_interior_point",
+    "time_groups",
+    "time_order",
+]
 
 _OPTIONS = InteriorPointOptions()  # the problem options' defaults
 
@@ -231,6 +237,17 @@ def time_groups(
     if len(p) != lay.n or len(np.unique(p)) != lay.n or groups[-1][1] != lay.n:
         raise SolverError("interior point: the time order does not cover every variable")
     return p, groups, cut
+
+
+def elimination_order(
+    nlp, fronts: bool = True
+) -> tuple[np.ndarray, list[tuple[int, int]], tuple[int, int] | None]:
+    """:func:`time_groups` as the solvers use it: two arms for the fronts only where a second
+    thread runs them (on one thread the split buys nothing: batch, FPCA and Ray workers,
+    ``$CASRETARGET_THREADS=1``, keep the chain they were measured with)."""
+    from casretarget.smoothing.derivatives import threads
+
+    return time_groups(nlp, arms=fronts and threads() > 1)
 
 
 REFINE_RTOL = 1e-10  # residual (max norm, relative to the right-hand side) left unrefined
@@ -984,11 +1001,8 @@ def solve_interior_point(nlp, settings: InteriorPointSettings | None = None) -> 
     r = _rows(nlp.lbg, nlp.ubg, nlp.lbw, nlp.ubw, ev.sg)
     cur = _start(nlp, ev, r, cfg)
     from casretarget.smoothing.condensed import CondensedAssembly
-    from casretarget.smoothing.derivatives import threads
 
-    # two arms only where a second thread runs them (on one thread the split buys nothing:
-    # batch, FPCA and Ray workers keep the chain they were measured with)
-    perm, groups, arms = time_groups(nlp, arms=cfg.factorisation == "fronts" and threads() > 1)
+    perm, groups, arms = elimination_order(nlp, cfg.factorisation == "fronts")
     assembly = CondensedAssembly(
         nlp, perm, ev.sf, ev.sg, cfg.hessian == "convexified", cfg.compile == "yes", ev.rows
     )

@@ -55,6 +55,7 @@ from scipy.spatial.transform import Rotation
 
 from casretarget.base.bspline import UniformCubicBSpline
 from casretarget.base.errors import ConfigError, unknown_name
+from casretarget.base.geometry import base_to_pose, pose_to_base  # noqa: F401 (re-exported)
 from casretarget.robots.model import SIDES, Robot
 from casretarget.robots.symbolic import SymbolicKinematics, rpy_to_rot
 from casretarget.smoothing.constraints import (
@@ -221,17 +222,6 @@ class RetargetingNLP:
             com = fmap(np.asarray(base).T, q.T, np.tile(feet[:, None], (1, self.n_frames)))[1]
             parts.append(np.array(com).T)
         return np.concatenate([np.asarray(c).T.ravel(), np.hstack(parts).ravel(), feet])
-
-
-def base_to_pose(base: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-    """(N, 6) [x y z roll pitch yaw] -> positions (N, 3) [m], quaternions (N, 4) xyzw."""
-    base = np.atleast_2d(base)
-    return base[:, :3], Rotation.from_euler("xyz", base[:, 3:]).as_quat()
-
-
-def pose_to_base(pos: np.ndarray, quat: np.ndarray) -> np.ndarray:
-    """Inverse of :func:`base_to_pose`."""
-    return np.hstack([pos, Rotation.from_quat(quat).as_euler("xyz")])
 
 
 def frame_function(

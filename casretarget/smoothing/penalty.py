@@ -542,12 +542,10 @@ class NewtonSteps:
 
     def __init__(self, prob: PenaltyProblem, compile_blocks: bool = True) -> None:
         from casretarget.smoothing.condensed import CondensedAssembly
-        from casretarget.smoothing.interior import CondensedFactor, time_groups
+        from casretarget.smoothing.interior import CondensedFactor, elimination_order
 
         nlp = prob.nlp
-        from casretarget.smoothing.derivatives import threads
-
-        perm, groups, arms = time_groups(nlp, arms=threads() > 1)
+        perm, groups, arms = elimination_order(nlp)
         m = int(nlp.g.numel())
         self.asm = CondensedAssembly(
             nlp, perm, prob.sf, np.ones(m), False, compile_blocks, prob.rows
