@@ -37,6 +37,7 @@ from casretarget.check.evaluation import (
     ordered,
     residual_series,
 )
+from casretarget.check.lagged import LaggedRounds, lagged_terms, run_rounds
 from casretarget.config.problem import Problem, check_n_basis, check_references
 from casretarget.config.settings import Tolerances
 from casretarget.io.bvh import keypoints_from_bvh
@@ -227,6 +228,7 @@ class SmoothingResult:
     objective: float = float("nan")  # NLP objective at the solution, gauge term excluded
     formulation: str = ""
     hessian: str = ""
+    dynamics: LaggedRounds | None = None  # the lagged-dynamics rounds, when a term has them
 
 
 def smooth(
@@ -293,18 +295,19 @@ def smooth(
         formulation, hessian = FORMULATION_DEFAULT, HESSIAN_DEFAULT
         nlp = build(formulation, hessian)
         result = _ipopt_fallback(problem, nlp, result)
-    sol = result.decoded(nlp).solution
-    assert sol is not None  # decoded() fills it in
-    pos, quat = base_to_pose(sol.base)
-    traj = Trajectory(
-        t.copy(),
-        pos,
-        quat,
-        spline.evaluate(sol.coefficients, t),
-        list(robot.joint_names),
-        spline,
-        sol.coefficients,
-    )
+
+    def trajectory(res: SolveResult) -> Trajectory:
+        sol = res.decoded(nlp).solution
+        assert sol is not None  # decoded() fills it in
+        pos, quat = base_to_pose(sol.base)
+        return Trajectory(t.copy(), pos, quat, spline.evaluate(sol.coefficients, t),
+                          list(robot.joint_names), spline, sol.coefficients)  # fmt: skip
+
+    dynamics = None
+    if method.constrained and lagged_terms(nlp.terms):
+        with reraise_interrupt(), progress.stage("lagged dynamics"):
+            result, dynamics = run_rounds(nlp, lambda: method.solve(nlp), result, trajectory)
+    traj = trajectory(result)
     res = residual_series(robot, traj)
     mv = max_violation(robot, traj, res)
     w = mapped.weights * np.isfinite(mapped.joints)
@@ -334,6 +337,7 @@ def smooth(
         objective=float(f_red),
         formulation=nlp.formulation,
         hessian=hessian,
+        dynamics=dynamics,
     )
 
 
@@ -456,6 +460,8 @@ def report_dict(r: SmoothingResult) -> dict:
             for k in ("rounds", "lambda_final", "iterations", "converged", "max_violation")
             if k in pen
         }
+    if r.dynamics is not None:  # lagged dynamics (check/lagged.py)
+        cast(dict, rep["solver"])["dynamics"] = r.dynamics.as_dict()
     if "fallback_from" in r.solve.options:  # the interior point failed; Ipopt solved it
         cast(dict, rep["solver"])["fallback_from"] = r.solve.options["fallback_from"]
     if not r.solve.success:

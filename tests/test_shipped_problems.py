@@ -56,7 +56,7 @@ def test_shipped_problem_loads_and_its_input_fits_the_basis(name, request):
     # < 0: term (or rows) off
     switches = {"zmp_margin_m", "leg_torque_ratio", "end_velocity_rad_s", "end_acceleration_rad_s2",
                 "end_base_speed_m_s", "end_base_rate_rad_s", "end_base_acceleration_m_s2",
-                "end_base_angular_acceleration_rad_s2"}  # fmt: skip
+                "end_base_angular_acceleration_rad_s2", "torque_ratio", "cop_margin_m"}  # fmt: skip
     assert all(v > 0 for k, v in tol.items() if k not in switches)
     robot = load_robot(problem.robot)
     if problem.name == "g1_squat_video":  # faster than the slow-down scan's 4x: said

@@ -27,7 +27,13 @@ from casretarget.smoothing.constraints import (
     default_terms,
 )
 
-TOL = Tolerances(zmp_margin_m=0.0, leg_torque_ratio=0.9, end_velocity_rad_s=0.0)  # all active
+TOL = Tolerances(  # all active
+    zmp_margin_m=0.0,
+    leg_torque_ratio=0.9,
+    end_velocity_rad_s=0.0,
+    torque_ratio=0.9,
+    cop_margin_m=0.01,
+)
 IDS = [t.kind for t in TERM_TYPES]
 # Terms without a frame hook (their residuals live on windows, the spline or the foot poses).
 WINDOW_OR_SPLINE_ONLY = {
@@ -82,7 +88,8 @@ def test_frame_and_window_hooks_match_finite_differences(kind, terms, robot):
     com, feet = ca.SX.sym("com", 3), ca.SX.sym("feet", 6)
     tq = {j: ca.SX.sym(f"tau_{j}") for j in term.torque_joints()}
     support = ca.SX.sym("support", robot.n_joints) if term.needs_support_torques else None
-    extra = [support] if support is not None else []
+    wrenches = ca.SX.sym("wrenches", 12) if term.needs_support_torques else None
+    extra = [support, wrenches] if support is not None else []
     x = ca.vertcat(*rpy.values(), *pos.values(), com, feet, *tq.values(), *extra)
     ctx = FrameContext(
         soles={s: (rpy_to_rot(rpy[s]), pos[s]) for s in SIDES},
@@ -91,6 +98,7 @@ def test_frame_and_window_hooks_match_finite_differences(kind, terms, robot):
         corners={s: robot.soles[s].corners() for s in SIDES},
         torques=tq,
         support_torques=support,
+        support_wrenches=wrenches,
     )
     f0 = feet_near(rng)
     x0 = np.concatenate(
@@ -101,6 +109,7 @@ def test_frame_and_window_hooks_match_finite_differences(kind, terms, robot):
             f0,
             rng.standard_normal(len(tq)),
             10 * rng.standard_normal(robot.n_joints if support is not None else 0),
+            (np.tile([5, 5, 150, 2, 2, 1], 2) * rng.standard_normal(12))[: 12 * len(extra) // 2],
         ]
     )
     out = term.frame(ctx)

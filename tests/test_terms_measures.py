@@ -124,6 +124,8 @@ def test_registry_kinds_and_penalty_weights():
         "static_torque",
         "leg_torque",
         "end_velocity",
+        "torque",
+        "foot_wrench",
     ]
     assert default_penalty_weights() == {
         "joint_velocity": 1e2,
@@ -136,8 +138,13 @@ def test_registry_kinds_and_penalty_weights():
         "static_torque": 1e-1,
         "leg_torque": 1e-1,
         "end_velocity": 1e2,
+        "torque": 1e-1,
+        "foot_wrench": 1e-2,
     }
-    assert [t.needs_support_torques for t in C.TERM_TYPES] == [False] * 9 + [True, False]
+    assert [t.needs_support_torques for t in C.TERM_TYPES] == [False] * 9 + [True, False] + [
+        True
+    ] * 2
+    assert [t.kind for t in C.TERM_TYPES if t.lagged] == ["torque", "foot_wrench"]
     assert EXACT == 1e-6
 
 
@@ -162,9 +169,10 @@ def test_build_terms_reads_a_mapping_and_default_terms_drop_inactive(robot):
     with pytest.raises(ConfigError):
         build_terms(None, {"foot_height_mm": 1.0})
     kinds = [t.kind for t in default_terms(robot)]
-    off = ("zmp_support", "leg_torque")
+    off = ("zmp_support", "leg_torque", "torque", "foot_wrench")
     assert kinds == [k for k in term_types() if k not in off]
-    switched_on = {"zmp_margin_m": 0.0, "leg_torque_ratio": 0.0, "end_velocity_rad_s": 0.0}
+    switched_on = {"zmp_margin_m": 0.0, "leg_torque_ratio": 0.0, "end_velocity_rad_s": 0.0,
+                   "torque_ratio": 0.0, "cop_margin_m": 0.0}  # fmt: skip
     kinds = [t.kind for t in default_terms(robot, switched_on)]
     assert kinds == list(term_types())
 

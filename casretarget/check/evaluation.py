@@ -16,8 +16,9 @@ import pinocchio as pin
 
 from casretarget.base.geometry import convex_hull
 from casretarget.base.trajectory import Trajectory
+from casretarget.check.feedforward import velocities
 from casretarget.robots.model import SIDES, Robot, contact_free_joints
-from casretarget.robots.statics import split_wrenches
+from casretarget.robots.statics import sole_jacobians, split_wrenches
 from casretarget.smoothing.constraints import Samples, build_terms
 
 # Column order of residuals.csv and key order of max_violation as written before the terms
@@ -63,26 +64,31 @@ def ordered(d: dict, order: tuple[str, ...]) -> dict:
 
 
 def sample_trajectory(robot: Robot, traj: Trajectory) -> Samples:
-    """Numeric kinematics of every sample: sole placements, CoM, support hull, gravity."""
+    """Numeric kinematics of every sample: sole placements, CoM, support hull, gravity, the
+    quasi-static and the inverse-dynamics torques and sole wrenches."""
     model, data = robot.model, robot.model.createData()
     fids = {s: robot.frame_id(robot.soles[s].frame) for s in SIDES}
     qs = traj.configurations()
+    qs[:, 3:7] /= np.linalg.norm(qs[:, 3:7], axis=1, keepdims=True)
     n = len(qs)
     rot = {s: np.zeros((n, 3, 3)) for s in SIDES}
     pos = {s: np.zeros((n, 3)) for s in SIDES}
     coms, hulls = np.zeros((n, 3)), []
-    support = np.zeros((n, robot.n_joints))
+    support, dynamic = np.zeros((n, robot.n_joints)), np.zeros((n, robot.n_joints))
+    wrenches, static_wrenches = np.zeros((n, 2, 6)), np.zeros((n, 2, 6))
     need_gravity = bool(contact_free_joints(robot))
     gravity = np.zeros((n, model.nv if need_gravity else 0))
+    vel, acc = velocities(robot, traj, qs)
     for k, q in enumerate(qs):
-        q = q.copy()
-        q[3:7] /= np.linalg.norm(q[3:7])
         pin.framesForwardKinematics(model, data, q)
         coms[k] = pin.centerOfMass(model, data, q)
         g = pin.computeGeneralizedGravity(model, data, q)
         if need_gravity:
             gravity[k] = g
-        support[k] = split_wrenches(robot, data, q, g, 10.0)[0]
+        jac = sole_jacobians(robot, data, q)
+        support[k], static_wrenches[k], _ = split_wrenches(robot, data, q, g, 10.0, jac)
+        tau = pin.rnea(model, data, q, vel[k], acc[k])
+        dynamic[k], wrenches[k], _ = split_wrenches(robot, data, q, tau, 10.0, jac)
         corners = []
         for s in SIDES:
             m = data.oMf[fids[s]]
@@ -99,7 +105,8 @@ def sample_trajectory(robot: Robot, traj: Trajectory) -> Samples:
         a = np.zeros_like(qj)
     return Samples(
         robot, np.asarray(traj.time), rot, pos, coms, hulls, gravity, qj, v, support, a,
-        np.asarray(traj.base_pos, float), np.asarray(traj.base_quat, float),
+        np.asarray(traj.base_pos, float), np.asarray(traj.base_quat, float), dynamic,
+        wrenches, static_wrenches,
     )  # fmt: skip
 
 

@@ -149,6 +149,19 @@ class Tolerances(Section):
             so that the measure, which reads no tolerances, is the rows.
         end_base_angular_acceleration_rad_s2: Largest roll, pitch and yaw second difference
             there [rad/s^2]; < 0: off. Default -1 (off; 0.2 where on).
+        torque_ratio: Share of the effort limit every actuated joint may use for the
+            whole-body inverse-dynamics torque (legs included; the sole wrenches split as the
+            MuJoCo check's feed-forward splits them) [-]; < 0: off (default; measured all the
+            same as ``torque_ratio``). Dynamic by lagged rounds
+            (:class:`~casretarget.smoothing.constraints.TorqueLimits`: why, and what it costs).
+        cop_margin_m: Each sole's own centre of pressure (of the same inverse dynamics) at
+            least this far inside its rectangle [m], with its normal force and friction
+            (:class:`~casretarget.smoothing.constraints.FootWrench`); < 0: off (default;
+            0.01 is the suggested value).
+        friction_coefficient: Coulomb friction of the soles on the ground [-] (the pyramid
+            inscribed in its cone), with ``cop_margin_m``.
+        min_foot_load_ratio: Smallest normal force of each sole, a share of the robot's
+            weight [-], with ``cop_margin_m``.
     """
 
     foot_height_m: float = number_field(1e-3, gt=0)
@@ -168,6 +181,10 @@ class Tolerances(Section):
     end_base_rate_rad_s: float = number_field(-1.0)
     end_base_acceleration_m_s2: float = number_field(-1.0)
     end_base_angular_acceleration_rad_s2: float = number_field(-1.0)
+    torque_ratio: float = number_field(-1.0)
+    cop_margin_m: float = number_field(-1.0)
+    friction_coefficient: float = number_field(0.7, gt=0)
+    min_foot_load_ratio: float = number_field(0.05, ge=0)
 
     @classmethod
     def from_dict(cls, raw: Mapping | None, where: Where | None = None) -> Tolerances:

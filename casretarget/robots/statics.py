@@ -16,7 +16,18 @@ import pinocchio as pin
 from casretarget.robots.model import SIDES, Robot
 
 
-def split_wrenches(robot: Robot, data, q: np.ndarray, tau: np.ndarray, moment_weight: float):
+def sole_jacobians(robot: Robot, data, q: np.ndarray) -> list[np.ndarray]:
+    """Frame Jacobians (6, nv) of both soles, ``LOCAL_WORLD_ALIGNED`` (frame placements of
+    ``data`` updated for ``q``)."""
+    fids = [robot.frame_id(robot.soles[s].frame) for s in SIDES]
+    return [pin.computeFrameJacobian(robot.model, data, q, f, pin.LOCAL_WORLD_ALIGNED)
+            for f in fids]  # fmt: skip
+
+
+def split_wrenches(
+    robot: Robot, data, q: np.ndarray, tau: np.ndarray, moment_weight: float,
+    jacobians: list[np.ndarray] | None = None,
+):  # fmt: skip
     """Sole wrenches of minimum weighted norm producing the base rows of ``tau``.
 
     Args:
@@ -25,14 +36,15 @@ def split_wrenches(robot: Robot, data, q: np.ndarray, tau: np.ndarray, moment_we
         q: Configuration (nq,).
         tau: Generalized force to carry (nv,), e.g. ``g(q)`` or ``RNEA(q, v, a)``.
         moment_weight: Weight of the sole moments against the forces [m^-1].
+        jacobians: :func:`sole_jacobians` at ``q`` if already computed (``data``'s frame
+            placements then current).
 
     Returns:
         ``(joint torques (N_J,), wrenches (2, 6) [f, m] in world axes about each sole frame
         origin, sole origins (2, 3))``.
     """
-    model = robot.model
     fids = [robot.frame_id(robot.soles[s].frame) for s in SIDES]
-    jac = [pin.computeFrameJacobian(model, data, q, f, pin.LOCAL_WORLD_ALIGNED) for f in fids]
+    jac = jacobians if jacobians is not None else sole_jacobians(robot, data, q)
     d_inv = np.diag(1.0 / np.r_[1, 1, 1, [moment_weight] * 3, 1, 1, 1, [moment_weight] * 3])
     a = np.hstack([j[:, :6].T for j in jac]) @ d_inv
     w = d_inv @ np.linalg.lstsq(a, tau[:6], rcond=None)[0]
@@ -48,4 +60,4 @@ def static_joint_torques(robot: Robot, q: np.ndarray, moment_weight: float = 10.
     return split_wrenches(robot, data, q, g, moment_weight)[0]
 
 
-__all__ = ["split_wrenches", "static_joint_torques"]
+__all__ = ["sole_jacobians", "split_wrenches", "static_joint_torques"]

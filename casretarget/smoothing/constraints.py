@@ -77,6 +77,8 @@ class FrameContext:
             soles carrying the weight (min-norm wrench split,
             :meth:`~casretarget.robots.symbolic.SymbolicKinematics.static_torques`), when a
             term sets ``needs_support_torques``.
+        support_wrenches: The sole wrenches of that split (12,) ``[f_l, m_l, f_r, m_r]``
+            [N, N m], world axes about each sole frame origin (with ``support_torques``).
     """
 
     soles: dict
@@ -85,6 +87,7 @@ class FrameContext:
     corners: dict
     torques: dict = field(default_factory=dict)
     support_torques: ca.SX | None = None
+    support_wrenches: ca.SX | None = None
 
 
 @dataclass
@@ -153,6 +156,13 @@ class Samples:
         accelerations: Joint accelerations (N, N_J) [rad/s^2] (None: not computed).
         base_positions: Floating-base positions (N, 3) [m] (None: not given).
         base_quaternions: Floating-base orientations (N, 4) ``[qx, qy, qz, qw]``.
+        dynamic_torques: Whole-body inverse-dynamics joint torques (N, N_J) [N m]
+            (Pinocchio's RNEA with the spline's joint rates and the base's central
+            differences, the base rows carried by the min-norm sole wrenches:
+            :func:`casretarget.check.feedforward.plan_feedforward`; None: not computed).
+        wrenches: The sole wrenches of those inverse dynamics (N, 2, 6) ``[f [N], m [N m]]``,
+            world axes about each sole frame origin, left then right.
+        static_wrenches: The quasi-static sole wrenches (N, 2, 6) of ``support_torques``.
     """
 
     robot: Robot
@@ -168,6 +178,9 @@ class Samples:
     accelerations: np.ndarray | None = None
     base_positions: np.ndarray | None = None
     base_quaternions: np.ndarray | None = None
+    dynamic_torques: np.ndarray | None = None
+    wrenches: np.ndarray | None = None
+    static_wrenches: np.ndarray | None = None
 
 
 class ConstraintTerm:
@@ -175,6 +188,9 @@ class ConstraintTerm:
 
     #: The frame hook reads ``FrameContext.support_torques`` (built only when a term asks).
     needs_support_torques: ClassVar[bool] = False
+    #: The frame rows are the quasi-static part of a dynamic quantity, :meth:`lag` the rest
+    #: (the lagged dynamics of :mod:`casretarget.check.lagged`).
+    lagged: ClassVar[bool] = False
 
     kind: ClassVar[str] = ""
     penalty_weight: ClassVar[float | None] = None  # default lambda; None: not penalised
@@ -217,6 +233,11 @@ class ConstraintTerm:
     def labels(self) -> list[str]:
         """One label per frame residual row (for failure reports)."""
         return []
+
+    def lag(self, s: Samples) -> np.ndarray | None:
+        """Dynamic minus quasi-static value of each frame row (N, n_rows), numeric, for a
+        term with ``lagged`` (None: nothing to add)."""
+        return None
 
     def measure(self, s: Samples) -> dict[str, np.ndarray]:
         """Residual columns (N,) of a trajectory, in plain units (``residuals.csv``)."""
@@ -652,10 +673,251 @@ class LegTorqueLimits(ConstraintTerm):
     def within(self, mv, slack=1.05):
         # 1 % as for the static torques: exact statics, not a sampled contact.
         v = mv.get("leg_torque_ratio")
-        return {"leg_torque_ratio": not self.active or (v is not None and v <= 1.01 * self.ratio)}
+        # on the ratio, not on ``active``: the report's check has no robot (no joints)
+        return {"leg_torque_ratio": self.ratio < 0 or (v is not None and v <= 1.01 * self.ratio)}
 
     def tolerance_lines(self):
         return {"leg_torque_ratio": self.ratio} if self.active else {}
+
+
+def _effort_ratio(tau: np.ndarray, limits: np.ndarray) -> np.ndarray:
+    """Largest ``|tau_j| / limit_j`` per sample (N,) [-] (joints without a limit ignored)."""
+    lim = np.asarray(limits, float)
+    return np.max(np.abs(tau) / np.where(lim > 0, lim, np.inf), axis=1)
+
+
+@dataclass
+class TorqueLimits(ConstraintTerm):
+    """Whole-body joint torques within ``torque_ratio`` x the effort limits, every actuated
+    joint, legs included: the inverse dynamics ``tau = RNEA(q, v, a) - J_c^T w`` with the
+    sole wrenches ``w`` of minimum weighted norm (the MuJoCo check's feed-forward).
+
+    The rows are the quasi-static torques (symbolic, exact) plus a per-sample offset: the
+    dynamic remainder ``tau_ID - tau_static`` measured with Pinocchio at the previous solution
+    (:meth:`lag`, the rounds of :mod:`casretarget.check.lagged`). Why lagged: the SX
+    Jacobian of the full ``RNEA(q, v, a)`` with its stance-foot base motion has 386k
+    instructions per sample on G1 (the frame rows' whole Newton block: ~45k), and evaluated
+    compiled over the 485 samples of the G1 squat it took 0.90 s, against 41 ms for a whole
+    interior-point iteration today. The measure is the full inverse dynamics all the same.
+    Off by default (``torque_ratio < 0``): its quasi-static rows alone took the G1 squat's
+    interior-point solve 1.22 -> 2.0 s (inactive, same process; first compile 50 s).
+    """
+
+    kind: ClassVar[str] = "torque"
+    penalty_weight: ClassVar[float | None] = 1e-1  # [1/(N m)^2]
+    tolerance_fields: ClassVar[tuple[str, ...]] = ("torque_ratio",)
+    needs_support_torques: ClassVar[bool] = True
+    lagged: ClassVar[bool] = True
+
+    joints: list[str] = field(default_factory=list)
+    limits: np.ndarray | list[float] = field(default_factory=list)
+    ratio: float = -1.0
+
+    @classmethod
+    def from_tolerances(cls, robot: Robot | None, tol: Tolerances) -> TorqueLimits:
+        if robot is None:
+            return cls(ratio=tol.torque_ratio)
+        return cls(list(robot.joint_names), list(robot.effort_max), tol.torque_ratio)
+
+    @property
+    def active(self) -> bool:
+        return self.ratio >= 0 and bool(self.joints)
+
+    def frame(self, ctx):
+        if not self.active or ctx.support_torques is None:
+            return None
+        lim = self.ratio * np.asarray(self.limits, float)
+        lim = np.where(lim > 0, lim, INF)
+        return Residual(ctx.support_torques, -lim, lim)
+
+    def labels(self):
+        return [f"torque_{j}" for j in self.joints]
+
+    def lag(self, s):
+        if s.dynamic_torques is None or s.support_torques is None:
+            return None
+        return s.dynamic_torques - s.support_torques
+
+    def measure(self, s):
+        """``torque_ratio``: largest inverse-dynamics torque / effort limit over every
+        actuated joint [-] (NaN where not computed)."""
+        if s.dynamic_torques is None:
+            return {"torque_ratio": np.full(len(s.time), np.nan)}
+        return {"torque_ratio": _effort_ratio(s.dynamic_torques, s.robot.effort_max)}
+
+    def violation(self, res):
+        r = np.asarray(res["torque_ratio"], float)
+        return {"torque_ratio": float(np.nanmax(r)) if np.isfinite(r).any() else None}
+
+    def within(self, mv, slack=1.05):
+        # 1 % as for the static torques: exact dynamics, not a sampled contact.
+        v = mv.get("torque_ratio")
+        return {"torque_ratio": self.ratio < 0 or (v is not None and v <= 1.01 * self.ratio)}
+
+    def tolerance_lines(self):
+        return {"torque_ratio": self.ratio} if self.active else {}
+
+
+@dataclass
+class FootWrench(ConstraintTerm):
+    """Each sole's contact wrench feasible on its own: normal force at least
+    ``min_load_ratio`` of the robot's weight, friction inside the pyramid inscribed in the
+    cone of ``friction`` (``|f_x|, |f_y| <= mu / sqrt(2) f_z``, sole axes) and the sole's
+    centre of pressure at least ``margin_m`` inside its own rectangle.
+
+    Rows, each sole in its own frame (``f``, ``m`` about the sole origin): ``f_z``;
+    ``f_x -/+ mu' f_z``, ``f_y -/+ mu' f_z``; ``-m_y - (a - margin) f_z <= 0 <= -m_y +
+    (a - margin) f_z`` and ``m_x -/+ (b - margin) f_z`` (CoP ``(-m_y / f_z, m_x / f_z)``
+    inside ``[-a, a] x [-b, b]`` shrunk by the margin): linear in the wrench, so the rows
+    never divide by ``f_z``. The wrenches are the min-norm split of the whole-body inverse
+    dynamics (angular momentum included): the quasi-static split in the rows plus the dynamic
+    remainder lagged by one solve (:meth:`lag`; why: :class:`TorqueLimits`). This replaces
+    the cart-table ZMP (:class:`ZmpInSupport`) per foot; the CoM term stays.
+
+    Off by default (``cop_margin_m < 0``; the issue suggests 0.01): its rows carry the
+    quasi-static whole-body statics, whose cost :class:`TorqueLimits` measured.
+    """
+
+    kind: ClassVar[str] = "foot_wrench"
+    penalty_weight: ClassVar[float | None] = 1e-2  # [1/N^2]
+    tolerance_fields: ClassVar[tuple[str, ...]] = (
+        "cop_margin_m", "friction_coefficient", "min_foot_load_ratio",
+    )  # fmt: skip
+    needs_support_torques: ClassVar[bool] = True
+    lagged: ClassVar[bool] = True
+
+    margin_m: float = -1.0
+    friction: float = 0.7
+    min_load_ratio: float = 0.05
+    weight_n: float = 0.0  # m g [N]
+    half_sizes: dict = field(default_factory=dict)  # side -> (a, b) [m]
+
+    @classmethod
+    def from_tolerances(cls, robot: Robot | None, tol: Tolerances) -> FootWrench:
+        out = cls(tol.cop_margin_m, tol.friction_coefficient, tol.min_foot_load_ratio)
+        if robot is not None:
+            import pinocchio as pin
+
+            g = float(np.linalg.norm(robot.model.gravity.linear))
+            out.weight_n = float(pin.computeTotalMass(robot.model)) * g
+            out.half_sizes = {s: (robot.soles[s].length / 2, robot.soles[s].width / 2)
+                              for s in SIDES}  # fmt: skip
+        return out
+
+    @property
+    def active(self) -> bool:
+        return self.margin_m >= 0
+
+    def _matrix(self, side: str) -> np.ndarray:
+        """Rows (9, 6) on the sole-frame wrench ``[f, m]``, and their bounds."""
+        a, b = (h - self.margin_m for h in self.half_sizes[side])
+        mu = self.friction / np.sqrt(2.0)
+        return np.array([
+            [0, 0, 1, 0, 0, 0],
+            [1, 0, -mu, 0, 0, 0], [1, 0, mu, 0, 0, 0],
+            [0, 1, -mu, 0, 0, 0], [0, 1, mu, 0, 0, 0],
+            [0, 0, -a, 0, -1, 0], [0, 0, a, 0, -1, 0],
+            [0, 0, -b, 1, 0, 0], [0, 0, b, 1, 0, 0],
+        ], float)  # fmt: skip
+
+    def _bounds(self) -> tuple[np.ndarray, np.ndarray]:
+        lo = np.array([self.min_load_ratio * self.weight_n, -INF, 0, -INF, 0, -INF, 0, -INF, 0])
+        hi = np.array([INF, 0, INF, 0, INF, 0, INF, 0, INF])
+        return np.tile(lo, 2), np.tile(hi, 2)
+
+    def frame(self, ctx):
+        if not self.active or ctx.support_wrenches is None or not self.half_sizes:
+            return None
+        rows = []
+        for i, side in enumerate(SIDES):
+            rot = ctx.soles[side][0]
+            w = ctx.support_wrenches[6 * i : 6 * i + 6]
+            local = ca.vertcat(ca.mtimes(rot.T, w[0:3]), ca.mtimes(rot.T, w[3:6]))
+            rows.append(ca.mtimes(ca.DM(self._matrix(side)), local))
+        return Residual(ca.vertcat(*rows), *self._bounds())
+
+    def labels(self):
+        names = ("load", "friction_x_pos", "friction_x_neg", "friction_y_pos", "friction_y_neg",
+                 "cop_front", "cop_back", "cop_left", "cop_right")  # fmt: skip
+        return [f"foot_wrench_{s}_{n}" for s in SIDES for n in names]
+
+    def _rows(self, s: Samples, wrenches: np.ndarray) -> np.ndarray:
+        """The rows' values (N, 18) of sole wrenches (N, 2, 6) in world axes."""
+        out = []
+        for i, side in enumerate(SIDES):
+            rt = s.rotations[side].transpose(0, 2, 1)
+            local = np.concatenate(
+                [
+                    np.einsum("nij,nj->ni", rt, wrenches[:, i, :3]),
+                    np.einsum("nij,nj->ni", rt, wrenches[:, i, 3:]),
+                ],
+                axis=1,
+            )
+            out.append(local @ self._matrix(side).T)
+        return np.hstack(out)
+
+    def lag(self, s):
+        if s.wrenches is None or s.static_wrenches is None or not self.half_sizes:
+            return None
+        return self._rows(s, s.wrenches) - self._rows(s, s.static_wrenches)
+
+    def measure(self, s):
+        """Per sole, of the inverse-dynamics wrench: ``foot_cop_margin_<side>_m`` (signed
+        distance of its CoP to its own sole rectangle, NaN where ``f_z <= 0``),
+        ``foot_load_<side>_ratio`` (``f_z`` / weight) and ``foot_friction_<side>_ratio``
+        (``|f_t| / (mu f_z)``, NaN where ``f_z <= 0``)."""
+        n, out = len(s.time), dict[str, np.ndarray]()
+        if s.wrenches is None:
+            return out
+        weight = self.weight_n or float(np.abs(s.wrenches[0, :, 2].sum())) or 1.0
+        for i, side in enumerate(SIDES):
+            rt = s.rotations[side].transpose(0, 2, 1)
+            f = np.einsum("nij,nj->ni", rt, s.wrenches[:, i, :3])
+            m = np.einsum("nij,nj->ni", rt, s.wrenches[:, i, 3:])
+            a, b = (s.robot.soles[side].length / 2, s.robot.soles[side].width / 2)
+            ok = f[:, 2] > 0
+            fz = np.where(ok, f[:, 2], 1.0)
+            cop = np.stack([-m[:, 1] / fz, m[:, 0] / fz], 1)
+            margin = np.minimum(a - np.abs(cop[:, 0]), b - np.abs(cop[:, 1]))
+            out[f"foot_cop_margin_{side}_m"] = np.where(ok, margin, np.nan)
+            out[f"foot_load_{side}_ratio"] = f[:, 2] / weight
+            fric = np.linalg.norm(f[:, :2], axis=1) / (self.friction * fz)
+            out[f"foot_friction_{side}_ratio"] = np.where(ok, fric, np.nan)
+        assert all(len(v) == n for v in out.values())
+        return out
+
+    def violation(self, res):
+        """``foot_cop_min_margin_m`` (over both soles; None if never loaded),
+        ``foot_min_load_ratio`` and ``foot_friction_ratio`` (largest)."""
+        if "foot_cop_margin_left_m" not in res:
+            return {}
+        cop = np.hstack([np.asarray(res[f"foot_cop_margin_{s}_m"], float) for s in SIDES])
+        load = np.hstack([np.asarray(res[f"foot_load_{s}_ratio"], float) for s in SIDES])
+        fric = np.hstack([np.asarray(res[f"foot_friction_{s}_ratio"], float) for s in SIDES])
+        fin = np.isfinite(cop).any()
+        return {
+            "foot_cop_min_margin_m": float(np.nanmin(cop)) if fin else None,
+            "foot_min_load_ratio": float(np.min(load)),
+            "foot_friction_ratio": float(np.nanmax(fric)) if fin else None,
+        }
+
+    def within(self, mv, slack=1.05):
+        if not self.active:
+            return {}
+        cop, load, fric = (mv.get(k) for k in ("foot_cop_min_margin_m", "foot_min_load_ratio",
+                                               "foot_friction_ratio"))  # fmt: skip
+        # the pyramid is inscribed in the cone: its rows allow a ratio up to 1
+        return {
+            "foot_cop_min_margin_m": cop is not None and cop >= self.margin_m - 5e-4,
+            "foot_min_load_ratio": load is not None and load >= self.min_load_ratio / slack,
+            "foot_friction_ratio": fric is not None and fric <= slack,
+        }
+
+    def tolerance_lines(self):
+        if not self.active:
+            return {}
+        return {**{f"foot_cop_margin_{s}_m": self.margin_m for s in SIDES},
+                **{f"foot_load_{s}_ratio": self.min_load_ratio for s in SIDES}}  # fmt: skip
 
 
 @dataclass
@@ -1046,6 +1308,8 @@ TERM_TYPES: tuple[type[ConstraintTerm], ...] = (
     StaticTorqueLimits,
     LegTorqueLimits,
     RestAtEnds,
+    TorqueLimits,
+    FootWrench,
 )
 
 

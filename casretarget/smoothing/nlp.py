@@ -240,9 +240,9 @@ def frame_function(
         if ids
         else (*kin.trace(rpy_to_rot(xb[3:6]), xb[0:3], q, frames), {})
     )
-    support = None
+    support = wrenches = None
     if any(t.needs_support_torques and t.active for t in terms):
-        support = kin.static_torques(rpy_to_rot(xb[3:6]), xb[0:3], q, frames)[0]
+        support, wrenches = kin.static_torques(rpy_to_rot(xb[3:6]), xb[0:3], q, frames)
     ctx = FrameContext(
         soles={s: pl[robot.soles[s].frame] for s in SIDES},
         com=com,
@@ -250,6 +250,7 @@ def frame_function(
         corners={s: robot.soles[s].corners() for s in SIDES},
         torques={j: tq[i] for j, i in zip(wanted, ids, strict=True)},
         support_torques=support,
+        support_wrenches=wrenches,
     )
     rows, blocks, start = [], [], 0
     for term in terms:

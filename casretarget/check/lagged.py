@@ -1,0 +1,144 @@
+"""Lagged dynamics: rows whose quasi-static part is in the NLP and whose dynamic remainder is
+measured with Pinocchio at the previous solution.
+
+A term with ``lagged`` (:class:`~casretarget.smoothing.constraints.TorqueLimits`,
+:class:`~casretarget.smoothing.constraints.FootWrench`) writes its rows as quasi-static
+quantities ``g_s(q)`` (symbolic, exact) and gives :meth:`lag` ``d = g_ID - g_s``: the rest of
+the whole-body inverse dynamics (RNEA with the spline's joint rates and accelerations,
+angular momentum included), numeric. After a solve, if the exact dynamic measures of these
+terms are not within their tolerances, the rows' bounds are shifted by ``-d`` at the current
+solution and the problem is solved again from it; at a fixed point ``g_s(q*) + d(q*) =
+g_ID(q*)`` is within the bounds exactly. The derivative of ``d`` is left out of the steps
+(why: the SX Jacobian of the full dynamics costs ~20x a whole interior-point iteration,
+:class:`~casretarget.smoothing.constraints.TorqueLimits`), so the optimum is the one of the
+problem with ``d`` frozen; the rounds stop as soon as the exact measures are within.
+
+Rounds run only when needed: a motion whose dynamics already fit costs nothing more than the
+quasi-static solve.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Callable
+from dataclasses import dataclass
+from typing import cast
+
+import numpy as np
+
+from casretarget.base.errors import SolverError
+from casretarget.base.trajectory import Trajectory
+from casretarget.check.evaluation import sample_trajectory
+from casretarget.smoothing.constraints import ConstraintTerm, Samples
+from casretarget.smoothing.result import SolveResult
+
+#: Solves after the first at most (``results/bench/dynamics.md``: one round where any was needed).
+MAX_ROUNDS = 4
+
+
+@dataclass
+class LaggedRounds:
+    """What the rounds did (``report.json`` ``solver.dynamics``).
+
+    Attributes:
+        rounds: Solves after the first.
+        within: Whether the lagged terms' exact measures are within tolerance at the end.
+        iterations: Solver iterations of every solve, the first included.
+        max_lag_change: Largest change of the lag between the last two rounds, in each
+            term's row units (0 without rounds).
+    """
+
+    rounds: int = 0
+    within: bool = True
+    iterations: tuple[int, ...] = ()
+    max_lag_change: float = 0.0
+
+    def as_dict(self) -> dict:
+        """JSON-ready."""
+        return {
+            "rounds": self.rounds,
+            "within": self.within,
+            "iterations": list(self.iterations),
+            "max_lag_change": self.max_lag_change,
+        }
+
+
+def lagged_terms(terms: list[ConstraintTerm]) -> list[ConstraintTerm]:
+    """The active terms with lagged dynamics."""
+    return [t for t in terms if t.lagged and t.active]
+
+
+def terms_within(terms: list[ConstraintTerm], s: Samples) -> bool:
+    """Whether every term's exact measure on ``s`` is within its tolerance."""
+    for term in terms:
+        mv = cast(dict, term.violation(term.measure(s)))  # None entries: within says False
+        if not all(term.within(mv).values()):
+            return False
+    return True
+
+
+def lag_of(term: ConstraintTerm, s: Samples) -> np.ndarray:
+    """``term.lag(s)`` (N_T, n_rows), NaN (undefined) as 0."""
+    lag = term.lag(s)
+    if lag is None:
+        raise SolverError(f"term {term.kind!r} has lagged rows but no lag on these samples")
+    return np.nan_to_num(np.asarray(lag, float))
+
+
+def shift_bounds(nlp, term: ConstraintTerm, lag: np.ndarray, base: tuple) -> None:
+    """Set the bounds of ``term``'s frame rows to ``base - lag`` (``lag`` (N_T, n_rows)).
+
+    The frame block of a term holds residual r of sample t at ``start + r N_T + t``
+    (:func:`casretarget.smoothing.nlp.build_nlp`); the reduced bounds share those rows."""
+    block = next(b for b in nlp.blocks if b.kind == term.kind and b.per_frame)
+    rows = slice(block.start, block.stop)
+    flat = np.asarray(lag, float).T.ravel()
+    lb0, ub0 = base
+    for lb, ub in ((nlp.lbg, nlp.ubg), (nlp.reduced_lbg, nlp.reduced_ubg)):
+        lb[rows] = lb0[rows] - flat
+        ub[rows] = ub0[rows] - flat
+
+
+def run_rounds(
+    nlp, solve: Callable[[], SolveResult], result: SolveResult,
+    trajectory: Callable[[SolveResult], Trajectory], max_rounds: int = MAX_ROUNDS,
+) -> tuple[SolveResult, LaggedRounds]:  # fmt: skip
+    """Re-solve with the lagged dynamic remainder until the exact measures are within.
+
+    Args:
+        nlp: The built problem (its bounds and start point are changed in place).
+        solve: Solves ``nlp`` from ``nlp.w0``.
+        result: The first solve's result.
+        trajectory: The trajectory of a result.
+        max_rounds: Solves after the first at most.
+
+    Returns:
+        The last result (iterations and solve time summed over the rounds) and the summary.
+    """
+    terms = lagged_terms(nlp.terms)
+    out = LaggedRounds(iterations=(result.iterations,))
+    if not terms:
+        return result, out
+    base = (np.array(nlp.lbg, float), np.array(nlp.ubg, float))
+    nlp.lbg, nlp.ubg = base[0].copy(), base[1].copy()
+    nlp.reduced_lbg, nlp.reduced_ubg = np.array(nlp.reduced_lbg), np.array(nlp.reduced_ubg)
+    total_time, previous = result.solve_time_s, None
+    for k in range(max_rounds + 1):
+        s = sample_trajectory(nlp.robot, trajectory(result))
+        out.within = terms_within(terms, s)
+        if out.within or k == max_rounds or not result.success:
+            break
+        lags = [lag_of(t, s) for t in terms]
+        if previous is not None:
+            out.max_lag_change = max(float(np.nanmax(np.abs(a - b))) for a, b in
+                                     zip(lags, previous, strict=True))  # fmt: skip
+        for term, lag in zip(terms, lags, strict=True):
+            shift_bounds(nlp, term, lag, base)
+        previous, nlp.w0 = lags, np.asarray(result.w, float)
+        result = solve()
+        out.rounds, out.iterations = k + 1, (*out.iterations, result.iterations)
+        total_time += result.solve_time_s
+    result.iterations, result.solve_time_s = int(sum(out.iterations)), total_time
+    return result, out
+
+
+__all__ = ["MAX_ROUNDS", "LaggedRounds", "lag_of", "lagged_terms", "run_rounds", "shift_bounds"]

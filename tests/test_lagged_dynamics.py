@@ -1,0 +1,160 @@
+"""Whole-body dynamic torques and per-sole wrenches by lagged rounds (issue: dynamic feasibility).
+
+The rows of :class:`TorqueLimits` and :class:`FootWrench` are quasi-static (symbolic) plus the
+dynamic remainder of the whole-body inverse dynamics measured at the previous solution
+(:mod:`casretarget.check.lagged`). Checked here: the symbolic rows equal the numeric ones,
+rows plus lag equal the inverse dynamics (Pinocchio's RNEA), the rows' signs mean what the
+measure says, a fast sway that static balance accepts is rejected per sole, and a solve whose
+quasi-static answer is dynamically outside ends within after its rounds.
+"""
+
+from __future__ import annotations
+
+import casadi as ca
+import numpy as np
+import pytest
+from test_feedforward import sway
+
+from casretarget.check.evaluation import sample_trajectory
+from casretarget.check.feedforward import plan_feedforward
+from casretarget.config.problem import problem_from_dict
+from casretarget.config.settings import Tolerances
+from casretarget.pipeline import report_dict, smooth
+from casretarget.robots.model import SIDES, load_robot
+from casretarget.robots.symbolic import SymbolicKinematics, rpy_to_rot
+from casretarget.smoothing.constraints import (
+    ComInSupport,
+    FrameContext,
+    TorqueLimits,
+    default_terms,
+)
+from casretarget.smoothing.nlp import pose_to_base
+
+TOL = Tolerances(torque_ratio=0.9, cop_margin_m=0.01)
+
+
+@pytest.fixture(scope="module")
+def g1():
+    return load_robot("g1")
+
+
+@pytest.fixture(scope="module")
+def fast(g1):
+    tr = sway(g1, amplitude=0.2, period=0.4)
+    return tr, sample_trajectory(g1, tr)
+
+
+def _terms(robot, tol=TOL) -> dict:
+    return {t.kind: t for t in default_terms(robot, tol)}
+
+
+def test_lag_plus_statics_is_the_inverse_dynamics(g1, fast):
+    tr, s = fast
+    plan = plan_feedforward(g1, tr)
+    terms = _terms(g1)
+    torque = terms["torque"]
+    np.testing.assert_allclose(s.support_torques + torque.lag(s), plan.torques, atol=1e-8)
+    foot = terms["foot_wrench"]
+    np.testing.assert_allclose(
+        foot._rows(s, s.static_wrenches) + foot.lag(s), foot._rows(s, plan.wrenches), atol=1e-8
+    )
+    np.testing.assert_allclose(s.wrenches, plan.wrenches, atol=1e-8)
+
+
+def test_symbolic_rows_equal_the_numeric_ones(g1, fast):
+    """The frame hooks on the SX statics equal the numeric rows of the quasi-static split."""
+    tr, s = fast
+    kin, frames = SymbolicKinematics(g1.model), [g1.soles[x].frame for x in SIDES]
+    xb, q = ca.SX.sym("b", 6), ca.SX.sym("q", g1.n_joints)
+    tau, w = kin.static_torques(rpy_to_rot(xb[3:6]), xb[0:3], q, frames)
+    placements = kin.trace(rpy_to_rot(xb[3:6]), xb[0:3], q, frames)[0]
+    ctx = FrameContext(soles={x: placements[g1.soles[x].frame] for x in SIDES}, com=None,
+                       feet={}, corners={}, support_torques=tau, support_wrenches=w)  # fmt: skip
+    terms = _terms(g1)
+    fn = ca.Function("rows", [xb, q], [terms["torque"].frame(ctx).g,
+                                       terms["foot_wrench"].frame(ctx).g])  # fmt: skip
+    base = pose_to_base(tr.base_pos, tr.base_quat)
+    for k in (0, 17, 60):
+        g_tau, g_foot = (np.array(v).ravel() for v in fn(base[k], tr.joints[k]))
+        np.testing.assert_allclose(g_tau, s.support_torques[k], atol=1e-9)
+        np.testing.assert_allclose(
+            g_foot, terms["foot_wrench"]._rows(s, s.static_wrenches)[k], atol=1e-8
+        )
+
+
+def test_wrench_rows_hold_exactly_when_the_measure_says_so(g1):
+    """Random sole wrenches: the CoP rows within bounds iff the CoP margin >= the margin, the
+    friction rows iff each tangential component <= mu / sqrt(2) f_z."""
+    rng, term = np.random.default_rng(3), _terms(g1)["foot_wrench"]
+    n = 400
+    s = sample_trajectory(g1, sway(g1, amplitude=0.0, period=1.0, n=n))
+    wrench = np.zeros((n, 2, 6))
+    wrench[:, :, 2] = rng.uniform(20, 300, (n, 2))
+    wrench[:, :, :2] = rng.normal(0, 0.5, (n, 2, 2)) * wrench[:, :, 2:3]
+    wrench[:, :, 3:5] = rng.normal(0, 0.05, (n, 2, 2)) * wrench[:, :, 2:3]
+    s.wrenches = wrench
+    rows = term._rows(s, wrench)
+    lo, hi = (b.reshape(2, 9)[0] for b in term._bounds())
+    lo[0] = 0.0  # the load row tested apart
+    inside = (rows.reshape(n, 2, 9) >= lo - 1e-9) & (rows.reshape(n, 2, 9) <= hi + 1e-9)
+    m = term.measure(s)
+    for i, side in enumerate(SIDES):
+        assert (inside[:, i, 5:].all(1) == (m[f"foot_cop_margin_{side}_m"] >= 0.01 - 1e-12)).all()
+        local = np.einsum("nji,nj->ni", s.rotations[side], wrench[:, i, :3])
+        fric = (np.abs(local[:, :2]) <= term.friction / np.sqrt(2) * local[:, 2:3]).all(1)
+        assert (inside[:, i, 1:5].all(1) == fric).all()
+    assert 0.1 < inside[:, :, 5:].all(2).mean() < 0.9  # both outcomes were drawn
+
+
+def test_fast_sway_is_rejected_per_sole_and_accepted_statically(g1, fast):
+    _, s = fast
+    slow = sample_trajectory(g1, sway(g1, amplitude=0.2, period=2.0))
+    foot, com = _terms(g1)["foot_wrench"], ComInSupport(margin_m=0.02)
+
+    def accepts(term, samples):
+        return all(term.within(term.violation(term.measure(samples))).values())
+
+    assert accepts(com, s) and not accepts(foot, s)
+    assert accepts(com, slow) and accepts(foot, slow)
+    assert foot.violation(foot.measure(s))["foot_cop_min_margin_m"] < 0.0  # off the sole
+
+
+def test_torque_measure_reads_every_joint_and_the_report_checks_it(g1, fast):
+    _, s = fast
+    ratio = TorqueLimits.from_tolerances(g1, TOL).measure(s)["torque_ratio"]
+    lim = g1.effort_max
+    np.testing.assert_allclose(ratio, np.max(np.abs(s.dynamic_torques) / lim, axis=1))
+    # the report's check has no robot: the ratio alone decides (also for the leg torques)
+    off = TorqueLimits.from_tolerances(None, TOL)
+    assert off.within({"torque_ratio": 0.95}) == {"torque_ratio": False}
+    assert off.within({"torque_ratio": 0.5}) == {"torque_ratio": True}
+
+
+FAST = {
+    "name": "fast_squat",
+    "robot": "g1",
+    "input": {"synthetic": {"kind": "squat", "duration_s": 1.2, "depth_deg": 70.0},
+              "joint_map": "g1_opensim"},
+    "dt": 0.02,
+    "n_basis": 10,
+    "solver": {"name": "interior-point", "options": {"compile": "no"}},
+}  # fmt: skip
+
+
+def test_rounds_bring_a_fast_squat_within_its_dynamic_torque_limit():
+    """A torque ratio that the quasi-static solve meets but its inverse dynamics do not: the
+    rounds shift the rows by the lag until the exact measure is within (measured on the way:
+    without the term 0.404, limit 0.392; 46 iterations, then one round of 15: 0.386)."""
+    base = problem_from_dict(FAST)
+    free = smooth(base)
+    ratio = 0.97 * free.max_violation["torque_ratio"]
+    statics = max(free.max_violation["leg_torque_ratio"], free.max_violation["static_torque_ratio"])
+    assert statics < ratio  # the quasi-static rows leave room
+    raw = {**FAST, "tolerances": {"torque_ratio": round(ratio, 4)}}
+    r = smooth(problem_from_dict(raw))
+    rep = report_dict(r)
+    dyn = rep["solver"]["dynamics"]
+    assert r.solve.success and dyn["within"] and dyn["rounds"] >= 1
+    assert r.max_violation["torque_ratio"] <= 1.01 * round(ratio, 4)
+    assert rep["within_tolerance"]["torque_ratio"]
+    assert rep["solver"]["iterations"] == sum(dyn["iterations"])
