@@ -8,10 +8,11 @@ exact inverse dynamics (largest torque ratio over every joint, smallest CoP marg
 sole inside its own rectangle, smallest sole load) and the simulation (fell, min CoP margin
 of the support and of each sole, foot lift, largest torque ratio, planned-vs-simulated CoP).
 
-Writes ``OUT/dynamics.csv`` and ``OUT/dynamics.md`` (stamped: commit, command, machine).
+Writes ``OUT/STEM.csv`` and ``OUT/STEM.md`` (``--stem``, default ``dynamics``; stamped:
+commit, command, machine).
 
     python tools/bench_dynamics.py                     # shipped problems, the two variants
-    python tools/bench_dynamics.py --problems problems/g1_squat_video.yaml \
+    python tools/bench_dynamics.py --problems problems/g1_squat_video.yaml --stem dynamics_video \
         --variant "real speed: slowdown=1" \
         --variant "real speed, dynamic rows: slowdown=1 torque_ratio=0.9 cop_margin_m=0.01"
 """
@@ -118,6 +119,7 @@ def main(argv: list[str] | None = None) -> int:
                     help='"NAME: KEY=VALUE ..." (tolerances, slowdown); repeatable')  # fmt: skip
     ap.add_argument("--solver", default="interior-point")
     ap.add_argument("--out", type=Path, default=ROOT / "results" / "bench")
+    ap.add_argument("--stem", default="dynamics", help="output file names (STEM.csv, STEM.md)")
     args = ap.parse_args(argv)
     variants = args.variant or [parse_variant(v) for v in VARIANTS]
     rows = []
@@ -127,7 +129,7 @@ def main(argv: list[str] | None = None) -> int:
             rows.append(row_for(path, variant, args.solver))
     df = pd.DataFrame(rows)
     args.out.mkdir(parents=True, exist_ok=True)
-    csv, md = args.out / "dynamics.csv", args.out / "dynamics.md"
+    csv, md = args.out / f"{args.stem}.csv", args.out / f"{args.stem}.md"
     df.to_csv(csv, index=False)
     head = provenance.header(__file__, argv)
     md.write_text("# Whole-body dynamics in the plan and in MuJoCo (issue #16)\n\n"
