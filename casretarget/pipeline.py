@@ -285,7 +285,7 @@ def smooth(
             )
 
     nlp = build(formulation, hessian)
-    method = make_solver(name, opts)
+    method = resolver = make_solver(name, opts)
     if method.uses_reference_base and problem.unconstrained_base == "pelvis":
         method.reference_base = pelvis_base(robot, mapped)
     # CasADi's Ipopt swallows Ctrl-C: never write a stopped solve
@@ -295,6 +295,7 @@ def smooth(
         formulation, hessian = FORMULATION_DEFAULT, HESSIAN_DEFAULT
         nlp = build(formulation, hessian)
         result = _ipopt_fallback(problem, nlp, result)
+        resolver = make_solver("ipopt", _ipopt_options(problem))  # the rounds go on with it
 
     def trajectory(res: SolveResult) -> Trajectory:
         sol = res.decoded(nlp).solution
@@ -306,7 +307,7 @@ def smooth(
     dynamics = None
     if method.constrained and lagged_terms(nlp.terms):
         with reraise_interrupt(), progress.stage("lagged dynamics"):
-            result, dynamics = run_rounds(nlp, lambda: method.solve(nlp), result, trajectory)
+            result, dynamics = run_rounds(nlp, lambda: resolver.solve(nlp), result, trajectory)
     traj = trajectory(result)
     res = residual_series(robot, traj)
     mv = max_violation(robot, traj, res)
@@ -341,6 +342,12 @@ def smooth(
     )
 
 
+def _ipopt_options(problem: Problem) -> dict:
+    """The problem's Ipopt options without the build-time keys (formulation, hessian)."""
+    opts = dict(problem.solver_options.get("ipopt", {}))
+    return {k: v for k, v in opts.items() if k not in ("formulation", "hessian")}
+
+
 def _ipopt_fallback(problem: Problem, nlp, first: SolveResult) -> SolveResult:
     """Solve ``nlp`` (the reference formulation) with Ipopt after the interior point ended
     without success (``solver.options.fallback: ipopt``, its default). Why: the interior point
@@ -352,11 +359,8 @@ def _ipopt_fallback(problem: Problem, nlp, first: SolveResult) -> SolveResult:
         file=sys.stderr,
         flush=True,
     )
-    opts = dict(problem.solver_options.get("ipopt", {}))
-    for key in ("formulation", "hessian"):
-        opts.pop(key, None)
     with reraise_interrupt(), progress.stage("solve (ipopt, fallback)"):
-        result = make_solver("ipopt", opts).solve(nlp)
+        result = make_solver("ipopt", _ipopt_options(problem)).solve(nlp)
     result.options = {
         **result.options,
         "fallback_from": {
@@ -507,7 +511,8 @@ def planned_columns(plan, robot) -> pd.DataFrame:
 
     Columns: ``planned_cop_{x,y}_m`` (whole support), ``planned_{left,right}_cop_{x,y}_m``
     (each sole's own), ``planned_{left,right}_fz_n`` (normal forces) and
-    ``planned_torque_ratio`` (largest |torque| / effort limit over the joints), from
+    ``planned_torque_ratio`` (largest |torque| / effort limit over the joints: the same
+    inverse dynamics as the ``torque_ratio`` measure), from
     :func:`casretarget.check.feedforward.plan_feedforward`.
     """
     cols: dict[str, np.ndarray] = {

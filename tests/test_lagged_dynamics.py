@@ -19,7 +19,7 @@ from casretarget.check.evaluation import sample_trajectory
 from casretarget.check.feedforward import plan_feedforward
 from casretarget.config.problem import problem_from_dict
 from casretarget.config.settings import Tolerances
-from casretarget.pipeline import report_dict, smooth
+from casretarget.pipeline import planned_columns, report_dict, smooth
 from casretarget.robots.model import SIDES, load_robot
 from casretarget.robots.symbolic import SymbolicKinematics, rpy_to_rot
 from casretarget.smoothing.constraints import (
@@ -120,10 +120,12 @@ def test_fast_sway_is_rejected_per_sole_and_accepted_statically(g1, fast):
 
 
 def test_torque_measure_reads_every_joint_and_the_report_checks_it(g1, fast):
-    _, s = fast
+    tr, s = fast
     ratio = TorqueLimits.from_tolerances(g1, TOL).measure(s)["torque_ratio"]
     lim = g1.effort_max
     np.testing.assert_allclose(ratio, np.max(np.abs(s.dynamic_torques) / lim, axis=1))
+    planned = planned_columns(plan_feedforward(g1, tr), g1)["planned_torque_ratio"]
+    np.testing.assert_allclose(ratio, planned, atol=1e-9)  # residuals.csv's two columns agree
     # the report's check has no robot: the ratio alone decides (also for the leg torques)
     off = TorqueLimits.from_tolerances(None, TOL)
     assert off.within({"torque_ratio": 0.95}) == {"torque_ratio": False}

@@ -3,6 +3,8 @@ rows against the problems as shipped.
 
 Per problem and variant (tolerance settings, ``slowdown=F`` for the input's time scaling),
 solves (interior point by default) and simulates the plan (inverse-dynamics feed-forward).
+The solve time is the wall time of ``smooth`` (the first run of a new term set includes its
+one-off compilation, ~45-60 s).
 Reports the solve (iterations per round, time, tracking RMSE, within tolerance), the plan's
 exact inverse dynamics (largest torque ratio over every joint, smallest CoP margin of each
 sole inside its own rectangle, smallest sole load) and the simulation (fell, min CoP margin
@@ -75,7 +77,8 @@ def row_for(path: str, variant: tuple[str, list[str]], solver: str) -> dict:
     dyn = rep["solver"].get("dynamics") or {}
     head.update(
         status=r.solve.status, solve_s=time.perf_counter() - t0, iterations=r.solve.iterations,
-        rounds=dyn.get("rounds", 0), round_iterations=" ".join(map(str, dyn.get("iterations", []))),
+        rounds=dyn.get("rounds", 0),
+        round_iterations=" ".join(map(str, dyn.get("iterations", [r.solve.iterations]))),
         slowdown_used=rep["input"]["slowdown_used"], tracking_rmse_rad=r.tracking_rmse_rad,
         within_tolerance=all(rep["within_tolerance"].values()),
         **{f"plan_{k}": r.max_violation.get(k) for k in PLAN_KEYS},
@@ -89,8 +92,8 @@ def markdown(df: pd.DataFrame) -> str:
     """One row per problem and variant."""
     mm = lambda v: f"{1e3 * v:.1f}" if isinstance(v, float) and v == v else ""  # noqa: E731
     lines = [
-        "| problem | variant | slowdown | it (rounds) | solve [s] | RMSE [rad] | within | "
-        "plan torque ratio | plan sole CoP margin [mm] | plan min sole load | fell | "
+        "| problem | variant | slowdown | it per solve (rounds) | solve [s] | RMSE [rad] | "
+        "within | plan torque ratio | plan sole CoP margin [mm] | plan min sole load | fell | "
         "sim CoP margin [mm] | sim sole CoP margin [mm] | lift [mm] | sim torque ratio | "
         "CoP pred. [mm] |",
         "|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|",

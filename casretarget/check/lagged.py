@@ -21,7 +21,6 @@ from __future__ import annotations
 
 from collections.abc import Callable
 from dataclasses import dataclass
-from typing import cast
 
 import numpy as np
 
@@ -45,12 +44,15 @@ class LaggedRounds:
         iterations: Solver iterations of every solve, the first included.
         max_lag_change: Largest change of the lag between the last two rounds, in each
             term's row units (0 without rounds).
+        measures: The lagged terms' exact measures (``max_violation`` entries) after each
+            solve.
     """
 
     rounds: int = 0
     within: bool = True
     iterations: tuple[int, ...] = ()
     max_lag_change: float = 0.0
+    measures: tuple[dict, ...] = ()
 
     def as_dict(self) -> dict:
         """JSON-ready."""
@@ -59,6 +61,7 @@ class LaggedRounds:
             "within": self.within,
             "iterations": list(self.iterations),
             "max_lag_change": self.max_lag_change,
+            "measures": [dict(m) for m in self.measures],
         }
 
 
@@ -67,13 +70,17 @@ def lagged_terms(terms: list[ConstraintTerm]) -> list[ConstraintTerm]:
     return [t for t in terms if t.lagged and t.active]
 
 
-def terms_within(terms: list[ConstraintTerm], s: Samples) -> bool:
-    """Whether every term's exact measure on ``s`` is within its tolerance."""
+def exact_measures(terms: list[ConstraintTerm], s: Samples) -> dict:
+    """The terms' ``max_violation`` entries on ``s`` (their exact, numeric measures)."""
+    out: dict = {}
     for term in terms:
-        mv = cast(dict, term.violation(term.measure(s)))  # None entries: within says False
-        if not all(term.within(mv).values()):
-            return False
-    return True
+        out.update(term.violation(term.measure(s)))
+    return out
+
+
+def terms_within(terms: list[ConstraintTerm], mv: dict) -> bool:
+    """Whether every term is within its tolerance on its measures ``mv`` (None: not)."""
+    return all(all(term.within(mv).values()) for term in terms)
 
 
 def lag_of(term: ConstraintTerm, s: Samples) -> np.ndarray:
@@ -84,18 +91,27 @@ def lag_of(term: ConstraintTerm, s: Samples) -> np.ndarray:
     return np.nan_to_num(np.asarray(lag, float))
 
 
-def shift_bounds(nlp, term: ConstraintTerm, lag: np.ndarray, base: tuple) -> None:
-    """Set the bounds of ``term``'s frame rows to ``base - lag`` (``lag`` (N_T, n_rows)).
+def shift_bounds(
+    nlp, term: ConstraintTerm, lag: np.ndarray, base: tuple, previous: np.ndarray | None = None
+) -> None:
+    """Set the bounds of ``term``'s frame rows to ``base - lag`` (``lag`` (N_T, n_rows)), or,
+    with the ``previous`` round's lag, to the bounds that hold for either: ``lb - min(lag,
+    previous) <= g_s <= ub - max(lag, previous)``.
+
+    Why both: with the last lag alone the rounds can swing (``g1_squat_asym``, sole CoP rows:
+    the exact margin -4.8, then 8.2 mm after 4 rounds, never within its 10 mm).
 
     The frame block of a term holds residual r of sample t at ``start + r N_T + t``
     (:func:`casretarget.smoothing.nlp.build_nlp`); the reduced bounds share those rows."""
     block = next(b for b in nlp.blocks if b.kind == term.kind and b.per_frame)
     rows = slice(block.start, block.stop)
-    flat = np.asarray(lag, float).T.ravel()
+    now = np.asarray(lag, float)
+    low, high = (now, now) if previous is None else (np.minimum(now, previous),
+                                                     np.maximum(now, previous))  # fmt: skip
     lb0, ub0 = base
     for lb, ub in ((nlp.lbg, nlp.ubg), (nlp.reduced_lbg, nlp.reduced_ubg)):
-        lb[rows] = lb0[rows] - flat
-        ub[rows] = ub0[rows] - flat
+        lb[rows] = lb0[rows] - low.T.ravel()
+        ub[rows] = ub0[rows] - high.T.ravel()
 
 
 def run_rounds(
@@ -124,15 +140,16 @@ def run_rounds(
     total_time, previous = result.solve_time_s, None
     for k in range(max_rounds + 1):
         s = sample_trajectory(nlp.robot, trajectory(result))
-        out.within = terms_within(terms, s)
+        mv = exact_measures(terms, s)
+        out.measures, out.within = (*out.measures, mv), terms_within(terms, mv)
         if out.within or k == max_rounds or not result.success:
             break
         lags = [lag_of(t, s) for t in terms]
         if previous is not None:
             out.max_lag_change = max(float(np.nanmax(np.abs(a - b))) for a, b in
                                      zip(lags, previous, strict=True))  # fmt: skip
-        for term, lag in zip(terms, lags, strict=True):
-            shift_bounds(nlp, term, lag, base)
+        for i, (term, lag) in enumerate(zip(terms, lags, strict=True)):
+            shift_bounds(nlp, term, lag, base, None if previous is None else previous[i])
         previous, nlp.w0 = lags, np.asarray(result.w, float)
         result = solve()
         out.rounds, out.iterations = k + 1, (*out.iterations, result.iterations)
@@ -141,4 +158,13 @@ def run_rounds(
     return result, out
 
 
-__all__ = ["MAX_ROUNDS", "LaggedRounds", "lag_of", "lagged_terms", "run_rounds", "shift_bounds"]
+__all__ = [
+    "MAX_ROUNDS",
+    "LaggedRounds",
+    "exact_measures",
+    "lag_of",
+    "lagged_terms",
+    "run_rounds",
+    "shift_bounds",
+    "terms_within",
+]
