@@ -160,3 +160,25 @@ def test_rounds_bring_a_fast_squat_within_its_dynamic_torque_limit():
     assert r.max_violation["torque_ratio"] <= 1.01 * round(ratio, 4)
     assert rep["within_tolerance"]["torque_ratio"]
     assert rep["solver"]["iterations"] == sum(dyn["iterations"])
+
+
+def test_leaving_the_lagged_rows_curvature_out_keeps_the_solution(monkeypatch):
+    """The Hessian blocks without the whole-body statics' second derivatives (their rows
+    active here) reach the same optimum as with them: only the steps change, not the KKT
+    conditions."""
+    import casretarget.smoothing.nlp as nlp_module
+
+    raw = {**FAST, "tolerances": {"torque_ratio": 0.33}}
+    out = {}
+    for exact in (False, True):
+        monkeypatch.setattr(nlp_module, "LAGGED_CURVATURE", exact)
+        for key in [k for k in nlp_module._SYMBOLIC_CACHE if k[0] == "frame_hess"]:
+            monkeypatch.delitem(nlp_module._SYMBOLIC_CACHE, key)
+        out[exact] = smooth(problem_from_dict(raw))
+    gn, ex = out[False], out[True]
+    assert gn.solve.success and ex.solve.success
+    assert gn.max_violation["torque_ratio"] <= 0.33 * 1.01  # the rows act (free: 0.40)
+    # measured: 0.0216538 against 0.0216541 (the interior point's acceptable level: the
+    # speed benchmark's objectives agree with Ipopt's to 3e-5)
+    assert gn.objective == pytest.approx(ex.objective, rel=5e-5)
+    np.testing.assert_allclose(gn.trajectory.joints, ex.trajectory.joints, atol=1e-3)

@@ -666,6 +666,30 @@ def _window_cols(lay: Layout, local: np.ndarray) -> np.ndarray:
     )
 
 
+#: The lagged rows' own curvature is left out of the Hessian blocks (see :func:`curved_rows`).
+LAGGED_CURVATURE = False
+
+
+def curved_rows(nlp: RetargetingNLP, terms, n_gf: int) -> np.ndarray:
+    """1 for each frame row whose second derivatives enter the Hessian blocks, 0 for the rows
+    of lagged terms (:mod:`casretarget.check.lagged`: whole-body statics), unless
+    :data:`LAGGED_CURVATURE`.
+
+    Why: the Hessian of the whole-body statics is the largest block there is (the README's
+    leg-torque rows: their Hessian blocks ~14x the others), and those rows already lag their
+    dynamic part by a solve. Leaving a row's curvature out changes the Newton steps only, not
+    the point they converge to (the Lagrangian's gradient keeps the exact Jacobian)."""
+    out = np.ones(n_gf)
+    if LAGGED_CURVATURE:
+        return out
+    lagged = {t.kind for t in terms if t.lagged and t.active}
+    nt = nlp.n_frames
+    for b in nlp.blocks:
+        if b.per_frame and b.first_sample == 0 and b.kind in lagged:
+            out[b.start // nt : b.stop // nt] = 0.0
+    return out
+
+
 def _hessian(
     nlp: RetargetingNLP, fn: ca.Function, wfn, terms, smap, q_frames, hessian: str = "exact"
 ):
@@ -690,9 +714,11 @@ def _hessian(
     n_gf = fn.size1_out(0)
     lam_fr, lam_c = ca.SX.sym("lg", n_gf), ca.SX.sym("lc", 3)
 
+    curved = ca.DM(curved_rows(nlp, terms, n_gf))
+
     def frame_hess():
         g_fr, com_fr = fn(xb, qs, fs)  # only on a cache miss
-        lagr = ca.dot(lam_fr, g_fr) + ca.dot(lam_c, com_fr)
+        lagr = ca.dot(lam_fr * curved, g_fr) + ca.dot(lam_c, com_fr)
         return block_function([xb, qs, fs], [lam_fr, lam_c], lagr, "frame_hess")
 
     hfn, lr, lc = _cached(("frame_hess", id(fn)), frame_hess)
