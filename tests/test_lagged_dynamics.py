@@ -143,17 +143,19 @@ FAST = {
 }  # fmt: skip
 
 
-def test_rounds_bring_a_fast_squat_within_its_dynamic_torque_limit():
+@pytest.mark.parametrize("solver", ["interior-point", "ipopt"])
+def test_rounds_bring_a_fast_squat_within_its_dynamic_torque_limit(solver):
     """A torque ratio that the quasi-static solve meets but its inverse dynamics do not: the
     rounds shift the rows by the lag until the exact measure is within (measured on the way:
-    without the term 0.404, limit 0.392; 46 iterations, then one round of 15: 0.386)."""
+    without the term 0.404, limit 0.392; interior point 46 iterations, then one round of 15:
+    0.386; Ipopt 76 + 21: 0.385)."""
     base = problem_from_dict(FAST)
-    free = smooth(base)
+    free = smooth(base, solver)
     ratio = 0.97 * free.max_violation["torque_ratio"]
     statics = max(free.max_violation["leg_torque_ratio"], free.max_violation["static_torque_ratio"])
     assert statics < ratio  # the quasi-static rows leave room
     raw = {**FAST, "tolerances": {"torque_ratio": round(ratio, 4)}}
-    r = smooth(problem_from_dict(raw))
+    r = smooth(problem_from_dict(raw), solver)
     rep = report_dict(r)
     dyn = rep["solver"]["dynamics"]
     assert r.solve.success and dyn["within"] and dyn["rounds"] >= 1
