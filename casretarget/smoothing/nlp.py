@@ -714,11 +714,12 @@ def _hessian(
     n_gf = fn.size1_out(0)
     lam_fr, lam_c = ca.SX.sym("lg", n_gf), ca.SX.sym("lc", 3)
 
-    curved = ca.DM(curved_rows(nlp, terms, n_gf))
+    curved = curved_rows(nlp, terms, n_gf)
 
     def frame_hess():
         g_fr, com_fr = fn(xb, qs, fs)  # only on a cache miss
-        lagr = ca.dot(lam_fr * curved, g_fr) + ca.dot(lam_c, com_fr)
+        lam = lam_fr if curved.all() else lam_fr * ca.DM(curved)  # the same SX when all curve
+        lagr = ca.dot(lam, g_fr) + ca.dot(lam_c, com_fr)
         return block_function([xb, qs, fs], [lam_fr, lam_c], lagr, "frame_hess")
 
     hfn, lr, lc = _cached(("frame_hess", id(fn)), frame_hess)
