@@ -68,9 +68,17 @@ def _summary(rep: dict, out: Path) -> None:
         f"N_B {rep['n_basis']}, input {rep['input']['source']}"
         + (" (synthetic)" if rep["input"]["synthetic"] else "")
     )
+    dyn = s.get("dynamics")
+    rounds = (
+        f", {dyn['rounds']} lagged-dynamics round(s): "
+        + "+".join(map(str, dyn["iterations"]))
+        + ("" if dyn["within"] else ", dynamics NOT within tolerance")
+        if dyn and dyn["rounds"]
+        else ""
+    )
     print(
         f"  solver {s['name']}: {s['status']} in {s['iterations']} iterations "
-        f"(build {s['build_time_s']:.2f} s, solve {s['solve_time_s']:.2f} s)"
+        f"(build {s['build_time_s']:.2f} s, solve {s['solve_time_s']:.2f} s{rounds})"
     )
     print(
         f"  tracking RMSE {rep['tracking_rmse_rad'] * 57.29577951308232:.2f} deg; max violation: "
