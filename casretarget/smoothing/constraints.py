@@ -613,8 +613,44 @@ class StaticTorqueLimits(ConstraintTerm):
         return {"static_torque_ratio": self.ratio}
 
 
+def _effort_ratio(tau: np.ndarray, limits: np.ndarray) -> np.ndarray:
+    """Largest ``|tau_j| / limit_j`` per sample (N,) [-] (joints without a limit ignored)."""
+    lim = np.asarray(limits, float)
+    return np.max(np.abs(tau) / np.where(lim > 0, lim, np.inf), axis=1)
+
+
+def _ratio_violation(res: Mapping[str, np.ndarray], key: str) -> dict[str, float | None]:
+    """``{key: largest ratio}`` over the samples where it was computed (None: nowhere)."""
+    r = np.asarray(res[key], float)
+    return {key: float(np.nanmax(r)) if np.isfinite(r).any() else None}
+
+
+def _ratio_within(mv: Mapping, key: str, ratio: float) -> dict[str, bool]:
+    """``{key: within}`` of a torque-ratio limit (< 0: off). 1 % rather than a contact's
+    slack: exact statics or dynamics, not a sampled contact. On the ratio, not on the term's
+    ``active``: the report's check is built without a robot (no joints)."""
+    v = mv.get(key)
+    return {key: ratio < 0 or (v is not None and v <= 1.01 * ratio)}
+
+
+class _TorqueRatioTerm(ConstraintTerm):
+    """A torque limit measured as one ratio column ``ratio_key`` (its report entry too)."""
+
+    ratio_key: ClassVar[str] = ""
+    ratio: float  # the dataclass field of each subclass
+
+    def violation(self, res):
+        return _ratio_violation(res, self.ratio_key)
+
+    def within(self, mv, slack=1.05):
+        return _ratio_within(mv, self.ratio_key, self.ratio)
+
+    def tolerance_lines(self):
+        return {self.ratio_key: self.ratio} if self.active else {}
+
+
 @dataclass
-class LegTorqueLimits(ConstraintTerm):
+class LegTorqueLimits(_TorqueRatioTerm):
     """Quasi-static torques of the joints that carry the robot (legs) within a share of the
     effort limit, the weight shared by the two soles as the MuJoCo check's feed-forward shares
     it (min-norm wrench split, :mod:`casretarget.robots.statics`).
@@ -625,6 +661,7 @@ class LegTorqueLimits(ConstraintTerm):
     """
 
     kind: ClassVar[str] = "leg_torque"
+    ratio_key: ClassVar[str] = "leg_torque_ratio"
     penalty_weight: ClassVar[float | None] = 1e-1  # [1/(N m)^2]
     tolerance_fields: ClassVar[tuple[str, ...]] = ("leg_torque_ratio",)
     needs_support_torques: ClassVar[bool] = True
@@ -662,32 +699,12 @@ class LegTorqueLimits(ConstraintTerm):
         carrying the robot [-] (NaN where not computed)."""
         if s.support_torques is None or not self.indices:
             return {"leg_torque_ratio": np.full(len(s.time), np.nan)}
-        lim = np.asarray(self.limits, float)
-        tau = np.abs(s.support_torques[:, self.indices])
-        return {"leg_torque_ratio": np.max(tau / np.where(lim > 0, lim, np.inf), axis=1)}
-
-    def violation(self, res):
-        r = np.asarray(res["leg_torque_ratio"], float)
-        return {"leg_torque_ratio": float(np.nanmax(r)) if np.isfinite(r).any() else None}
-
-    def within(self, mv, slack=1.05):
-        # 1 % as for the static torques: exact statics, not a sampled contact.
-        v = mv.get("leg_torque_ratio")
-        # on the ratio, not on ``active``: the report's check has no robot (no joints)
-        return {"leg_torque_ratio": self.ratio < 0 or (v is not None and v <= 1.01 * self.ratio)}
-
-    def tolerance_lines(self):
-        return {"leg_torque_ratio": self.ratio} if self.active else {}
-
-
-def _effort_ratio(tau: np.ndarray, limits: np.ndarray) -> np.ndarray:
-    """Largest ``|tau_j| / limit_j`` per sample (N,) [-] (joints without a limit ignored)."""
-    lim = np.asarray(limits, float)
-    return np.max(np.abs(tau) / np.where(lim > 0, lim, np.inf), axis=1)
+        tau = s.support_torques[:, self.indices]
+        return {"leg_torque_ratio": _effort_ratio(tau, np.asarray(self.limits, float))}
 
 
 @dataclass
-class TorqueLimits(ConstraintTerm):
+class TorqueLimits(_TorqueRatioTerm):
     """Whole-body joint torques within ``torque_ratio`` x the effort limits, every actuated
     joint, legs included: the inverse dynamics ``tau = RNEA(q, v, a) - J_c^T w`` with the
     sole wrenches ``w`` of minimum weighted norm (the MuJoCo check's feed-forward).
@@ -704,6 +721,7 @@ class TorqueLimits(ConstraintTerm):
     """
 
     kind: ClassVar[str] = "torque"
+    ratio_key: ClassVar[str] = "torque_ratio"
     penalty_weight: ClassVar[float | None] = 1e-1  # [1/(N m)^2]
     tolerance_fields: ClassVar[tuple[str, ...]] = ("torque_ratio",)
     needs_support_torques: ClassVar[bool] = True
@@ -744,18 +762,6 @@ class TorqueLimits(ConstraintTerm):
         if s.dynamic_torques is None:
             return {"torque_ratio": np.full(len(s.time), np.nan)}
         return {"torque_ratio": _effort_ratio(s.dynamic_torques, s.robot.effort_max)}
-
-    def violation(self, res):
-        r = np.asarray(res["torque_ratio"], float)
-        return {"torque_ratio": float(np.nanmax(r)) if np.isfinite(r).any() else None}
-
-    def within(self, mv, slack=1.05):
-        # 1 % as for the static torques: exact dynamics, not a sampled contact.
-        v = mv.get("torque_ratio")
-        return {"torque_ratio": self.ratio < 0 or (v is not None and v <= 1.01 * self.ratio)}
-
-    def tolerance_lines(self):
-        return {"torque_ratio": self.ratio} if self.active else {}
 
 
 @dataclass
