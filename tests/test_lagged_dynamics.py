@@ -1,11 +1,12 @@
 """Whole-body dynamic torques and per-sole wrenches by lagged rounds (issue: dynamic feasibility).
 
-The rows of :class:`TorqueLimits` and :class:`FootWrench` are quasi-static (symbolic) plus the
-dynamic remainder of the whole-body inverse dynamics measured at the previous solution
-(:mod:`casretarget.check.lagged`). Checked here: the symbolic rows equal the numeric ones,
-rows plus lag equal the inverse dynamics (Pinocchio's RNEA), the rows' signs mean what the
-measure says, a fast sway that static balance accepts is rejected per sole, and a solve whose
-quasi-static answer is dynamically outside ends within after its rounds.
+The rows of :class:`TorqueLimits` (quasi-static torques) and :class:`FootWrench` (the CoM's
+weight split between the soles) are models; the lagged rounds (:mod:`casretarget.check.lagged`)
+shift their bounds by the exact whole-body inverse dynamics minus the model at the previous
+solution. Checked here: the model rows equal the numeric quasi-static ones, the exact rows are
+the inverse dynamics (Pinocchio's RNEA), the rows' signs mean what the measure says, a fast
+sway that static balance accepts is rejected per sole, and a solve whose first answer is
+dynamically outside ends within after its rounds.
 """
 
 from __future__ import annotations
@@ -48,38 +49,41 @@ def _terms(robot, tol=TOL) -> dict:
     return {t.kind: t for t in default_terms(robot, tol)}
 
 
-def test_lag_plus_statics_is_the_inverse_dynamics(g1, fast):
+def test_exact_rows_are_the_inverse_dynamics(g1, fast):
     tr, s = fast
     plan = plan_feedforward(g1, tr)
     terms = _terms(g1)
-    torque = terms["torque"]
-    np.testing.assert_allclose(s.support_torques + torque.lag(s), plan.torques, atol=1e-8)
+    np.testing.assert_allclose(terms["torque"].exact_rows(s), plan.torques, atol=1e-8)
     foot = terms["foot_wrench"]
-    np.testing.assert_allclose(
-        foot._rows(s, s.static_wrenches) + foot.lag(s), foot._rows(s, plan.wrenches), atol=1e-8
-    )
+    np.testing.assert_allclose(foot.exact_rows(s), foot._rows(s, plan.wrenches), atol=1e-8)
     np.testing.assert_allclose(s.wrenches, plan.wrenches, atol=1e-8)
 
 
-def test_symbolic_rows_equal_the_numeric_ones(g1, fast):
-    """The frame hooks on the SX statics equal the numeric rows of the quasi-static split."""
+def test_model_rows_are_the_quasi_static_rows(g1, fast):
+    """The torque rows (SX statics) equal Pinocchio's quasi-static torques to 1e-9; the sole
+    wrench rows (the CoM's weight split between the foot poses, :func:`weight_split`) equal
+    the numeric quasi-static split where the foot poses are the soles' own."""
     tr, s = fast
     kin, frames = SymbolicKinematics(g1.model), [g1.soles[x].frame for x in SIDES]
-    xb, q = ca.SX.sym("b", 6), ca.SX.sym("q", g1.n_joints)
+    xb, q, feet = ca.SX.sym("b", 6), ca.SX.sym("q", g1.n_joints), ca.SX.sym("f", 6)
     tau, w = kin.static_torques(rpy_to_rot(xb[3:6]), xb[0:3], q, frames)
-    placements = kin.trace(rpy_to_rot(xb[3:6]), xb[0:3], q, frames)[0]
-    ctx = FrameContext(soles={x: placements[g1.soles[x].frame] for x in SIDES}, com=None,
-                       feet={}, corners={}, support_torques=tau, support_wrenches=w)  # fmt: skip
+    placements, com = kin.trace(rpy_to_rot(xb[3:6]), xb[0:3], q, frames)
+    ctx = FrameContext(
+        soles={x: placements[g1.soles[x].frame] for x in SIDES}, com=com,
+        feet={"left": (feet[0], feet[1], feet[2]), "right": (feet[3], feet[4], feet[5])},
+        corners={}, support_torques=tau, support_wrenches=w,
+    )  # fmt: skip
     terms = _terms(g1)
-    fn = ca.Function("rows", [xb, q], [terms["torque"].frame(ctx).g,
-                                       terms["foot_wrench"].frame(ctx).g])  # fmt: skip
+    fn = ca.Function("rows", [xb, q, feet], [terms["torque"].frame(ctx).g,
+                                             terms["foot_wrench"].frame(ctx).g])  # fmt: skip
     base = pose_to_base(tr.base_pos, tr.base_quat)
+    static = terms["foot_wrench"]._rows(s, s.static_wrenches)
     for k in (0, 17, 60):
-        g_tau, g_foot = (np.array(v).ravel() for v in fn(base[k], tr.joints[k]))
+        f = np.r_[[np.r_[s.positions[x][k, :2], 0.0] for x in SIDES]].ravel()
+        assert np.abs(s.positions["left"][k, 2]) < 1e-9  # the sway keeps the soles down
+        g_tau, g_foot = (np.array(v).ravel() for v in fn(base[k], tr.joints[k], f))
         np.testing.assert_allclose(g_tau, s.support_torques[k], atol=1e-9)
-        np.testing.assert_allclose(
-            g_foot, terms["foot_wrench"]._rows(s, s.static_wrenches)[k], atol=1e-8
-        )
+        np.testing.assert_allclose(g_foot, static[k], atol=1e-6)
 
 
 def test_wrench_rows_hold_exactly_when_the_measure_says_so(g1):

@@ -141,9 +141,8 @@ def test_registry_kinds_and_penalty_weights():
         "torque": 1e-1,
         "foot_wrench": 1e-2,
     }
-    assert [t.needs_support_torques for t in C.TERM_TYPES] == [False] * 9 + [True, False] + [
-        True
-    ] * 2
+    needs = [False] * 9 + [True, False] + [True, False]  # leg_torque, torque
+    assert [t.needs_support_torques for t in C.TERM_TYPES] == needs
     assert [t.kind for t in C.TERM_TYPES if t.lagged] == ["torque", "foot_wrench"]
     assert EXACT == 1e-6
 

@@ -1,20 +1,23 @@
-"""Lagged dynamics: rows whose quasi-static part is in the NLP and whose dynamic remainder is
-measured with Pinocchio at the previous solution.
+"""Lagged dynamics: rows that model a dynamic quantity cheaply in the NLP, corrected by its
+exact value measured with Pinocchio at the previous solution.
 
 A term with ``lagged`` (:class:`~casretarget.smoothing.constraints.TorqueLimits`,
-:class:`~casretarget.smoothing.constraints.FootWrench`) writes its rows as quasi-static
-quantities ``g_s(q)`` (symbolic, exact) and gives :meth:`lag` ``d = g_ID - g_s``: the rest of
-the whole-body inverse dynamics (RNEA with the spline's joint rates and accelerations,
-angular momentum included), numeric. After a solve, if the exact dynamic measures of these
-terms are not within their tolerances, the rows' bounds are shifted by ``-d`` at the current
-solution and the problem is solved again from it; at a fixed point ``g_s(q*) + d(q*) =
-g_ID(q*)`` is within the bounds exactly. The derivative of ``d`` is left out of the steps
-(why: the SX Jacobian of the full dynamics costs ~20x a whole interior-point iteration,
-:class:`~casretarget.smoothing.constraints.TorqueLimits`), so the optimum is the one of the
-problem with ``d`` frozen; the rounds stop as soon as the exact measures are within.
+:class:`~casretarget.smoothing.constraints.FootWrench`) writes its rows as a model ``g_m(x)``
+(symbolic: quasi-static torques; the sole wrenches of the CoM's weight) and gives
+:meth:`~casretarget.smoothing.constraints.ConstraintTerm.exact_rows` ``g_ID``: the same rows
+of the whole-body inverse dynamics (RNEA with the spline's joint rates and accelerations,
+angular momentum included), numeric. After a solve, if the exact measures of these terms are
+not within their tolerances, the rows' bounds are shifted by ``-d``, ``d = g_ID - g_m`` at the
+current solution, and the problem is solved again from it; at a fixed point ``g_m(x*) +
+d(x*) = g_ID(x*)`` is within the bounds exactly. The derivative of ``d`` is left out of the
+steps (why: the SX Jacobian of the full dynamics costs ~20x a whole interior-point
+iteration, :class:`~casretarget.smoothing.constraints.TorqueLimits`), so the optimum is the
+one of the problem with ``d`` frozen; the rounds stop as soon as the exact measures are
+within. The model only has to move the way the exact rows move; what it leaves out is in
+``d``.
 
 Rounds run only when needed: a motion whose dynamics already fit costs nothing more than the
-quasi-static solve.
+first solve.
 """
 
 from __future__ import annotations
@@ -83,12 +86,31 @@ def terms_within(terms: list[ConstraintTerm], mv: dict) -> bool:
     return all(all(term.within(mv).values()) for term in terms)
 
 
-def lag_of(term: ConstraintTerm, s: Samples) -> np.ndarray:
-    """``term.lag(s)`` (N_T, n_rows), NaN (undefined) as 0."""
-    lag = term.lag(s)
-    if lag is None:
-        raise SolverError(f"term {term.kind!r} has lagged rows but no lag on these samples")
-    return np.nan_to_num(np.asarray(lag, float))
+def frame_rows(nlp, w: np.ndarray) -> np.ndarray:
+    """The NLP's frame rows at ``w``: (N_T, rows of a sample) (the frame function mapped)."""
+    c, base, feet = nlp.unpack(w)
+    q = nlp.spline.evaluate(c, nlp.time)
+    nt = nlp.n_frames
+    fmap = nlp.frame_function.map(nt)
+    return np.array(fmap(base.T, q.T, np.tile(feet.ravel()[:, None], (1, nt)))[0]).T
+
+
+def lag_of(nlp, term: ConstraintTerm, s: Samples, model: np.ndarray) -> np.ndarray:
+    """``exact - model`` (N_T, n_rows) of ``term``'s rows, NaN (undefined) as 0.
+
+    Args:
+        nlp: The problem (its blocks say where the term's rows are).
+        term: A lagged term.
+        s: Numeric samples of the solution.
+        model: :func:`frame_rows` at the solution.
+    """
+    exact = term.exact_rows(s)
+    if exact is None:
+        raise SolverError(f"term {term.kind!r} has lagged rows but no exact rows on these samples")
+    block = next(b for b in nlp.blocks if b.kind == term.kind and b.per_frame)
+    nt = nlp.n_frames
+    rows = model[:, block.start // nt : block.stop // nt]
+    return np.nan_to_num(np.asarray(exact, float) - rows)
 
 
 def shift_bounds(
@@ -96,7 +118,7 @@ def shift_bounds(
 ) -> None:
     """Set the bounds of ``term``'s frame rows to ``base - lag`` (``lag`` (N_T, n_rows)), or,
     with the ``previous`` round's lag, to the bounds that hold for either: ``lb - min(lag,
-    previous) <= g_s <= ub - max(lag, previous)``.
+    previous) <= g_m <= ub - max(lag, previous)``.
 
     Why both: with the last lag alone the rounds can swing (``g1_squat_asym``, sole CoP rows:
     the exact margin -4.8, then 8.2 mm after 4 rounds, never within its 10 mm).
@@ -118,7 +140,7 @@ def run_rounds(
     nlp, solve: Callable[[], SolveResult], result: SolveResult,
     trajectory: Callable[[SolveResult], Trajectory], max_rounds: int = MAX_ROUNDS,
 ) -> tuple[SolveResult, LaggedRounds]:  # fmt: skip
-    """Re-solve with the lagged dynamic remainder until the exact measures are within.
+    """Re-solve with the rows shifted by ``exact - model`` until the exact measures are within.
 
     Args:
         nlp: The built problem (its bounds and start point are changed in place).
@@ -144,7 +166,8 @@ def run_rounds(
         out.measures, out.within = (*out.measures, mv), terms_within(terms, mv)
         if out.within or k == max_rounds or not result.success:
             break
-        lags = [lag_of(t, s) for t in terms]
+        model = frame_rows(nlp, np.asarray(result.w, float))
+        lags = [lag_of(nlp, t, s, model) for t in terms]
         if previous is not None:
             out.max_lag_change = max(float(np.nanmax(np.abs(a - b))) for a, b in
                                      zip(lags, previous, strict=True))  # fmt: skip
@@ -162,6 +185,7 @@ __all__ = [
     "MAX_ROUNDS",
     "LaggedRounds",
     "exact_measures",
+    "frame_rows",
     "lag_of",
     "lagged_terms",
     "run_rounds",

@@ -234,9 +234,10 @@ class ConstraintTerm:
         """One label per frame residual row (for failure reports)."""
         return []
 
-    def lag(self, s: Samples) -> np.ndarray | None:
-        """Dynamic minus quasi-static value of each frame row (N, n_rows), numeric, for a
-        term with ``lagged`` (None: nothing to add)."""
+    def exact_rows(self, s: Samples) -> np.ndarray | None:
+        """What each frame row stands for, exactly (N, n_rows), numeric, for a term with
+        ``lagged``: the rows are a cheaper model of it, and the lagged rounds shift their
+        bounds by ``exact - model`` at the last solution (None: nothing to shift)."""
         return None
 
     def measure(self, s: Samples) -> dict[str, np.ndarray]:
@@ -717,7 +718,10 @@ class TorqueLimits(_TorqueRatioTerm):
     compiled over the 485 samples of the G1 squat it took 0.90 s, against 41 ms for a whole
     interior-point iteration today. The measure is the full inverse dynamics all the same.
     Off by default (``torque_ratio < 0``): its quasi-static rows alone took the G1 squat's
-    interior-point solve 1.22 -> 2.0 s (inactive, same process; first compile 50 s).
+    interior-point solve 1.22 -> 2.0 s (inactive, same process; first compile 50 s; their
+    own curvature is left out of the Hessian blocks since: :func:`~casretarget.smoothing.nlp.
+    curved_rows`). Unlike the sole wrenches (:func:`weight_split`) the joint torques have no
+    cheap model: each depends on the whole subtree's configuration.
     """
 
     kind: ClassVar[str] = "torque"
@@ -751,10 +755,8 @@ class TorqueLimits(_TorqueRatioTerm):
     def labels(self):
         return [f"torque_{j}" for j in self.joints]
 
-    def lag(self, s):
-        if s.dynamic_torques is None or s.support_torques is None:
-            return None
-        return s.dynamic_torques - s.support_torques
+    def exact_rows(self, s):
+        return s.dynamic_torques
 
     def measure(self, s):
         """``torque_ratio``: largest inverse-dynamics torque / effort limit over every
@@ -762,6 +764,27 @@ class TorqueLimits(_TorqueRatioTerm):
         if s.dynamic_torques is None:
             return {"torque_ratio": np.full(len(s.time), np.nan)}
         return {"torque_ratio": _effort_ratio(s.dynamic_torques, s.robot.effort_max)}
+
+
+def weight_split(com, feet: dict, weight_n: float, moment_weight: float = 10.0) -> ca.SX:
+    """Sole wrenches (12,) ``[f_l, m_l, f_r, m_r]`` [N, N m] (world axes, about each sole
+    origin on the ground at its foot pose) of minimum weighted norm that carry the robot's
+    weight at its CoM: the quasi-static split of
+    :func:`casretarget.robots.statics.split_wrenches` (moments weighted ``moment_weight``
+    times forces), written with the CoM and the foot poses instead of the whole-body statics.
+
+    Why: the same wrenches (to the soles' own height and slip: the foot tolerances) from 3 + 6
+    inputs instead of the RNEA, two sole Jacobians and a 6 x 6 solve in every joint; its
+    Jacobian is a small fraction of theirs (see :class:`FootWrench`)."""
+    pl = ca.vertcat(feet["left"][0], feet["left"][1], 0)
+    d = ca.vertcat(feet["right"][0], feet["right"][1], 0) - pl
+    f = ca.DM([0.0, 0.0, weight_n])
+    total = ca.vertcat(f, ca.cross(com - pl, f))  # about the left sole origin
+    shift = ca.vertcat(ca.horzcat(ca.SX.eye(3), ca.SX(3, 3)), ca.horzcat(ca.skew(d), ca.SX.eye(3)))
+    x = ca.horzcat(ca.SX.eye(6), shift)  # (6, 12): both wrenches about the left sole origin
+    dw = ca.DM(np.tile(np.r_[1.0, 1.0, 1.0, [moment_weight**-2.0] * 3], 2))
+    xd = x * ca.repmat(dw.T, 6, 1)
+    return dw * ca.mtimes(x.T, ca.solve(ca.mtimes(xd, x.T), total))
 
 
 @dataclass
@@ -776,12 +799,20 @@ class FootWrench(ConstraintTerm):
     (a - margin) f_z`` and ``m_x -/+ (b - margin) f_z`` (CoP ``(-m_y / f_z, m_x / f_z)``
     inside ``[-a, a] x [-b, b]`` shrunk by the margin): linear in the wrench, so the rows
     never divide by ``f_z``. The wrenches are the min-norm split of the whole-body inverse
-    dynamics (angular momentum included): the quasi-static split in the rows plus the dynamic
-    remainder lagged by one solve (:meth:`lag`; why: :class:`TorqueLimits`). This replaces
-    the cart-table ZMP (:class:`ZmpInSupport`) per foot; the CoM term stays.
+    dynamics (angular momentum included, :meth:`exact_rows`); the rows model them by the
+    CoM's weight split between the foot poses (:func:`weight_split`: the quasi-static split,
+    exact where the soles are at their foot poses), the rest lagged by one solve
+    (:mod:`casretarget.check.lagged`; why: :class:`TorqueLimits`). This replaces the
+    cart-table ZMP (:class:`ZmpInSupport`) per foot; the CoM term stays.
 
-    Off by default (``cop_margin_m < 0``; the issue suggests 0.01): its rows carry the
-    quasi-static whole-body statics, whose cost :class:`TorqueLimits` measured.
+    Why that model: with the whole-body statics (RNEA, sole Jacobians, a 6 x 6 solve in every
+    joint) the G1 frame Jacobian had 60.6k instructions (8.2k without the term); with the
+    CoM's weight 12.8k. The G1 squat's interior-point solve with the term: 1.30 -> 1.70 s
+    (34 iterations against 32; with :class:`TorqueLimits` too: 2.70 s), same process.
+
+    Off by default (``cop_margin_m < 0``; the issue suggests 0.01): on, those 1.31x would
+    take the speed benchmark's G1 ratio to mink from 0.103 to ~0.08, below issue #14's 0.1,
+    and the problems where the rows bind need lagged rounds (``results/bench/dynamics.md``).
     """
 
     kind: ClassVar[str] = "foot_wrench"
@@ -789,7 +820,7 @@ class FootWrench(ConstraintTerm):
     tolerance_fields: ClassVar[tuple[str, ...]] = (
         "cop_margin_m", "friction_coefficient", "min_foot_load_ratio",
     )  # fmt: skip
-    needs_support_torques: ClassVar[bool] = True
+    needs_support_torques: ClassVar[bool] = False  # its model: weight_split
     lagged: ClassVar[bool] = True
 
     margin_m: float = -1.0
@@ -832,12 +863,13 @@ class FootWrench(ConstraintTerm):
         return np.tile(lo, 2), np.tile(hi, 2)
 
     def frame(self, ctx):
-        if not self.active or ctx.support_wrenches is None or not self.half_sizes:
+        if not self.active or not self.half_sizes:
             return None
+        split = weight_split(ctx.com, ctx.feet, self.weight_n)
         rows = []
         for i, side in enumerate(SIDES):
             rot = ctx.soles[side][0]
-            w = ctx.support_wrenches[6 * i : 6 * i + 6]
+            w = split[6 * i : 6 * i + 6]
             local = ca.vertcat(ca.mtimes(rot.T, w[0:3]), ca.mtimes(rot.T, w[3:6]))
             rows.append(ca.mtimes(ca.DM(self._matrix(side)), local))
         return Residual(ca.vertcat(*rows), *self._bounds())
@@ -862,10 +894,10 @@ class FootWrench(ConstraintTerm):
             out.append(local @ self._matrix(side).T)
         return np.hstack(out)
 
-    def lag(self, s):
-        if s.wrenches is None or s.static_wrenches is None or not self.half_sizes:
+    def exact_rows(self, s):
+        if s.wrenches is None or not self.half_sizes:
             return None
-        return self._rows(s, s.wrenches) - self._rows(s, s.static_wrenches)
+        return self._rows(s, s.wrenches)
 
     def measure(self, s):
         """Per sole, of the inverse-dynamics wrench: ``foot_cop_margin_<side>_m`` (signed
