@@ -72,6 +72,7 @@ def _summary(rep: dict, out: Path) -> None:
     rounds = (
         f", {dyn['rounds']} lagged-dynamics round(s): "
         + "+".join(map(str, dyn["iterations"]))
+        + (f", a round ended {dyn['failed']}: the last solution kept" if dyn.get("failed") else "")
         + ("" if dyn["within"] else ", dynamics NOT within tolerance")
         if dyn and dyn["rounds"]
         else ""

@@ -188,3 +188,22 @@ def test_leaving_the_lagged_rows_curvature_out_keeps_the_solution(monkeypatch):
     # speed benchmark's objectives agree with Ipopt's to 3e-5)
     assert gn.objective == pytest.approx(ex.objective, rel=5e-5)
     np.testing.assert_allclose(gn.trajectory.joints, ex.trajectory.joints, atol=1e-3)
+
+
+def test_a_round_that_does_not_solve_keeps_the_last_solution():
+    """A sole margin the fast squat cannot keep: the first solve meets the model rows (25 mm)
+    but its exact margin is 21 mm; the shifted round does not solve. The run keeps and reports
+    the first solution, says which round failed, and is not within its dynamics."""
+    opts = {"compile": "no", "max_iter": 80, "fallback": "none"}  # the first solve: 48
+    raw = {**FAST, "solver": {"name": "interior-point", "options": opts},
+           "tolerances": {"cop_margin_m": 0.025}}  # fmt: skip
+    r = smooth(problem_from_dict(raw))
+    rep = report_dict(r)
+    dyn = rep["solver"]["dynamics"]
+    assert dyn["failed"] and dyn["rounds"] == 1 and not dyn["within"]
+    assert r.solve.success  # the kept solution's own status
+    assert r.max_violation["foot_cop_min_margin_m"] == pytest.approx(
+        dyn["measures"][0]["foot_cop_min_margin_m"]
+    )
+    assert not rep["within_tolerance"]["foot_cop_min_margin_m"]
+    assert rep["solver"]["iterations"] == sum(dyn["iterations"])

@@ -49,6 +49,8 @@ class LaggedRounds:
             term's row units (0 without rounds).
         measures: The lagged terms' exact measures (``max_violation`` entries) after each
             solve.
+        failed: The solver status of a round that did not solve (its shifted rows can be
+            infeasible: the previous solution is kept and reported), else empty.
     """
 
     rounds: int = 0
@@ -56,6 +58,7 @@ class LaggedRounds:
     iterations: tuple[int, ...] = ()
     max_lag_change: float = 0.0
     measures: tuple[dict, ...] = ()
+    failed: str = ""
 
     def as_dict(self) -> dict:
         """JSON-ready."""
@@ -65,6 +68,7 @@ class LaggedRounds:
             "iterations": list(self.iterations),
             "max_lag_change": self.max_lag_change,
             "measures": [dict(m) for m in self.measures],
+            "failed": self.failed,
         }
 
 
@@ -150,7 +154,8 @@ def run_rounds(
         max_rounds: Solves after the first at most.
 
     Returns:
-        The last result (iterations and solve time summed over the rounds) and the summary.
+        The last result that solved (iterations and solve time summed over every solve) and
+        the summary.
     """
     terms = lagged_terms(nlp.terms)
     out = LaggedRounds(iterations=(result.iterations,))
@@ -174,9 +179,13 @@ def run_rounds(
         for i, (term, lag) in enumerate(zip(terms, lags, strict=True)):
             shift_bounds(nlp, term, lag, base, None if previous is None else previous[i])
         previous, nlp.w0 = lags, np.asarray(result.w, float)
-        result = solve()
-        out.rounds, out.iterations = k + 1, (*out.iterations, result.iterations)
-        total_time += result.solve_time_s
+        attempt = solve()
+        out.rounds, out.iterations = k + 1, (*out.iterations, attempt.iterations)
+        total_time += attempt.solve_time_s
+        if not attempt.success:  # keep the last solution that solved (it is measured)
+            out.failed = attempt.status
+            break
+        result = attempt
     result.iterations, result.solve_time_s = int(sum(out.iterations)), total_time
     return result, out
 
