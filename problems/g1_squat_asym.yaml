@@ -12,9 +12,9 @@ dt: 0.01
 n_basis: 30
 # The whole-body dynamics rows on (torque_ratio, cop_margin_m): without them the plan asks
 # the unloaded left sole for a centre of pressure 4.8 mm outside it (min-norm split of the
-# inverse dynamics); with them 10.4 mm inside after 3 lagged rounds, the simulated CoP margin
-# of the support 24.0 -> 62.9 mm, CoP prediction 8.6 -> 7.2 mm, solve 2.4 -> 13 s
-# (results/bench/dynamics.md).
+# inverse dynamics); with them 9.7 mm inside after one lagged round, the simulated CoP margin
+# of the support 24.0 -> 48.8 mm, CoP prediction 8.6 -> 7.3 mm, solve 2.4 -> 7.5 s
+# (results/bench/dynamics.md; before: its run at 8380569).
 tolerances: {foot_height_m: 0.001, foot_tilt_deg: 0.1, foot_slip_m: 0.001, foot_yaw_deg: 0.5,
              com_margin_m: 0.02,
              end_velocity_rad_s: 0.05, end_acceleration_rad_s2: 0.15,
