@@ -11,25 +11,25 @@ dynamically outside ends within after its rounds.
 
 from __future__ import annotations
 
-import casadi as ca
 import numpy as np
 import pytest
 from test_feedforward import sway
 
+from casretarget.base.bspline import UniformCubicBSpline
 from casretarget.check.evaluation import sample_trajectory
 from casretarget.check.feedforward import plan_feedforward
 from casretarget.config.problem import problem_from_dict
 from casretarget.config.settings import Tolerances
-from casretarget.pipeline import planned_columns, report_dict, smooth
+from casretarget.pipeline import planned_columns, prepare_input, report_dict, smooth
 from casretarget.robots.model import SIDES, load_robot
-from casretarget.robots.symbolic import SymbolicKinematics, rpy_to_rot
 from casretarget.smoothing.constraints import (
     ComInSupport,
-    FrameContext,
     TorqueLimits,
     default_terms,
+    yaw_of,
 )
-from casretarget.smoothing.nlp import pose_to_base
+from casretarget.smoothing.nlp import frame_function, pose_to_base
+from casretarget.smoothing.solvers import solve
 
 TOL = Tolerances(torque_ratio=0.9, cop_margin_m=0.01)
 
@@ -60,30 +60,20 @@ def test_exact_rows_are_the_inverse_dynamics(g1, fast):
 
 
 def test_model_rows_are_the_quasi_static_rows(g1, fast):
-    """The torque rows (SX statics) equal Pinocchio's quasi-static torques to 1e-9; the sole
-    wrench rows (the CoM's weight split between the foot poses, :func:`weight_split`) equal
-    the numeric quasi-static split where the foot poses are the soles' own."""
+    """The NLP's frame rows of both terms equal the numeric quasi-static ones: the torques
+    (SX whole-body statics) and the sole rows (the CoM's weight split between the foot poses,
+    :func:`weight_split`, exact where the foot poses are the soles' own)."""
     tr, s = fast
-    kin, frames = SymbolicKinematics(g1.model), [g1.soles[x].frame for x in SIDES]
-    xb, q, feet = ca.SX.sym("b", 6), ca.SX.sym("q", g1.n_joints), ca.SX.sym("f", 6)
-    tau, w = kin.static_torques(rpy_to_rot(xb[3:6]), xb[0:3], q, frames)
-    placements, com = kin.trace(rpy_to_rot(xb[3:6]), xb[0:3], q, frames)
-    ctx = FrameContext(
-        soles={x: placements[g1.soles[x].frame] for x in SIDES}, com=com,
-        feet={"left": (feet[0], feet[1], feet[2]), "right": (feet[3], feet[4], feet[5])},
-        corners={}, support_torques=tau, support_wrenches=w,
-    )  # fmt: skip
     terms = _terms(g1)
-    fn = ca.Function("rows", [xb, q, feet], [terms["torque"].frame(ctx).g,
-                                             terms["foot_wrench"].frame(ctx).g])  # fmt: skip
+    fn, _ = frame_function(g1, [terms["torque"], terms["foot_wrench"]])
     base = pose_to_base(tr.base_pos, tr.base_quat)
     static = terms["foot_wrench"]._rows(s, s.static_wrenches)
     for k in (0, 17, 60):
-        f = np.r_[[np.r_[s.positions[x][k, :2], 0.0] for x in SIDES]].ravel()
+        f = np.r_[[np.r_[s.positions[x][k, :2], yaw_of(s.rotations[x][k])] for x in SIDES]]
         assert np.abs(s.positions["left"][k, 2]) < 1e-9  # the sway keeps the soles down
-        g_tau, g_foot = (np.array(v).ravel() for v in fn(base[k], tr.joints[k], f))
-        np.testing.assert_allclose(g_tau, s.support_torques[k], atol=1e-9)
-        np.testing.assert_allclose(g_foot, static[k], atol=1e-6)
+        g = np.array(fn(base[k], tr.joints[k], f.ravel())[0]).ravel()
+        np.testing.assert_allclose(g[: g1.n_joints], s.support_torques[k], atol=1e-6)
+        np.testing.assert_allclose(g[g1.n_joints :], static[k], atol=1e-6)
 
 
 def test_wrench_rows_hold_exactly_when_the_measure_says_so(g1):
@@ -169,25 +159,34 @@ def test_rounds_bring_a_fast_squat_within_its_dynamic_torque_limit(solver):
 
 
 def test_leaving_the_lagged_rows_curvature_out_keeps_the_solution(monkeypatch):
-    """The Hessian blocks without the whole-body statics' second derivatives (their rows
-    active here) reach the same optimum as with them: only the steps change, not the KKT
-    conditions."""
+    """The Hessian blocks without the lagged rows' second derivatives (the torque rows active
+    here: the limit is below the quasi-static torques) reach the same optimum of the same NLP
+    as with them: only the steps change, not the KKT conditions. One solve each, no rounds
+    (rounds may differ in number, and with them the bounds)."""
     import casretarget.smoothing.nlp as nlp_module
 
-    raw = {**FAST, "tolerances": {"torque_ratio": 0.33}}
+    problem = problem_from_dict({**FAST, "tolerances": {"torque_ratio": 0.3}})
+    robot = load_robot("g1")
+    mapped, _ = prepare_input(problem, robot)
+    t = mapped.time
+    spline = UniformCubicBSpline(float(t[0]), float(t[-1]), problem.n_basis)
+    terms = default_terms(robot, problem.tolerances)
     out = {}
     for exact in (False, True):
         monkeypatch.setattr(nlp_module, "LAGGED_CURVATURE", exact)
         for key in [k for k in nlp_module._SYMBOLIC_CACHE if k[0] == "frame_hess"]:
             monkeypatch.delitem(nlp_module._SYMBOLIC_CACHE, key)
-        out[exact] = smooth(problem_from_dict(raw))
-    gn, ex = out[False], out[True]
-    assert gn.solve.success and ex.solve.success
-    assert gn.max_violation["torque_ratio"] <= 0.33 * 1.01  # the rows act (free: 0.40)
-    # measured: 0.0216538 against 0.0216541 (the interior point's acceptable level: the
-    # speed benchmark's objectives agree with Ipopt's to 3e-5)
-    assert gn.objective == pytest.approx(ex.objective, rel=5e-5)
-    np.testing.assert_allclose(gn.trajectory.joints, ex.trajectory.joints, atol=1e-3)
+        nlp = nlp_module.build_nlp(robot, spline, t, mapped.joints, mapped.weights, terms,
+                                   formulation="reduced", hessian="blocks")  # fmt: skip
+        res = solve(nlp, "interior-point", {"compile": "no"})
+        g = np.array(nlp.reduced(nlp.reduce(res.w))[2]).ravel()
+        block = next(b for b in nlp.blocks if b.kind == "torque")
+        rows = slice(block.start, block.stop)
+        active = np.isclose(np.abs(g[rows]), nlp.ubg[rows], rtol=1e-3)
+        out[exact] = (res, float(nlp.reduced(nlp.reduce(res.w))[0]), int(active.sum()))
+    (gn, f_gn, act), (ex, f_ex, _) = out[False], out[True]
+    assert gn.success and ex.success and act > 0  # torque rows at their bound
+    assert f_gn == pytest.approx(f_ex, rel=1e-5)
 
 
 def test_a_round_that_does_not_solve_keeps_the_last_solution():

@@ -109,7 +109,9 @@ def test_frame_and_window_hooks_match_finite_differences(kind, terms, robot):
             f0,
             rng.standard_normal(len(tq)),
             10 * rng.standard_normal(robot.n_joints if support is not None else 0),
-            (np.tile([5, 5, 150, 2, 2, 1], 2) * rng.standard_normal(12))[: 12 * len(extra) // 2],
+            (np.tile([5, 5, 150, 2, 2, 1], 2) * rng.standard_normal(12))[
+                : 12 if support is not None else 0
+            ],
         ]
     )
     out = term.frame(ctx)

@@ -141,8 +141,9 @@ def test_registry_kinds_and_penalty_weights():
         "torque": 1e-1,
         "foot_wrench": 1e-2,
     }
-    needs = [False] * 9 + [True, False] + [True, False]  # leg_torque, torque
-    assert [t.needs_support_torques for t in C.TERM_TYPES] == needs
+    supported = ["leg_torque", "torque"]
+    assert [t.kind for t in C.TERM_TYPES if t.needs_support_torques] == supported
+    assert [t.kind for t in C.TERM_TYPES if t.needs_weight_split] == ["foot_wrench"]
     assert [t.kind for t in C.TERM_TYPES if t.lagged] == ["torque", "foot_wrench"]
     assert EXACT == 1e-6
 

@@ -79,6 +79,8 @@ class FrameContext:
             term sets ``needs_support_torques``.
         support_wrenches: The sole wrenches of that split (12,) ``[f_l, m_l, f_r, m_r]``
             [N, N m], world axes about each sole frame origin (with ``support_torques``).
+        weight_wrenches: The same split from the CoM and the foot poses (12,)
+            (:func:`weight_split`), when a term sets ``needs_weight_split``.
     """
 
     soles: dict
@@ -88,6 +90,7 @@ class FrameContext:
     torques: dict = field(default_factory=dict)
     support_torques: ca.SX | None = None
     support_wrenches: ca.SX | None = None
+    weight_wrenches: ca.SX | None = None
 
 
 @dataclass
@@ -188,6 +191,8 @@ class ConstraintTerm:
 
     #: The frame hook reads ``FrameContext.support_torques`` (built only when a term asks).
     needs_support_torques: ClassVar[bool] = False
+    #: ... ``FrameContext.weight_wrenches`` (the same: built on demand).
+    needs_weight_split: ClassVar[bool] = False
     #: The frame rows are the quasi-static part of a dynamic quantity, :meth:`lag` the rest
     #: (the lagged dynamics of :mod:`casretarget.check.lagged`).
     lagged: ClassVar[bool] = False
@@ -720,8 +725,11 @@ class TorqueLimits(_TorqueRatioTerm):
     Off by default (``torque_ratio < 0``): its quasi-static rows alone took the G1 squat's
     interior-point solve 1.22 -> 2.0 s (inactive, same process; first compile 50 s; their
     own curvature is left out of the Hessian blocks since: :func:`~casretarget.smoothing.nlp.
-    curved_rows`). Unlike the sole wrenches (:func:`weight_split`) the joint torques have no
-    cheap model: each depends on the whole subtree's configuration.
+    curved_rows`). A cheaper model was measured and dropped: the torques holding the CoM's
+    weight split (:func:`weight_split`) by subtree moments, no Jacobians (equal to the statics
+    to 1e-14 given the same wrenches; frame Jacobian 52.6k -> 9.4k instructions on G1). Alone
+    it solved the G1 squat in 1.88 s against 2.0 s, but with :class:`FootWrench` on in 63
+    iterations / 3.5 s against 38 / 2.7 s (its rows then depend on the foot poses too).
     """
 
     kind: ClassVar[str] = "torque"
@@ -820,7 +828,7 @@ class FootWrench(ConstraintTerm):
     tolerance_fields: ClassVar[tuple[str, ...]] = (
         "cop_margin_m", "friction_coefficient", "min_foot_load_ratio",
     )  # fmt: skip
-    needs_support_torques: ClassVar[bool] = False  # its model: weight_split
+    needs_weight_split: ClassVar[bool] = True
     lagged: ClassVar[bool] = True
 
     margin_m: float = -1.0
@@ -865,7 +873,9 @@ class FootWrench(ConstraintTerm):
     def frame(self, ctx):
         if not self.active or not self.half_sizes:
             return None
-        split = weight_split(ctx.com, ctx.feet, self.weight_n)
+        split = ctx.weight_wrenches
+        if split is None:
+            split = weight_split(ctx.com, ctx.feet, self.weight_n)
         rows = []
         for i, side in enumerate(SIDES):
             rot = ctx.soles[side][0]

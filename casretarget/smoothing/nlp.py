@@ -63,6 +63,7 @@ from casretarget.smoothing.constraints import (
     FrameContext,
     SplineContext,
     WindowContext,
+    weight_split,
 )
 from casretarget.smoothing.derivatives import sparse_dm
 from casretarget.smoothing.layout import FORMULATIONS, Layout
@@ -243,14 +244,20 @@ def frame_function(
     support = wrenches = None
     if any(t.needs_support_torques and t.active for t in terms):
         support, wrenches = kin.static_torques(rpy_to_rot(xb[3:6]), xb[0:3], q, frames)
+    feet_poses = {"left": (feet[0], feet[1], feet[2]), "right": (feet[3], feet[4], feet[5])}
+    split = None
+    if any(t.needs_weight_split and t.active for t in terms):
+        weight = kin.total_mass * float(np.linalg.norm(robot.model.gravity.linear))
+        split = weight_split(com, feet_poses, weight)
     ctx = FrameContext(
         soles={s: pl[robot.soles[s].frame] for s in SIDES},
         com=com,
-        feet={"left": (feet[0], feet[1], feet[2]), "right": (feet[3], feet[4], feet[5])},
+        feet=feet_poses,
         corners={s: robot.soles[s].corners() for s in SIDES},
         torques={j: tq[i] for j, i in zip(wanted, ids, strict=True)},
         support_torques=support,
         support_wrenches=wrenches,
+        weight_wrenches=split,
     )
     rows, blocks, start = [], [], 0
     for term in terms:
