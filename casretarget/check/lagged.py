@@ -33,7 +33,8 @@ from casretarget.check.evaluation import sample_trajectory
 from casretarget.smoothing.constraints import ConstraintTerm, Samples
 from casretarget.smoothing.result import SolveResult
 
-#: Solves after the first at most (``results/bench/dynamics.md``: one round where any was needed).
+#: Solves after the first at most (``results/bench/dynamics.md``: one round on the shipped
+#: problems where any was needed; the video squat at real speed two).
 MAX_ROUNDS = 4
 
 
