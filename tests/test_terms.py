@@ -88,8 +88,7 @@ def test_frame_and_window_hooks_match_finite_differences(kind, terms, robot):
     com, feet = ca.SX.sym("com", 3), ca.SX.sym("feet", 6)
     tq = {j: ca.SX.sym(f"tau_{j}") for j in term.torque_joints()}
     support = ca.SX.sym("support", robot.n_joints) if term.needs_support_torques else None
-    wrenches = ca.SX.sym("wrenches", 12) if term.needs_support_torques else None
-    extra = [support, wrenches] if support is not None else []
+    extra = [support] if support is not None else []
     x = ca.vertcat(*rpy.values(), *pos.values(), com, feet, *tq.values(), *extra)
     ctx = FrameContext(
         soles={s: (rpy_to_rot(rpy[s]), pos[s]) for s in SIDES},
@@ -98,7 +97,6 @@ def test_frame_and_window_hooks_match_finite_differences(kind, terms, robot):
         corners={s: robot.soles[s].corners() for s in SIDES},
         torques=tq,
         support_torques=support,
-        support_wrenches=wrenches,
     )
     f0 = feet_near(rng)
     x0 = np.concatenate(
@@ -109,9 +107,6 @@ def test_frame_and_window_hooks_match_finite_differences(kind, terms, robot):
             f0,
             rng.standard_normal(len(tq)),
             10 * rng.standard_normal(robot.n_joints if support is not None else 0),
-            (np.tile([5, 5, 150, 2, 2, 1], 2) * rng.standard_normal(12))[
-                : 12 if support is not None else 0
-            ],
         ]
     )
     out = term.frame(ctx)

@@ -31,6 +31,7 @@ from casretarget.base.errors import SolverError
 from casretarget.base.trajectory import Trajectory
 from casretarget.check.evaluation import sample_trajectory
 from casretarget.smoothing.constraints import ConstraintTerm, Samples
+from casretarget.smoothing.derivatives import mapped
 from casretarget.smoothing.result import SolveResult
 
 #: Solves after the first at most (``results/bench/dynamics.md``: one round on the shipped
@@ -91,12 +92,17 @@ def terms_within(terms: list[ConstraintTerm], mv: dict) -> bool:
     return all(all(term.within(mv).values()) for term in terms)
 
 
+def _frame_block(nlp, term: ConstraintTerm):
+    """The :class:`~casretarget.smoothing.nlp.Block` of ``term``'s frame rows."""
+    return next(b for b in nlp.blocks if b.kind == term.kind and b.per_frame)
+
+
 def frame_rows(nlp, w: np.ndarray) -> np.ndarray:
     """The NLP's frame rows at ``w``: (N_T, rows of a sample) (the frame function mapped)."""
     c, base, feet = nlp.unpack(w)
     q = nlp.spline.evaluate(c, nlp.time)
     nt = nlp.n_frames
-    fmap = nlp.frame_function.map(nt)
+    fmap = mapped(nlp.frame_function, nt)
     return np.array(fmap(base.T, q.T, np.tile(feet.ravel()[:, None], (1, nt)))[0]).T
 
 
@@ -112,8 +118,7 @@ def lag_of(nlp, term: ConstraintTerm, s: Samples, model: np.ndarray) -> np.ndarr
     exact = term.exact_rows(s)
     if exact is None:
         raise SolverError(f"term {term.kind!r} has lagged rows but no exact rows on these samples")
-    block = next(b for b in nlp.blocks if b.kind == term.kind and b.per_frame)
-    nt = nlp.n_frames
+    block, nt = _frame_block(nlp, term), nlp.n_frames
     rows = model[:, block.start // nt : block.stop // nt]
     return np.nan_to_num(np.asarray(exact, float) - rows)
 
@@ -130,7 +135,7 @@ def shift_bounds(
 
     The frame block of a term holds residual r of sample t at ``start + r N_T + t``
     (:func:`casretarget.smoothing.nlp.build_nlp`); the reduced bounds share those rows."""
-    block = next(b for b in nlp.blocks if b.kind == term.kind and b.per_frame)
+    block = _frame_block(nlp, term)
     rows = slice(block.start, block.stop)
     now = np.asarray(lag, float)
     low, high = (now, now) if previous is None else (np.minimum(now, previous),

@@ -77,9 +77,8 @@ class FrameContext:
             soles carrying the weight (min-norm wrench split,
             :meth:`~casretarget.robots.symbolic.SymbolicKinematics.static_torques`), when a
             term sets ``needs_support_torques``.
-        support_wrenches: The sole wrenches of that split (12,) ``[f_l, m_l, f_r, m_r]``
-            [N, N m], world axes about each sole frame origin (with ``support_torques``).
-        weight_wrenches: The same split from the CoM and the foot poses (12,)
+        weight_wrenches: The sole wrenches of that split (12,) ``[f_l, m_l, f_r, m_r]``
+            [N, N m] (world axes, about each sole origin) from the CoM and the foot poses
             (:func:`weight_split`), when a term sets ``needs_weight_split``.
     """
 
@@ -89,7 +88,6 @@ class FrameContext:
     corners: dict
     torques: dict = field(default_factory=dict)
     support_torques: ca.SX | None = None
-    support_wrenches: ca.SX | None = None
     weight_wrenches: ca.SX | None = None
 
 
@@ -193,8 +191,8 @@ class ConstraintTerm:
     needs_support_torques: ClassVar[bool] = False
     #: ... ``FrameContext.weight_wrenches`` (the same: built on demand).
     needs_weight_split: ClassVar[bool] = False
-    #: The frame rows are the quasi-static part of a dynamic quantity, :meth:`lag` the rest
-    #: (the lagged dynamics of :mod:`casretarget.check.lagged`).
+    #: The frame rows model a dynamic quantity, :meth:`exact_rows` is its exact value (the
+    #: lagged dynamics of :mod:`casretarget.check.lagged`).
     lagged: ClassVar[bool] = False
 
     kind: ClassVar[str] = ""
@@ -717,8 +715,8 @@ class TorqueLimits(_TorqueRatioTerm):
 
     The rows are the quasi-static torques (symbolic, exact) plus a per-sample offset: the
     dynamic remainder ``tau_ID - tau_static`` measured with Pinocchio at the previous solution
-    (:meth:`lag`, the rounds of :mod:`casretarget.check.lagged`). Why lagged: the SX
-    Jacobian of the full ``RNEA(q, v, a)`` with its stance-foot base motion has 386k
+    (:meth:`exact_rows` minus the rows, the rounds of :mod:`casretarget.check.lagged`). Why
+    lagged: the SX Jacobian of the full ``RNEA(q, v, a)`` with its stance-foot base motion has 386k
     instructions per sample on G1 (the frame rows' whole Newton block: ~45k), and evaluated
     compiled over the 485 samples of the G1 squat it took 0.90 s, against 41 ms for a whole
     interior-point iteration today. The measure is the full inverse dynamics all the same.
@@ -889,20 +887,17 @@ class FootWrench(ConstraintTerm):
                  "cop_front", "cop_back", "cop_left", "cop_right")  # fmt: skip
         return [f"foot_wrench_{s}_{n}" for s in SIDES for n in names]
 
+    @staticmethod
+    def _local(s: Samples, wrenches: np.ndarray, i: int) -> np.ndarray:
+        """Sole ``i``'s wrench (N, 6) ``[f, m]`` in its own frame, from world axes."""
+        rt = s.rotations[SIDES[i]].transpose(0, 2, 1)
+        return np.concatenate([np.einsum("nij,nj->ni", rt, wrenches[:, i, k : k + 3])
+                               for k in (0, 3)], axis=1)  # fmt: skip
+
     def _rows(self, s: Samples, wrenches: np.ndarray) -> np.ndarray:
         """The rows' values (N, 18) of sole wrenches (N, 2, 6) in world axes."""
-        out = []
-        for i, side in enumerate(SIDES):
-            rt = s.rotations[side].transpose(0, 2, 1)
-            local = np.concatenate(
-                [
-                    np.einsum("nij,nj->ni", rt, wrenches[:, i, :3]),
-                    np.einsum("nij,nj->ni", rt, wrenches[:, i, 3:]),
-                ],
-                axis=1,
-            )
-            out.append(local @ self._matrix(side).T)
-        return np.hstack(out)
+        return np.hstack([self._local(s, wrenches, i) @ self._matrix(side).T
+                          for i, side in enumerate(SIDES)])  # fmt: skip
 
     def exact_rows(self, s):
         if s.wrenches is None or not self.half_sizes:
@@ -914,14 +909,13 @@ class FootWrench(ConstraintTerm):
         distance of its CoP to its own sole rectangle, NaN where ``f_z <= 0``),
         ``foot_load_<side>_ratio`` (``f_z`` / weight) and ``foot_friction_<side>_ratio``
         (``|f_t| / (mu f_z)``, NaN where ``f_z <= 0``)."""
-        n, out = len(s.time), dict[str, np.ndarray]()
+        out = dict[str, np.ndarray]()
         if s.wrenches is None:
             return out
         weight = self.weight_n or float(np.abs(s.wrenches[0, :, 2].sum())) or 1.0
         for i, side in enumerate(SIDES):
-            rt = s.rotations[side].transpose(0, 2, 1)
-            f = np.einsum("nij,nj->ni", rt, s.wrenches[:, i, :3])
-            m = np.einsum("nij,nj->ni", rt, s.wrenches[:, i, 3:])
+            local = self._local(s, s.wrenches, i)
+            f, m = local[:, :3], local[:, 3:]
             a, b = (s.robot.soles[side].length / 2, s.robot.soles[side].width / 2)
             ok = f[:, 2] > 0
             fz = np.where(ok, f[:, 2], 1.0)
@@ -931,7 +925,6 @@ class FootWrench(ConstraintTerm):
             out[f"foot_load_{side}_ratio"] = f[:, 2] / weight
             fric = np.linalg.norm(f[:, :2], axis=1) / (self.friction * fz)
             out[f"foot_friction_{side}_ratio"] = np.where(ok, fric, np.nan)
-        assert all(len(v) == n for v in out.values())
         return out
 
     def violation(self, res):

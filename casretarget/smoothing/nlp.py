@@ -241,9 +241,9 @@ def frame_function(
         if ids
         else (*kin.trace(rpy_to_rot(xb[3:6]), xb[0:3], q, frames), {})
     )
-    support = wrenches = None
+    support = None
     if any(t.needs_support_torques and t.active for t in terms):
-        support, wrenches = kin.static_torques(rpy_to_rot(xb[3:6]), xb[0:3], q, frames)
+        support = kin.static_torques(rpy_to_rot(xb[3:6]), xb[0:3], q, frames)[0]
     feet_poses = {"left": (feet[0], feet[1], feet[2]), "right": (feet[3], feet[4], feet[5])}
     split = None
     if any(t.needs_weight_split and t.active for t in terms):
@@ -256,7 +256,6 @@ def frame_function(
         corners={s: robot.soles[s].corners() for s in SIDES},
         torques={j: tq[i] for j, i in zip(wanted, ids, strict=True)},
         support_torques=support,
-        support_wrenches=wrenches,
         weight_wrenches=split,
     )
     rows, blocks, start = [], [], 0
