@@ -568,6 +568,35 @@ def test_jacobian_operator_equals_the_scaled_csr(g1, zmp):
     assert abs(k_op - k_csr).max() <= 1e-14 * abs(k_csr).max()
 
 
+def test_two_threads_give_the_same_operator_products_and_matrix(g1, monkeypatch):
+    """The Jacobian operator's batched products by halves of the samples and the condensed
+    matrix's sums by halves of its rows, on a second thread: the same numbers as on one (the
+    halves only split independent rows)."""
+    from casretarget.smoothing import numeric
+    from casretarget.smoothing.condensed import CondensedAssembly
+
+    monkeypatch.setenv("CASRETARGET_THREADS", "2")
+    nlp = _problem(g1, n=30)
+    rows = numeric.NumericRows(nlp, compile_blocks=False)
+    rng = np.random.default_rng(9)
+    x = nlp.w0 + 0.01 * rng.normal(size=nlp.w0.size)
+    s = rng.uniform(0.1, 10.0, rows.m)
+    op = rows.operator(x, s)
+    v, u = rng.normal(size=op.shape[1]), rng.normal(size=op.shape[0])
+    one = (op @ v, op.T @ u)
+    monkeypatch.setattr(numeric, "HALVES_MIN_SAMPLES", 0)
+    two = (op @ v, op.T @ u)
+    assert all(np.array_equal(a, b) for a, b in zip(one, two, strict=True))
+    asm = CondensedAssembly(nlp, time_order(nlp), 1.0, s, compile_blocks=False)
+    y, sig = rng.normal(size=rows.m), rng.uniform(0.1, 10, rows.m)
+    d = rng.uniform(0, 1, op.shape[1])
+    asm.parallel = True
+    k_two = asm.matrix(x, y, op, sig, d)
+    asm.parallel = False
+    k_one = asm.matrix(x, y, op, sig, d)
+    assert np.array_equal(k_two.data, k_one.data) and np.array_equal(k_two.indices, k_one.indices)
+
+
 @pytest.mark.parametrize("floor", [1e-2, 0.0])
 def test_barrier_floor_follows_the_row_infeasibility(nlp, monkeypatch, floor):
     """Mehrotra's barrier never drops below ``SAFEGUARD_ABS`` x the row infeasibility of the

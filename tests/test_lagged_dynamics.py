@@ -189,20 +189,35 @@ def test_leaving_the_lagged_rows_curvature_out_keeps_the_solution(monkeypatch):
     assert f_gn == pytest.approx(f_ex, rel=1e-5)
 
 
-def test_a_round_that_does_not_solve_keeps_the_last_solution():
-    """A sole margin the fast squat cannot keep: the first solve meets the model rows (25 mm)
-    but its exact margin is 21 mm; the shifted round does not solve. The run keeps and reports
-    the first solution, says which round failed, and is not within its dynamics."""
-    opts = {"compile": "no", "max_iter": 80, "fallback": "none"}  # the first solve: 48
+def test_a_round_that_does_not_solve_keeps_the_last_solution(monkeypatch):
+    """A torque limit the fast squat's first solve meets on the model rows (statics) but not
+    on the exact ones (0.407 > 0.4 measured): a round is needed, and it does not solve
+    (made to fail here: which margin a real solver fails on moves with its settings). The
+    run keeps and reports the first solution, says which round failed, and is not within its
+    dynamics."""
+    import dataclasses
+
+    import casretarget.pipeline as pipeline
+    from casretarget.check import lagged
+
+    def failing(nlp, solve, result, trajectory, *args, **kwargs):
+        def fail():
+            attempt = solve()
+            return dataclasses.replace(attempt, success=False, status="Maximum_Iterations_Exceeded")
+
+        return lagged.run_rounds(nlp, fail, result, trajectory, *args, **kwargs)
+
+    monkeypatch.setattr(pipeline, "run_rounds", failing)
+    opts = {"compile": "no", "fallback": "none"}
     raw = {**FAST, "solver": {"name": "interior-point", "options": opts},
-           "tolerances": {"cop_margin_m": 0.025}}  # fmt: skip
+           "tolerances": {"torque_ratio": 0.4}}  # fmt: skip
     r = smooth(problem_from_dict(raw))
     rep = report_dict(r)
     dyn = rep["solver"]["dynamics"]
-    assert dyn["failed"] and dyn["rounds"] == 1 and not dyn["within"]
+    assert dyn["failed"] == "Maximum_Iterations_Exceeded" and dyn["rounds"] == 1
+    assert not dyn["within"] and len(dyn["measures"]) == 1
     assert r.solve.success  # the kept solution's own status
-    assert r.max_violation["foot_cop_min_margin_m"] == pytest.approx(
-        dyn["measures"][0]["foot_cop_min_margin_m"]
-    )
-    assert not rep["within_tolerance"]["foot_cop_min_margin_m"]
+    assert r.max_violation["torque_ratio"] == pytest.approx(dyn["measures"][0]["torque_ratio"])
+    assert r.max_violation["torque_ratio"] > 0.4
+    assert not rep["within_tolerance"]["torque_ratio"]
     assert rep["solver"]["iterations"] == sum(dyn["iterations"])

@@ -16,7 +16,7 @@ import signal
 from collections.abc import Callable, Iterable
 from typing import Any
 
-__all__ = ["cpu_count", "one_blas_thread", "run_pool"]
+__all__ = ["cpu_count", "in_pair", "one_blas_thread", "run_pool"]
 
 
 def one_blas_thread(fn: Callable) -> Callable:
@@ -66,6 +66,32 @@ def cpu_count() -> int:
         return max(1, len(os.sched_getaffinity(0)))
     except AttributeError:  # pragma: no cover - macOS, Windows
         return os.cpu_count() or 1
+
+
+_PAIR: list = []  # the one worker thread of in_pair, made on first use
+
+
+def in_pair(first: Callable[[], Any], second: Callable[[], Any], parallel: bool) -> tuple:
+    """``(first(), second())``: ``first`` on a worker thread while ``second`` runs here when
+    ``parallel``, else one after the other.
+
+    For numpy / scipy work that releases the GIL (large ufuncs, batched ``matmul``, sparse
+    products): the interior point's halves of one iteration's per-sample work. Why a thread
+    and not the process pool: the operands are the solver's own 10-50 MB buffers, which a
+    process would have to copy every call.
+    """
+    if not parallel:
+        return first(), second()
+    if not _PAIR:
+        from concurrent.futures import ThreadPoolExecutor
+
+        _PAIR.append(ThreadPoolExecutor(1, thread_name_prefix="casretarget-pair"))
+    fut = _PAIR[0].submit(first)
+    try:
+        b = second()
+    finally:
+        a = fut.result()  # waited for even when ``second`` raised: no work left running
+    return a, b
 
 
 def _init_worker() -> None:  # pragma: no cover - runs in worker processes

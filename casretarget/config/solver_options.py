@@ -250,7 +250,7 @@ class InteriorPointOptions(SolverOptions):
     factorisation: str = option("fronts", "string")
     compile: str = option("yes", "string")
     acceptable_iter: int = option(3, "integer")
-    acceptable_obj_change_tol: float = option(1e-5, "number")  # measured: InteriorPointSettings
+    acceptable_obj_change_tol: float = option(3e-5, "number")  # measured: InteriorPointSettings
     acceptable_constr_viol_tol: float = option(1e-4, "number")
     correctors: int = option(3, "integer")
     fallback: str = option("ipopt", "string")

@@ -24,7 +24,8 @@ import numpy as np
 import scipy.sparse as sp
 
 from casretarget.base.errors import SolverError
-from casretarget.smoothing.derivatives import buffered_map, compiled
+from casretarget.base.pool import in_pair
+from casretarget.smoothing.derivatives import buffered_map, compiled, threads
 
 __all__ = ["CondensedAssembly"]
 
@@ -189,6 +190,7 @@ class CondensedAssembly:
         self._interval_setup()
         self._feet_terms()
         self.slots: np.ndarray | None = None
+        self.parallel = threads() > 1
 
     # --- set-up ---------------------------------------------------------------------------
 
@@ -331,43 +333,43 @@ class CondensedAssembly:
             for p, (ka, kb) in enumerate(self.combos):
                 self.pad_bb[i, p, : e - a] = bv[:, ka] * bv[:, kb]
 
-    def _interval_values(self, m: np.ndarray) -> list[np.ndarray]:
+    def _interval_values(self, m: np.ndarray, lo: int, hi: int) -> list[np.ndarray]:
         """q-q (the coefficient blocks ``a >= b`` only: :meth:`_interval_pattern` puts each
         in the lower triangle)
         and q-feet parts of K, one batched product over the knot intervals: ``sum_t b_t[a]
         b_t[b] M_t,qq`` and ``sum_t b_t[a] M_t,qf``.
 
         Why batched and lower: 30 products per interval in a Python loop, all 16 block pairs,
-        cost 3.2 ms on the G1 squat, this 1.5 ms (same process)."""
-        nj, n_int = self.nj, len(self.ranges)
+        cost 3.2 ms on the G1 squat, this 1.5 ms (same process). ``lo:hi``: the knot
+        intervals to compute (their values are consecutive in the output)."""
+        nj, n_int = self.nj, hi - lo
         qs, fs = slice(6, 6 + nj), slice(6 + nj, 12 + nj)
-        width = self.pad_idx.shape[1]
-        mqq = m[:, qs, qs][self.pad_idx].reshape(n_int, width, nj * nj)
-        mqf = m[:, qs, fs][self.pad_idx].reshape(n_int, width, nj * 6)
-        return [np.matmul(self.pad_bb, mqq).ravel(), np.matmul(self.pad_b, mqf).ravel()]
+        idx = self.pad_idx[lo:hi]
+        width = idx.shape[1]
+        mqq = m[:, qs, qs][idx].reshape(n_int, width, nj * nj)
+        mqf = m[:, qs, fs][idx].reshape(n_int, width, nj * 6)
+        return [np.matmul(self.pad_bb[lo:hi], mqq).ravel(),
+                np.matmul(self.pad_b[lo:hi], mqf).ravel()]  # fmt: skip
 
     def _interval_pattern(self) -> tuple[np.ndarray, np.ndarray]:
-        """(rows, cols) of :meth:`_interval_values`."""
+        """(rows, cols) of :meth:`_interval_values`, all intervals at once (a loop over the
+        intervals and block pairs cost 118 ms on the full trial's 198 intervals)."""
         lay, nj = self.lay, self.nj
+        k0 = self.k0[[a for a, _ in self.ranges]]
+        cf = lay.coef_index(k0[:, None, None] + np.arange(4)[None, :, None],
+                            np.arange(nj)[None, None, :])  # (intervals, 4, nj)  # fmt: skip
+        ka, kb = (np.array(v) for v in zip(*self.combos, strict=True))
+        rq, cq = np.broadcast_arrays(cf[:, ka, :, None], cf[:, kb, None, :])
         fcols = lay.feet0 + np.arange(6)
-        rq, cq, rf, cf_ = [], [], [], []
-        for a, _ in self.ranges:
-            cf = lay.coef_index(self.k0[a] + np.arange(4)[:, None], np.arange(nj)[None, :])
-            for ka, kb in self.combos:
-                r, c = np.broadcast_arrays(cf[ka][:, None], cf[kb][None, :])
-                rq.append(r.ravel())
-                cq.append(c.ravel())
-            r, c = np.broadcast_arrays(fcols[None, None, :], cf[:, :, None])
-            rf.append(r.ravel())
-            cf_.append(c.ravel())
-        rows, cols = np.concatenate(rq + rf), np.concatenate(cq + cf_)
+        rf, cf_ = np.broadcast_arrays(fcols[None, None, None, :], cf[:, :, :, None])
+        rows = np.concatenate([rq.ravel(), rf.ravel()])
+        cols = np.concatenate([cq.ravel(), cf_.ravel()])
         # Of the off-diagonal coefficient blocks (a > b) only one of each pair of symmetric
         # entries is computed: put it in the lower triangle of the elimination order (where
         # an arm runs back in time, c_{k+1} is eliminated before c_k: time_groups with arms).
         # The diagonal blocks and the feet rows hold both triangles or the lower one already.
-        off = np.concatenate([np.full(len(r), ka != kb) for r, (ka, kb) in
-                              zip(rq, self.combos * len(self.ranges), strict=True)]
-                             + [np.zeros(len(r), bool) for r in rf])  # fmt: skip
+        off_q = np.broadcast_to((ka != kb)[None, :, None, None], rq.shape).ravel()
+        off = np.concatenate([off_q, np.zeros(rf.size, bool)])
         swap = off & (self.inv[rows] < self.inv[cols])
         return np.where(swap, cols, rows), np.where(swap, rows, cols)
 
@@ -435,23 +437,44 @@ class CondensedAssembly:
         if self.slots is None:
             self._rest_pairs(jac)
             self._pattern(x, jac)
-        m, vals = self._entries(x, y, jac, sig, diag)
-        data = self.summing_block @ m.reshape(-1)
-        data[self.summing_rows] += self.summing @ vals
+        _, vals, data = self._entries(x, y, jac, sig, diag, with_block=True)
+        (ra, sa), (rb, sb) = self.summing_halves
+        add_a, add_b = in_pair(lambda: sa @ vals, lambda: sb @ vals, self.parallel)
+        data[ra] += add_a
+        data[rb] += add_b
         k = sp.csc_matrix((data, *self.pattern), shape=(self.lay.n, self.lay.n))
         k.has_sorted_indices = True  # the pattern is sorted by construction
         return k
 
-    def _entries(self, x, y, jac, sig, diag) -> tuple[np.ndarray, np.ndarray]:
-        """The blocks ``M_t`` (see :meth:`_sample_map`) and the other values, concatenated
-        (fixed order and length: :meth:`_rest_pattern` gives their rows and columns)."""
+    def _entries(self, x, y, jac, sig, diag, with_block: bool = False):
+        """The blocks ``M_t`` (see :meth:`_sample_map`), the other values concatenated (fixed
+        order and length: :meth:`_rest_pattern` gives their rows and columns) and, with
+        ``with_block``, the blocks' sums into K's slots (``summing_block @ M``, else None).
+
+        The block sums and the first half of the knot intervals' values are computed on a
+        second thread while this one does the other half and the remaining rows (numpy and
+        scipy release the GIL there). Measured on the full trial (2603 frames), one K:
+        53 -> ... ms."""
         y_s = self.sg * y  # multipliers of the unscaled rows
         m = self._sample_blocks(x, y_s, sig)
-        parts = self._interval_values(m)
-        if self.wfn is not None:
-            parts += self._window_entries(y_s, sig, x)[2]
-        parts += self._rest_entries(jac, y_s, sig, x)[2]
-        return m, np.concatenate([*parts, diag])
+        n_int = len(self.ranges)
+        half = n_int // 2
+
+        flat = m.reshape(-1)
+
+        def first():
+            blk = self.block_halves[0] @ flat if with_block else None
+            return blk, self._interval_values(m, 0, half)
+
+        def second():
+            blk = self.block_halves[1] @ flat if with_block else None
+            parts = self._interval_values(m, half, n_int)
+            more = self._window_entries(y_s, sig, x)[2] if self.wfn is not None else []
+            return blk, parts, more + self._rest_entries(jac, y_s, sig, x)[2]
+
+        (blk_a, (qq_a, qf_a)), (blk_b, (qq_b, qf_b), more) = in_pair(first, second, self.parallel)
+        blk = np.concatenate([blk_a, blk_b]) if with_block else None
+        return m, np.concatenate([qq_a, qq_b, qf_a, qf_b, *more, diag]), blk
 
     def _rest_pattern(self, x: np.ndarray, jac: sp.csr_matrix) -> tuple[np.ndarray, np.ndarray]:
         """(rows, cols) of the values after the blocks (see :meth:`_entries`)."""
@@ -473,7 +496,7 @@ class CondensedAssembly:
         rng = np.random.default_rng(0)
         m, n = len(self.sg), self.lay.n
         xp = x + 1e-2 * rng.uniform(0.5, 1.0, n)
-        mp, probe = self._entries(xp, rng.normal(size=m), jac, rng.uniform(1, 2, m),
+        mp, probe, _ = self._entries(xp, rng.normal(size=m), jac, rng.uniform(1, 2, m),
                                   rng.uniform(1, 2, n))  # fmt: skip
         src, r_b, c_b, w_b = self.direct
         r_r, c_r = self._rest_pattern(x, jac)
@@ -505,6 +528,11 @@ class CondensedAssembly:
         # (2.5 -> 0.35 ms)
         self.summing_rows = np.flatnonzero(np.diff(summing.indptr))
         self.summing = summing[self.summing_rows]
+        # each in two halves of its rows, one per thread (see _entries)
+        hb, hs = self.summing_block.shape[0] // 2, len(self.summing_rows) // 2
+        self.block_halves = (self.summing_block[:hb], self.summing_block[hb:])
+        self.summing_halves = ((self.summing_rows[:hs], self.summing[:hs]),
+                               (self.summing_rows[hs:], self.summing[hs:]))  # fmt: skip
         # int32 (the pattern fits): with int64 scipy scans the indices on every construction
         # (0.53 -> 0.03 ms on the G1 squat)
         self.pattern = ((kept % n).astype(np.int32),

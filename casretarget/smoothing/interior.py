@@ -103,7 +103,10 @@ class InteriorPointSettings:
             already within 5e-7 relative of its final value. ``acceptable_obj_change_tol``
             1e-6 -> 1e-5 (shipped settings of issue #16): G1 squat 37 -> 32 iterations, demo
             24 -> 23, TALOS 34 -> 31, full trial 39 -> 37, objectives within 1.3e-6 relative
-            of the full-tolerance solve (the issue's "same answer": 1e-3).
+            of the full-tolerance solve (the issue's "same answer": 1e-3). 1e-5 -> 3e-5
+            (session 16, Gondzio gamma 0.01): full trial 33 -> 30, G1 33 -> 32, TALOS 30 ->
+            30, demo 24 -> 24; the full trial's objective within 8.2e-6 relative of the
+            solve without the acceptable level.
         acceptable_obj_change_tol: See ``acceptable_iter``.
         acceptable_constr_viol_tol: See ``acceptable_iter``.
     """
@@ -902,7 +905,19 @@ def _mehrotra_mu(
 # TALOS 43 / 36 / 35 / 37 / 37; 2 and 4 correctors (delta 0.3): 36 / 30, 23 / 20, 35 / 34;
 # beta 4: demo 33. Full trial (2603 frames) 46 -> 42. A corrector costs one solve with the
 # same factorisation (~5 ms on G1, an iteration ~90 ms). Objectives within 2e-7 relative.
-GONDZIO_DELTA, GONDZIO_BETA, GONDZIO_GAMMA = 0.3, 10.0, 0.1
+# gamma 0.1 -> 0.01 (issue #14, session 16): on the full trial the steps of iterations 15-28
+# were cut to alpha 0.006-0.3 by the slacks of a few static-torque rows (active at the
+# optimum, in one repetition of the squat after another); a corrected step that lengthened
+# alpha from 0.006 to 0.02 was refused by the required gain gamma delta = 0.03. Measured
+# (iterations, gamma 0.1 -> 0.01, 3 correctors): full trial 38 -> 33, G1 squat 32 -> 33, TALOS
+# 29 -> 30, demo 25 -> 24; objectives within 3e-7 relative. 4 correctors gave 31 / 31 / 30 /
+# 23 but failed the 40-sample sinusoid of tests/test_interior.py (Hessian shift runaway;
+# 99 iterations at gamma 0.1), so 3 stay. Tried and dropped in the same session: a barrier
+# floor on the dual infeasibility (1e-6 x error: demo 300 iterations), Mehrotra's sigma
+# (mu_aff / mu)^2 (full 37), LOQO's sigma from the centrality without the predictor solve
+# (full 44, G1 37), slacks clipped at the boundary fraction instead of a shorter
+# step (full 69), 5 / 8 correctors at gamma 0.1 (41 / 43), beta 4 (36).
+GONDZIO_DELTA, GONDZIO_BETA, GONDZIO_GAMMA = 0.3, 10.0, 0.01
 
 
 def _centrality_correctors(

@@ -24,7 +24,8 @@ import numpy as np
 import scipy.sparse as sp
 
 from casretarget.base.errors import SolverError
-from casretarget.smoothing.derivatives import BufferedFunction, buffered_map, compiled
+from casretarget.base.pool import in_pair
+from casretarget.smoothing.derivatives import BufferedFunction, buffered_map, compiled, threads
 
 __all__ = ["JacobianOperator", "NumericRows"]
 
@@ -335,7 +336,7 @@ class JacobianOperator:
         z[:, 6 + nj : 12 + nj] = v[lay.feet0 :]
         z[:, 12 + nj :] = xs[:, 6:]
         out = np.empty(self.shape[0])
-        jz = np.matmul(z[:, None, :], self.jt)[:, 0, :]  # (N_T, rows)
+        jz = _halves(lambda a, b: np.matmul(z[a:b, None, :], self.jt[a:b])[:, 0, :], len(z))
         out[self.op["frame_rows"]] = jz * self.op["frame_scale"]
         out[self.op["rest_rows"]] = self.rest @ v
         return out
@@ -344,7 +345,7 @@ class JacobianOperator:
         """``J^T u``."""
         lay, nj = self.rows.lay, self.rows.lay.n_joints
         ut = u[self.op["frame_rows"]] * self.op["frame_scale"]
-        gz = np.matmul(self.jt, ut[:, :, None])[:, :, 0]  # (N_T, nz)
+        gz = _halves(lambda a, b: np.matmul(self.jt[a:b], ut[a:b, :, None])[:, :, 0], len(ut))
         if self.rest_t is None:  # scipy's .T: a new object per call (0.13 ms in the solve)
             self.rest_t = sp.csr_matrix(self.rest.T)
         out = self.rest_t @ u[self.op["rest_rows"]]
@@ -354,6 +355,20 @@ class JacobianOperator:
         xs[:, 6:] += gz[:, 12 + nj :]
         out[lay.feet0 :] += gz[:, 6 + nj : 12 + nj].sum(0)
         return out
+
+
+HALVES_MIN_SAMPLES = 400  # shorter clips: the thread's hand-off costs about what it saves
+
+
+def _halves(product, n: int) -> np.ndarray:
+    """``product(0, n)`` over the samples as two halves, the first on a second thread when
+    the kernels may use two. Why: the batched products read the whole ``(N_T, nz, rows)``
+    block (29 MB on the full trial); measured there 2.1 -> 1.3 ms per product."""
+    if n < HALVES_MIN_SAMPLES or threads() < 2:
+        return product(0, n)
+    h = n // 2
+    a, b = in_pair(lambda: product(0, h), lambda: product(h, n), True)
+    return np.concatenate([a, b])
 
 
 class _Adjoint:
