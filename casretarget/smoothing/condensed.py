@@ -27,7 +27,7 @@ from casretarget.base.errors import SolverError
 from casretarget.base.pool import in_pair
 from casretarget.smoothing.derivatives import buffered_map, compiled, threads
 
-__all__ = ["CondensedAssembly"]
+__all__ = ["CondensedAssembly", "first_basis"]
 
 
 def unique_pairs(major: np.ndarray, minor: np.ndarray, n: int) -> tuple[np.ndarray, np.ndarray]:
@@ -49,6 +49,17 @@ def unique_pairs(major: np.ndarray, minor: np.ndarray, n: int) -> tuple[np.ndarr
     inverse = np.empty(m, np.int64)
     inverse[src] = np.cumsum(new) - 1
     return major_s[new] * n + minor_s[new], inverse
+
+
+def first_basis(basis: sp.csr_matrix) -> np.ndarray:
+    """Index of the first active basis function of every sample (row of the basis matrix
+    ``B``; each row holds the up to 4 nonzeros of a cubic B-spline)."""
+    b = sp.csr_matrix(basis)
+    b.sort_indices()
+    counts = np.diff(b.indptr)
+    if np.any(counts == 0):
+        raise SolverError("condensed assembly: a sample without an active basis function")
+    return b.indices[b.indptr[:-1]].astype(np.int64)
 
 
 def _dense(vals: np.ndarray, rows: np.ndarray, cols: np.ndarray, shape) -> np.ndarray:
@@ -217,13 +228,10 @@ class CondensedAssembly:
     def _basis(self) -> None:
         """First active basis index and the 4 basis values of every sample."""
         b = sp.csr_matrix(self.nlp.spline.basis(self.nlp.time))
-        b.sort_indices()
-        self.k0 = np.zeros(self.nt, np.int64)
+        self.k0 = first_basis(b)
+        row = np.repeat(np.arange(self.nt), np.diff(b.indptr))
         self.bv = np.zeros((self.nt, 4))
-        for s in range(self.nt):
-            ks = b.indices[b.indptr[s] : b.indptr[s + 1]]
-            self.k0[s] = ks.min()
-            self.bv[s, ks - ks.min()] = b.data[b.indptr[s] : b.indptr[s + 1]]
+        self.bv[row, b.indices - self.k0[row]] = b.data
         self.intervals = [np.flatnonzero(self.k0 == k) for k in np.unique(self.k0)]
         # Samples are in time order, so each interval's samples are a contiguous range.
         self.ranges = [(int(i[0]), int(i[-1]) + 1) for i in self.intervals]
@@ -449,7 +457,7 @@ class CondensedAssembly:
     def _entries(self, x, y, jac, sig, diag, with_block: bool = False):
         """The blocks ``M_t`` (see :meth:`_sample_map`), the other values concatenated (fixed
         order and length: :meth:`_rest_pattern` gives their rows and columns) and, with
-        ``with_block``, the blocks' sums into K's slots (``summing_block @ M``, else None).
+        ``with_block``, the blocks' sums into K's slots (``block_halves @ M``, else None).
 
         The block sums and the first half of the knot intervals' values are computed on a
         second thread while this one does the other half and the remaining rows (numpy and
@@ -504,11 +512,12 @@ class CondensedAssembly:
         nb = len(src)
         values = np.r_[w_b * mp.reshape(-1)[src], probe]
         # the lower triangle in the time order: row eliminated no earlier than the column
-        low = np.flatnonzero(self.inv[rows] >= self.inv[cols])
-        uniq, self.slots = unique_pairs(self.inv[cols[low]], self.inv[rows[low]], n)
+        i_r, i_c = self.inv[rows], self.inv[cols]
+        low = np.flatnonzero(i_r >= i_c)
+        uniq, self.slots = unique_pairs(i_c[low], i_r[low], n)
         keep = np.bincount(self.slots, weights=np.abs(values[low]), minlength=len(uniq)) > 0
         kept = uniq[keep]
-        # data = summing_block @ M + summing @ values: each kept slot the weighted sum of its
+        # data = block_halves @ M + summing @ values: each kept slot the weighted sum of its
         # entries (CSR products: 5.5 ms against 8.0 ms for bincount + mask on the G1 squat's
         # 1.56 M entries); upper-triangle entries and structural zeros have no slot (the
         # slots renumbered before the CSR is built, no row selection after it: first K 138 ->
@@ -518,8 +527,11 @@ class CondensedAssembly:
         low = low[on]
         blk = low < nb
         lb, lr = low[blk], low[~blk]
-        self.summing_block = sp.csr_matrix(
-            (w_b[lb], (slot[blk], src[lb])), shape=(len(kept), self.n_block)
+        # the block sums in two halves of K's slots, one per thread (see _entries)
+        hb, s_b, w_lb, src_lb = len(kept) // 2, slot[blk], w_b[lb], src[lb]
+        self.block_halves = tuple(
+            sp.csr_matrix((w_lb[h], (s_b[h] - off, src_lb[h])), shape=(size, self.n_block))
+            for h, off, size in ((s_b < hb, 0, hb), (s_b >= hb, hb, len(kept) - hb))
         )
         summing = sp.csr_matrix(
             (np.ones(len(lr)), (slot[~blk], lr - nb)), shape=(len(kept), len(probe))
@@ -528,9 +540,7 @@ class CondensedAssembly:
         # (2.5 -> 0.35 ms)
         self.summing_rows = np.flatnonzero(np.diff(summing.indptr))
         self.summing = summing[self.summing_rows]
-        # each in two halves of its rows, one per thread (see _entries)
-        hb, hs = self.summing_block.shape[0] // 2, len(self.summing_rows) // 2
-        self.block_halves = (self.summing_block[:hb], self.summing_block[hb:])
+        hs = len(self.summing_rows) // 2  # and these in two halves of their rows
         self.summing_halves = ((self.summing_rows[:hs], self.summing[:hs]),
                                (self.summing_rows[hs:], self.summing[hs:]))  # fmt: skip
         # int32 (the pattern fits): with int64 scipy scans the indices on every construction

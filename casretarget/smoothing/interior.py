@@ -104,9 +104,9 @@ class InteriorPointSettings:
             1e-6 -> 1e-5 (shipped settings of issue #16): G1 squat 37 -> 32 iterations, demo
             24 -> 23, TALOS 34 -> 31, full trial 39 -> 37, objectives within 1.3e-6 relative
             of the full-tolerance solve (the issue's "same answer": 1e-3). 1e-5 -> 3e-5
-            (session 16, Gondzio gamma 0.01): full trial 33 -> 30, G1 33 -> 32, TALOS 30 ->
-            30, demo 24 -> 24; the full trial's objective within 8.2e-6 relative of the
-            solve without the acceptable level.
+            (session 16), the 13 shipped problems (one solve each): 416 iterations against
+            424, none more (full trial 38 -> 37, G1 32 -> 31, jvrc1 37 -> 35, TALOS markers
+            35 -> 34, ...), objectives within 7.6e-6 relative (full trial; the others 2.2e-6).
         acceptable_obj_change_tol: See ``acceptable_iter``.
         acceptable_constr_viol_tol: See ``acceptable_iter``.
     """
@@ -170,8 +170,8 @@ def _interval_groups(lay, samples: np.ndarray, coef: int, start: int):
     """One knot interval's variables in the elimination order (its ``samples``, then the
     coefficient block ``coef``) and its groups: the first half of the samples alone when
     there are at least ``2 MIN_HALF_GROUP``."""
-    order = [lay.sample_index(s, np.arange(lay.nx)) for s in samples]
-    order.append(lay.coef_index(coef, np.arange(lay.n_joints)))
+    order = [lay.sample_index(np.asarray(samples)[:, None], np.arange(lay.nx)[None, :]).ravel(),
+             lay.coef_index(coef, np.arange(lay.n_joints))]  # fmt: skip
     stop = start + sum(len(o) for o in order)
     half = len(samples) // 2 if len(samples) >= 2 * MIN_HALF_GROUP else 0
     groups = [(start, start + half * lay.nx)] if half else []
@@ -204,11 +204,10 @@ def time_groups(
         ``(perm, groups, arms)``: ``arms = (a, b)`` when split, groups ``[0, a)`` arm A,
         ``[a, b)`` arm B, ``[b, ...)`` the separator and the feet; else None.
     """
+    from casretarget.smoothing.condensed import first_basis
+
     lay = nlp.layout
-    basis = sp.csr_matrix(nlp.spline.basis(nlp.time))
-    first = np.array(
-        [basis.indices[basis.indptr[s] : basis.indptr[s + 1]].min() for s in range(lay.n_frames)]
-    )
+    first = first_basis(nlp.spline.basis(nlp.time))
     m = int(first[lay.n_frames // 2])
     split = arms and m >= ARMS_MIN_INTERVALS and lay.n_basis - 4 - m >= ARMS_MIN_INTERVALS
     order: list[np.ndarray] = []
@@ -905,19 +904,21 @@ def _mehrotra_mu(
 # TALOS 43 / 36 / 35 / 37 / 37; 2 and 4 correctors (delta 0.3): 36 / 30, 23 / 20, 35 / 34;
 # beta 4: demo 33. Full trial (2603 frames) 46 -> 42. A corrector costs one solve with the
 # same factorisation (~5 ms on G1, an iteration ~90 ms). Objectives within 2e-7 relative.
-# gamma 0.1 -> 0.01 (issue #14, session 16): on the full trial the steps of iterations 15-28
-# were cut to alpha 0.006-0.3 by the slacks of a few static-torque rows (active at the
-# optimum, in one repetition of the squat after another); a corrected step that lengthened
-# alpha from 0.006 to 0.02 was refused by the required gain gamma delta = 0.03. Measured
-# (iterations, gamma 0.1 -> 0.01, 3 correctors): full trial 38 -> 33, G1 squat 32 -> 33, TALOS
-# 29 -> 30, demo 25 -> 24; objectives within 3e-7 relative. 4 correctors gave 31 / 31 / 30 /
-# 23 but failed the 40-sample sinusoid of tests/test_interior.py (Hessian shift runaway;
-# 99 iterations at gamma 0.1), so 3 stay. Tried and dropped in the same session: a barrier
-# floor on the dual infeasibility (1e-6 x error: demo 300 iterations), Mehrotra's sigma
-# (mu_aff / mu)^2 (full 37), LOQO's sigma from the centrality without the predictor solve
-# (full 44, G1 37), slacks clipped at the boundary fraction instead of a shorter
-# step (full 69), 5 / 8 correctors at gamma 0.1 (41 / 43), beta 4 (36).
-GONDZIO_DELTA, GONDZIO_BETA, GONDZIO_GAMMA = 0.3, 10.0, 0.01
+# Measured and kept at gamma 0.1 (issue #14, session 16): on the full trial the steps of
+# iterations 15-28 are cut to alpha 0.006-0.3 by the slacks of a few static-torque rows
+# (active at the optimum, in one repetition of the squat after another), and gamma 0.01 lets
+# correctors that lengthen such a step (0.006 -> 0.02) through: full trial 37 -> 30
+# iterations. But over the 13 shipped single-solve problems the total went 416 -> 469: the
+# video squat 35 -> 86 (to another local optimum, 0.6 % lower), subject4 24 -> 31, the TALOS
+# deep squat 35 -> 39 (gamma 0.03: 461). Also tried and dropped: a relative gain (accept a
+# corrected step 1.5x / 2x / 3x as long: no change anywhere), 4 correctors (31 / 31 / 30 / 23
+# on the four speed problems, but the 40-sample sinusoid of tests/test_interior.py ran away
+# in its Hessian shift), a barrier floor on the dual infeasibility (1e-6 x error: demo 300
+# iterations), Mehrotra's sigma (mu_aff / mu)^2 (full 37), LOQO's sigma from the centrality
+# without the predictor solve (full 44, G1 37), slacks clipped at the boundary fraction
+# instead of a shorter step (full 69), 5 / 8 correctors (41 / 43), beta 4 (36), a start from
+# a feasible iterate of the same solve (G1 squat from iterate 8: 68 iterations against 32).
+GONDZIO_DELTA, GONDZIO_BETA, GONDZIO_GAMMA = 0.3, 10.0, 0.1
 
 
 def _centrality_correctors(
