@@ -910,8 +910,9 @@ def _mehrotra_mu(
 # correctors that lengthen such a step (0.006 -> 0.02) through: full trial 37 -> 30
 # iterations. But over the 13 shipped single-solve problems the total went 416 -> 469: the
 # video squat 35 -> 86 (to another local optimum, 0.6 % lower), subject4 24 -> 31, the TALOS
-# deep squat 35 -> 39 (gamma 0.03: 461). Also tried and dropped: a relative gain (accept a
-# corrected step 1.5x / 2x / 3x as long: no change anywhere), 4 correctors (31 / 31 / 30 / 23
+# deep squat 35 -> 39 (gamma 0.03: 461; 0.01 only while the step is shorter than 0.1 / 0.3:
+# 416 / 428, full trial 33 / 36, G1 squat 35 / 36). Also tried and dropped: a relative gain
+# (a corrected step 1.5x / 2x / 3x as long: no change anywhere), 4 correctors (31 / 31 / 30 / 23
 # on the four speed problems, but the 40-sample sinusoid of tests/test_interior.py ran away
 # in its Hessian shift), a barrier floor on the dual infeasibility (1e-6 x error: demo 300
 # iterations), Mehrotra's sigma (mu_aff / mu)^2 (full 37), LOQO's sigma from the centrality

@@ -357,7 +357,10 @@ class JacobianOperator:
         return out
 
 
-HALVES_MIN_SAMPLES = 400  # shorter clips: the thread's hand-off costs about what it saves
+# Shorter clips keep one thread: measured (4 alternating solves each) the G1 squat (485
+# samples) 1.38 s without the halves, 1.44 s with them, the demo (401) 0.99 / 1.02 s (the
+# hand-off costs what the halves save); the full trial (2603) 2.1 -> 1.3 ms per product.
+HALVES_MIN_SAMPLES = 1000
 
 
 def _halves(product, n: int) -> np.ndarray:
