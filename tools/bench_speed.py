@@ -2,8 +2,10 @@
 
 Per problem and configuration (solver, formulation, Hessian): frames, Ipopt iterations,
 time per iteration, build time (first in the process / cached), solve time (wall and CPU),
-build + solve frames/s, and per-frame mink IK frames/s measured in the same run
-(:func:`casretarget.peers.mapped_ik`, 1 QP per frame), with the ratio. The answer is checked
+build + solve frames/s (the median of ``--solve-reps`` runs for solves under 20 s), and
+per-frame mink IK frames/s measured in the same run (:func:`casretarget.peers.mapped_ik`, 1 QP
+per frame; the median of ``--reps`` runs before and as many after each problem's solves),
+with the ratio. The answer is checked
 as ``report.json`` does (numeric Pinocchio: tracking RMSE, max violations, within tolerance)
 and by the objective value of the reduced NLP (no gauge term) at the solution.
 
@@ -52,6 +54,7 @@ PROBLEMS = [
     "problems/g1_squats1_full.yaml",
 ]
 CONFIGS = ["lifted:exact", "lifted:shifted", "reduced:exact", "interior-point"]
+REPEAT_MAX_S = 20.0  # solves longer than this run once (Ipopt: 13-200 s)
 # The longer runs: the reduced formulation is measured slower on the single squats (G1
 # cropped to 200 frames: 120 iterations against 48), so it is left out of them.
 LONG = {
@@ -67,15 +70,11 @@ def crop(mapped, n: int):
     return dataclasses.replace(mapped, **cut)
 
 
-def mink_fps(robot, mapped, reps: int) -> float:
-    """Median frames/s (setup + loop) of per-frame mink IK, 1 QP per frame."""
+def mink_fps(robot, mapped, reps: int) -> list[float]:
+    """Frames/s (setup + loop) of ``reps`` runs of per-frame mink IK, 1 QP per frame."""
     if not mink_available():
-        return float("nan")
-    return float(
-        np.median(
-            [mapped_ik(robot, mapped, IKOptions(iterations=1)).frames_per_s for _ in range(reps)]
-        )
-    )
+        return []
+    return [mapped_ik(robot, mapped, IKOptions(iterations=1)).frames_per_s for _ in range(reps)]
 
 
 def build(problem, robot, mapped, form: str, hessian: str):
@@ -99,9 +98,10 @@ def build(problem, robot, mapped, form: str, hessian: str):
     return nlp, time.perf_counter() - t0
 
 
-def run_config(problem, robot, mapped, config: str, fps_ik: float) -> dict:
+def run_config(problem, robot, mapped, config: str, fps_ik: float, reps: int = 1) -> dict:
     """One configuration: ``formulation:hessian`` (Ipopt) or a solver name (its own
-    formulation, exact Hessian): timings and the answer's checks."""
+    formulation, exact Hessian): timings (the median of ``reps`` build + solve runs; one
+    when the first solve takes more than :data:`REPEAT_MAX_S`) and the answer's checks."""
     if ":" in config:
         name, (form, hessian) = "ipopt", config.split(":")
     else:
@@ -110,13 +110,17 @@ def run_config(problem, robot, mapped, config: str, fps_ik: float) -> dict:
         cls = SOLVERS[config]
         name, form, hessian = config, cls.formulation or "lifted", cls.hessian or "exact"
     _, build_first = build(problem, robot, mapped, form, hessian)
-    nlp, build_cached = build(problem, robot, mapped, form, hessian)
     opts = {k: v for k, v in problem.solver_options.get(name, {}).items()}
     opts.pop("formulation", None)
     opts.pop("hessian", None)
-    c0 = time.process_time()
-    r = solve(nlp, name, opts)
-    cpu = time.process_time() - c0
+    runs = []  # (wall, build, solve result, CPU s)
+    while not runs or (len(runs) < reps and runs[0][2].solve_time_s <= REPEAT_MAX_S):
+        nlp, build_cached = build(problem, robot, mapped, form, hessian)
+        c0 = time.process_time()
+        r = solve(nlp, name, opts)
+        cpu = time.process_time() - c0
+        runs.append((build_cached + r.solve_time_s + r.setup_time_s, build_cached, r, cpu, nlp))
+    _, build_cached, r, cpu, nlp = sorted(runs, key=lambda v: v[0])[len(runs) // 2]
     coef, base, _ = nlp.unpack(r.w)
     pos, quat = base_to_pose(base)
     t = mapped.time
@@ -144,6 +148,7 @@ def run_config(problem, robot, mapped, config: str, fps_ik: float) -> dict:
         "build_cached_s": build_cached,
         "solve_s": r.solve_time_s,
         "solve_cpu_s": cpu,
+        "solve_runs": len(runs),
         "frames_per_s": fps,
         "mink_frames_per_s": fps_ik,
         "ratio_to_mink": fps / fps_ik if fps_ik == fps_ik else float("nan"),
@@ -172,13 +177,14 @@ def bench_problem(path: str, configs: list[str], args) -> list[dict]:
         problem = dataclasses.replace(
             problem, n_basis=max(8, round(problem.n_basis * len(mapped.time) / n_full))
         )
-    fps_ik = mink_fps(robot, mapped, args.reps)
+    ik_runs = mink_fps(robot, mapped, args.reps)
+    fps_ik = float(np.median(ik_runs)) if ik_runs else float("nan")
     rows = []
     if args.configs == CONFIGS:
         configs = LONG.get(problem.name, configs)
     for config in configs:
         print(f"{problem.name}: {config} ...", file=sys.stderr, flush=True)
-        row = run_config(problem, robot, mapped, config, fps_ik)
+        row = run_config(problem, robot, mapped, config, fps_ik, args.solve_reps)
         print(
             f"  {row['iterations']} it, build {row['build_cached_s']:.2f} s, solve "
             f"{row['solve_s']:.2f} s ({row['solve_cpu_s']:.2f} CPU s), {row['frames_per_s']:.0f}"
@@ -187,6 +193,14 @@ def bench_problem(path: str, configs: list[str], args) -> list[dict]:
             flush=True,
         )
         rows.append(row)
+    # mink again after the solves, the ratio on the median of all its runs: the machine is
+    # shared and its speed drifts over a problem's minutes (mink's frames/s on the TALOS
+    # squat: 2994 and 1803 in two runs of the same command, session 16)
+    ik_runs += mink_fps(robot, mapped, args.reps)
+    fps_ik = float(np.median(ik_runs)) if ik_runs else float("nan")
+    for row in rows:
+        row["mink_frames_per_s"], row["mink_runs"] = fps_ik, len(ik_runs)
+        row["ratio_to_mink"] = row["frames_per_s"] / fps_ik if fps_ik == fps_ik else float("nan")
     return rows
 
 
@@ -254,7 +268,15 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument(
         "--configs", nargs="*", default=CONFIGS, help="formulation:hessian (Ipopt) or a solver name"
     )
-    ap.add_argument("--reps", type=int, default=3, help="mink IK repetitions (median)")
+    ap.add_argument(
+        "--reps",
+        type=int,
+        default=3,
+        help="mink IK runs before and after a problem's solves (median of all)",
+    )
+    ap.add_argument("--solve-reps", type=int, default=3,
+                    help=f"build + solve runs per configuration (median; one if the first "
+                         f"solve takes more than {REPEAT_MAX_S:.0f} s)")  # fmt: skip
     ap.add_argument("--out", default=str(ROOT / "results" / "bench"))
     args = ap.parse_args(argv)
     problems = args.problems or (PROBLEMS[:2] if args.quick else PROBLEMS)
