@@ -465,10 +465,8 @@ class CondensedAssembly:
         53 -> 43 ms (the block sums and rest sums also split by rows)."""
         y_s = self.sg * y  # multipliers of the unscaled rows
         m = self._sample_blocks(x, y_s, sig)
-        n_int = len(self.ranges)
+        n_int, flat = len(self.ranges), m.reshape(-1)
         half = n_int // 2
-
-        flat = m.reshape(-1)
 
         def first():
             blk = self.block_halves[0] @ flat if with_block else None
