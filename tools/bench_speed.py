@@ -113,7 +113,7 @@ def run_config(problem, robot, mapped, config: str, fps_ik: float, reps: int = 1
     opts = {k: v for k, v in problem.solver_options.get(name, {}).items()}
     opts.pop("formulation", None)
     opts.pop("hessian", None)
-    runs = []  # (wall, build, solve result, CPU s)
+    runs = []  # (wall, build, solve result, CPU s, NLP)
     while not runs or (len(runs) < reps and runs[0][2].solve_time_s <= REPEAT_MAX_S):
         nlp, build_cached = build(problem, robot, mapped, form, hessian)
         c0 = time.process_time()

@@ -99,11 +99,8 @@ def _frame_block(nlp, term: ConstraintTerm):
 
 def frame_rows(nlp, w: np.ndarray) -> np.ndarray:
     """The NLP's frame rows at ``w``: (N_T, rows of a sample) (the frame function mapped)."""
-    c, base, feet = nlp.unpack(w)
-    q = nlp.spline.evaluate(c, nlp.time)
-    nt = nlp.n_frames
-    fmap = mapped(nlp.frame_function, nt)
-    return np.array(fmap(base.T, q.T, np.tile(feet.ravel()[:, None], (1, nt)))[0]).T
+    fmap = mapped(nlp.frame_function, nlp.n_frames)
+    return np.array(fmap(*nlp.frame_inputs(w))[0]).T
 
 
 def lag_of(nlp, term: ConstraintTerm, s: Samples, model: np.ndarray) -> np.ndarray:

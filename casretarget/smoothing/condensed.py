@@ -250,19 +250,13 @@ class CondensedAssembly:
 
     # --- evaluation ---------------------------------------------------------------------
 
-    def _inputs(self, x: np.ndarray):
-        c, base, feet = self.nlp.unpack(x)
-        q = self.nlp.spline.evaluate(c, self.nlp.time)
-        feet_t = np.tile(feet.ravel()[:, None], (1, self.nt))
-        return base.T, q.T, feet_t, feet.ravel()
-
     def _sample_blocks(self, x, y_s: np.ndarray, sig: np.ndarray) -> np.ndarray:
         """``M_t`` (N_T, nz, nz) over ``z_t = [base, q, feet, (c_t)]``: one call of the
         compiled :func:`newton_block` mapped over the samples (its output buffer, valid until
         the next call)."""
         nt, n_gf = self.nt, self.n_gf
         nz = 12 + self.nj + (3 if self.lay.lifted_com else 0)
-        base, q, feet_t = (self.rows.inputs(x) if self.rows else self._inputs(x))[:3]
+        base, q, feet_t = self.rows.inputs(x)[:3] if self.rows else self.nlp.frame_inputs(x)
         lam = y_s[self.frame_rows]
         lam_c = lam[:, n_gf:].T if self.lay.lifted_com else np.zeros((3, nt))
         weights = (sig * self.sg**2)[self.frame_rows]  # rows scaled by sg

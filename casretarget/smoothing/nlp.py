@@ -198,6 +198,13 @@ class RetargetingNLP:
         x = w[lay.samples].reshape(lay.n_frames, lay.nx)
         return c, x[:, :6], w[lay.feet0 :].reshape(2, 3)
 
+    def frame_inputs(self, w: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """The arguments of :attr:`frame_function` mapped over the samples at ``w``: base
+        (6, N_T), joint angles ``q_t = B_t C`` (N_J, N_T) and the feet tiled (6, N_T)."""
+        c, base, feet = self.unpack(w)
+        q = self.spline.evaluate(c, self.time)
+        return base.T, q.T, np.tile(feet.ravel()[:, None], (1, self.n_frames))
+
     def reduce(self, w: np.ndarray) -> np.ndarray:
         """Variables of this NLP -> ``[vec(C), base, feet]`` (q_t and c_t dropped)."""
         c, base, feet = self.unpack(w)

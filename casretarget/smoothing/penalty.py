@@ -216,11 +216,8 @@ class PenaltyProblem:
         exactly at every point the solvers accept (a no-op without a lifted CoM)."""
         if self._com is None:
             return w
-        nlp = self.nlp
-        c, base, feet = nlp.unpack(w)
-        q = nlp.spline.evaluate(c, nlp.time)
-        nt = nlp.n_frames
-        com = self._com(base.T, q.T, np.tile(feet.ravel()[:, None], (1, nt)))[1]
+        nt = self.nlp.n_frames
+        com = self._com(*self.nlp.frame_inputs(w))[1]
         out = w.copy()
         out[self._com_idx] = np.asarray(com).reshape(3, nt, order="F").T.ravel()
         return out
