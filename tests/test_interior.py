@@ -55,6 +55,22 @@ def test_unique_pairs_is_numpys_unique_of_the_linear_keys():
     assert np.array_equal(keys, ref_keys) and np.array_equal(inv, ref_inv.ravel())
 
 
+def test_first_basis_is_each_samples_lowest_stored_basis_index():
+    """The vectorised first active basis function: the lowest stored index of each row of B
+    (samples on the knots included, where a zero value is not stored), and a row without any
+    is refused."""
+    from casretarget.smoothing.condensed import first_basis
+
+    spline = UniformCubicBSpline(0.0, 2.0, 9)
+    t = np.r_[np.linspace(0.0, 2.0, 57), spline.knots[3:-3]]  # knot times: some b_i(t) = 0
+    b = spline.basis(t)
+    loop = [b.indices[b.indptr[k] : b.indptr[k + 1]].min() for k in range(len(t))]
+    assert np.array_equal(first_basis(b), loop)
+    empty = sp.csr_matrix((np.ones(2), ([0, 2], [1, 3])), shape=(3, 9))
+    with pytest.raises(SolverError, match="without an active basis function"):
+        first_basis(empty)
+
+
 def test_time_order_is_a_permutation_that_puts_samples_before_their_coefficients(nlp):
     """Every variable once; a sample's variables come before the last coefficient block it
     touches, and the feet last."""
