@@ -17,7 +17,7 @@ import time
 from collections.abc import Mapping
 from dataclasses import dataclass, field, replace
 from pathlib import Path
-from typing import TYPE_CHECKING, cast
+from typing import TYPE_CHECKING, Any, cast
 
 import numpy as np
 import pandas as pd
@@ -27,6 +27,7 @@ from casretarget.base.atomic import check_replaceable, jsonable, replace_dir
 from casretarget.base.bspline import UniformCubicBSpline
 from casretarget.base.data_paths import resolve_input_path
 from casretarget.base.errors import ConfigError, unknown_name
+from casretarget.base.geometry import interpolate_base
 from casretarget.base.interrupts import reraise_interrupt
 from casretarget.base.motion import Motion
 from casretarget.base.trajectory import Trajectory
@@ -59,8 +60,10 @@ from casretarget.smoothing.constraints import build_terms, default_terms
 from casretarget.smoothing.nlp import (
     FORMULATION_DEFAULT,
     HESSIAN_DEFAULT,
+    SAMPLES_PER_INTERVAL,
     base_to_pose,
     build_nlp,
+    constraint_samples,
     violations,
 )
 from casretarget.smoothing.solvers import SOLVERS, SolveResult, make_solver
@@ -229,6 +232,48 @@ class SmoothingResult:
     formulation: str = ""
     hessian: str = ""
     dynamics: LaggedRounds | None = None  # the lagged-dynamics rounds, when a term has them
+    # the constraint samples (report.json -> solver.constraint_samples): constraint_dt asked
+    # for, how many, their spacing [s], whether the frames' check sent it to every frame
+    constraint_samples: dict = field(default_factory=dict)
+
+
+def constraint_spacing(problem: Problem, spline: UniformCubicBSpline) -> float | None:
+    """Spacing [s] of the constraint samples ``problem.constraint_dt`` asks for (None: every
+    frame); ``auto``: :data:`~casretarget.smoothing.nlp.SAMPLES_PER_INTERVAL` per knot
+    interval of the spline, or every frame when the base rows of
+    :class:`~casretarget.smoothing.constraints.RestAtEnds` are on.
+
+    Why every frame with those rows: they bound differences of the samples' bases at the ends,
+    and the check measures them on the frames, where the base between samples is a spline
+    through them. Measured on ``jvrc1_squat_markers`` (the shipped problem with them on):
+    on 163 samples the frames' base ended at 5.3 mm/s and 0.20 m/s^2 against the rows'
+    5 mm/s and 0.1 m/s^2, so the run was solved again on every frame (24 + 35 iterations)."""
+    value = problem.constraint_dt
+    tol = problem.tolerances
+    base_rows = max(
+        tol.end_base_speed_m_s,
+        tol.end_base_rate_rad_s,
+        tol.end_base_acceleration_m_s2,
+        tol.end_base_angular_acceleration_rad_s2,
+    )
+    if value == "frames" or (value == "auto" and base_rows >= 0):
+        return None
+    if value == "auto":
+        return spline.h / SAMPLES_PER_INTERVAL
+    return float(value)
+
+
+@dataclass
+class _Solved:
+    """One build + solve (+ lagged rounds) of :func:`smooth` on one grid of samples."""
+
+    nlp: object
+    result: SolveResult
+    constrained: bool
+    dynamics: LaggedRounds | None
+    trajectory: Trajectory
+    formulation: str
+    hessian: str
 
 
 def smooth(
@@ -238,7 +283,12 @@ def smooth(
     robot: Robot | None = None,
     motion: Motion | None = None,
 ) -> SmoothingResult:
-    """Build and solve the problem; evaluate the result with numeric Pinocchio.
+    """Build and solve the problem; evaluate the result with numeric Pinocchio on every frame.
+
+    The constraints are imposed on the samples :func:`constraint_spacing` gives (each with its
+    floating base; the base between them a cubic spline through theirs) and checked on every
+    frame: when a solve that succeeded is outside a tolerance on the frames, it is solved
+    again on every frame (``report.json`` -> ``solver.constraint_samples``).
 
     Args:
         problem: The problem.
@@ -256,6 +306,54 @@ def smooth(
     t = mapped.time
     check_n_basis(problem, len(t))
     spline = UniformCubicBSpline(float(t[0]), float(t[-1]), problem.n_basis)
+    samples = constraint_samples(t, constraint_spacing(problem, spline))
+    solved = _solve_on(problem, robot, mapped, spline, name, samples)
+    traj = solved.trajectory
+    res = residual_series(robot, traj)
+    mv = max_violation(robot, traj, res)
+    grid = {"requested": problem.constraint_dt, "n_samples": len(samples),
+            "spacing_s": float(samples[1] - samples[0]) if len(samples) > 1 else 0.0,
+            "every_frame_again": False}  # fmt: skip
+    if (
+        len(samples) < len(t)
+        and solved.constrained
+        and solved.result.success
+        and not all(within_tolerance(mv, problem.tolerances).values())
+    ):
+        first = solved
+        with progress.stage("solve again on every frame"):
+            solved = _solve_on(problem, robot, mapped, spline, name, t)
+        solved.result.solve_time_s += first.result.solve_time_s
+        solved.result.iterations += first.result.iterations
+        traj = solved.trajectory
+        res = residual_series(robot, traj)
+        mv = max_violation(robot, traj, res)
+        grid.update(every_frame_again=True, n_samples=len(t),
+                    first_iterations=first.result.iterations)  # fmt: skip
+    nlp, result = cast(Any, solved.nlp), solved.result
+    w = mapped.weights * np.isfinite(mapped.joints)
+    err = np.where(w > 0, traj.joints - np.nan_to_num(mapped.joints), 0.0)
+    rmse = float(np.sqrt((err**2 * (w > 0)).sum() / max((w > 0).sum(), 1)))
+    failure = []
+    f_red, _, g_red = nlp.reduced(nlp.reduce(result.w))
+    if solved.constrained and not result.success:
+        g = np.array(g_red).ravel()
+        lifted_g = np.concatenate([g, np.zeros(len(nlp.lbg) - len(g))])
+        failure = violations(nlp, lifted_g)
+    return SmoothingResult(
+        problem, robot, mapped, motion, spline, traj, result, nlp.build_time_s, res, mv, rmse,
+        failure, n_vars=int(nlp.w.numel()), n_constraints=int(nlp.g.numel()),
+        objective=float(f_red), formulation=nlp.formulation, hessian=solved.hessian,
+        dynamics=solved.dynamics, constraint_samples=grid,
+    )  # fmt: skip
+
+
+def _solve_on(problem: Problem, robot: Robot, mapped: MappedMotion,
+              spline: UniformCubicBSpline, name: str, samples: np.ndarray) -> _Solved:  # fmt: skip
+    """Build the NLP with constraint samples ``samples`` [s] (every frame when they are the
+    frames), solve it by name (Ipopt when a method falls back to it), run the lagged rounds;
+    the trajectory on every frame."""
+    t = mapped.time
     terms = default_terms(robot, problem.tolerances)
     opts = dict(problem.solver_options.get(name, {}))
     # chosen when the NLP is built, not by the solver (see casretarget.smoothing.nlp)
@@ -267,6 +365,7 @@ def smooth(
         )
     hessian = str(opts.pop("hessian", (SOLVERS[name].hessian if name in SOLVERS else None)
                            or HESSIAN_DEFAULT))  # fmt: skip
+    every_frame = len(samples) == len(t)
 
     def build(form: str, hess: str):
         with progress.stage("build the NLP"):
@@ -282,12 +381,16 @@ def smooth(
                 com_acceleration=problem.regularisation.com_acceleration,
                 formulation=form,
                 hessian=hess,
+                samples=None if every_frame else samples,
             )
 
     nlp = build(formulation, hessian)
     method = resolver = make_solver(name, opts)
     if method.uses_reference_base and problem.unconstrained_base == "pelvis":
-        method.reference_base = pelvis_base(robot, mapped)
+        ref = pelvis_base(robot, mapped)
+        method.reference_base = (
+            ref if ref is None or every_frame else interpolate_base(t, ref, samples)
+        )
     # CasADi's Ipopt swallows Ctrl-C: never write a stopped solve
     with reraise_interrupt(), progress.stage(f"solve ({name})"):
         result = method.solve(nlp)
@@ -300,46 +403,20 @@ def smooth(
     def trajectory(res: SolveResult) -> Trajectory:
         sol = res.decoded(nlp).solution
         assert sol is not None  # decoded() fills it in
-        pos, quat = base_to_pose(sol.base)
+        base = sol.base if every_frame else interpolate_base(samples, sol.base, t)
+        pos, quat = base_to_pose(base)
         return Trajectory(t.copy(), pos, quat, spline.evaluate(sol.coefficients, t),
                           list(robot.joint_names), spline, sol.coefficients)  # fmt: skip
 
     dynamics = None
     if method.constrained and lagged_terms(nlp.terms):
         with reraise_interrupt(), progress.stage("lagged dynamics"):
+            # measured on the frames, as the check after them (the base's accelerations by
+            # differences of the frames' poses: on the samples' the fast squat's torque ratio
+            # was 0.405 against 0.401 on the frames)
             result, dynamics = run_rounds(nlp, lambda: resolver.solve(nlp), result, trajectory)
-    traj = trajectory(result)
-    res = residual_series(robot, traj)
-    mv = max_violation(robot, traj, res)
-    w = mapped.weights * np.isfinite(mapped.joints)
-    err = np.where(w > 0, traj.joints - np.nan_to_num(mapped.joints), 0.0)
-    rmse = float(np.sqrt((err**2 * (w > 0)).sum() / max((w > 0).sum(), 1)))
-    failure = []
-    f_red, _, g_red = nlp.reduced(nlp.reduce(result.w))
-    if method.constrained and not result.success:
-        g = np.array(g_red).ravel()
-        lifted_g = np.concatenate([g, np.zeros(len(nlp.lbg) - len(g))])
-        failure = violations(nlp, lifted_g)
-    return SmoothingResult(
-        problem,
-        robot,
-        mapped,
-        motion,
-        spline,
-        traj,
-        result,
-        nlp.build_time_s,
-        res,
-        mv,
-        rmse,
-        failure,
-        n_vars=int(nlp.w.numel()),
-        n_constraints=int(nlp.g.numel()),
-        objective=float(f_red),
-        formulation=nlp.formulation,
-        hessian=hessian,
-        dynamics=dynamics,
-    )
+    return _Solved(nlp, result, method.constrained, dynamics, trajectory(result), formulation,
+                   hessian)  # fmt: skip
 
 
 def _ipopt_options(problem: Problem) -> dict:
@@ -464,6 +541,8 @@ def report_dict(r: SmoothingResult) -> dict:
             for k in ("rounds", "lambda_final", "iterations", "converged", "max_violation")
             if k in pen
         }
+    if r.constraint_samples:  # the grid the constraints were imposed on (see smooth)
+        cast(dict, rep["solver"])["constraint_samples"] = r.constraint_samples
     if r.dynamics is not None:  # lagged dynamics (check/lagged.py)
         cast(dict, rep["solver"])["dynamics"] = r.dynamics.as_dict()
     if "fallback_from" in r.solve.options:  # the interior point failed; Ipopt solved it

@@ -209,8 +209,10 @@ def test_a_round_that_does_not_solve_keeps_the_last_solution(monkeypatch):
 
     monkeypatch.setattr(pipeline, "run_rounds", failing)
     opts = {"compile": "no", "fallback": "none"}
+    # on every frame: with the default constraint samples the first solve's exact ratio is
+    # 0.401, within the limit's 1 %, and no round is needed
     raw = {**FAST, "solver": {"name": "interior-point", "options": opts},
-           "tolerances": {"torque_ratio": 0.4}}  # fmt: skip
+           "tolerances": {"torque_ratio": 0.4}, "constraint_dt": "frames"}  # fmt: skip
     r = smooth(problem_from_dict(raw))
     rep = report_dict(r)
     dyn = rep["solver"]["dynamics"]

@@ -57,7 +57,7 @@ def test_good_problem_loads_and_numbers_may_be_yaml_strings(tmp_path):
 @pytest.mark.parametrize(
     "field, value, needles",
     [
-        ("inptu", {}, ["unknown field 'inptu'", "valid: description, dt"]),
+        ("inptu", {}, ["unknown field 'inptu'", "valid: constraint_dt, description, dt"]),
         ("input.slowdwn", 2, ["unknown field 'input.slowdwn'", "slowdown"]),
         ("input.slowdown", -1, ["input.slowdown: must be > 0, got -1"]),
         ("input.slowdown", "fast", ["input.slowdown: must be a number > 0 or 'auto', got 'fast'"]),

@@ -1,13 +1,15 @@
 """Speed benchmark of the whole-clip constrained retargeting (issue #14).
 
-Per problem and configuration (solver, formulation, Hessian): frames, Ipopt iterations,
+Per problem and configuration (solver, formulation, Hessian): frames, constraint samples
+(the problem's ``constraint_dt``, as the pipeline; ``--constraint-dt`` overrides), iterations,
 time per iteration, build time (first in the process / cached), solve time (wall and CPU),
 build + solve frames/s (the median of ``--solve-reps`` runs for solves under 20 s), and
 per-frame mink IK frames/s measured in the same run (:func:`casretarget.peers.mapped_ik`, 1 QP
 per frame; the median of ``--reps`` runs before and as many after each problem's solves),
 with the ratio. The answer is checked
 as ``report.json`` does (numeric Pinocchio: tracking RMSE, max violations, within tolerance)
-and by the objective value of the reduced NLP (no gauge term) at the solution.
+and by the objective value of the reduced NLP (no gauge term) at the solution (on coarser
+constraint samples also the every-frame NLP's objective there, ``objective_frames``).
 
 Writes ``OUT/speed.csv`` and ``OUT/speed.md`` (header: git commit, command, date, nproc,
 load average). The machine is shared: CPU seconds of this process are given next to wall
@@ -38,13 +40,14 @@ sys.path.insert(0, str(ROOT))
 
 from casretarget.base.bspline import UniformCubicBSpline  # noqa: E402
 from casretarget.base.errors import CasretargetError  # noqa: E402
+from casretarget.base.geometry import interpolate_base  # noqa: E402
 from casretarget.base.trajectory import Trajectory  # noqa: E402
 from casretarget.config.problem import load_problem  # noqa: E402
 from casretarget.peers import IKOptions, evaluate, mapped_ik, mink_available  # noqa: E402
-from casretarget.pipeline import prepare_input  # noqa: E402
+from casretarget.pipeline import constraint_spacing, prepare_input  # noqa: E402
 from casretarget.robots.model import load_robot  # noqa: E402
 from casretarget.smoothing.constraints import default_terms  # noqa: E402
-from casretarget.smoothing.nlp import base_to_pose, build_nlp  # noqa: E402
+from casretarget.smoothing.nlp import base_to_pose, build_nlp, constraint_samples  # noqa: E402
 from casretarget.smoothing.solvers import solve  # noqa: E402
 
 PROBLEMS = [
@@ -77,10 +80,12 @@ def mink_fps(robot, mapped, reps: int) -> list[float]:
     return [mapped_ik(robot, mapped, IKOptions(iterations=1)).frames_per_s for _ in range(reps)]
 
 
-def build(problem, robot, mapped, form: str, hessian: str):
-    """Build the NLP; returns (nlp, wall seconds)."""
+def build(problem, robot, mapped, form: str, hessian: str, frames: bool = False):
+    """Build the NLP on the constraint samples ``problem.constraint_dt`` gives, as the
+    pipeline does (``frames``: on every frame); returns (nlp, wall seconds)."""
     t = mapped.time
     spline = UniformCubicBSpline(float(t[0]), float(t[-1]), problem.n_basis)
+    grid = t if frames else constraint_samples(t, constraint_spacing(problem, spline))
     t0 = time.perf_counter()
     nlp = build_nlp(
         robot,
@@ -94,8 +99,20 @@ def build(problem, robot, mapped, form: str, hessian: str):
         com_acceleration=problem.regularisation["com_acceleration"],
         formulation=form,
         hessian=hessian,
+        samples=None if len(grid) == len(t) else grid,
     )
     return nlp, time.perf_counter() - t0
+
+
+def frames_objective(problem, robot, mapped, nlp, coef, base, feet) -> float:
+    """The every-frame NLP's objective (no gauge term) at a solution on coarser constraint
+    samples, its base on the frames (the issue's "same answer" compares objectives of one
+    function: the constraint samples' own objective sums the base and CoM accelerations on
+    their grid)."""
+    if nlp.n_frames == len(mapped.time):
+        return float("nan")
+    fine, _ = build(problem, robot, mapped, nlp.formulation, "exact", frames=True)
+    return float(fine.reduced(fine.reduce(fine.pack(coef, base, feet)))[0])
 
 
 def run_config(problem, robot, mapped, config: str, fps_ik: float, reps: int = 1) -> dict:
@@ -121,9 +138,11 @@ def run_config(problem, robot, mapped, config: str, fps_ik: float, reps: int = 1
         cpu = time.process_time() - c0
         runs.append((build_cached + r.solve_time_s + r.setup_time_s, build_cached, r, cpu, nlp))
     _, build_cached, r, cpu, nlp = sorted(runs, key=lambda v: v[0])[len(runs) // 2]
-    coef, base, _ = nlp.unpack(r.w)
-    pos, quat = base_to_pose(base)
+    coef, base, feet = nlp.unpack(r.w)
     t = mapped.time
+    if nlp.n_frames != len(t):  # the base between the constraint samples, as the pipeline
+        base = interpolate_base(nlp.time, base, t)
+    pos, quat = base_to_pose(base)
     traj = Trajectory(
         t.copy(), pos, quat, nlp.spline.evaluate(coef, t), list(robot.joint_names), nlp.spline, coef
     )
@@ -136,6 +155,7 @@ def run_config(problem, robot, mapped, config: str, fps_ik: float, reps: int = 1
         "formulation": form,
         "hessian": hessian,
         "frames": len(t),
+        "constraint_samples": nlp.n_frames,
         "n_vars": int(nlp.w.numel()),
         "n_constraints": int(nlp.g.numel()),
         "status": r.status,
@@ -153,6 +173,7 @@ def run_config(problem, robot, mapped, config: str, fps_ik: float, reps: int = 1
         "mink_frames_per_s": fps_ik,
         "ratio_to_mink": fps / fps_ik if fps_ik == fps_ik else float("nan"),
         "objective": float(nlp.reduced(nlp.reduce(r.w))[0]),
+        "objective_frames": frames_objective(problem, robot, mapped, nlp, coef, base, feet),
         "tracking_rmse_rad": ev["tracking_rmse_rad"],
         "within_tolerance": ev["within_tolerance"],
         "outside_tolerance": ev["outside_tolerance"],
@@ -171,6 +192,11 @@ def bench_problem(path: str, configs: list[str], args) -> list[dict]:
         mapped, _ = prepare_input(problem, robot)
     except CasretargetError as e:
         return [{"problem": Path(path).stem, "status": f"skipped: {e}"}]
+    if args.constraint_dt is not None:
+        cdt = args.constraint_dt
+        problem = dataclasses.replace(
+            problem, constraint_dt=cdt if cdt in ("auto", "frames") else float(cdt)
+        )
     if args.quick:
         n_full = len(mapped.time)
         mapped = crop(mapped, min(120, n_full))
@@ -231,14 +257,16 @@ def write(rows: list[dict], out: Path, argv: list[str]) -> None:
         w.writerows(rows)
     cols = [
         ("problem", "problem"), ("solver", "solver"), ("formulation", "form"),
-        ("hessian", "Hessian"), ("frames", "frames"), ("iterations", "it"),
+        ("hessian", "Hessian"), ("frames", "frames"), ("constraint_samples", "samples"),
+        ("iterations", "it"),
         ("time_per_iteration_s", "s/it"),
         ("cpu_per_iteration_s", "CPU s/it"), ("factor_share", "factor share"),
         ("build_first_s", "build 1st [s]"),
         ("build_cached_s", "build cached [s]"), ("solve_s", "solve [s]"),
         ("solve_cpu_s", "solve CPU [s]"), ("frames_per_s", "frames/s"),
         ("mink_frames_per_s", "mink frames/s"), ("ratio_to_mink", "ratio"),
-        ("objective", "objective"), ("tracking_rmse_rad", "RMSE [rad]"),
+        ("objective", "objective"), ("objective_frames", "objective on frames"),
+        ("tracking_rmse_rad", "RMSE [rad]"),
         ("within_tolerance", "within tol."), ("status", "status"),
     ]  # fmt: skip
 
@@ -277,6 +305,9 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--solve-reps", type=int, default=3,
                     help=f"build + solve runs per configuration (median; one if the first "
                          f"solve takes more than {REPEAT_MAX_S:.0f} s)")  # fmt: skip
+    ap.add_argument(
+        "--constraint-dt", default=None, help="the problems' constraint_dt: auto, frames, seconds"
+    )
     ap.add_argument("--out", default=str(ROOT / "results" / "bench"))
     args = ap.parse_args(argv)
     problems = args.problems or (PROBLEMS[:2] if args.quick else PROBLEMS)

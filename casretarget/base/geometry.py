@@ -22,6 +22,21 @@ def pose_to_base(pos: np.ndarray, quat: np.ndarray) -> np.ndarray:
     return np.hstack([pos, Rotation.from_quat(quat).as_euler("xyz")])
 
 
+def interpolate_base(ts: np.ndarray, base: np.ndarray, t: np.ndarray) -> np.ndarray:
+    """The floating base (N, 6) [x y z roll pitch yaw] of samples ``ts`` [s] at times ``t``
+    [s] within them: a cubic spline through the samples (not-a-knot), the angles unwrapped
+    first. Why cubic: the base between constraint samples 2-6 frames apart stays as smooth as
+    the joint spline (linear interpolation would put a kink in its velocity at each sample,
+    an acceleration spike in the inverse dynamics)."""
+    from scipy.interpolate import CubicSpline
+
+    base = np.array(base, float)
+    if len(ts) < 2:
+        return np.repeat(base[:1], len(t), 0)
+    base[:, 3:] = np.unwrap(base[:, 3:], axis=0)
+    return CubicSpline(np.asarray(ts, float), base, axis=0)(np.asarray(t, float))
+
+
 def convex_hull(points: np.ndarray) -> np.ndarray:
     """Convex hull of 2-D points, counter-clockwise, no repeated end (monotone chain)."""
     pts = sorted({(float(x), float(y)) for x, y in np.asarray(points, float)})

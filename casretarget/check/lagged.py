@@ -109,13 +109,17 @@ def lag_of(nlp, term: ConstraintTerm, s: Samples, model: np.ndarray) -> np.ndarr
     Args:
         nlp: The problem (its blocks say where the term's rows are).
         term: A lagged term.
-        s: Numeric samples of the solution.
+        s: Numeric samples of the solution: on the NLP's samples, or on the frames (then the
+            exact rows are interpolated linearly onto the NLP's constraint samples).
         model: :func:`frame_rows` at the solution.
     """
     exact = term.exact_rows(s)
     if exact is None:
         raise SolverError(f"term {term.kind!r} has lagged rows but no exact rows on these samples")
     block, nt = _frame_block(nlp, term), nlp.n_frames
+    exact = np.asarray(exact, float)
+    if len(exact) != nt:  # measured on the frames, the NLP's rows on its constraint samples
+        exact = np.column_stack([np.interp(nlp.time, s.time, col) for col in exact.T])
     rows = model[:, block.start // nt : block.stop // nt]
     return np.nan_to_num(np.asarray(exact, float) - rows)
 

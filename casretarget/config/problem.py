@@ -54,12 +54,14 @@ SYNTHETIC_KEYS = ("kind", "duration_s", "depth_deg", "n_reps", "rate_hz")
 MIN_BASIS = 4  # a cubic B-spline needs at least 4 basis functions
 MIN_SAMPLES = 8  # samples after preparation
 MIN_DT, MAX_DT = 1e-4, 1.0  # sample time range [s]
+CONSTRAINT_DT_CHOICES = ("auto", "frames")  # or a number [s]
 TOP_KEYS = {
     "name",
     "description",
     "robot",
     "input",
     "dt",
+    "constraint_dt",
     "n_basis",
     "tolerances",
     "solver",
@@ -120,6 +122,11 @@ class Problem:
         robot: Robot name or path.
         input: :class:`InputSpec`.
         dt: Sample time [s].
+        constraint_dt: Spacing of the constraint samples [s] (each with its own floating
+            base; the tracking cost stays on every frame), ``frames`` (every frame) or
+            ``auto`` (:data:`~casretarget.smoothing.nlp.SAMPLES_PER_INTERVAL` per knot
+            interval of the spline, never denser than the frames; see
+            :func:`casretarget.pipeline.smooth` for the check on every frame).
         n_basis: Number of B-spline basis functions N_B.
         tolerances: Contact/balance tolerances (:class:`~casretarget.config.settings.Tolerances`).
         solver: Solver name (one of :data:`SOLVER_NAMES`).
@@ -138,6 +145,7 @@ class Problem:
     input: InputSpec
     dt: float = 0.01
     n_basis: int = 30
+    constraint_dt: float | str = "auto"
     description: str = ""
     tolerances: Tolerances = field(default_factory=Tolerances)
     solver: str = "ipopt"
@@ -157,6 +165,19 @@ def _name(raw: dict, where: Where) -> str:
             f"must be a plain folder name (no '/', not starting with '.'), got {name!r}"
         )
     return name
+
+
+def _constraint_dt(raw: dict, where: Where) -> float | str:
+    """``constraint_dt``: ``auto``, ``frames`` or a spacing [s] in ``[MIN_DT, MAX_DT]``."""
+    value = raw.get("constraint_dt", "auto")
+    if value in CONSTRAINT_DT_CHOICES:
+        return str(value)
+    if isinstance(value, bool) or not isinstance(value, (int, float)):
+        raise where.at("constraint_dt").error(
+            f"must be one of {', '.join(CONSTRAINT_DT_CHOICES)} or a spacing in seconds, "
+            f"got {value!r}"
+        )
+    return cf.number(raw, "constraint_dt", where, ge=MIN_DT, le=MAX_DT)
 
 
 def _robot_name(raw: dict, where: Where) -> str:
@@ -339,6 +360,7 @@ def problem_from_dict(raw, path: Path | None = None) -> Problem:
         input=_input_spec(raw, where),
         dt=cf.number(raw, "dt", where, default=0.01, ge=MIN_DT, le=MAX_DT),
         n_basis=cf.integer(raw, "n_basis", where, default=30, ge=MIN_BASIS),
+        constraint_dt=_constraint_dt(raw, where),
         description=cf.string(raw, "description", where, default="", nonempty=False),
         tolerances=Tolerances.from_dict(raw.get("tolerances"), where.at("tolerances")),
         solver=name,

@@ -148,6 +148,10 @@ class RetargetingNLP:
     ubg: Any = None  # np.ndarray
     w0: Any = None  # np.ndarray
     blocks: list[Block] = field(default_factory=list)
+    # Times of the measured frames (N_F,) [s] the tracking cost is summed over (``q_meas`` and
+    # ``weights`` are given at them); ``time`` holds the constraint samples, the same times
+    # unless :func:`build_nlp` was given ``samples``.
+    frame_time: Any = None  # np.ndarray
     frame_function: Any = None  # ca.Function
     reduced: Any = None  # ca.Function
     hess_lag: Any = None  # ca.Function
@@ -322,17 +326,20 @@ def initial_guess(
     q_meas: np.ndarray,
     weights: np.ndarray,
     roughness: float = ROUGHNESS,
+    samples: np.ndarray | None = None,
 ) -> tuple[np.ndarray, ...]:
     """Unconstrained least-squares coefficients and a base that keeps the left sole still.
 
-    The base at each sample is placed so that the left sole sits flat at its standing pose;
-    the right sole's pose is then averaged to give its fixed pose.
+    The coefficients are fitted to the frames ``t``; the base at each sample (``samples``,
+    default ``t``) is placed so that the left sole sits flat at its standing pose; the right
+    sole's pose is then averaged to give its fixed pose.
 
     Returns:
         ``(C (N_B, N_J), base (N_T, 6), feet (2, 3))``.
     """
     c = spline.fit(t, q_meas, weights, roughness=roughness / (t[-1] - t[0]))
     c = np.clip(c, robot.q_min, robot.q_max)
+    t = t if samples is None else np.asarray(samples, float)
     q = spline.evaluate(c, t)
     model, data = robot.model, robot.model.createData()
     fl, fr = (robot.frame_id(robot.soles[s].frame) for s in SIDES)
@@ -367,8 +374,11 @@ def initial_guess(
 
 @dataclass
 class _Data:
-    """Numeric data the objective and rows are built from (shared by both formulations)."""
+    """Numeric data the objective and rows are built from (shared by both formulations):
+    ``basis``/``dbasis`` at the constraint samples, ``track_basis`` at the measured frames
+    (``q_hat``, ``w_track``)."""
 
+    track_basis: ca.DM
     basis: ca.DM
     dbasis: ca.DM
     gram2: ca.DM
@@ -389,9 +399,9 @@ class _Data:
 def _assemble(d: _Data, c, base, q_frames, feet, com_frames=None):
     """Objective, tracking term, [frame; window; spline/feet residuals], spline samples, the
     CoM lifting residual (lifted CoM only) and the linear rows ``(kind, g, lb, ub, spline)``."""
-    nt, nj = d.w_track.shape
+    nt, nj = int(base.shape[1]), d.w_track.shape[1]
     q = ca.mtimes(d.basis, c)  # N_T x N_J, the spline at the samples
-    err = q - ca.DM(d.q_hat)
+    err = ca.mtimes(d.track_basis, c) - ca.DM(d.q_hat)  # at the measured frames
     tracking = ca.sum1(ca.sum2(ca.DM(d.w_track) * err**2)) / max(float(d.w_track.sum()), 1e-12)
     rough = ca.sum1(ca.sum2(c * ca.mtimes(d.gram2, c))) / nj
     d2 = base[:, 2:] - 2 * base[:, 1:-1] + base[:, :-2] if nt > 2 else ca.MX(0)
@@ -508,6 +518,30 @@ def _tie_rows(nlp, lay: Layout, rows, lbg, ubg, const_rows, start, com_res, lift
         start += res.numel()
 
 
+SAMPLES_PER_INTERVAL = 6  # constraint samples per knot interval of the spline (``auto``)
+
+
+def constraint_samples(t: np.ndarray, spacing: float | None) -> np.ndarray:
+    """Uniform constraint sample times [s] from ``t[0]`` to ``t[-1]`` no further apart than
+    ``spacing`` [s]; ``t`` itself when ``spacing`` is None or not above the frames' spacing.
+
+    Why fewer samples than frames: each sample carries a floating base and every frame row
+    (feet, balance, torques), and the per-iteration cost of every solver grows with them,
+    while the joint trajectory is a cubic spline whose knots are 10-20 frames apart
+    (``g1_squat_opencap``: 485 frames, 27 knot intervals). Measured on that squat with the
+    interior point: every frame 1.23 s, 31 iterations; every second 0.64 s, 27; every
+    fourth 0.39 s, 24 (samples = frames there; the frames' own check decides, see
+    :func:`casretarget.pipeline.smooth`)."""
+    t = np.asarray(t, float)
+    if spacing is None or len(t) < 3:
+        return t
+    step = float(np.median(np.diff(t)))
+    if spacing <= step * (1 + 1e-9):
+        return t
+    n = int(np.ceil((t[-1] - t[0]) / spacing - 1e-9)) + 1
+    return np.linspace(t[0], t[-1], max(n, 3))
+
+
 def build_nlp(
     robot: Robot,
     spline: UniformCubicBSpline,
@@ -521,15 +555,16 @@ def build_nlp(
     com_acceleration: float = 0.0,
     formulation: str = FORMULATION_DEFAULT,
     hessian: str = HESSIAN_DEFAULT,
+    samples: np.ndarray | None = None,
 ) -> RetargetingNLP:
     """Build the NLP.
 
     Args:
         robot: Robot model.
         spline: Basis over the motion's time interval.
-        t: Sample times (N_T,) [s].
-        q_meas: Measured joint angles (N_T, N_J) [rad]; NaN = missing.
-        weights: Tracking weights (N_T, N_J); set to 0 where ``q_meas`` is NaN.
+        t: Times of the measured frames (N_F,) [s].
+        q_meas: Measured joint angles (N_F, N_J) [rad]; NaN = missing.
+        weights: Tracking weights (N_F, N_J); set to 0 where ``q_meas`` is NaN.
         terms: Constraint terms (see :func:`casretarget.smoothing.constraints.default_terms`).
         roughness: Weight rho_c [s^4] of the time-averaged squared joint acceleration.
         base_smoothing: Weight rho_b of the base second-difference penalty.
@@ -540,6 +575,11 @@ def build_nlp(
             variables tied by equalities); see :mod:`casretarget.smoothing.layout`.
         hessian: ``exact`` or ``convexified`` (per-sample blocks projected onto the PSD
             cone, :mod:`casretarget.smoothing.convexify`).
+        samples: Times (N_T,) [s] of the constraint samples, each with its own floating base
+            (default ``t``: every frame); uniformly spaced from ``t[0]`` to ``t[-1]``
+            (:func:`constraint_samples`). The tracking cost stays summed over every frame of
+            ``t``; ``base_smoothing`` is rescaled so that it weighs the same base
+            acceleration at the coarser spacing.
 
     Returns:
         The :class:`RetargetingNLP`.
@@ -549,21 +589,28 @@ def build_nlp(
         raise ConfigError(unknown_name("solver.options.formulation", formulation, FORMULATIONS))
     if hessian not in HESSIANS:
         raise ConfigError(unknown_name("solver.options.hessian", hessian, HESSIANS))
-    nb, nj, nt = spline.n_basis, robot.n_joints, len(t)
+    t = np.asarray(t, float)
+    ts = t if samples is None else np.asarray(samples, float)
+    nb, nj, nt = spline.n_basis, robot.n_joints, len(ts)
     w_track = np.where(np.isfinite(q_meas), weights, 0.0)
-    nlp = RetargetingNLP(robot, spline, np.asarray(t, float), q_meas, w_track, terms)
-    fn, blocks, wfn, wblocks, dt = _symbolic_parts(robot, terms, t)
+    nlp = RetargetingNLP(robot, spline, ts, q_meas, w_track, terms)
+    nlp.frame_time = t
+    fn, blocks, wfn, wblocks, dt = _symbolic_parts(robot, terms, ts)
+    if samples is not None and len(t) > 1 and nt > 1:
+        # the second differences of the base grow with the spacing squared: the same weight
+        # on the same base acceleration
+        base_smoothing *= (float(np.median(np.diff(t))) / dt) ** 4
     lifted = formulation == "lifted"
     lay = Layout(nb, nj, nt, lifted, lifted or com_acceleration > 0 or wfn is not None)
     nlp.layout, nlp.formulation, nlp.frame_function = lay, formulation, fn
-    basis, gram2 = spline.basis(t), spline.gram(2) / (t[-1] - t[0])
+    basis, gram2 = spline.basis(ts), spline.gram(2) / (t[-1] - t[0])
+    track_basis = basis if samples is None else spline.basis(t)
     fmap = fn.map(nt, parallel, 2) if parallel != "serial" else fn.map(nt)
     d = _Data(
-        sparse_dm(basis), sparse_dm(spline.basis(t, 1)), ca.DM(gram2),
+        sparse_dm(track_basis), sparse_dm(basis), sparse_dm(spline.basis(ts, 1)), ca.DM(gram2),
         np.where(np.isfinite(q_meas), q_meas, 0.0), w_track, spline.h, dt, roughness,
         base_smoothing, com_acceleration, fmap, wfn.map(nt - 2) if wfn is not None else None,
-        terms, sparse_dm(spline.basis(np.asarray(t, float)[[0, -1]], 2)) if nt > 1 else None,
-        np.asarray(t, float),
+        terms, sparse_dm(spline.basis(ts[[0, -1]], 2)) if nt > 1 else None, ts,
     )  # fmt: skip
     w = ca.MX.sym("w", lay.n)
     c, base, q_lift, com_lift, feet = _split(w, lay)
@@ -578,7 +625,7 @@ def build_nlp(
     lift = ca.vec(q_lift - q.T) if lifted else None
     _tie_rows(nlp, lay, rows, lbg, ubg, const_rows, start, com_res, lift)
     nlp.lbw, nlp.ubw = _variable_bounds(lay, terms)
-    c0, base0, feet0 = initial_guess(robot, spline, t, q_meas, w_track, roughness)
+    c0, base0, feet0 = initial_guess(robot, spline, t, q_meas, w_track, roughness, ts)
     # Gauge: nothing in the problem depends on where the robot stands, so translating or
     # yawing base and feet together changes neither cost nor constraints. That flat direction
     # makes the KKT matrix singular (Ipopt then regularises every iteration). A tiny pull of
@@ -589,8 +636,8 @@ def build_nlp(
     nlp.lbg, nlp.ubg = np.concatenate(lbg), np.concatenate(ubg)
     nlp.w0 = nlp.pack(c0, base0, feet0)
     nlp.objective_hessian = objective_hessian(
-        basis, w_track, gram2, lay.nx, roughness, base_smoothing,
-        com_acceleration if lay.lifted_com else 0.0, dt,
+        track_basis, w_track, gram2, lay.nx, roughness, base_smoothing,
+        com_acceleration if lay.lifted_com else 0.0, dt, nt,
     )  # fmt: skip
     smap = lay.sample_map(basis)
     nlp.hess_lag = _hessian(nlp, fn, wfn, terms, smap, q_frames, hessian)
@@ -608,6 +655,7 @@ def objective_hessian(
     base_smoothing: float,
     com_acceleration: float,
     dt: float,
+    n_samples: int | None = None,
 ):
     """Constant Hessian of the lifted NLP's quadratic objective, term by term (sparse COO).
 
@@ -623,12 +671,14 @@ def objective_hessian(
         roughness: rho_c.
         base_smoothing: rho_b.
         com_acceleration: rho_a [s^4/m^2].
-        dt: Sample time [s].
+        dt: Sample time [s] (of the constraint samples).
+        n_samples: Constraint samples N_T (default: the rows of ``w_track``).
     """
     import scipy.sparse as sps
 
     b = sps.csr_matrix(basis)
     nt, nj = w_track.shape
+    nt = nt if n_samples is None else n_samples
     total = max(float(w_track.sum()), 1e-12)
     # All joints' B^T diag(w_j) B as one sparse product with I (x) B (joint-major blocks): a
     # loop over joints cost 0.1 s on the G1 squat, a dense einsum 5.3 s on the full trial.
@@ -882,8 +932,17 @@ def sample_blocks(nlp: RetargetingNLP) -> dict:
     return out
 
 
+def _frame_of(nlp: RetargetingNLP, sample: int) -> int:
+    """The frame (row of ``trajectory.csv``) nearest to constraint sample ``sample``."""
+    frames = nlp.frame_time
+    if frames is None or len(frames) == nlp.n_frames:
+        return int(sample)
+    return int(np.argmin(np.abs(np.asarray(frames) - nlp.time[sample])))
+
+
 def violations(nlp: RetargetingNLP, g: np.ndarray, top: int = 5) -> list[dict]:
-    """The worst bound violations of ``g``: term, label, sample time, amount."""
+    """The worst bound violations of ``g``: term, label, sample time, amount (``sample``: the
+    nearest frame, a row of ``trajectory.csv``)."""
     g = np.asarray(g, float).ravel()
     excess = np.maximum(g - nlp.ubg, 0) + np.maximum(nlp.lbg - g, 0)
     out = []
@@ -915,7 +974,7 @@ def violations(nlp: RetargetingNLP, g: np.ndarray, top: int = 5) -> list[dict]:
                 "constraint": label,
                 "kind": bl.kind,
                 "time_s": float(nlp.time[frame]),
-                "sample": int(frame),
+                "sample": _frame_of(nlp, frame),
                 "value": float(g[k]),
                 "lower": float(nlp.lbg[k]),
                 "upper": float(nlp.ubg[k]),
@@ -925,4 +984,11 @@ def violations(nlp: RetargetingNLP, g: np.ndarray, top: int = 5) -> list[dict]:
     return out
 
 
-__all__ = ["RetargetingNLP", "build_nlp", "sample_blocks", "violations"]
+__all__ = [
+    "SAMPLES_PER_INTERVAL",
+    "RetargetingNLP",
+    "build_nlp",
+    "constraint_samples",
+    "sample_blocks",
+    "violations",
+]
