@@ -106,6 +106,7 @@ def run_case(problem, variant: str, robot, mapped, motion, repeat: int, max_repe
         "solver": variant,
         "n_frames": len(r.trajectory.time),
         "n_basis": problem.n_basis,
+        "constraint_samples": r.constraint_samples.get("n_samples", len(r.trajectory.time)),
         "n_vars": r.n_vars,
         "n_constraints": r.n_constraints,
         "build_s": statistics.median(x.build_time_s + x.solve.setup_time_s for x in runs),
