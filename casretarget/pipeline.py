@@ -60,6 +60,7 @@ from casretarget.smoothing.constraints import build_terms, default_terms
 from casretarget.smoothing.nlp import (
     FORMULATION_DEFAULT,
     HESSIAN_DEFAULT,
+    MAX_SAMPLE_SPACING_S,
     SAMPLES_PER_INTERVAL,
     base_to_pose,
     build_nlp,
@@ -240,7 +241,8 @@ class SmoothingResult:
 def constraint_spacing(problem: Problem, spline: UniformCubicBSpline) -> float | None:
     """Spacing [s] of the constraint samples ``problem.constraint_dt`` asks for (None: every
     frame); ``auto``: :data:`~casretarget.smoothing.nlp.SAMPLES_PER_INTERVAL` per knot
-    interval of the spline, or every frame when the base rows of
+    interval of the spline, at most :data:`~casretarget.smoothing.nlp.MAX_SAMPLE_SPACING_S`
+    apart, or every frame when the base rows of
     :class:`~casretarget.smoothing.constraints.RestAtEnds` are on.
 
     Why every frame with those rows: they bound differences of the samples' bases at the ends,
@@ -259,7 +261,7 @@ def constraint_spacing(problem: Problem, spline: UniformCubicBSpline) -> float |
     if value == "frames" or (value == "auto" and base_rows >= 0):
         return None
     if value == "auto":
-        return spline.h / SAMPLES_PER_INTERVAL
+        return min(spline.h / SAMPLES_PER_INTERVAL, MAX_SAMPLE_SPACING_S)
     return float(value)
 
 

@@ -14,7 +14,12 @@ from casretarget.check.evaluation import max_violation, residual_series
 from casretarget.config.problem import TOLERANCE_DEFAULTS, problem_from_dict
 from casretarget.robots.model import load_robot
 from casretarget.smoothing.constraints import default_terms
-from casretarget.smoothing.nlp import SAMPLES_PER_INTERVAL, build_nlp, constraint_samples
+from casretarget.smoothing.nlp import (
+    MAX_SAMPLE_SPACING_S,
+    SAMPLES_PER_INTERVAL,
+    build_nlp,
+    constraint_samples,
+)
 
 SMALL = {
     "name": "small_squat",
@@ -171,9 +176,40 @@ def test_constraint_dt_field_and_its_rules():
     spline = UniformCubicBSpline(0.0, 2.0, 10)
     auto = problem_from_dict(SMALL)
     assert pipeline.constraint_spacing(auto, spline) == pytest.approx(spline.h / 6)
+    coarse_knots = UniformCubicBSpline(0.0, 4.0, 8)  # h / 6 = 0.13 s: capped
+    assert pipeline.constraint_spacing(auto, coarse_knots) == MAX_SAMPLE_SPACING_S
     # the base-at-rest rows are differences of the frames' bases: every frame
     tol = {**SMALL["tolerances"], "end_base_speed_m_s": 0.005}
     assert pipeline.constraint_spacing(problem_from_dict({**SMALL, "tolerances": tol}),
                                        spline) is None  # fmt: skip
     assert pipeline.constraint_spacing(problem_from_dict({**SMALL, "constraint_dt": "frames"}),
                                        spline) is None  # fmt: skip
+
+
+def test_the_same_answer_as_on_every_frame(coarse_result):
+    """The issue's "same answer" on a small problem: the every-frame NLP's objective at the
+    result on constraint samples (its base on the frames) is within 1e-3 of, or below, that
+    NLP's own optimum, and the tracking within 0.5 %."""
+    from casretarget.base.geometry import pose_to_base
+
+    r = coarse_result
+    fine = pipeline.smooth(replace_dt(r.problem, "frames"))
+    assert fine.constraint_samples["n_samples"] == len(fine.trajectory.time)
+    p = r.problem
+    nlp = build_nlp(r.robot, r.spline, r.mapped.time, r.mapped.joints, r.mapped.weights,
+                    default_terms(r.robot, p.tolerances),
+                    roughness=p.regularisation.roughness,
+                    base_smoothing=p.regularisation.base_smoothing,
+                    com_acceleration=p.regularisation.com_acceleration,
+                    formulation="reduced")  # fmt: skip
+    base = pose_to_base(r.trajectory.base_pos, r.trajectory.base_quat)
+    sol = r.solve.solution
+    at_coarse = float(nlp.reduced(nlp.reduce(nlp.pack(sol.coefficients, base, sol.feet)))[0])
+    assert at_coarse <= fine.objective * (1 + 1e-3)
+    assert r.tracking_rmse_rad <= fine.tracking_rmse_rad * 1.005
+
+
+def replace_dt(problem, value):
+    import dataclasses
+
+    return dataclasses.replace(problem, constraint_dt=value)

@@ -519,6 +519,12 @@ def _tie_rows(nlp, lay: Layout, rows, lbg, ubg, const_rows, start, com_res, lift
 
 
 SAMPLES_PER_INTERVAL = 6  # constraint samples per knot interval of the spline (``auto``)
+# ... and never further apart than this [s] (``auto``). Measured on the G1 squat with
+# N_B = 10 (knot intervals 0.69 s): samples 0.115 s apart left a sole tilted 7 % over its band
+# between them (the run was solved again on every frame: 22 + 49 iterations, 3.6 s); 0.06 s
+# and 0.04 s were within on every frame (26 iterations, 0.40 / 0.51 s). The shipped problems'
+# knot intervals / 6 are 0.025-0.057 s.
+MAX_SAMPLE_SPACING_S = 0.06
 
 
 def constraint_samples(t: np.ndarray, spacing: float | None) -> np.ndarray:
@@ -985,6 +991,7 @@ def violations(nlp: RetargetingNLP, g: np.ndarray, top: int = 5) -> list[dict]:
 
 
 __all__ = [
+    "MAX_SAMPLE_SPACING_S",
     "SAMPLES_PER_INTERVAL",
     "RetargetingNLP",
     "build_nlp",
