@@ -17,7 +17,7 @@ import time
 from collections.abc import Mapping
 from dataclasses import dataclass, field, replace
 from pathlib import Path
-from typing import TYPE_CHECKING, Any, cast
+from typing import TYPE_CHECKING, cast
 
 import numpy as np
 import pandas as pd
@@ -62,6 +62,7 @@ from casretarget.smoothing.nlp import (
     HESSIAN_DEFAULT,
     MAX_SAMPLE_SPACING_S,
     SAMPLES_PER_INTERVAL,
+    RetargetingNLP,
     base_to_pose,
     build_nlp,
     constraint_samples,
@@ -269,7 +270,7 @@ def constraint_spacing(problem: Problem, spline: UniformCubicBSpline) -> float |
 class _Solved:
     """One build + solve (+ lagged rounds) of :func:`smooth` on one grid of samples."""
 
-    nlp: object
+    nlp: RetargetingNLP
     result: SolveResult
     constrained: bool
     dynamics: LaggedRounds | None
@@ -332,7 +333,7 @@ def smooth(
         mv = max_violation(robot, traj, res)
         grid.update(every_frame_again=True, n_samples=len(t),
                     first_iterations=first.result.iterations)  # fmt: skip
-    nlp, result = cast(Any, solved.nlp), solved.result
+    nlp, result = solved.nlp, solved.result
     w = mapped.weights * np.isfinite(mapped.joints)
     err = np.where(w > 0, traj.joints - np.nan_to_num(mapped.joints), 0.0)
     rmse = float(np.sqrt((err**2 * (w > 0)).sum() / max((w > 0).sum(), 1)))

@@ -124,8 +124,8 @@ class Problem:
         dt: Sample time [s].
         constraint_dt: Spacing of the constraint samples [s] (each with its own floating
             base; the tracking cost stays on every frame), ``frames`` (every frame) or
-            ``auto`` (:data:`~casretarget.smoothing.nlp.SAMPLES_PER_INTERVAL` per knot
-            interval of the spline, never denser than the frames; see
+            ``auto`` (:func:`casretarget.pipeline.constraint_spacing`: 6 per knot interval of
+            the spline, at most 0.06 s apart, never denser than the frames; see
             :func:`casretarget.pipeline.smooth` for the check on every frame).
         n_basis: Number of B-spline basis functions N_B.
         tolerances: Contact/balance tolerances (:class:`~casretarget.config.settings.Tolerances`).
