@@ -77,8 +77,16 @@ def _summary(rep: dict, out: Path) -> None:
         if dyn and dyn["rounds"]
         else ""
     )
+    grid = s.get("constraint_samples") or {}
+    on = (
+        f" on {grid['n_samples']} constraint samples"
+        + (" (every frame again: outside a tolerance between samples)"
+           if grid.get("every_frame_again") else "")
+        if grid.get("n_samples")
+        else ""
+    )  # fmt: skip
     print(
-        f"  solver {s['name']}: {s['status']} in {s['iterations']} iterations "
+        f"  solver {s['name']}: {s['status']} in {s['iterations']} iterations{on} "
         f"(build {s['build_time_s']:.2f} s, solve {s['solve_time_s']:.2f} s{rounds})"
     )
     print(

@@ -213,3 +213,15 @@ def replace_dt(problem, value):
     import dataclasses
 
     return dataclasses.replace(problem, constraint_dt=value)
+
+
+def test_the_run_summary_names_the_constraint_samples(coarse_result, capsys, tmp_path):
+    from casretarget.cli import _summary
+
+    rep = pipeline.report_dict(coarse_result)
+    _summary(rep, tmp_path)
+    n = rep["solver"]["constraint_samples"]["n_samples"]
+    assert f"iterations on {n} constraint samples" in capsys.readouterr().out
+    rep["solver"]["constraint_samples"]["every_frame_again"] = True
+    _summary(rep, tmp_path)
+    assert "every frame again" in capsys.readouterr().out

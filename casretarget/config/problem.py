@@ -10,6 +10,7 @@ Example (``problems/g1_squat_opencap.yaml``)::
       repetition: 1                # 1-based; omit for the whole trial
       slowdown: 2.0                # time scaling (2 = half speed)
     dt: 0.01                       # sample time [s]
+    constraint_dt: auto            # constraint samples: auto | frames | a spacing [s]
     n_basis: 30                    # B-spline basis functions
     tolerances: {foot_height_m: 0.001, foot_tilt_deg: 0.5, foot_slip_m: 0.001,
                  foot_yaw_deg: 0.5, com_margin_m: 0.02}
