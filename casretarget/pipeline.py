@@ -351,6 +351,31 @@ def smooth(
     )  # fmt: skip
 
 
+def problem_nlp(
+    problem: Problem,
+    robot: Robot,
+    mapped: MappedMotion,
+    spline: UniformCubicBSpline,
+    formulation: str = FORMULATION_DEFAULT,
+    hessian: str = HESSIAN_DEFAULT,
+    samples: np.ndarray | None = None,
+    terms: list | None = None,
+) -> RetargetingNLP:
+    """The problem's NLP on the measured frames of ``mapped``: its terms (default
+    :func:`default_terms` of its tolerances), its regularisation, constraint samples
+    ``samples`` [s] (None or the frames themselves: every frame)."""
+    t = mapped.time
+    reg = problem.regularisation
+    every_frame = samples is None or len(samples) == len(t)
+    return build_nlp(
+        robot, spline, t, mapped.joints, mapped.weights,
+        default_terms(robot, problem.tolerances) if terms is None else terms,
+        roughness=reg.roughness, base_smoothing=reg.base_smoothing,
+        com_acceleration=reg.com_acceleration, formulation=formulation, hessian=hessian,
+        samples=None if every_frame else samples,
+    )  # fmt: skip
+
+
 def _solve_on(problem: Problem, robot: Robot, mapped: MappedMotion,
               spline: UniformCubicBSpline, name: str, samples: np.ndarray) -> _Solved:  # fmt: skip
     """Build the NLP with constraint samples ``samples`` [s] (every frame when they are the
@@ -372,20 +397,7 @@ def _solve_on(problem: Problem, robot: Robot, mapped: MappedMotion,
 
     def build(form: str, hess: str):
         with progress.stage("build the NLP"):
-            return build_nlp(
-                robot,
-                spline,
-                t,
-                mapped.joints,
-                mapped.weights,
-                terms,
-                roughness=problem.regularisation.roughness,
-                base_smoothing=problem.regularisation.base_smoothing,
-                com_acceleration=problem.regularisation.com_acceleration,
-                formulation=form,
-                hessian=hess,
-                samples=None if every_frame else samples,
-            )
+            return problem_nlp(problem, robot, mapped, spline, form, hess, samples, terms)
 
     nlp = build(formulation, hessian)
     method = resolver = make_solver(name, opts)

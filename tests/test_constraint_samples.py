@@ -4,6 +4,7 @@ it (tracking still on every frame, derivatives against CasADi) and the frames' c
 import casadi as ca
 import numpy as np
 import pytest
+from test_smoothing import SMALL  # tests/ is on the path (pytest's rootdir conftest)
 
 import casretarget.pipeline as pipeline
 from casretarget.base.bspline import UniformCubicBSpline
@@ -20,19 +21,6 @@ from casretarget.smoothing.nlp import (
     build_nlp,
     constraint_samples,
 )
-
-SMALL = {
-    "name": "small_squat",
-    "robot": "g1",
-    "input": {
-        "synthetic": {"kind": "squat", "duration_s": 2.0, "depth_deg": 60.0},
-        "joint_map": "g1_opensim",
-    },
-    "dt": 0.02,
-    "n_basis": 10,
-    "tolerances": {"foot_height_m": 0.001, "foot_tilt_deg": 0.5, "foot_slip_m": 0.001,
-                   "foot_yaw_deg": 0.5, "com_margin_m": 0.02},
-}  # as tests/test_smoothing.py  # fmt: skip
 
 
 def test_constraint_samples_are_uniform_cover_the_ends_and_respect_the_spacing():
@@ -195,13 +183,7 @@ def test_the_same_answer_as_on_every_frame(coarse_result):
     r = coarse_result
     fine = pipeline.smooth(replace_dt(r.problem, "frames"))
     assert fine.constraint_samples["n_samples"] == len(fine.trajectory.time)
-    p = r.problem
-    nlp = build_nlp(r.robot, r.spline, r.mapped.time, r.mapped.joints, r.mapped.weights,
-                    default_terms(r.robot, p.tolerances),
-                    roughness=p.regularisation.roughness,
-                    base_smoothing=p.regularisation.base_smoothing,
-                    com_acceleration=p.regularisation.com_acceleration,
-                    formulation="reduced")  # fmt: skip
+    nlp = pipeline.problem_nlp(r.problem, r.robot, r.mapped, r.spline, "reduced")
     base = pose_to_base(r.trajectory.base_pos, r.trajectory.base_quat)
     sol = r.solve.solution
     at_coarse = float(nlp.reduced(nlp.reduce(nlp.pack(sol.coefficients, base, sol.feet)))[0])

@@ -44,10 +44,9 @@ from casretarget.base.geometry import interpolate_base  # noqa: E402
 from casretarget.base.trajectory import Trajectory  # noqa: E402
 from casretarget.config.problem import load_problem  # noqa: E402
 from casretarget.peers import IKOptions, evaluate, mapped_ik, mink_available  # noqa: E402
-from casretarget.pipeline import constraint_spacing, prepare_input  # noqa: E402
+from casretarget.pipeline import constraint_spacing, prepare_input, problem_nlp  # noqa: E402
 from casretarget.robots.model import load_robot  # noqa: E402
-from casretarget.smoothing.constraints import default_terms  # noqa: E402
-from casretarget.smoothing.nlp import base_to_pose, build_nlp, constraint_samples  # noqa: E402
+from casretarget.smoothing.nlp import base_to_pose, constraint_samples  # noqa: E402
 from casretarget.smoothing.solvers import solve  # noqa: E402
 
 PROBLEMS = [
@@ -87,20 +86,7 @@ def build(problem, robot, mapped, form: str, hessian: str, frames: bool = False)
     spline = UniformCubicBSpline(float(t[0]), float(t[-1]), problem.n_basis)
     grid = t if frames else constraint_samples(t, constraint_spacing(problem, spline))
     t0 = time.perf_counter()
-    nlp = build_nlp(
-        robot,
-        spline,
-        t,
-        mapped.joints,
-        mapped.weights,
-        default_terms(robot, problem.tolerances),
-        roughness=problem.regularisation["roughness"],
-        base_smoothing=problem.regularisation["base_smoothing"],
-        com_acceleration=problem.regularisation["com_acceleration"],
-        formulation=form,
-        hessian=hessian,
-        samples=None if len(grid) == len(t) else grid,
-    )
+    nlp = problem_nlp(problem, robot, mapped, spline, form, hessian, grid)
     return nlp, time.perf_counter() - t0
 
 
