@@ -207,3 +207,24 @@ def test_the_run_summary_names_the_constraint_samples(coarse_result, capsys, tmp
     rep["solver"]["constraint_samples"]["every_frame_again"] = True
     _summary(rep, tmp_path)
     assert "every frame again" in capsys.readouterr().out
+
+
+def test_lagged_rows_measured_on_the_frames_are_interpolated_onto_the_samples():
+    """``lag_of`` with exact rows on the frames (the check's trajectory) and model rows on the
+    NLP's coarser samples: exact interpolated linearly onto the sample times, minus the model."""
+    from types import SimpleNamespace
+
+    from casretarget.check.lagged import lag_of
+    from casretarget.smoothing.nlp import Block
+
+    frames = np.linspace(0.0, 1.0, 11)
+    ts = np.linspace(0.0, 1.0, 4)
+    exact = np.column_stack([2.0 * frames, frames**2])  # 2 rows per sample
+    term = SimpleNamespace(kind="torque", exact_rows=lambda s: exact)
+    block = Block("torque", 0, 2 * len(ts), ["a", "b"], True, len(ts))
+    nlp = SimpleNamespace(n_frames=len(ts), time=ts, blocks=[block])
+    model = np.zeros((len(ts), 2))
+    lag = lag_of(nlp, term, SimpleNamespace(time=frames), model)
+    np.testing.assert_allclose(lag[:, 0], 2.0 * ts, atol=1e-12)  # linear: exact
+    np.testing.assert_allclose(lag[:, 1], np.interp(ts, frames, frames**2), atol=1e-12)
+    assert lag.shape == (len(ts), 2)
